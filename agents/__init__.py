@@ -1,0 +1,1 @@
+"""The car-following Gymnasium environment and the DDPG family of agents."""

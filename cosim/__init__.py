@@ -1,0 +1,1 @@
+"""Fixed-step co-simulation of FMUs over fmpy, and the build of our own vehicle FMUs."""

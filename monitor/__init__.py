@@ -1,0 +1,1 @@
+"""pSTL specifications and their online robustness monitor."""
