@@ -1,0 +1,52 @@
+"""Print an AST back to pSTL text that parses to an equal AST.
+
+Every binary node is parenthesised and numbers are printed with ``repr`` (shortest
+round-tripping form), so the round trip never depends on precedence or float formatting.
+"""
+
+from __future__ import annotations
+
+import math
+
+from monitor import syntax as s
+
+_FORMULA_BINARY = {s.And: "and", s.Or: "or", s.Implies: "->"}
+
+
+def _number(value: float) -> str:
+    return "inf" if math.isinf(value) else repr(float(value))
+
+
+def _interval(interval: s.Interval | None) -> str:
+    if interval is None:
+        return ""
+    return f"[{_number(interval.low)}, {_number(interval.high)}]"
+
+
+def to_text(node: s.Node) -> str:
+    """The canonical text of ``node`` (recursion is safe: the parser bounds the depth)."""
+    if isinstance(node, s.Number):
+        return _number(node.value)
+    if isinstance(node, s.Signal):
+        return node.name
+    if isinstance(node, s.Negate):
+        return f"(-{to_text(node.operand)})"
+    if isinstance(node, s.Arithmetic):
+        return f"({to_text(node.left)} {node.op} {to_text(node.right)})"
+    if isinstance(node, s.Power):
+        return f"({to_text(node.base)} ^ {node.exponent})"
+    if isinstance(node, s.Compare):
+        return f"({to_text(node.left)} {node.op} {to_text(node.right)})"
+    if isinstance(node, s.Not):
+        return f"(not {to_text(node.operand)})"
+    if type(node) in _FORMULA_BINARY:
+        return f"({to_text(node.left)} {_FORMULA_BINARY[type(node)]} {to_text(node.right)})"  # type: ignore[attr-defined]
+    if isinstance(node, s.Once):
+        return f"(once{_interval(node.interval)} {to_text(node.operand)})"
+    if isinstance(node, s.Historically):
+        return f"(historically{_interval(node.interval)} {to_text(node.operand)})"
+    if isinstance(node, s.Since):
+        return f"({to_text(node.left)} since{_interval(node.interval)} {to_text(node.right)})"
+    if isinstance(node, s.Prev):
+        return f"(prev {to_text(node.operand)})"
+    raise TypeError(f"not a pSTL node: {node!r}")
