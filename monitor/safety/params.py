@@ -1,0 +1,138 @@
+"""Parameters of the safe distances, validated once so the formulas can trust them.
+
+The names follow the Responsibility-Sensitive Safety model (Shalev-Shwartz, Shammah,
+Shashua 2017, "On a Formal Model of Safe and Scalable Self-driving Cars", Def. 1): a
+follower reacts for ``t_react`` (RSS's rho) accelerating at most ``a_react``
+(RSS's a_max,accel), then brakes with *at least* its guaranteed deceleration
+(b_min,brake); a leader may brake with *at most* its strongest deceleration
+(b_max,brake). The ego is a follower of the front car and a leader of the rear car, so it
+has both limits.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+from monitor.safety.errors import SafeDistanceError
+
+
+@dataclass(frozen=True)
+class PairParams:
+    """The numbers one follower/leader pair needs; see :func:`SafeDistanceParams.pair`."""
+
+    t_react: float
+    a_react: float
+    b_follow: float
+    b_lead: float
+    eps_v: float
+    eps_d: float
+
+
+@dataclass(frozen=True)
+class SafeDistanceParams:
+    """Physical limits behind ``d_f_safe`` and ``d_b_safe`` (SI units).
+
+    :param t_react: reaction time of every follower before it brakes (s), > 0: a sampled
+        controller reacts one step later at the earliest.
+    :param a_react: largest acceleration of a follower during its reaction (m/s^2), >= 0;
+        0 reproduces the paper's assumption of constant speed.
+    :param b_ego_min: deceleration the ego guarantees when it brakes as a follower (m/s^2).
+    :param b_ego_max: strongest deceleration of the ego when it leads the rear car (m/s^2),
+        >= b_ego_min.
+    :param b_front_max: strongest deceleration of the front car (m/s^2).
+    :param b_rear_min: deceleration the rear car guarantees when it brakes (m/s^2).
+    :param eps_v: bound on the disturbance of every measured speed (m/s), >= 0.
+    :param eps_d: bound on the disturbance of every measured distance (m), >= 0.
+    :param v_max: the speed limit in the paper's rear formula (m/s), > 0; the derived
+        formulas do not use it.
+    """
+
+    t_react: float = 1.0
+    a_react: float = 0.0
+    b_ego_min: float = 6.0
+    b_ego_max: float = 6.0
+    b_front_max: float = 6.0
+    b_rear_min: float = 6.0
+    eps_v: float = 0.0
+    eps_d: float = 0.0
+    v_max: float = 40.0
+
+    def __post_init__(self) -> None:
+        problems = self.problems()
+        if problems:
+            raise SafeDistanceError("invalid SafeDistanceParams: " + "; ".join(problems))
+
+    @classmethod
+    def uniform(cls, a_max: float, **others: float) -> "SafeDistanceParams":
+        """Every car brakes with the same ``a_max``, as the paper assumes."""
+        braking = ("b_ego_min", "b_ego_max", "b_front_max", "b_rear_min")
+        return cls(**{name: a_max for name in braking}, **others)
+
+    def problems(self) -> list[str]:
+        """Every reason these values are unusable, each naming the field and the fix."""
+        found = []
+        for field in fields(self):
+            value = getattr(self, field.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                found.append(f"{field.name}={value!r} must be a number")
+            elif not math.isfinite(value):
+                found.append(f"{field.name}={value!r} must be finite")
+        if found:
+            return found
+        positive = {
+            "t_react": "a zero reaction time would let the ego follow at zero gap; "
+            "use at least the control step dt",
+            "b_ego_min": "a car that cannot brake has no safe distance",
+            "b_ego_max": "give the strongest braking as a positive deceleration",
+            "b_front_max": "give the strongest braking as a positive deceleration",
+            "b_rear_min": "a car that cannot brake has no safe distance",
+            "v_max": "the paper's rear formula needs the road's speed limit",
+        }
+        for name, why in positive.items():
+            value = getattr(self, name)
+            if value <= 0:
+                found.append(f"{name}={value!r} must be > 0 ({why})")
+        for name in ("a_react", "eps_v", "eps_d"):
+            value = getattr(self, name)
+            if value < 0:
+                found.append(f"{name}={value!r} must be >= 0 (it is a bound, not a signed value)")
+        if self.b_ego_min > self.b_ego_max:
+            found.append(
+                f"b_ego_min={self.b_ego_min!r} exceeds b_ego_max={self.b_ego_max!r}: the ego "
+                "cannot guarantee more braking than its strongest; swap or lower them"
+            )
+        return found
+
+    def pair(self, signal: str) -> PairParams:
+        """The follower/leader limits behind ``d_f_safe`` (ego follows) or ``d_b_safe`` (ego leads)."""
+        if signal == "d_f_safe":
+            b_follow, b_lead = self.b_ego_min, self.b_front_max
+        elif signal == "d_b_safe":
+            b_follow, b_lead = self.b_rear_min, self.b_ego_max
+        else:
+            raise SafeDistanceError(
+                f"unknown safe-distance signal {signal!r}; known: 'd_f_safe', 'd_b_safe'"
+            )
+        return PairParams(self.t_react, self.a_react, b_follow, b_lead, self.eps_v, self.eps_d)
+
+    def paper_a_max(self) -> float:
+        """The single braking limit of the paper's formulas; refuses per-car limits."""
+        braking = {
+            "b_ego_min": self.b_ego_min,
+            "b_ego_max": self.b_ego_max,
+            "b_front_max": self.b_front_max,
+            "b_rear_min": self.b_rear_min,
+        }
+        if len(set(braking.values())) != 1:
+            listed = ", ".join(f"{k}={v!r}" for k, v in braking.items())
+            raise SafeDistanceError(
+                f"the paper's formulas have one braking limit a_max but got {listed}; "
+                "build the parameters with SafeDistanceParams.uniform(a_max=...) for variant 'paper'"
+            )
+        if self.a_react != 0:
+            raise SafeDistanceError(
+                f"the paper's formulas assume constant speed during the reaction but got "
+                f"a_react={self.a_react!r}; set a_react=0 for variant 'paper'"
+            )
+        return self.b_ego_min
