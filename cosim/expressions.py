@@ -1,0 +1,145 @@
+"""Arithmetic over FMU variables, as written in scenario files.
+
+Connections and named signals are expressions such as ``front.x - front.length - ego.x`` or
+``clamp(car.speed_kmh / 3.6, 0, 70)``. They are parsed with Python's own ``ast`` module, checked
+against a small whitelist (numbers, ``instance.variable`` references, ``+ - * / **``, unary
+minus and a few functions), and compiled once into a Python function of the master's value
+buffer, so the per-step cost is one small function call and no parsing.
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+from cosim.errors import ScenarioError
+
+
+def _clamp(value: float, low: float, high: float) -> float:
+    return low if value < low else high if value > high else value
+
+
+FUNCTIONS: Mapping[str, Callable[..., float]] = {
+    "abs": abs,
+    "min": min,
+    "max": max,
+    "sqrt": math.sqrt,
+    "exp": math.exp,
+    "sin": math.sin,
+    "cos": math.cos,
+    "clamp": _clamp,
+}
+"""Functions an expression may call, by name."""
+
+_BINARY = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
+_UNARY = {ast.USub: "-", ast.UAdd: "+"}
+
+
+@dataclass(frozen=True)
+class VariableRef:
+    """A reference ``instance.variable`` inside an expression."""
+
+    instance: str
+    variable: str
+
+    def __str__(self) -> str:
+        return f"{self.instance}.{self.variable}"
+
+
+@dataclass(frozen=True)
+class Expression:
+    """A parsed, validated expression; ``references`` lists the variables it reads, in order."""
+
+    text: str
+    tree: ast.expr
+    references: tuple[VariableRef, ...]
+
+    @property
+    def single_reference(self) -> VariableRef | None:
+        """The variable if the expression is just ``instance.variable``, else None."""
+        if isinstance(self.tree, ast.Attribute) and len(self.references) == 1:
+            return self.references[0]
+        return None
+
+    def source(self, slots: Mapping[VariableRef, int]) -> str:
+        """Python source computing the expression from a buffer ``v`` (``v[slots[ref]]``)."""
+        return _to_source(self.tree, slots)
+
+
+def compile_tuple(sources: Sequence[str], name: str) -> Callable[[Sequence[float]], tuple[float, ...]]:
+    """Compile sources from :meth:`Expression.source` into one ``f(v) -> tuple`` (one call per step).
+
+    Only sources built from validated expressions may be passed: they are evaluated with no
+    builtins but the whitelisted functions.
+    """
+    body = ", ".join(sources) + ("," if len(sources) == 1 else "")
+    code = compile(f"lambda v: ({body})", f"<{name}>", "eval")
+    return eval(code, {"__builtins__": {}, **FUNCTIONS})  # noqa: S307 - validated sources only
+
+
+def parse_expression(text: str, *, where: str) -> Expression:
+    """Parse ``text``; ``where`` names its place in the scenario for error messages."""
+    if not isinstance(text, str) or not text.strip():
+        raise ScenarioError(f"{where}: expected an expression string, got {text!r}")
+    try:
+        tree = ast.parse(text.strip(), mode="eval").body
+    except SyntaxError as error:
+        column = (error.offset or 1) - 1
+        raise ScenarioError(
+            f"{where}: cannot parse expression {text!r}:\n  {text.strip()}\n  {' ' * column}^ "
+            f"{error.msg}"
+        ) from None
+    references: list[VariableRef] = []
+    _check(tree, text, where, references)
+    return Expression(text=text.strip(), tree=tree, references=tuple(dict.fromkeys(references)))
+
+
+def _check(node: ast.AST, text: str, where: str, references: list[VariableRef]) -> None:
+    """Reject everything outside the whitelist, collecting variable references."""
+    if isinstance(node, ast.Constant) and type(node.value) in (int, float):
+        return
+    if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
+        references.append(VariableRef(node.value.id, node.attr))
+        return
+    if isinstance(node, ast.BinOp) and type(node.op) in _BINARY:
+        _check(node.left, text, where, references)
+        _check(node.right, text, where, references)
+        return
+    if isinstance(node, ast.UnaryOp) and type(node.op) in _UNARY:
+        _check(node.operand, text, where, references)
+        return
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and not node.keywords:
+        if node.func.id not in FUNCTIONS:
+            raise ScenarioError(
+                f"{where}: unknown function {node.func.id!r} in {text!r}; "
+                f"known: {', '.join(sorted(FUNCTIONS))}"
+            )
+        for argument in node.args:
+            _check(argument, text, where, references)
+        return
+    if isinstance(node, ast.Name):
+        hint = f"write it as instance.variable, e.g. ego.{node.id}"
+        raise ScenarioError(f"{where}: bare name {node.id!r} in {text!r}: {hint}")
+    raise ScenarioError(
+        f"{where}: {ast.unparse(node)!r} is not allowed in {text!r}; expressions may use numbers, "
+        f"instance.variable, + - * / **, and the functions {', '.join(sorted(FUNCTIONS))}"
+    )
+
+
+def _to_source(node: ast.expr, slots: Mapping[VariableRef, int]) -> str:
+    """Python source of the validated tree with references replaced by buffer reads."""
+    if isinstance(node, ast.Constant):
+        return repr(float(node.value))
+    if isinstance(node, ast.Attribute):
+        return f"v[{slots[VariableRef(node.value.id, node.attr)]}]"  # type: ignore[attr-defined]
+    if isinstance(node, ast.BinOp):
+        op = _BINARY[type(node.op)]
+        return f"({_to_source(node.left, slots)} {op} {_to_source(node.right, slots)})"
+    if isinstance(node, ast.UnaryOp):
+        return f"({_UNARY[type(node.op)]}{_to_source(node.operand, slots)})"
+    if isinstance(node, ast.Call):
+        arguments = ", ".join(_to_source(a, slots) for a in node.args)
+        return f"{node.func.id}({arguments})"  # type: ignore[attr-defined]
+    raise AssertionError(f"unvalidated node {ast.dump(node)}")

@@ -1,0 +1,392 @@
+"""One FMU instance opened through fmpy, with its hot-path FMI calls bound once.
+
+fmpy does the loading (model description, extraction, binding every FMI function with its
+ctypes signature). Its convenience methods (``setReal``, ``getReal``) build new ctypes arrays
+on every call, which is most of the per-step cost; here the master pre-allocates the
+value-reference and value arrays once and calls the bound C functions directly, checking the
+status itself. FMI 2.0 and FMI 3.0 Co-Simulation differ only in a handful of calls, kept in
+two small classes with the same interface.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import difflib
+import logging
+import os
+import platform
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from cosim.errors import FMULoadError, FMUStepError, ScenarioError
+from cosim.scenario import StartValue
+
+logger = logging.getLogger(__name__)
+
+OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
+STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+
+_PLATFORM = {2: "linux64", 3: "x86_64-linux"}
+_REAL_TYPES = {"Real", "Float64"}
+_INTEGER_TYPES = {"Integer", "Int32"}
+
+
+def _fmu_log(instance: str, status: int, category: bytes | None, message: bytes | None) -> None:
+    """Route an FMU's log message to Python logging under ``cosim.fmu.<instance>``."""
+    level = logging.WARNING if status in (WARNING, DISCARD) else logging.ERROR if status > DISCARD else logging.DEBUG
+    text = message.decode("utf-8", "replace") if message else ""
+    cat = category.decode("utf-8", "replace") if category else ""
+    logging.getLogger(f"cosim.fmu.{instance}").log(level, "[%s] %s", cat, text)
+
+
+class FMUInstance:
+    """An instantiated FMU: variable lookup, start values, reset, and pre-bound step calls.
+
+    :param name: instance name in the scenario (used in every message).
+    :param path: the ``.fmu`` file.
+    :param unzip_dir: where to extract it (once; resets never re-extract).
+    """
+
+    def __init__(self, name: str, path: Path, unzip_dir: Path) -> None:
+        self.name = name
+        self.path = path
+        self.model_description = _read_description(name, path)
+        md = self.model_description
+        self.fmi_version = md.fmiMajorVersion
+        if md.coSimulation is None:
+            kinds = "Model Exchange" if md.modelExchange else "no known interface"
+            raise FMULoadError(
+                f"instance {name!r}: {path} is a {kinds} FMU without Co-Simulation; pomsrl steps FMUs "
+                "as Co-Simulation slaves. Export the model as Co-Simulation (FMI 2.0 or 3.0)."
+            )
+        if self.fmi_version not in (2, 3):
+            raise FMULoadError(
+                f"instance {name!r}: {path} is FMI {md.fmiVersion}; supported: FMI 2.0 and 3.0 Co-Simulation"
+            )
+        self.variables = {v.name: v for v in md.modelVariables}
+        self._unzip_dir = _extract(name, path, unzip_dir, md.coSimulation.modelIdentifier, self.fmi_version)
+        self._api: _Fmi2Api | _Fmi3Api = (_Fmi2Api if self.fmi_version == 2 else _Fmi3Api)(self)
+        self._api.instantiate()
+        self.instantiated = True
+        self.initialized = False
+        self._input_vrs: Any = None
+        self._input_values: Any = None
+        self._n_inputs = 0
+        self._output_vrs: Any = None
+        self._n_outputs = 0
+        self._output_target: Any = None
+
+    # -- variables -------------------------------------------------------------------------
+
+    def variable(self, name: str, *, where: str) -> Any:
+        """The model variable called ``name``, or a ScenarioError that suggests close names."""
+        variable = self.variables.get(name)
+        if variable is None:
+            close = difflib.get_close_matches(name, self.variables, n=3)
+            hint = f"did you mean {', '.join(close)}?" if close else (
+                f"its variables are: {', '.join(sorted(self.variables)[:30])}")
+            raise ScenarioError(f"{where}: FMU {self.path.name} (instance {self.name!r}) has no variable {name!r}; {hint}")
+        return variable
+
+    def input_variable(self, name: str, *, where: str) -> Any:
+        """A variable the master may set every step: it must be a Real input."""
+        variable = self.variable(name, where=where)
+        if variable.causality != "input":
+            raise ScenarioError(
+                f"{where}: {self.name}.{name} has causality {variable.causality!r}, not 'input'; "
+                "only inputs can be connected to or driven by an action"
+            )
+        self._require_real(variable, where)
+        return variable
+
+    def readable_variable(self, name: str, *, where: str) -> Any:
+        """A variable the master reads every step; non-outputs are allowed with a warning."""
+        variable = self.variable(name, where=where)
+        self._require_real(variable, where)
+        if variable.causality not in ("output", "input", "parameter", "calculatedParameter"):
+            logger.warning(
+                "%s: %s.%s is not a declared output (causality %r); reading it anyway, but the FMU "
+                "may not keep it up to date at communication points",
+                where, self.name, name, variable.causality,
+            )
+        return variable
+
+    def _require_real(self, variable: Any, where: str) -> None:
+        if variable.type not in _REAL_TYPES:
+            raise ScenarioError(
+                f"{where}: {self.name}.{variable.name} is of type {variable.type}; connections, actions "
+                "and signals carry real numbers (Real / Float64) only"
+            )
+
+    def direct_feedthrough(self, output: str) -> set[str]:
+        """Inputs whose value reaches ``output`` within the same step (ModelStructure)."""
+        inputs = {v.name for v in self.variables.values() if v.causality == "input"}
+        for unknown in self.model_description.outputs:
+            if unknown.variable.name == output:
+                if unknown.dependencies is None:  # unspecified: the standard says "all knowns"
+                    return inputs
+                return {d.name for d in unknown.dependencies if d.name in inputs}
+        return set()
+
+    # -- wiring of the hot path -------------------------------------------------------------
+
+    def bind_io(self, inputs: list[str], outputs: list[str], buffer: Any, offset: int) -> Any:
+        """Pre-allocate the per-step arrays; outputs are written into ``buffer[offset:]``.
+
+        Returns the ctypes array of input values that the master fills before each step.
+        """
+        vr_type = ctypes.c_uint32
+        self._n_inputs = len(inputs)
+        self._input_vrs = (vr_type * max(1, len(inputs)))(*(self.variables[n].valueReference for n in inputs))
+        self._input_values = (ctypes.c_double * max(1, len(inputs)))()
+        self._n_outputs = len(outputs)
+        self._output_vrs = (vr_type * max(1, len(outputs)))(*(self.variables[n].valueReference for n in outputs))
+        self._output_target = ctypes.cast(
+            ctypes.byref(buffer, offset * ctypes.sizeof(ctypes.c_double)), ctypes.POINTER(ctypes.c_double)
+        )
+        return self._input_values
+
+    def step_calls(self) -> tuple[Any, Any, Any]:
+        """Three zero-argument-ish callables for the hot loop: set inputs, do step, get outputs."""
+        return self._api.step_calls(
+            self._input_vrs, self._n_inputs, self._input_values,
+            self._output_vrs, self._n_outputs, self._output_target,
+        )
+
+    # -- life cycle -------------------------------------------------------------------------
+
+    def start(self, start_values: Mapping[str, StartValue], start_time: float, stop_time: float) -> None:
+        """(Re)start: reset if run before; apply start values; enter initialisation.
+
+        Reset uses ``fmi2Reset``/``fmi3Reset``, which costs microseconds, instead of freeing and
+        re-instantiating (milliseconds) or re-extracting the archive.
+        """
+        api = self._api
+        if self.initialized:
+            self._check("reset", api.reset(), start_time)
+        self.initialized = True
+        for name, value in start_values.items():
+            variable = self.variable(name, where=f"start values of instance {self.name!r}")
+            self._check(f"set start value {name}={value!r}", api.set_start(variable, value), start_time)
+        self._check("enter initialization mode", api.enter_initialization(start_time, stop_time), start_time)
+
+    def finish_initialization(self, start_time: float) -> None:
+        """Leave initialisation mode once the master has set consistent inputs."""
+        self._check("exit initialization mode", self._api.exit_initialization(), start_time)
+
+    def get_reals(self, names: list[str]) -> list[float]:
+        """Read variables by name (slow path for diagnostics and tests)."""
+        return self._api.get_reals([self.variables[n].valueReference for n in names])
+
+    def close(self) -> None:
+        """Terminate and free the instance (errors at this point are only logged)."""
+        if self.instantiated:
+            try:
+                self._api.free()
+            except Exception as error:  # noqa: BLE001 - a dying FMU must not hide the real error
+                logger.warning("instance %s: freeing the FMU failed: %s", self.name, error)
+            self.instantiated = False
+
+    def _check(self, what: str, status: int, time: float) -> None:
+        if status > WARNING:
+            raise FMUStepError(
+                f"instance {self.name!r} ({self.path.name}): {what} returned {STATUS_NAMES[status]} at t={time:g} s; "
+                "see the FMU's log above (run with -v for FMU messages)",
+                instance=self.name,
+                time=time,
+            )
+
+
+def _read_description(name: str, path: Path) -> Any:
+    from fmpy import read_model_description
+
+    if not path.is_file():
+        hint = " (build our FMUs with `pomsrl fmus build`)" if "build" in path.parts else ""
+        raise FMULoadError(f"instance {name!r}: FMU file {path} does not exist{hint}")
+    try:
+        return read_model_description(str(path))
+    except zipfile.BadZipFile:
+        raise FMULoadError(f"instance {name!r}: {path} is not a valid FMU (not a zip archive)") from None
+    except KeyError as error:
+        raise FMULoadError(f"instance {name!r}: {path} has no modelDescription.xml ({error})") from None
+    except Exception as error:  # fmpy raises plain Exception for schema problems
+        raise FMULoadError(f"instance {name!r}: cannot read the model description of {path}: {error}") from error
+
+
+def _extract(name: str, path: Path, unzip_root: Path, identifier: str, version: int) -> Path:
+    """Extract the archive once and check that it carries a binary for this platform."""
+    target = unzip_root / name
+    with zipfile.ZipFile(path) as archive:
+        members = archive.namelist()
+        binary = f"binaries/{_PLATFORM[version]}/{identifier}.so"
+        if platform.system() != "Linux" or binary not in members:
+            found = sorted({m.split("/")[1] for m in members if m.startswith("binaries/") and m.count("/") >= 2})
+            raise FMULoadError(
+                f"instance {name!r}: {path} has no binary {binary} for this platform "
+                f"(platforms in the FMU: {', '.join(found) or 'none'}); rebuild or re-export it for "
+                f"{_PLATFORM[version]}"
+            )
+        archive.extractall(target)
+    return target
+
+
+class _Fmi2Api:
+    """The FMI 2.0 calls the master needs, on fmpy's ``FMU2Slave``."""
+
+    def __init__(self, fmu: FMUInstance) -> None:
+        from fmpy.fmi2 import FMU2Slave
+
+        md = fmu.model_description
+        self.fmu = fmu
+        self.slave = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=str(fmu._unzip_dir),
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=fmu.name,
+        )
+        self.dll = self.slave.dll
+
+    def instantiate(self) -> None:
+        from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+        from fmpy.fmi1 import calloc, free
+        from fmpy.logging import addLoggerProxy
+
+        name = self.fmu.name
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(
+            lambda env, instance, status, category, message: _fmu_log(name, status, category, message)
+        )
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(ctypes.byref(callbacks))
+        try:
+            self.slave.instantiate(callbacks=callbacks, loggingOn=logging.getLogger(f"cosim.fmu.{name}").isEnabledFor(logging.DEBUG))
+        except Exception as error:
+            raise FMULoadError(f"instance {name!r}: fmi2Instantiate failed for {self.fmu.path}: {error}") from error
+        self.component = self.slave.component
+
+    def reset(self) -> int:
+        return self.dll.fmi2Reset(self.component)
+
+    def set_start(self, variable: Any, value: StartValue) -> int:
+        vr = (ctypes.c_uint32 * 1)(variable.valueReference)
+        if variable.type == "Real":
+            return self.dll.fmi2SetReal(self.component, vr, 1, (ctypes.c_double * 1)(float(value)))
+        if variable.type in ("Integer", "Enumeration"):
+            return self.dll.fmi2SetInteger(self.component, vr, 1, (ctypes.c_int * 1)(int(value)))
+        if variable.type == "Boolean":
+            return self.dll.fmi2SetBoolean(self.component, vr, 1, (ctypes.c_int * 1)(int(bool(value))))
+        raise ScenarioError(f"start value for {self.fmu.name}.{variable.name}: type {variable.type} is not supported")
+
+    def enter_initialization(self, start_time: float, stop_time: float) -> int:
+        status = self.dll.fmi2SetupExperiment(self.component, 0, 0.0, start_time, 1, stop_time)
+        if status > WARNING:
+            return status
+        return self.dll.fmi2EnterInitializationMode(self.component)
+
+    def exit_initialization(self) -> int:
+        return self.dll.fmi2ExitInitializationMode(self.component)
+
+    def step_calls(self, in_vrs, n_in, in_values, out_vrs, n_out, out_target):  # noqa: ANN001, ANN201
+        c, dll = self.component, self.dll
+        set_real, do_step, get_real = dll.fmi2SetReal, dll.fmi2DoStep, dll.fmi2GetReal
+
+        def set_inputs() -> int:
+            return set_real(c, in_vrs, n_in, in_values) if n_in else 0
+
+        def step(t: float, h: float) -> int:
+            return do_step(c, t, h, 1)
+
+        def get_outputs() -> int:
+            return get_real(c, out_vrs, n_out, out_target) if n_out else 0
+
+        return set_inputs, step, get_outputs
+
+    def get_reals(self, vrs: list[int]) -> list[float]:
+        return self.slave.getReal(vrs)
+
+    def free(self) -> None:
+        self.dll.fmi2Terminate(self.component)
+        self.slave.freeInstance()
+
+
+class _Fmi3Api:
+    """The FMI 3.0 calls the master needs, on fmpy's ``FMU3Slave``."""
+
+    def __init__(self, fmu: FMUInstance) -> None:
+        from fmpy.fmi3 import FMU3Slave
+
+        md = fmu.model_description
+        self.fmu = fmu
+        self.slave = FMU3Slave(
+            guid=md.guid,
+            unzipDirectory=str(fmu._unzip_dir),
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=fmu.name,
+        )
+        self.dll = self.slave.dll
+        self._flags = [ctypes.c_bool() for _ in range(3)]
+        self._last_time = ctypes.c_double()
+
+    def instantiate(self) -> None:
+        name = self.fmu.name
+        try:
+            self.slave.instantiate(
+                loggingOn=logging.getLogger(f"cosim.fmu.{name}").isEnabledFor(logging.DEBUG),
+                logMessage=lambda env, status, category, message: _fmu_log(name, status, category, message),
+            )
+        except Exception as error:
+            raise FMULoadError(f"instance {name!r}: fmi3InstantiateCoSimulation failed for {self.fmu.path}: {error}") from error
+        self.component = self.slave.component
+
+    def reset(self) -> int:
+        return self.dll.fmi3Reset(self.component)
+
+    def set_start(self, variable: Any, value: StartValue) -> int:
+        vr = (ctypes.c_uint32 * 1)(variable.valueReference)
+        if variable.type == "Float64":
+            return self.dll.fmi3SetFloat64(self.component, vr, 1, (ctypes.c_double * 1)(float(value)), 1)
+        if variable.type in ("Int32", "Enumeration"):
+            return self.dll.fmi3SetInt32(self.component, vr, 1, (ctypes.c_int32 * 1)(int(value)), 1)
+        if variable.type == "Boolean":
+            return self.dll.fmi3SetBoolean(self.component, vr, 1, (ctypes.c_bool * 1)(bool(value)), 1)
+        raise ScenarioError(f"start value for {self.fmu.name}.{variable.name}: type {variable.type} is not supported")
+
+    def enter_initialization(self, start_time: float, stop_time: float) -> int:
+        return self.dll.fmi3EnterInitializationMode(self.component, False, 0.0, start_time, True, stop_time)
+
+    def exit_initialization(self) -> int:
+        return self.dll.fmi3ExitInitializationMode(self.component)
+
+    def step_calls(self, in_vrs, n_in, in_values, out_vrs, n_out, out_target):  # noqa: ANN001, ANN201
+        c, dll = self.component, self.dll
+        set_f64, do_step, get_f64 = dll.fmi3SetFloat64, dll.fmi3DoStep, dll.fmi3GetFloat64
+        event, terminate, early = (ctypes.byref(f) for f in self._flags)
+        last = ctypes.byref(self._last_time)
+
+        def set_inputs() -> int:
+            return set_f64(c, in_vrs, n_in, in_values, n_in) if n_in else 0
+
+        def step(t: float, h: float) -> int:
+            return do_step(c, t, h, True, event, terminate, early, last)
+
+        def get_outputs() -> int:
+            return get_f64(c, out_vrs, n_out, out_target, n_out) if n_out else 0
+
+        return set_inputs, step, get_outputs
+
+    def get_reals(self, vrs: list[int]) -> list[float]:
+        return self.slave.getFloat64(vrs)
+
+    def free(self) -> None:
+        self.dll.fmi3Terminate(self.component)
+        self.slave.freeInstance()
+
+
+def default_unzip_root() -> Path:
+    """A per-process temporary folder for extracted FMUs."""
+    import tempfile
+
+    return Path(tempfile.mkdtemp(prefix=f"pomsrl-fmus-{os.getpid()}-"))

@@ -1,0 +1,355 @@
+"""The fixed-step co-simulation master.
+
+One communication step from ``t_k`` to ``t_k + dt`` (``t_k = start + k*dt``, never summed):
+
+1. the action values are written into the value buffer;
+2. every instance in **Gauss–Seidel order** (see :func:`gauss_seidel_order`) gets its inputs
+   from the buffer — outputs of instances already stepped in this step are at ``t_k + dt``,
+   the others still at ``t_k`` — then ``doStep(t_k, dt)``, then its outputs are read straight
+   into the buffer;
+3. the named signals and the termination expressions are evaluated from the buffer.
+
+Everything that can be resolved once is: value references, ctypes arrays, the compiled
+expressions (one generated function per instance for its inputs, one for all signals). The
+hot loop allocates nothing but the small tuples those functions return.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import math
+import shutil
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cosim.errors import FMUStepError, ScenarioError
+from cosim.expressions import VariableRef, compile_tuple
+from cosim.fmu import STATUS_NAMES, WARNING, FMUInstance, default_unzip_root
+from cosim.scenario import Scenario, StartValue, referenced_variables
+
+logger = logging.getLogger(__name__)
+
+ACTION_PREFIX = "action"
+"""Actions occupy the first slots of the value buffer under the pseudo-instance ``action``."""
+
+
+@dataclass(frozen=True)
+class _StepPlan:
+    """Everything one instance needs in the hot loop, bound once."""
+
+    name: str
+    feed: Any  # f(buffer) -> tuple of input values, or None without inputs
+    inputs: Any  # ctypes array filled from feed
+    n_inputs: int
+    set_inputs: Any
+    do_step: Any
+    get_outputs: Any
+
+
+class StepFailed(FMUStepError):
+    """A ``doStep`` (or the set/get around it) returned Discard, Error or Fatal."""
+
+
+class NonFiniteSignal(FMUStepError):
+    """A signal became NaN or infinite; the message names the signal and the variables it reads."""
+
+
+class CoSimulation:
+    """Runs a :class:`~cosim.scenario.Scenario`: reset per episode, step per control action.
+
+    :param scenario: the validated system description.
+    :param unzip_dir: where the FMUs are extracted once (a temporary folder by default,
+        removed by :meth:`close`).
+    """
+
+    def __init__(self, scenario: Scenario, *, unzip_dir: Path | None = None) -> None:
+        self.scenario = scenario
+        self.dt = scenario.dt
+        self._owns_unzip_dir = unzip_dir is None
+        self._unzip_dir = unzip_dir or default_unzip_root()
+        self.instances: dict[str, FMUInstance] = {}
+        try:
+            for name, spec in scenario.instances.items():
+                self.instances[name] = FMUInstance(name, spec.fmu, self._unzip_dir)
+            self._resolve()
+        except BaseException:
+            self.close()
+            raise
+        self.action_names = tuple(scenario.actions)
+        self.signal_names = tuple(scenario.signals)
+        self.time = 0.0
+        self.step_index = 0
+        self.signals: tuple[float, ...] = ()
+        self.terminated_by: str | None = None
+
+    # -- set-up --------------------------------------------------------------------------
+
+    def _resolve(self) -> None:
+        """Check every name against the FMUs, lay out the buffer and compile the expressions."""
+        scenario = self.scenario
+        read = referenced_variables(scenario)
+        slots: dict[VariableRef, int] = {}
+        for index, action in enumerate(scenario.actions):
+            slots[VariableRef(ACTION_PREFIX, action)] = index
+        offsets = {}
+        for name, variables in read.items():
+            offsets[name] = len(slots)
+            for variable in variables:
+                self.instances[name].readable_variable(variable, where=f"scenario {scenario.name}")
+                slots[VariableRef(name, variable)] = len(slots)
+        self._values = (ctypes.c_double * max(1, len(slots)))()
+        self._slots = slots
+
+        feeds: dict[str, list[tuple[str, str]]] = {name: [] for name in self.instances}
+        for connection in scenario.connections:
+            where = f"scenario {scenario.name}, connection {connection.source.text} -> {connection.target}"
+            self.instances[connection.target.instance].input_variable(connection.target.variable, where=where)
+            feeds[connection.target.instance].append(
+                (connection.target.variable, connection.adapter.wrap(connection.source.source(slots)))
+            )
+        for action in scenario.actions.values():
+            source = f"v[{slots[VariableRef(ACTION_PREFIX, action.name)]}]"
+            for target in action.targets:
+                where = f"scenario {scenario.name}, action {action.name!r} -> {target.target}"
+                self.instances[target.target.instance].input_variable(target.target.variable, where=where)
+                if any(existing == target.target.variable for existing, _ in feeds[target.target.instance]):
+                    raise ScenarioError(f"{where}: {target.target} is already driven by a connection")
+                feeds[target.target.instance].append((target.target.variable, target.adapter.wrap(source)))
+
+        self.order = gauss_seidel_order(scenario, self.instances)
+        self._plans = []
+        for name in self.order:
+            instance = self.instances[name]
+            inputs = [variable for variable, _ in feeds[name]]
+            input_values = instance.bind_io(inputs, read[name], self._values, offsets[name])
+            feed = compile_tuple([source for _, source in feeds[name]], f"inputs of {name}") if inputs else None
+            set_inputs, do_step, get_outputs = instance.step_calls()
+            self._plans.append(
+                _StepPlan(name, feed, input_values, len(inputs), set_inputs, do_step, get_outputs)
+            )
+        self._signal_function = compile_tuple(
+            [e.source(slots) for e in scenario.signals.values()] or ["0.0"], "signals"
+        )
+        self._termination = tuple(scenario.termination)
+        self._termination_function = compile_tuple(
+            [e.source(slots) for e in scenario.termination.values()] or ["1.0"], "termination"
+        )
+
+    # -- episode ---------------------------------------------------------------------------
+
+    def start_values(self, seed: int | None, overrides: Mapping[str, StartValue] | None = None) -> dict[str, dict[str, StartValue]]:
+        """Start values of every instance for an episode: scenario, then randomised, then overrides.
+
+        The randomised values are drawn from ``numpy.random.default_rng(seed)`` in the order of
+        the ``[randomize]`` table, so an episode is reproducible from its seed alone.
+        """
+        values = {name: dict(spec.parameters) for name, spec in self.scenario.instances.items()}
+        if seed is not None:
+            rng = np.random.default_rng(seed)
+            for item in self.scenario.randomize:
+                drawn: StartValue = (
+                    int(rng.integers(0, 2**31 - 1)) if item.is_seed else float(rng.uniform(item.low, item.high))
+                )
+                values[item.target.instance][item.target.variable] = drawn
+        for key, value in (overrides or {}).items():
+            instance, _, variable = key.partition(".")
+            if instance not in values or not variable:
+                raise ScenarioError(f"start value override {key!r}: write it as instance.variable "
+                                    f"with an instance of {', '.join(values)}")
+            values[instance][variable] = value
+        return values
+
+    def reset(self, seed: int | None = None, overrides: Mapping[str, StartValue] | None = None) -> tuple[float, ...]:
+        """Start a new episode at t = 0 and return the initial signals.
+
+        Instances are reset in place (fmi2Reset/fmi3Reset), never re-extracted or
+        re-instantiated. Inputs are set from the initial outputs in Gauss–Seidel order while
+        every FMU is in initialisation mode, so the first step starts from consistent values;
+        outputs are read once more after initialisation.
+        """
+        start_values = self.start_values(seed, overrides)
+        stop_time = self.scenario.stop_time
+        for name, instance in self.instances.items():
+            instance.start(start_values[name], 0.0, stop_time)
+        values = self._values
+        for index in range(len(self.action_names)):
+            values[index] = 0.0
+        for plan in self._plans:
+            if plan.feed is not None:
+                plan.inputs[0 : plan.n_inputs] = plan.feed(values)
+                self._check(plan.name, "set inputs at initialisation", plan.set_inputs())
+            self._check(plan.name, "get outputs at initialisation", plan.get_outputs())
+        for name, instance in self.instances.items():
+            instance.finish_initialization(0.0)
+        for plan in self._plans:  # some FMUs compute their initial outputs only on exit
+            self._check(plan.name, "get outputs after initialisation", plan.get_outputs())
+        self.time = 0.0
+        self.step_index = 0
+        self.terminated_by = None
+        self.signals = self._evaluate_signals()
+        return self.signals
+
+    def step(self, action: Sequence[float]) -> tuple[float, ...]:
+        """Advance one communication step with ``action`` (physical units, scenario order).
+
+        Returns the signals at the new time. Sets :attr:`terminated_by` to the name of the first
+        termination expression that is <= 0, if any. Raises :class:`StepFailed` when an FMU
+        refuses the step and :class:`NonFiniteSignal` on NaN/inf, naming instance and time.
+        """
+        values = self._values
+        values[0 : len(action)] = action
+        t = self.step_index * self.dt
+        h = self.dt
+        for plan in self._plans:
+            if plan.feed is not None:
+                plan.inputs[0 : plan.n_inputs] = plan.feed(values)
+                if plan.set_inputs() > WARNING:
+                    self._fail(plan.name, "fmiSetReal of the inputs", t)
+            if plan.do_step(t, h) > WARNING:
+                self._fail(plan.name, f"doStep(t={t:g}, h={h:g})", t)
+            if plan.get_outputs() > WARNING:
+                self._fail(plan.name, "fmiGetReal of the outputs", t)
+        self.step_index += 1
+        self.time = self.step_index * self.dt
+        self.signals = self._evaluate_signals()
+        for name, value in zip(self._termination, self._termination_function(values)):
+            if value <= 0.0:
+                self.terminated_by = name
+                break
+        return self.signals
+
+    def _evaluate_signals(self) -> tuple[float, ...]:
+        signals = self._signal_function(self._values)
+        if not math.isfinite(math.fsum(signals)) and self.signal_names:
+            self._non_finite(signals)
+        return signals
+
+    def signal_dict(self) -> dict[str, float]:
+        """The current signals by name (convenience; the tuple is the fast path)."""
+        return dict(zip(self.signal_names, self.signals))
+
+    def read(self, reference: str) -> float:
+        """Current value of ``instance.variable`` (slow path: diagnostics and tests)."""
+        instance, _, variable = reference.partition(".")
+        if instance not in self.instances:
+            raise ScenarioError(f"read {reference!r}: no instance {instance!r}")
+        self.instances[instance].variable(variable, where=f"read {reference!r}")
+        return self.instances[instance].get_reals([variable])[0]
+
+    # -- failures --------------------------------------------------------------------------
+
+    def _check(self, instance: str, what: str, status: int) -> None:
+        if status > WARNING:
+            self._fail(instance, what, self.time, status)
+
+    def _fail(self, instance: str, what: str, time: float, status: int | None = None) -> None:
+        hint = ""
+        if self.step_index == 0 and "doStep" in what:
+            hint = (f"; the FMU may refuse the communication step dt={self.dt:g} s: check its "
+                    "documentation and set [simulation] dt to a step it accepts")
+        label = f" ({STATUS_NAMES[status]})" if status is not None else ""
+        raise StepFailed(
+            f"instance {instance!r} ({self.instances[instance].path.name}): {what} failed{label} "
+            f"at t={time:g} s{hint}; the episode ends here (run with -v to see the FMU's log)",
+            instance=instance,
+            time=time,
+        )
+
+    def _non_finite(self, signals: Sequence[float]) -> None:
+        bad = [name for name, value in zip(self.signal_names, signals) if not math.isfinite(value)]
+        name = bad[0]
+        expression = self.scenario.signals[name]
+        culprits = [
+            f"{ref}={self._values[self._slots[ref]]!r}"
+            for ref in expression.references
+            if not math.isfinite(self._values[self._slots[ref]])
+        ]
+        instance = culprits[0].split(".")[0] if culprits else expression.references[0].instance if expression.references else "?"
+        raise NonFiniteSignal(
+            f"signal {name!r} = {expression.text} is {signals[self.signal_names.index(name)]!r} at "
+            f"t={self.time:g} s (non-finite inputs: {', '.join(culprits) or 'none: the expression itself overflowed'}); "
+            "the episode ends here",
+            instance=instance,
+            time=self.time,
+        )
+
+    # -- clean-up --------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Free every FMU and remove the extraction folder if we created it."""
+        for instance in self.instances.values():
+            instance.close()
+        if self._owns_unzip_dir:
+            shutil.rmtree(self._unzip_dir, ignore_errors=True)
+
+    def __enter__(self) -> CoSimulation:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+
+def gauss_seidel_order(scenario: Scenario, instances: Mapping[str, FMUInstance]) -> list[str]:
+    """Order instances so that each runs after the instances its inputs come from.
+
+    Instance-level cycles are legal in co-simulation (each member then sees the other's value
+    from the previous step); members of a cycle keep their order of declaration. A cycle made
+    only of direct-feedthrough paths is an algebraic loop, which a fixed-step master cannot
+    solve, and is refused naming the variables on it.
+    """
+    _check_algebraic_loops(scenario, instances)
+    names = list(scenario.instances)
+    upstream: dict[str, set[str]] = {name: set() for name in names}
+    for connection in scenario.connections:
+        for reference in connection.source.references:
+            if reference.instance != connection.target.instance:
+                upstream[connection.target.instance].add(reference.instance)
+    order: list[str] = []
+    remaining = list(names)
+    while remaining:
+        ready = [n for n in remaining if not (upstream[n] & set(remaining))]
+        # In a cycle nothing is ready: break it at the first declared member.
+        chosen = ready[0] if ready else remaining[0]
+        order.append(chosen)
+        remaining.remove(chosen)
+    return order
+
+
+def _check_algebraic_loops(scenario: Scenario, instances: Mapping[str, FMUInstance]) -> None:
+    """Depth-first search for a cycle in the graph output -> input -> (feedthrough) output."""
+    edges: dict[str, set[str]] = {}
+    for connection in scenario.connections:
+        target = str(connection.target)
+        for reference in connection.source.references:
+            edges.setdefault(str(reference), set()).add(target)
+        instance = instances[connection.target.instance]
+        for output in instance.model_description.outputs:
+            name = output.variable.name
+            if connection.target.variable in instance.direct_feedthrough(name):
+                edges.setdefault(target, set()).add(f"{connection.target.instance}.{name}")
+    visiting: list[str] = []
+    done: set[str] = set()
+
+    def visit(node: str) -> None:
+        if node in done:
+            return
+        if node in visiting:
+            cycle = visiting[visiting.index(node):] + [node]
+            raise ScenarioError(
+                f"scenario {scenario.name}: algebraic loop {' -> '.join(cycle)}: every link passes "
+                "a value within the same step (direct feedthrough), which a fixed-step master cannot "
+                "solve; break it with an FMU whose output does not depend directly on its input"
+            )
+        visiting.append(node)
+        for successor in edges.get(node, ()):
+            visit(successor)
+        visiting.pop()
+        done.add(node)
+
+    for node in list(edges):
+        visit(node)

@@ -1,0 +1,388 @@
+"""The system description: which FMUs run, how they are wired, and what the monitor sees.
+
+A scenario is a TOML file (see ``scenarios/car_following.toml`` and ``docs/scenarios.md``)::
+
+    [simulation]      dt, stop_time
+    [instances.NAME]  fmu = "path.fmu", parameters = {...}   (start values of any variable)
+    connections       ["ego.x -> rear.x_lead", {from = "...", to = "...", gain = ..., ...}]
+    [actions.NAME]    range = [low, high], to = "ego.a_cmd" (or a list of adapted targets)
+    [signals]         NAME = "expression over instance.variable"
+    [termination]     NAME = "expression": the episode ends when it is <= 0
+    [randomize]       "instance.parameter" = [low, high] or "seed"
+
+Everything the master needs from a third-party FMU (its path, variable names, unit adapters)
+lives here, so swapping a vehicle model never means editing code. Loading validates the
+structure and the expressions; checking names against the FMUs happens when the master opens
+them (:mod:`cosim.master`).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cosim.errors import ScenarioError
+from cosim.expressions import Expression, VariableRef, parse_expression
+
+StartValue = float | int | bool
+
+UNIT_CONVERSIONS: Mapping[str, tuple[float, float]] = {
+    "km/h -> m/s": (1 / 3.6, 0.0),
+    "m/s -> km/h": (3.6, 0.0),
+    "mph -> m/s": (0.44704, 0.0),
+    "m/s -> mph": (1 / 0.44704, 0.0),
+    "deg -> rad": (math.pi / 180, 0.0),
+    "rad -> deg": (180 / math.pi, 0.0),
+    "g -> m/s2": (9.80665, 0.0),
+    "m/s2 -> g": (1 / 9.80665, 0.0),
+    "mm -> m": (1e-3, 0.0),
+    "m -> mm": (1e3, 0.0),
+}
+"""Unit conversions an adapter may name: value_out = gain * value_in + offset."""
+
+_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+@dataclass(frozen=True)
+class Adapter:
+    """An affine map with optional clamping applied to a value on its way to an FMU input.
+
+    ``convert`` (a key of :data:`UNIT_CONVERSIONS`) runs first, then ``gain``/``offset``,
+    then the clamp to ``[low, high]``.
+    """
+
+    gain: float = 1.0
+    offset: float = 0.0
+    low: float = -math.inf
+    high: float = math.inf
+
+    def wrap(self, source: str) -> str:
+        """Python source applying this adapter to the value computed by ``source``."""
+        if self.gain != 1.0 or self.offset != 0.0:
+            source = f"({self.gain!r} * {source} + {self.offset!r})"
+        if math.isfinite(self.low) and math.isfinite(self.high):
+            source = f"clamp({source}, {self.low!r}, {self.high!r})"
+        elif math.isfinite(self.high):
+            source = f"min({source}, {self.high!r})"
+        elif math.isfinite(self.low):
+            source = f"max({source}, {self.low!r})"
+        return source
+
+
+@dataclass(frozen=True)
+class Connection:
+    """``source`` (an expression over FMU variables) feeds the input ``target`` each step."""
+
+    source: Expression
+    target: VariableRef
+    adapter: Adapter = Adapter()
+
+
+@dataclass(frozen=True)
+class ActionTarget:
+    """One FMU input an action drives, through its adapter."""
+
+    target: VariableRef
+    adapter: Adapter = Adapter()
+
+
+@dataclass(frozen=True)
+class Action:
+    """A control channel: the agent's value in [-1, 1] maps linearly onto ``[low, high]``."""
+
+    name: str
+    low: float
+    high: float
+    targets: tuple[ActionTarget, ...]
+
+    def scale(self, normalised: float) -> float:
+        """Map a normalised action in [-1, 1] to physical units."""
+        return self.low + (normalised + 1.0) * 0.5 * (self.high - self.low)
+
+
+@dataclass(frozen=True)
+class Instance:
+    """One FMU instance: its file and the start values applied at every reset."""
+
+    name: str
+    fmu: Path
+    parameters: Mapping[str, StartValue] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """How one start value is drawn per episode: uniform in [low, high], or a fresh seed."""
+
+    target: VariableRef
+    low: float = 0.0
+    high: float = 0.0
+    is_seed: bool = False
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated system description (see the module docstring for the file format)."""
+
+    name: str
+    path: Path | None
+    dt: float
+    stop_time: float
+    instances: Mapping[str, Instance]
+    connections: tuple[Connection, ...]
+    actions: Mapping[str, Action]
+    signals: Mapping[str, Expression]
+    termination: Mapping[str, Expression]
+    randomize: tuple[Randomization, ...]
+    raw: Mapping[str, Any] = field(repr=False, default_factory=dict)
+
+    @property
+    def steps(self) -> int:
+        """Number of communication steps in a full episode."""
+        return int(round(self.stop_time / self.dt))
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario TOML file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"scenario file {path} does not exist")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as error:
+        raise ScenarioError(f"{path}: malformed TOML: {error}") from None
+    return scenario_from_dict(raw, base_dir=path.parent, name=path.stem, path=path)
+
+
+def scenario_from_dict(
+    raw: Mapping[str, Any], *, base_dir: Path, name: str = "scenario", path: Path | None = None
+) -> Scenario:
+    """Validate a parsed scenario; relative FMU paths resolve against ``base_dir``."""
+    where = str(path) if path else name
+    _check_keys(raw, {"simulation", "instances", "connections", "actions", "signals",
+                      "termination", "randomize"}, where)
+    simulation = _table(raw, "simulation", where, required=True)
+    _check_keys(simulation, {"dt", "stop_time"}, f"{where} [simulation]")
+    dt = _positive(simulation, "dt", f"{where} [simulation]", default=0.1)
+    stop_time = _positive(simulation, "stop_time", f"{where} [simulation]", default=30.0)
+
+    instances = _instances(_table(raw, "instances", where, required=True), base_dir, where)
+    scenario = Scenario(
+        name=name,
+        path=path,
+        dt=dt,
+        stop_time=stop_time,
+        instances=instances,
+        connections=tuple(_connections(raw.get("connections", []), where)),
+        actions=_actions(_table(raw, "actions", where), where),
+        signals=_expressions(_table(raw, "signals", where), f"{where} [signals]"),
+        termination=_expressions(_table(raw, "termination", where), f"{where} [termination]"),
+        randomize=tuple(_randomizations(_table(raw, "randomize", where), where)),
+        raw=raw,
+    )
+    _check_instance_names(scenario, where)
+    return scenario
+
+
+def _check_keys(table: Mapping[str, Any], allowed: set[str], where: str) -> None:
+    for key in table:
+        if key not in allowed:
+            close = difflib.get_close_matches(key, allowed, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ScenarioError(
+                f"{where}: unknown key {key!r}{hint} (allowed: {', '.join(sorted(allowed))})"
+            )
+
+
+def _table(raw: Mapping[str, Any], key: str, where: str, *, required: bool = False) -> dict:
+    value = raw.get(key)
+    if value is None:
+        if required:
+            raise ScenarioError(f"{where}: missing the [{key}] table")
+        return {}
+    if not isinstance(value, dict):
+        raise ScenarioError(f"{where}: [{key}] must be a table, got {type(value).__name__}")
+    return value
+
+
+def _positive(table: Mapping[str, Any], key: str, where: str, *, default: float) -> float:
+    value = table.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+        raise ScenarioError(f"{where}: {key} must be a positive number of seconds, got {value!r}")
+    return float(value)
+
+
+def _instances(table: Mapping[str, Any], base_dir: Path, where: str) -> dict[str, Instance]:
+    instances = {}
+    for name, spec in table.items():
+        at = f"{where} [instances.{name}]"
+        if not _IDENTIFIER.match(name):
+            raise ScenarioError(f"{at}: instance names must be identifiers (letters, digits, _)")
+        if not isinstance(spec, dict):
+            raise ScenarioError(f"{at}: must be a table with an 'fmu' path")
+        _check_keys(spec, {"fmu", "parameters"}, at)
+        if not isinstance(spec.get("fmu"), str):
+            raise ScenarioError(f"{at}: missing 'fmu' (path to the .fmu file, relative to the scenario)")
+        parameters = spec.get("parameters", {})
+        if not isinstance(parameters, dict) or not all(
+            isinstance(v, (int, float, bool)) for v in parameters.values()
+        ):
+            raise ScenarioError(f"{at}: 'parameters' must map variable names to numbers or booleans")
+        instances[name] = Instance(name, (base_dir / spec["fmu"]).resolve(), dict(parameters))
+    if not instances:
+        raise ScenarioError(f"{where}: [instances] is empty; declare at least one FMU")
+    return instances
+
+
+def _adapter(spec: Mapping[str, Any], where: str) -> Adapter:
+    gain, offset = 1.0, 0.0
+    if "convert" in spec:
+        if spec["convert"] not in UNIT_CONVERSIONS:
+            raise ScenarioError(
+                f"{where}: unknown unit conversion {spec['convert']!r}; "
+                f"known: {', '.join(UNIT_CONVERSIONS)}"
+            )
+        gain, offset = UNIT_CONVERSIONS[spec["convert"]]
+    gain *= float(spec.get("gain", 1.0))
+    offset = offset * float(spec.get("gain", 1.0)) + float(spec.get("offset", 0.0))
+    low, high = -math.inf, math.inf
+    if "clamp" in spec:
+        clamp = spec["clamp"]
+        if not (isinstance(clamp, list) and len(clamp) == 2 and float(clamp[0]) <= float(clamp[1])):
+            raise ScenarioError(f"{where}: clamp must be [low, high] with low <= high, got {clamp!r}")
+        low, high = float(clamp[0]), float(clamp[1])
+    return Adapter(gain, offset, low, high)
+
+
+def _target(text: Any, where: str) -> VariableRef:
+    expression = parse_expression(text, where=where)
+    reference = expression.single_reference
+    if reference is None:
+        raise ScenarioError(f"{where}: the target {text!r} must be one instance.input, not an expression")
+    return reference
+
+
+_ADAPTER_KEYS = {"gain", "offset", "clamp", "convert"}
+
+
+def _connections(entries: Any, where: str) -> list[Connection]:
+    if not isinstance(entries, list):
+        raise ScenarioError(f"{where}: 'connections' must be a list")
+    connections = []
+    for index, entry in enumerate(entries):
+        at = f"{where} connections[{index}]"
+        if isinstance(entry, str):
+            if entry.count("->") != 1:
+                raise ScenarioError(f"{at}: write a connection as 'source -> instance.input', got {entry!r}")
+            source, target = (part.strip() for part in entry.split("->"))
+            connections.append(Connection(parse_expression(source, where=at), _target(target, at)))
+        elif isinstance(entry, dict):
+            _check_keys(entry, {"from", "to"} | _ADAPTER_KEYS, at)
+            if "from" not in entry or "to" not in entry:
+                raise ScenarioError(f"{at}: a connection table needs 'from' and 'to'")
+            connections.append(
+                Connection(
+                    parse_expression(entry["from"], where=at),
+                    _target(entry["to"], at),
+                    _adapter(entry, at),
+                )
+            )
+        else:
+            raise ScenarioError(f"{at}: expected a string or a table, got {entry!r}")
+    targets = [c.target for c in connections]
+    for target in set(targets):
+        if targets.count(target) > 1:
+            raise ScenarioError(f"{where}: input {target} is connected {targets.count(target)} times")
+    return connections
+
+
+def _actions(table: Mapping[str, Any], where: str) -> dict[str, Action]:
+    actions = {}
+    for name, spec in table.items():
+        at = f"{where} [actions.{name}]"
+        if not isinstance(spec, dict):
+            raise ScenarioError(f"{at}: must be a table with 'range' and 'to'")
+        _check_keys(spec, {"range", "to"}, at)
+        bounds = spec.get("range")
+        if not (isinstance(bounds, list) and len(bounds) == 2 and float(bounds[0]) < float(bounds[1])):
+            raise ScenarioError(f"{at}: range must be [low, high] with low < high, got {bounds!r}")
+        targets_spec = spec.get("to")
+        if isinstance(targets_spec, (str, dict)):
+            targets_spec = [targets_spec]
+        if not isinstance(targets_spec, list) or not targets_spec:
+            raise ScenarioError(f"{at}: 'to' must name at least one instance.input")
+        targets = []
+        for index, item in enumerate(targets_spec):
+            item_at = f"{at} to[{index}]"
+            if isinstance(item, str):
+                targets.append(ActionTarget(_target(item, item_at)))
+            elif isinstance(item, dict):
+                _check_keys(item, {"var"} | _ADAPTER_KEYS, item_at)
+                targets.append(ActionTarget(_target(item.get("var"), item_at), _adapter(item, item_at)))
+            else:
+                raise ScenarioError(f"{item_at}: expected 'instance.input' or a table with 'var'")
+        actions[name] = Action(name, float(bounds[0]), float(bounds[1]), tuple(targets))
+    return actions
+
+
+def _expressions(table: Mapping[str, Any], where: str) -> dict[str, Expression]:
+    expressions = {}
+    for name, text in table.items():
+        if not _IDENTIFIER.match(name):
+            raise ScenarioError(f"{where}: {name!r} is not a valid name (letters, digits, _)")
+        expressions[name] = parse_expression(text, where=f"{where} {name}")
+    return expressions
+
+
+def _randomizations(table: Mapping[str, Any], where: str) -> list[Randomization]:
+    result = []
+    for key, spec in table.items():
+        at = f"{where} [randomize] {key!r}"
+        target = _target(key, at)
+        if spec == "seed":
+            result.append(Randomization(target, is_seed=True))
+        elif isinstance(spec, list) and len(spec) == 2 and float(spec[0]) <= float(spec[1]):
+            result.append(Randomization(target, float(spec[0]), float(spec[1])))
+        else:
+            raise ScenarioError(f"{at}: expected [low, high] or \"seed\", got {spec!r}")
+    return result
+
+
+def _check_instance_names(scenario: Scenario, where: str) -> None:
+    """Every reference must name a declared instance (variables are checked against the FMUs)."""
+    names = list(scenario.instances)
+    references: list[tuple[VariableRef, str]] = []
+    for connection in scenario.connections:
+        references += [(r, "connections") for r in connection.source.references]
+        references.append((connection.target, "connections"))
+    for action in scenario.actions.values():
+        references += [(t.target, f"[actions.{action.name}]") for t in action.targets]
+    for section, table in (("[signals]", scenario.signals), ("[termination]", scenario.termination)):
+        for expression in table.values():
+            references += [(r, section) for r in expression.references]
+    references += [(r.target, "[randomize]") for r in scenario.randomize]
+    for reference, section in references:
+        if reference.instance not in scenario.instances:
+            close = difflib.get_close_matches(reference.instance, names, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else f"; instances: {', '.join(names)}"
+            raise ScenarioError(f"{where} {section}: {reference} names unknown instance {reference.instance!r}{hint}")
+
+
+def referenced_variables(scenario: Scenario) -> dict[str, list[str]]:
+    """Variables each instance must provide to others (read each step), in first-use order."""
+    read: dict[str, list[str]] = {name: [] for name in scenario.instances}
+    expressions: Sequence[Expression] = [
+        *(c.source for c in scenario.connections),
+        *scenario.signals.values(),
+        *scenario.termination.values(),
+    ]
+    for expression in expressions:
+        for reference in expression.references:
+            if reference.variable not in read[reference.instance]:
+                read[reference.instance].append(reference.variable)
+    return read

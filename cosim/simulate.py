@@ -1,0 +1,90 @@
+"""One episode of a scenario under a baseline controller, written to a run folder.
+
+This is what ``pomsrl simulate`` runs: it exercises the whole co-simulation loop (FMUs,
+connections, signals, termination, recording) before any learning exists. A run folder
+holds ``config.toml`` (the resolved scenario, seed, controller and start values: enough to
+reproduce it), ``trajectory.csv``/``.npz``, ``car_following.png`` and ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import tomli_w
+
+from cosim.controllers import Controller
+from cosim.errors import FMUStepError
+from cosim.master import CoSimulation
+from cosim.plots import plot_car_following
+from cosim.recording import Recorder
+from cosim.scenario import Scenario
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """What a run reached; ``error`` is set when an FMU failed (the data up to then is saved)."""
+
+    out_dir: str
+    steps: int
+    end_time: float
+    terminated_by: str | None
+    error: str | None
+    min_signals: dict[str, float]
+
+
+def simulate(
+    scenario: Scenario, controller: Controller, controller_name: str, *, seed: int, out_dir: Path
+) -> SimulationResult:
+    """Run one episode (until stop time, a termination condition, or an FMU failure)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with CoSimulation(scenario) as sim:
+        start_values = sim.start_values(seed)
+        _write_config(out_dir / "config.toml", scenario, controller_name, seed, start_values)
+        recorder = Recorder(sim.action_names, sim.signal_names, scenario.steps + 1)
+        error = None
+        nan_action = [math.nan] * len(sim.action_names)
+        try:
+            signals = sim.reset(seed)
+            recorder.append(sim.time, nan_action, signals)
+            for _ in range(scenario.steps):
+                wanted = controller.act(sim.signal_dict())
+                action = [wanted.get(name, 0.0) for name in sim.action_names]
+                signals = sim.step(action)
+                recorder.append(sim.time, action, signals)
+                if sim.terminated_by:
+                    logger.info("episode terminated by %s at t=%g s", sim.terminated_by, sim.time)
+                    break
+        except FMUStepError as failure:
+            error = str(failure)
+            logger.error("%s", failure)
+        terminated_by = sim.terminated_by
+    recorder.save(out_dir)
+    columns = recorder.as_dict()
+    plot_car_following(columns, out_dir / "car_following.png", title=f"{scenario.name}, seed {seed}, {controller_name}")
+    result = SimulationResult(
+        out_dir=str(out_dir),
+        steps=len(recorder) - 1,
+        end_time=float(columns["time"][-1]) if len(recorder) else 0.0,
+        terminated_by=terminated_by,
+        error=error,
+        min_signals={name: float(min(columns[name], default=math.nan)) for name in scenario.signals},
+    )
+    (out_dir / "summary.json").write_text(json.dumps(asdict(result), indent=2))
+    return result
+
+
+def _write_config(path: Path, scenario: Scenario, controller: str, seed: int, start_values: dict) -> None:
+    resolved = {
+        "scenario_file": str(scenario.path) if scenario.path else "",
+        "seed": seed,
+        "controller": controller,
+        "start_values": start_values,
+        "scenario": dict(scenario.raw),
+    }
+    path.write_text(tomli_w.dumps(resolved))

@@ -1,0 +1,60 @@
+"""Fixtures for the co-simulation tests: a third-party FMU built with pythonfmu."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+THIRD_PARTY = Path(__file__).parent / "third_party"
+
+
+@pytest.fixture(scope="session")
+def force_car_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """ForceCar.fmu, built by pythonfmu (a tool other than ours) once per test session."""
+    out = tmp_path_factory.mktemp("pythonfmu")
+    pythonfmu = Path(sys.executable).parent / "pythonfmu"
+    subprocess.run(
+        [str(pythonfmu), "build", "-f", str(THIRD_PARTY / "ForceCar.py"), "-d", str(out)],
+        check=True, capture_output=True, text=True,
+    )
+    return out / "ForceCar.fmu"
+
+
+FORCE_CAR_SCENARIO = """
+[simulation]
+dt = 0.1
+stop_time = 5.0
+
+[instances.car]
+fmu = "{fmu}"
+parameters = {{ start_speed = 20.0, mass = 1500.0 {extra} }}
+
+[actions.acceleration]
+range = [-8.0, 3.0]
+to = [
+    {{ var = "car.F_drive", gain = 1500.0, clamp = [0.0, 1e9] }},
+    {{ var = "car.F_brake", gain = -1500.0, clamp = [0.0, 1e9] }},
+]
+
+[signals]
+x = "car.position"
+v = "car.speed_kmh"
+"""
+
+
+@pytest.fixture
+def force_car_scenario(force_car_fmu: Path, tmp_path: Path):
+    """Write a ForceCar scenario; ``extra`` adds start values, ``body`` replaces the signals part."""
+
+    def write(extra: str = "", append: str = "", convert_speed: bool = True) -> Path:
+        text = FORCE_CAR_SCENARIO.format(fmu=force_car_fmu, extra=extra)
+        if convert_speed:
+            text = text.replace('v = "car.speed_kmh"', 'v = "car.speed_kmh / 3.6"')
+        path = tmp_path / "force_car.toml"
+        path.write_text(text + append)
+        return path
+
+    return write
