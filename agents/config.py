@@ -1,0 +1,317 @@
+"""Typed training configuration, loaded from TOML, and the four algorithms as presets.
+
+A run is one :class:`RunConfig`. The algorithm name does not select different code: it sets
+defaults and then checks that the configuration really is that algorithm (the paper's four):
+
+=============  ======================  ===========  ===================
+algo           reward                  replay       observation
+=============  ======================  ===========  ===================
+``ddpg``       r                       uniform/per  s (h = 1)
+``rrs-sddpg``  r + eta * rho, eta > 0  uniform/per  s (h = 1)
+``rper-sddpg`` r                       rper         s (h = 1)
+``pom-sddpg``  r + eta * rho, eta > 0  rper         s^h (default h = 41)
+=============  ======================  ===========  ===================
+
+TOML layout: top-level ``algo``, ``seed``, ``eta`` and the tables ``[env]``, ``[agent]``,
+``[replay]``, ``[train]`` with the fields of the dataclasses below.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import typing
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from agents.errors import AgentConfigError
+from agents.replay.robustness_score import REWARD_NORMS
+from agents.replay.rper import PRIORITY_READINGS
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Which Gymnasium environment to train on."""
+
+    id: str = "Pendulum-v1"
+    """Gymnasium id; ``"module:Id"`` imports ``module`` first (e.g. to register pomsrl/CarFollowing-v0)."""
+    kwargs: Mapping[str, Any] = field(default_factory=dict)
+    """Keyword arguments for ``gymnasium.make``."""
+    max_episode_steps: int = 0
+    """Time limit in steps; 0 keeps the environment's own."""
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """DDPG networks, optimisation and exploration (defaults: RL-Zoo's DDPG for Pendulum-v1)."""
+
+    actor_hidden: tuple[int, ...] = (400, 300)
+    """Hidden layer sizes of the actor."""
+    critic_hidden: tuple[int, ...] = (400, 300)
+    """Hidden layer sizes of the critic."""
+    actor_lr: float = 1e-3
+    """Adam learning rate of the actor."""
+    critic_lr: float = 1e-3
+    """Adam learning rate of the critic."""
+    gamma: float = 0.98
+    """Discount factor."""
+    tau: float = 0.005
+    """Soft target update rate."""
+    batch_size: int = 256
+    """Minibatch size of one update."""
+    history: int = 1
+    """h, states stacked into one observation (1 = plain MDP)."""
+    noise: str = "gaussian"
+    """Exploration noise: "gaussian" or "ou"."""
+    noise_std: float = 0.1
+    """Noise standard deviation in the normalised action space [-1, 1]."""
+    ou_theta: float = 0.15
+    """Mean reversion rate of OU noise."""
+    ou_dt: float = 1e-2
+    """Time step of OU noise."""
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    """Replay buffer kind and its parameters."""
+
+    kind: str = "uniform"
+    """"uniform", "per" (Schaul et al. proportional) or "rper" (the paper's robustness ranks)."""
+    capacity: int = 200_000
+    """Ring slots (about one per transition)."""
+    alpha: float = 0.6
+    """Priority exponent of PER / RPER."""
+    beta0: float = 0.4
+    """Initial importance-sampling exponent, annealed to 1."""
+    beta_steps: int = 0
+    """Updates over which beta reaches 1; 0 = the whole run."""
+    eps: float = 1e-6
+    """PER: added to |TD|."""
+    k1: float = 1.0
+    """RPER weight of |TD|."""
+    k2: float = 1.0
+    """RPER weight of the normalised reward."""
+    k3: float = 1.0
+    """RPER weight of the robustness rho."""
+    reward_norm: str = "zscore"
+    """RPER reward normalisation: "zscore" (coherent) or "printed"."""
+    priority: str = "rank"
+    """RPER priority: "rank" (coherent, p = 1/rank) or "inverse-score" (printed, p = 1/score)."""
+    resort_every: int = 1000
+    """RPER: full re-sort and reward statistics refresh every K updates."""
+    score_floor: float = 1e-3
+    """RPER inverse-score reading: scores below this are raised to it."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training budget, schedule, checkpoints and evaluation."""
+
+    total_steps: int = 20_000
+    """Environment steps; whole episodes are run until at least this many."""
+    learning_starts: int = 10_000
+    """Steps of uniformly random actions before the first update."""
+    updates_per_step: int = 1
+    """Gradient updates per environment step once learning has started."""
+    checkpoint_every: int = 10
+    """Write a checkpoint every K finished episodes (and at the end)."""
+    eval_every: int = 0
+    """Evaluate every K episodes; 0 = only at the end."""
+    eval_episodes: int = 10
+    """Episodes per evaluation."""
+    eval_seed: int = 1_000_000
+    """Root seed of the evaluation episodes (independent of the training seed)."""
+    progress: bool = True
+    """Show a progress bar."""
+    rho_key: str = "rho"
+    """The info key carrying the monitor's robustness."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One training run."""
+
+    algo: str = "ddpg"
+    """One of ALGORITHMS."""
+    seed: int = 0
+    """Root seed of networks, noise, replay sampling and training episodes."""
+    eta: float = 0.0
+    """Reward shaping weight: the agent learns from r + eta * rho."""
+    env: EnvConfig = field(default_factory=EnvConfig)
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+    @property
+    def needs_rho(self) -> bool:
+        """Whether the run reads info["rho"] (shaping or RPER with k3 != 0)."""
+        return self.eta != 0 or (self.replay.kind == "rper" and self.replay.k3 != 0)
+
+
+@dataclass(frozen=True)
+class Algorithm:
+    """Defaults an algorithm sets and the check that a configuration is that algorithm."""
+
+    defaults: Mapping[str, Mapping[str, Any] | Any]
+    check: Callable[[RunConfig], str | None]
+
+
+def _shaping(cfg: RunConfig, wanted: bool) -> str | None:
+    if wanted and cfg.eta <= 0:
+        return f"reward shaping needs eta > 0, the config sets eta = {cfg.eta}"
+    if not wanted and cfg.eta != 0:
+        return f"no reward shaping means eta = 0, the config sets eta = {cfg.eta}"
+    return None
+
+
+def _replay(cfg: RunConfig, rper: bool) -> str | None:
+    if rper and cfg.replay.kind != "rper":
+        return f'it replays with replay.kind = "rper", the config sets {cfg.replay.kind!r}'
+    if not rper and cfg.replay.kind == "rper":
+        return 'replay.kind = "rper" belongs to rper-sddpg / pom-sddpg'
+    return None
+
+
+def _plain_state(cfg: RunConfig) -> str | None:
+    if cfg.agent.history != 1:
+        return f"the h-history belongs to pom-sddpg; agent.history must be 1, is {cfg.agent.history}"
+    return None
+
+
+ALGORITHMS: dict[str, Algorithm] = {
+    "ddpg": Algorithm({}, lambda c: _shaping(c, False) or _replay(c, False) or _plain_state(c)),
+    "rrs-sddpg": Algorithm({"eta": 1.0}, lambda c: _shaping(c, True) or _replay(c, False) or _plain_state(c)),
+    "rper-sddpg": Algorithm(
+        {"replay": {"kind": "rper", "alpha": 0.7, "beta0": 0.5}},
+        lambda c: _shaping(c, False) or _replay(c, True) or _plain_state(c),
+    ),
+    "pom-sddpg": Algorithm(
+        {"eta": 1.0, "replay": {"kind": "rper", "alpha": 0.7, "beta0": 0.5}, "agent": {"history": 41}},
+        lambda c: _shaping(c, True) or _replay(c, True),
+    ),
+}
+
+_SECTIONS = {"env": EnvConfig, "agent": AgentConfig, "replay": ReplayConfig, "train": TrainConfig}
+_CHOICES = {
+    ("agent", "noise"): ("gaussian", "ou"),
+    ("replay", "kind"): ("uniform", "per", "rper"),
+    ("replay", "reward_norm"): REWARD_NORMS,
+    ("replay", "priority"): PRIORITY_READINGS,
+}
+
+
+def _coerce(value: Any, kind: Any, where: str) -> Any:
+    """Check one TOML value against a field type (ints pass as floats, lists as tuples)."""
+    origin = typing.get_origin(kind)
+    if kind is float and isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    if kind in (int, str, bool) and type(value) is kind:
+        return value
+    if origin is tuple and isinstance(value, list | tuple) and all(type(v) is int for v in value):
+        return tuple(value)
+    if origin is Mapping and isinstance(value, Mapping):
+        return dict(value)
+    name = getattr(kind, "__name__", str(kind))
+    raise AgentConfigError(f"config key {where} must be {name}, got {value!r}")
+
+
+def _build(cls: type, values: Mapping[str, Any], section: str) -> Any:
+    hints = typing.get_type_hints(cls)
+    valid = [f.name for f in dataclasses.fields(cls) if f.name not in _SECTIONS]
+    unknown = sorted(set(values) - set(valid) - (set(_SECTIONS) if cls is RunConfig else set()))
+    if unknown:
+        where = f"[{section}]" if section else "the top level"
+        listed = valid + (list(_SECTIONS) if cls is RunConfig else [])
+        raise AgentConfigError(
+            f"unknown config key(s) {', '.join(unknown)} in {where}; valid keys: {', '.join(listed)}"
+        )
+    kwargs = {}
+    for name in valid:
+        if name in values:
+            where = f"{section}.{name}" if section else name
+            kwargs[name] = _coerce(values[name], hints[name], where)
+            choices = _CHOICES.get((section, name))
+            if choices and kwargs[name] not in choices:
+                raise AgentConfigError(
+                    f"config key {where} = {kwargs[name]!r} is not valid; choose one of {', '.join(choices)}"
+                )
+    return cls(**kwargs)
+
+
+def _merge(base: Mapping[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:
+    merged = dict(base)
+    for key, value in top.items():
+        if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
+            merged[key] = {**merged[key], **value}
+        else:
+            merged[key] = value
+    return merged
+
+
+def config_from_dict(values: Mapping[str, Any], algo: str | None = None, seed: int | None = None) -> RunConfig:
+    """Build and check a RunConfig; ``algo``/``seed`` (command-line flags) override the file."""
+    algo = algo or values.get("algo", "ddpg")
+    if algo not in ALGORITHMS:
+        raise AgentConfigError(f"unknown algorithm {algo!r}; valid: {', '.join(ALGORITHMS)}")
+    merged = _merge(ALGORITHMS[algo].defaults, values)
+    merged["algo"] = algo
+    if seed is not None:
+        merged["seed"] = seed
+    for name, section in merged.items():
+        if name in _SECTIONS and not isinstance(section, Mapping):
+            raise AgentConfigError(f"config key {name} must be a table [{name}], got {section!r}")
+    sections = {name: _build(cls, merged.get(name, {}), name) for name, cls in _SECTIONS.items()}
+    top = {k: v for k, v in merged.items() if k not in _SECTIONS}
+    cfg = dataclasses.replace(_build(RunConfig, top, ""), **sections)
+    problem = ALGORITHMS[algo].check(cfg)
+    if problem:
+        raise AgentConfigError(f"algorithm {algo!r}: {problem}")
+    _check_ranges(cfg)
+    return cfg
+
+
+def _check_ranges(cfg: RunConfig) -> None:
+    a, t, r = cfg.agent, cfg.train, cfg.replay
+    rules = [
+        (a.history >= 1, f"agent.history must be >= 1, got {a.history}"),
+        (a.batch_size >= 1, f"agent.batch_size must be >= 1, got {a.batch_size}"),
+        (0 < a.tau <= 1, f"agent.tau must be in (0, 1], got {a.tau}"),
+        (0 <= a.gamma <= 1, f"agent.gamma must be in [0, 1], got {a.gamma}"),
+        (r.capacity >= 2, f"replay.capacity must be >= 2, got {r.capacity}"),
+        (t.checkpoint_every >= 1, f"train.checkpoint_every must be >= 1 episode, got {t.checkpoint_every}"),
+        (t.updates_per_step >= 1, f"train.updates_per_step must be >= 1, got {t.updates_per_step}"),
+        (t.total_steps >= 1, f"train.total_steps must be >= 1, got {t.total_steps}"),
+    ]
+    for ok, message in rules:
+        if not ok:
+            raise AgentConfigError(message)
+
+
+def load_config(path: str | Path, algo: str | None = None, seed: int | None = None) -> RunConfig:
+    """Read a TOML file into a checked RunConfig."""
+    path = Path(path)
+    try:
+        values = tomllib.loads(path.read_text())
+    except FileNotFoundError as error:
+        raise AgentConfigError(f"config file {path} does not exist") from error
+    except tomllib.TOMLDecodeError as error:
+        raise AgentConfigError(f"config file {path} is not valid TOML: {error}") from error
+    try:
+        return config_from_dict(values, algo=algo, seed=seed)
+    except AgentConfigError as error:
+        raise AgentConfigError(f"{path}: {error}") from error
+
+
+def config_to_dict(cfg: RunConfig) -> dict[str, Any]:
+    """Plain TOML-writable dict of a RunConfig (the resolved config saved with each run)."""
+
+    def plain(value: Any) -> Any:
+        if isinstance(value, tuple):
+            return list(value)
+        if isinstance(value, Mapping):
+            return {k: plain(v) for k, v in value.items()}
+        return value
+
+    return plain(dataclasses.asdict(cfg))

@@ -1,0 +1,66 @@
+"""One writer for metrics: JSONL (every row), CSV per kind, TensorBoard scalars.
+
+Rows are keyed by episode. After a resume from a checkpoint at episode E, rows written after E
+by the killed process are dropped first (files rewritten, TensorBoard events purged from the
+checkpoint's step), so every episode appears exactly once.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+KINDS = ("train", "eval")
+
+
+class MetricsLog:
+    """Append-only metrics of one run folder.
+
+    :param run_dir: the run folder.
+    :param keep_until: on resume, the checkpoint's episode count and step (rows of later
+        episodes are removed); None for a fresh run.
+    """
+
+    def __init__(self, run_dir: Path, keep_until: tuple[int, int] | None = None) -> None:
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.jsonl_path = run_dir / "metrics.jsonl"
+        self.csv_paths = {kind: run_dir / f"{kind}.csv" for kind in KINDS}
+        rows: list[dict[str, Any]] = []
+        if keep_until is not None and self.jsonl_path.exists():
+            rows = [json.loads(line) for line in self.jsonl_path.read_text().splitlines() if line.strip()]
+            rows = [row for row in rows if row["episode"] <= keep_until[0]]
+        self.jsonl_path.write_text("".join(json.dumps(row) + "\n" for row in rows))
+        for kind, path in self.csv_paths.items():
+            kept = [{k: v for k, v in row.items() if k != "kind"} for row in rows if row["kind"] == kind]
+            with path.open("w", newline="") as handle:
+                if kept:
+                    writer = csv.DictWriter(handle, fieldnames=list(kept[0]))
+                    writer.writeheader()
+                    writer.writerows(kept)
+        purge = None if keep_until is None else keep_until[1] + 1
+        self.tensorboard = SummaryWriter(str(run_dir / "tensorboard"), purge_step=purge)
+
+    def write(self, kind: str, step: int, row: Mapping[str, Any]) -> None:
+        """Record one row (must contain "episode") under ``kind`` ("train" or "eval")."""
+        with self.jsonl_path.open("a") as handle:
+            handle.write(json.dumps({"kind": kind, **row}) + "\n")
+        path = self.csv_paths[kind]
+        new = path.stat().st_size == 0
+        with path.open("a", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=list(row))
+            if new:
+                writer.writeheader()
+            writer.writerow(dict(row))
+        for key, value in row.items():
+            if isinstance(value, int | float) and not isinstance(value, bool) and key != "episode":
+                self.tensorboard.add_scalar(f"{kind}/{key}", value, step)
+
+    def flush(self) -> None:
+        self.tensorboard.flush()
+
+    def close(self) -> None:
+        self.tensorboard.close()

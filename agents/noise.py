@@ -1,0 +1,78 @@
+"""Exploration noise added to the actor's action in the normalised action space [-1, 1].
+
+Each noise owns a numpy generator so its draws are reproducible and checkpointable.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any
+
+import numpy as np
+
+from agents.errors import AgentConfigError
+
+
+class ActionNoise(ABC):
+    """A source of exploration noise, one vector per call; ``reset`` at episode starts."""
+
+    def __init__(self, action_dim: int, sigma: float, seed: int) -> None:
+        if sigma < 0:
+            raise AgentConfigError(f"noise standard deviation must be >= 0, got {sigma}")
+        self.action_dim = action_dim
+        self.sigma = sigma
+        self.rng = np.random.default_rng(seed)
+
+    @abstractmethod
+    def __call__(self) -> np.ndarray:
+        """The next noise vector (float32, shape (action_dim,))."""
+
+    def reset(self) -> None:
+        """Forget temporal correlation (no-op for uncorrelated noise)."""
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"rng": self.rng.bit_generator.state}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.rng.bit_generator.state = state["rng"]
+
+
+class GaussianNoise(ActionNoise):
+    """Independent N(0, sigma^2) per step (RL-Zoo's "normal" noise)."""
+
+    def __call__(self) -> np.ndarray:
+        return (self.sigma * self.rng.standard_normal(self.action_dim)).astype(np.float32)
+
+    def __repr__(self) -> str:
+        return f"GaussianNoise(sigma={self.sigma})"
+
+
+class OrnsteinUhlenbeckNoise(ActionNoise):
+    """Temporally correlated noise of the DDPG paper (Lillicrap et al. 2016):
+    x <- x + theta (0 - x) dt + sigma sqrt(dt) N(0, 1), starting from 0 each episode."""
+
+    def __init__(self, action_dim: int, sigma: float, seed: int, theta: float = 0.15, dt: float = 1e-2) -> None:
+        super().__init__(action_dim, sigma, seed)
+        self.theta, self.dt = theta, dt
+        self.x = np.zeros(action_dim)
+
+    def __call__(self) -> np.ndarray:
+        noise = self.rng.standard_normal(self.action_dim)
+        self.x = self.x - self.theta * self.x * self.dt + self.sigma * np.sqrt(self.dt) * noise
+        return self.x.astype(np.float32)
+
+    def reset(self) -> None:
+        self.x = np.zeros(self.action_dim)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {**super().state_dict(), "x": self.x.copy()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        self.x = np.asarray(state["x"], dtype=np.float64).copy()
+
+    def __repr__(self) -> str:
+        return f"OrnsteinUhlenbeckNoise(sigma={self.sigma}, theta={self.theta}, dt={self.dt})"
+
+
+NOISES = {"gaussian": GaussianNoise, "ou": OrnsteinUhlenbeckNoise}

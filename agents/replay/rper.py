@@ -1,0 +1,204 @@
+"""The paper's robustness-prioritised replay (RPER), in its coherent and its printed reading.
+
+Each stored transition i gets the score s_i = k1 |delta_i| + k2 R_i + k3 rho_i (paper eq. 10,
+:class:`~agents.replay.robustness_score.RobustnessScore`). The paper then writes p_i = 1/rank(i)
+with rank(i) equal to that score. Two readings:
+
+- ``priority = "rank"`` (default, coherent): rank(i) is the position of i when transitions are
+  ordered by score, highest first (rank 1 = best), p_i = 1/rank(i), P(i) = p_i^alpha / sum_k p_k^alpha
+  -- Schaul et al.'s rank-based prioritisation with the paper's score as the key. This is what
+  the text means ("experiences with higher robustness ... should be given a higher priority").
+  :class:`RankPrioritizedReplay`.
+- ``priority = "inverse-score"`` (printed): p_i = 1 / s_i literally, sampled proportionally.
+  It inverts the intent (a higher score gets a lower priority) and is undefined for s_i <= 0,
+  where we floor s_i at ``score_floor``. :class:`InverseScoreReplay`.
+
+Scores are refreshed after every update for the sampled transitions; the reward statistics of
+R_i and (rank reading) the full order are recomputed every ``resort_every`` updates.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from agents.errors import ReplayError
+from agents.replay.base import ReplayBuffer
+from agents.replay.prioritized import PrioritizedReplay, annealed_beta
+from agents.replay.rank_order import RankOrder
+from agents.replay.robustness_score import RobustnessScore
+from agents.replay.storage import TransitionStorage
+
+PRIORITY_READINGS = ("rank", "inverse-score")
+
+
+class _ScoredTransitions:
+    """Per-slot |delta| (inf until first replayed) and the score function, shared by both readings."""
+
+    def __init__(self, storage: TransitionStorage, score: RobustnessScore, resort_every: int) -> None:
+        if resort_every < 1:
+            raise ReplayError(f"resort_every must be >= 1 update, got {resort_every}")
+        self.storage = storage
+        self.score = score
+        self.resort_every = resort_every
+        self.td_abs = np.full(storage.capacity, np.inf)
+        self.updates = 0
+
+    def scores(self, slots: np.ndarray) -> np.ndarray:
+        storage = self.storage
+        return self.score(self.td_abs[slots], storage.rewards[slots], storage.rho[slots])
+
+    def record(self, slots: np.ndarray, td_errors: np.ndarray) -> bool:
+        """Store new |delta|; returns True when a periodic refresh is due."""
+        self.td_abs[slots] = np.abs(td_errors)
+        self.updates += 1
+        return self.updates % self.resort_every == 0
+
+    def refresh_statistics(self) -> np.ndarray:
+        """Recompute the reward statistics; returns the valid slots."""
+        valid = self.storage.valid_slots()
+        self.score.refresh(self.storage.rewards[valid])
+        return valid
+
+    def state(self) -> dict[str, Any]:
+        n = self.storage.filled
+        return {"td_abs": self.td_abs[:n].copy(), "updates": self.updates, "score": self.score.state()}
+
+    def load(self, state: dict[str, Any]) -> None:
+        self.td_abs[: len(state["td_abs"])] = state["td_abs"]
+        self.updates = int(state["updates"])
+        self.score.mean = float(state["score"]["mean"])
+        self.score.std = float(state["score"]["std"])
+
+
+class RankPrioritizedReplay(ReplayBuffer):
+    """RPER, rank reading: P(i) ∝ (1/rank(i))^alpha over an approximately sorted heap.
+
+    Sampling inverts the rank distribution exactly: the cumulative table of k^-alpha for
+    k = 1..capacity is computed once, so for any fill level n one minibatch is B stratified
+    draws plus a binary search each (Schaul et al. precompute equal-probability rank segments
+    and draw uniformly inside each; inverting the table is as cheap and exact).
+    IS weights w_i = (n P(i))^-beta / max_j w_j, the max at rank n.
+    """
+
+    def __init__(
+        self,
+        storage: TransitionStorage,
+        seed: int,
+        score: RobustnessScore,
+        alpha: float = 0.7,
+        beta0: float = 0.5,
+        beta_steps: int = 100_000,
+        resort_every: int = 1000,
+    ) -> None:
+        super().__init__(storage, seed)
+        if alpha < 0 or not 0 <= beta0 <= 1:
+            raise ReplayError(f"RPER needs alpha >= 0 and 0 <= beta0 <= 1; got alpha={alpha}, beta0={beta0}")
+        self.alpha, self.beta0, self.beta_steps = alpha, beta0, beta_steps
+        self.scored = _ScoredTransitions(storage, score, resort_every)
+        self.order = RankOrder(storage.capacity)
+        self.rank_cdf = np.cumsum(np.arange(1, storage.capacity + 1, dtype=np.float64) ** -alpha)
+        self.samples = 0
+
+    @property
+    def beta(self) -> float:
+        return annealed_beta(self.beta0, self.samples, self.beta_steps)
+
+    def _admit(self, slot: int) -> None:
+        self.scored.td_abs[slot] = np.inf
+        self.order.set(slot, np.inf)
+
+    def _forget(self, slot: int) -> None:
+        self.order.remove(slot)
+
+    def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
+        indices = np.asarray(indices, dtype=np.int64)
+        if len(indices) != len(td_errors):
+            raise ReplayError(f"{len(indices)} indices but {len(td_errors)} TD errors")
+        live = self.storage.is_transition[indices]
+        indices = indices[live]
+        if self.scored.record(indices, np.asarray(td_errors)[live]):
+            self.resort()
+            return
+        for slot, key in zip(indices.tolist(), self.scored.scores(indices).tolist()):
+            self.order.set(slot, key)
+
+    def resort(self) -> None:
+        """Refresh the reward statistics and sort the whole order exactly (every K updates)."""
+        valid = self.scored.refresh_statistics()
+        self.order.resort(valid, self.scored.scores(valid))
+
+    def probabilities(self, positions: np.ndarray) -> np.ndarray:
+        """P of heap positions (rank = position + 1) at the current fill level."""
+        n = len(self.order)
+        return (positions + 1.0) ** -self.alpha / self.rank_cdf[n - 1]
+
+    def _select(self, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
+        n = len(self.order)
+        cdf = self.rank_cdf[:n]
+        total = cdf[-1]
+        values = (np.arange(batch_size) + self.rng.random(batch_size)) * (total / batch_size)
+        positions = np.minimum(np.searchsorted(cdf, values, side="right"), n - 1)
+        beta = self.beta
+        self.samples += 1
+        probabilities = self.probabilities(positions)
+        max_weight = (n * self.probabilities(np.array([n - 1]))[0]) ** -beta
+        weights = (n * probabilities) ** -beta / max_weight
+        return self.order.slots()[positions].copy(), weights.astype(np.float32)
+
+    def nbytes(self) -> int:
+        return super().nbytes() + self.scored.td_abs.nbytes + self.rank_cdf.nbytes + 24 * self.order.capacity
+
+    def state_dict(self) -> dict[str, Any]:
+        state = super().state_dict()
+        state.update(
+            scored=self.scored.state(),
+            order_keys=self.order.keys().copy(),
+            order_slots=self.order.slots().copy(),
+            samples=self.samples,
+        )
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        self.scored.load(state["scored"])
+        # The saved heap array is restored as is, so a resumed run samples exactly as an
+        # uninterrupted one would.
+        self.order.load(np.asarray(state["order_keys"]), np.asarray(state["order_slots"]))
+        self.samples = int(state["samples"])
+
+
+class InverseScoreReplay(PrioritizedReplay):
+    """RPER, printed reading: proportional replay with p_i = 1 / max(s_i, score_floor)."""
+
+    def __init__(
+        self,
+        storage: TransitionStorage,
+        seed: int,
+        score: RobustnessScore,
+        alpha: float = 0.7,
+        beta0: float = 0.5,
+        beta_steps: int = 100_000,
+        resort_every: int = 1000,
+        score_floor: float = 1e-3,
+    ) -> None:
+        super().__init__(storage, seed, alpha=alpha, beta0=beta0, beta_steps=beta_steps)
+        if score_floor <= 0:
+            raise ReplayError(f"score_floor must be > 0, got {score_floor}")
+        self.score_floor = score_floor
+        self.scored = _ScoredTransitions(storage, score, resort_every)
+
+    def priorities_from_td(self, indices: np.ndarray, td_errors: np.ndarray) -> np.ndarray:
+        if self.scored.record(indices, td_errors):
+            self.scored.refresh_statistics()
+        return 1.0 / np.maximum(self.scored.scores(indices), self.score_floor)
+
+    def state_dict(self) -> dict[str, Any]:
+        state = super().state_dict()
+        state["scored"] = self.scored.state()
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        self.scored.load(state["scored"])

@@ -1,0 +1,76 @@
+"""Array-backed sum and min trees over slots (Schaul et al. 2016, proportional variant).
+
+Leaves live at ``tree[size + i]``; node ``k`` combines ``2k`` and ``2k+1``. Updates recompute
+each touched parent from its two children (no running deltas, so no drift), a whole batch per
+tree level in numpy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class SegmentTree:
+    """Complete binary tree combining leaves with ``op`` (``np.add`` or ``np.minimum``).
+
+    :param capacity: number of leaves used.
+    :param op: vectorised binary combiner.
+    :param neutral: value of an empty leaf (0 for sums, +inf for minima).
+    """
+
+    def __init__(self, capacity: int, op: np.ufunc, neutral: float) -> None:
+        self.size = 1 << max(0, (capacity - 1).bit_length())
+        self.op = op
+        self.neutral = neutral
+        self.tree = np.full(2 * self.size, neutral, dtype=np.float64)
+
+    def set(self, indices: np.ndarray, values: np.ndarray) -> None:
+        """Set leaves (duplicates: the last one wins) and refresh their ancestors."""
+        nodes = np.asarray(indices, dtype=np.int64) + self.size
+        if len(nodes) == 0:
+            return
+        self.tree[nodes] = values
+        nodes = nodes >> 1
+        while nodes[0] >= 1:
+            self.tree[nodes] = self.op(self.tree[2 * nodes], self.tree[2 * nodes + 1])
+            nodes = nodes >> 1
+
+    def get(self, indices: np.ndarray) -> np.ndarray:
+        """Leaf values."""
+        return self.tree[np.asarray(indices, dtype=np.int64) + self.size]
+
+    @property
+    def root(self) -> float:
+        """Combination of all leaves (total for a sum tree, minimum for a min tree)."""
+        return float(self.tree[1])
+
+
+class SumTree(SegmentTree):
+    """Sum tree with prefix-sum search, for sampling proportional to leaf values."""
+
+    def __init__(self, capacity: int) -> None:
+        super().__init__(capacity, np.add, 0.0)
+
+    def find(self, values: np.ndarray) -> np.ndarray:
+        """Leaf index i with prefix(i) <= value < prefix(i+1), for each value in [0, total)."""
+        values = np.array(values, dtype=np.float64)
+        nodes = np.ones(len(values), dtype=np.int64)
+        while nodes[0] < self.size:
+            left = self.tree[2 * nodes]
+            right = values >= left
+            values -= np.where(right, left, 0.0)
+            nodes = 2 * nodes + right
+        leaves = nodes - self.size
+        # Rounding can land a value just past the last positive leaf of a subtree; step left.
+        empty = self.tree[nodes] <= 0.0
+        while empty.any():
+            leaves[empty] -= 1
+            empty = self.tree[leaves + self.size] <= 0.0
+        return leaves
+
+
+class MinTree(SegmentTree):
+    """Min tree: the smallest stored priority gives the largest IS weight."""
+
+    def __init__(self, capacity: int) -> None:
+        super().__init__(capacity, np.minimum, np.inf)
