@@ -21,6 +21,7 @@ from pomsrl.errors import PomsrlError
 # Modules that add subcommands, in the order they appear in --help.
 COMMAND_MODULES: tuple[str, ...] = (
     "cosim.cli",
+    "agents.cli",
 )
 
 
