@@ -22,6 +22,7 @@ from pomsrl.errors import PomsrlError
 COMMAND_MODULES: tuple[str, ...] = (
     "cosim.cli",
     "agents.cli",
+    "monitor.safety.cli",
 )
 
 
