@@ -1,1 +1,25 @@
-"""pSTL specifications and their online robustness monitor."""
+"""pSTL specifications and their online robustness monitor.
+
+Public API (see README "The monitor API" and docs/pstl.md)::
+
+    formula = monitor.parse("historically[0, 2]((d_f > d_f_safe) and once[0, 2](d_b > d_b_safe))")
+    formula.horizon(), formula.horizon_steps(dt)
+    monitor.evaluate(formula, trace, dt, derived=...)      # offline, every sample
+    m = monitor.OnlineMonitor(formula, dt, derived=...)    # m.update(sample) -> float
+    b = monitor.BatchMonitor(formula, dt, n, derived=...)  # b.update(columns) -> (n,) array
+"""
+
+from monitor.derived import DerivedSignal, ExpressionSignal, expression_signal
+from monitor.errors import KernelError, MonitorError, SignalError, SpecError
+from monitor.formula import Formula, parse
+from monitor.offline import evaluate
+from monitor.online import BatchMonitor, OnlineMonitor
+
+DEFAULT_SPEC = "historically[0, 2]((d_f > d_f_safe) and once[0, 2](d_b > d_b_safe))"
+"""The paper's formula 16 with its bounds made explicit (DESIGN.md)."""
+
+__all__ = [
+    "DEFAULT_SPEC", "BatchMonitor", "DerivedSignal", "ExpressionSignal", "Formula", "KernelError",
+    "MonitorError", "OnlineMonitor", "SignalError", "SpecError", "evaluate", "expression_signal",
+    "parse",
+]

@@ -1,0 +1,242 @@
+"""Online robustness monitors: one environment (:class:`OnlineMonitor`) or N (:class:`BatchMonitor`).
+
+Both run the formula's lowered program in the C kernel (:mod:`monitor.kernel`); a step is
+one ctypes call whatever the formula, and each temporal operator costs O(1) amortised per
+step with state bounded by its window. Results equal :func:`monitor.offline.evaluate` bit
+for bit because both execute the same program.
+
+NaN policy: a NaN in a measured or derived signal, or an atom that evaluates to NaN (e.g.
+``inf - inf``), raises :class:`~monitor.errors.SignalError` naming the signal or atom and the
+step, and leaves the monitor state as it was before the call. A missing signal raises too.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from collections.abc import Iterable, Mapping, Sequence
+
+import numpy as np
+
+from monitor import kernel
+from monitor.errors import SignalError
+from monitor.formula import Formula
+from monitor.printer import to_text
+from monitor.program import Program, lower
+from monitor.resolve import Derived, Resolved, resolve
+
+
+def _pointer(array: np.ndarray, kind: type) -> ctypes._Pointer:
+    return array.ctypes.data_as(ctypes.POINTER(kind))
+
+
+class _Kernel:
+    """The arrays and C context of ``n`` monitors running one program."""
+
+    def __init__(self, program: Program, n: int) -> None:
+        self.program = program
+        self.n = n
+        self.code = np.ascontiguousarray(program.code)
+        self.consts = program.consts
+        self.inputs = np.zeros((n, max(1, len(program.inputs))))
+        self.slots = np.zeros((n, program.n_slots))
+        self.dstate = np.tile(program.dstate_init, (n, 1))
+        self.istate = np.tile(program.istate_init, (n, 1))
+        self.err = np.zeros(3, dtype=np.int64)
+        self.context = kernel.Context(
+            n_code=len(self.code), n_pre=program.n_pre, n_mon=n, n_slots=program.n_slots,
+            n_inputs=self.inputs.shape[1], n_dstate=self.dstate.shape[1],
+            n_istate=self.istate.shape[1], root=program.root,
+            code=_pointer(self.code, ctypes.c_int64), consts=_pointer(self.consts, ctypes.c_double),
+            inputs=_pointer(self.inputs, ctypes.c_double),
+            slots=_pointer(self.slots, ctypes.c_double),
+            dstate=_pointer(self.dstate, ctypes.c_double),
+            istate=_pointer(self.istate, ctypes.c_int64), err=_pointer(self.err, ctypes.c_int64))
+        self.library = kernel.library()
+        self.address = ctypes.addressof(self.context)
+
+    def step(self) -> float:
+        return self.library.step(self.address)
+
+    def reset(self, indices: np.ndarray | slice = slice(None)) -> None:
+        self.dstate[indices] = self.program.dstate_init
+        self.istate[indices] = self.program.istate_init
+
+    def error(self, steps: np.ndarray, names: Sequence[str], batched: bool) -> SignalError:
+        kind, m, index = (int(v) for v in self.err)
+        where = f"monitor {m}, " if batched else ""
+        if kind == 1:
+            return SignalError(f"signal {names[index]!r} is NaN at {where}step {int(steps[m])}; "
+                               "nothing was updated. NaN is refused by policy: fix the source, "
+                               "or drop or fill the sample before monitoring")
+        atom = to_text(self.program.atoms[index])
+        return SignalError(f"atom {atom} evaluates to NaN at {where}step {int(steps[m])} "
+                           f"(e.g. inf - inf or 0/0); nothing was updated")
+
+
+class _MonitorBase:
+    """What the single and batched monitors share: resolution, lowering, diagnostics."""
+
+    def __init__(self, formula: Formula | str, dt: float, derived: Iterable[Derived], n: int) -> None:
+        self.resolved: Resolved = resolve(formula, derived)
+        self.dt = float(dt)
+        self.program = lower(self.resolved.formula, dt)
+        self._kernel = _Kernel(self.program, n)
+        self._functions = self.resolved.functions
+        self._columns = {name: i for i, name in enumerate(self.program.inputs)}
+        self._steps = np.zeros(n, dtype=np.int64)
+
+    @property
+    def formula(self) -> Formula:
+        """The spec as given (before derived signals were inlined)."""
+        return self.resolved.original
+
+    @property
+    def signals(self) -> tuple[str, ...]:
+        """Measured signals every sample must provide (sorted)."""
+        return self.resolved.measured
+
+    def _missing(self, sample: Mapping[str, object]) -> SignalError:
+        missing = [n for n in self.signals if n not in sample]
+        return SignalError(f"sample lacks signal(s) {', '.join(map(repr, missing))}; the spec "
+                           f"needs {', '.join(self.signals)}")
+
+    def _subformula_slots(self) -> dict[str, int]:
+        return {to_text(node): self.program.slots[self.resolved.nodes[node]]
+                for node in self.formula.subformulas()}
+
+
+class OnlineMonitor(_MonitorBase):
+    """Incremental robustness of one formula for one environment.
+
+    >>> m = OnlineMonitor("historically[0, 0.2](x > 0)", dt=0.1)
+    >>> [m.update({"x": v}) for v in (1.0, 2.0, -1.0, 3.0, 3.0, 3.0)]
+    [1.0, 1.0, -1.0, -1.0, -1.0, 3.0]
+
+    :param formula: a :class:`Formula` or spec text.
+    :param dt: the sampling step in seconds (bounds must be multiples of it).
+    :param derived: :class:`DerivedSignal`/:class:`ExpressionSignal` definitions the spec uses.
+    """
+
+    def __init__(self, formula: Formula | str, dt: float,
+                 derived: Iterable[Derived] = ()) -> None:
+        super().__init__(formula, dt, derived, 1)
+        self._names = self.program.inputs
+        self._address = self._kernel.address
+        self._fill = self._fill_with_functions if self._functions else self._kernel.library.update
+        self._count = 0
+        self.robustness = math.nan
+        """Robustness of the last update (NaN before the first)."""
+
+    def reset(self) -> None:
+        """Forget every past sample (start of a new episode)."""
+        self._kernel.reset()
+        self._count = 0
+        self.robustness = math.nan
+
+    @property
+    def step(self) -> int:
+        """Samples seen since the last reset."""
+        return self._count
+
+    @property
+    def verdict(self) -> bool:
+        """Satisfied at the last update: robustness >= 0 (the paper's convention; see docs)."""
+        return self.robustness >= 0
+
+    def update(self, sample: Mapping[str, float]) -> float:
+        """Take one sample (signal name -> value) and return the robustness now."""
+        try:
+            value = self._fill(self._address, self._names, sample)
+        except KeyError:
+            raise self._missing(sample) from None
+        except TypeError as error:
+            raise SignalError(f"sample values must be numbers: {error}") from None
+        if value != value:
+            raise self._kernel.error(np.array([self._count]), self._names, batched=False)
+        self._count += 1
+        self.robustness = value
+        return value
+
+    def _fill_with_functions(self, address: int, names: tuple[str, ...],
+                             sample: Mapping[str, float]) -> float:
+        """The kernel's update after computing the opaque derived signals in Python."""
+        values = {name: sample[name] for name in self.signals}
+        for function in self._functions:
+            values[function.name] = function.function(*(values[n] for n in function.inputs))
+        return self._kernel.library.update(address, names, values)
+
+    def subformulas(self) -> dict[str, float]:
+        """Current robustness of every subformula, keyed by its canonical text."""
+        row = self._kernel.slots[0]
+        return {text: float(row[slot]) for text, slot in self._subformula_slots().items()}
+
+
+class BatchMonitor(_MonitorBase):
+    """``n`` independent online monitors of one formula, stepped together in one C call.
+
+    For vectorised environments: column arrays in, an ``(n,)`` robustness array out;
+    :meth:`reset` takes the indices of the environments that start a new episode.
+    """
+
+    def __init__(self, formula: Formula | str, dt: float, n: int,
+                 derived: Iterable[Derived] = ()) -> None:
+        if not (isinstance(n, int) and n >= 1):
+            raise SignalError(f"a batch needs n >= 1 monitors, got {n!r}")
+        super().__init__(formula, dt, derived, n)
+        self.n = n
+        self.robustness = np.full(n, np.nan)
+
+    def reset(self, indices: Sequence[int] | np.ndarray | None = None) -> None:
+        """Reset all monitors, or only those at ``indices``."""
+        chosen = slice(None) if indices is None else np.asarray(indices, dtype=np.int64)
+        self._kernel.reset(chosen)
+        self._steps[chosen] = 0
+        self.robustness[chosen] = np.nan
+
+    @property
+    def verdict(self) -> np.ndarray:
+        """Boolean array: robustness >= 0 at the last update."""
+        return self.robustness >= 0
+
+    def update(self, samples: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Take one sample per monitor (name -> array of shape ``(n,)``); return robustness."""
+        try:
+            values = {name: samples[name] for name in self.signals}
+        except KeyError:
+            raise self._missing(samples) from None
+        for function in self._functions:
+            values[function.name] = function.function(*(values[n] for n in function.inputs))
+        inputs = self._kernel.inputs
+        for name, column in self._columns.items():
+            try:
+                inputs[:, column] = values[name]
+            except (ValueError, TypeError) as error:
+                raise SignalError(f"signal {name!r} must be a number or an array of shape "
+                                  f"({self.n},): {error}") from None
+        return self._run()
+
+    def update_array(self, values: np.ndarray) -> np.ndarray:
+        """Fast path: ``values[m, j]`` is measured signal ``self.signals[j]`` of monitor m.
+
+        Only for specs without opaque derived functions (the columns are the kernel's).
+        """
+        if self._functions:
+            raise SignalError("update_array needs a spec without DerivedSignal functions; "
+                              "use update(samples)")
+        order = [self._columns[name] for name in self.signals]
+        self._kernel.inputs[:, order] = values
+        return self._run()
+
+    def _run(self) -> np.ndarray:
+        value = self._kernel.step()
+        if value != value:
+            raise self._kernel.error(self._steps, self.program.inputs, batched=True)
+        self._steps += 1
+        self.robustness = self._kernel.slots[:, self.program.root].copy()
+        return self.robustness
+
+    def subformulas(self) -> dict[str, np.ndarray]:
+        """Current robustness of every subformula for every monitor."""
+        slots = self._kernel.slots
+        return {text: slots[:, slot].copy() for text, slot in self._subformula_slots().items()}

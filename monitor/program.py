@@ -1,0 +1,239 @@
+"""Lower a :class:`~monitor.formula.Formula` to the register program the kernel runs.
+
+Both evaluators execute this one program: the C kernel sample by sample (online) and
+:mod:`monitor.offline` array by array, which is why they agree to the last bit. Lowering:
+
+- ``x > y`` -> ``x - y``; ``x < y`` -> ``y - x`` (then a NaN check); ``^n`` -> multiplications;
+- ``not`` -> negation, ``and``/``or`` -> min/max, ``f -> g`` -> ``max(-f, g)``;
+- ``once[a,b] f`` -> ``once_w(delay_a(f))`` with ``w = b - a + 1`` steps (``delay`` fills the
+  first ``a`` samples with -inf, the empty window); likewise ``historically`` with +inf;
+- ``f since[a,b] g`` -> ``min(historically_w=a(f), delay_a(f since[0, b-a] g))``: every
+  witness t' <= t-a must also see f hold on (t-a, t], the common last ``a`` samples;
+- ``prev f`` -> ``delay_1(f)``.
+
+Equal subtrees share one slot.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from monitor import syntax as s
+from monitor.errors import SpecError
+from monitor.formula import Formula, check_dt, to_steps
+
+(CONST, LOAD, ADD, SUB, MUL, DIV, NEG, CHECK, MIN, MAX, DELAY, ONCE_W, HIST_W, ONCE_U, HIST_U,
+ SINCE_W, SINCE_U) = range(17)
+TEMPORAL_OPS = frozenset({DELAY, ONCE_W, HIST_W, ONCE_U, HIST_U, SINCE_W, SINCE_U})
+_ARITHMETIC = {"+": ADD, "-": SUB, "*": MUL, "/": DIV}
+
+MAX_WINDOW = 10**8
+"""Largest window in steps: its state takes 16 bytes per step per monitor."""
+
+
+@dataclass(frozen=True)
+class Program:
+    """A lowered formula.
+
+    :param code: ``(n, 7)`` int64 rows ``(op, dst, x, y, p, doff, ioff)``.
+    :param consts: constants read by CONST.
+    :param inputs: signal names read by LOAD, in input-column order.
+    :param n_slots: slots per monitor.
+    :param n_pre: leading instructions that only read inputs (arithmetic and atoms).
+    :param root: slot of the whole formula.
+    :param slots: slot of every subformula.
+    :param atoms: the atom checked by each CHECK (its ``p``), for error messages.
+    :param dstate_init: initial float state of one monitor.
+    :param istate_init: initial integer state of one monitor.
+    """
+
+    code: np.ndarray
+    consts: np.ndarray
+    inputs: tuple[str, ...]
+    n_slots: int
+    n_pre: int
+    root: int
+    slots: dict[s.FormulaNode, int]
+    atoms: tuple[s.Compare, ...]
+    dstate_init: np.ndarray
+    istate_init: np.ndarray
+    formula: Formula = field(compare=False)
+
+
+class _Lowering:
+    def __init__(self, formula: Formula, dt: float) -> None:
+        self.formula = formula
+        self.dt = dt
+        self.rows: list[list[int]] = []
+        self.consts: list[float] = []
+        self.inputs: list[str] = []
+        self.memo: dict[object, int] = {}
+        self.atoms: list[s.Compare] = []
+        self.dstate: list[float] = []
+        self.istate: list[int] = []
+        self.n_slots = 0
+
+    def emit(self, op: int, x: int = 0, y: int = 0, p: int = 0, doff: int = 0,
+             ioff: int = 0, key: object = None) -> int:
+        if key is not None and key in self.memo:
+            return self.memo[key]
+        dst = self.n_slots
+        self.n_slots += 1
+        self.rows.append([op, dst, x, y, p, doff, ioff])
+        if key is not None:
+            self.memo[key] = dst
+        return dst
+
+    def state(self, floats: list[float], ints: list[int]) -> tuple[int, int]:
+        offsets = (len(self.dstate), len(self.istate))
+        self.dstate += floats
+        self.istate += ints
+        return offsets
+
+    # --- expressions and atoms (the input-only phase) ---------------------------------
+    def expr(self, node: s.Expr) -> int:
+        if node in self.memo:
+            return self.memo[node]
+        if isinstance(node, s.Number):
+            self.consts.append(node.value)
+            return self.emit(CONST, p=len(self.consts) - 1, key=node)
+        if isinstance(node, s.Signal):
+            if node.name not in self.inputs:
+                self.inputs.append(node.name)
+            return self.emit(LOAD, p=self.inputs.index(node.name), key=node)
+        if isinstance(node, s.Negate):
+            return self.emit(NEG, self.expr(node.operand), key=node)
+        if isinstance(node, s.Arithmetic):
+            return self.emit(_ARITHMETIC[node.op], self.expr(node.left), self.expr(node.right),
+                             key=node)
+        if isinstance(node, s.Power):
+            return self.power(node)
+        raise TypeError(f"not an expression: {node!r}")
+
+    def power(self, node: s.Power) -> int:
+        n = abs(node.exponent)
+        if n == 0:
+            self.consts.append(1.0)
+            return self.emit(CONST, p=len(self.consts) - 1, key=node)
+        base = self.expr(node.base)
+        product = base
+        for _ in range(n - 1):
+            product = self.emit(MUL, product, base)
+        if node.exponent < 0:
+            self.consts.append(1.0)
+            one = self.emit(CONST, p=len(self.consts) - 1)
+            product = self.emit(DIV, one, product)
+        self.memo[node] = product
+        return product
+
+    def atom(self, node: s.Compare) -> int:
+        if node in self.memo:
+            return self.memo[node]
+        left, right = self.expr(node.left), self.expr(node.right)
+        x, y = (left, right) if node.op in (">", ">=") else (right, left)
+        slot = self.emit(SUB, x, y, key=node)
+        self.atoms.append(node)
+        self.rows.append([CHECK, -1, slot, 0, len(self.atoms) - 1, 0, 0])
+        return slot
+
+    # --- formulas (the temporal phase) ------------------------------------------------
+    def steps(self, interval: s.Interval | None) -> tuple[int, int | None]:
+        if interval is None:
+            return 0, None
+        low = to_steps(interval.low, self.dt, self.formula.text, interval.span)
+        high = (to_steps(interval.high, self.dt, self.formula.text, interval.span)
+                if interval.bounded else None)
+        if high is not None and high - low + 1 > MAX_WINDOW:
+            raise SpecError(f"window of {high - low + 1} steps is too long (most {MAX_WINDOW})",
+                            self.formula.text, *interval.span, hint="use a shorter interval or a "
+                            "larger dt")
+        return low, high
+
+    def delay(self, x: int, steps: int, fill: float) -> int:
+        if steps == 0:
+            return x
+        doff, ioff = self.state([fill] * steps, [0])
+        return self.emit(DELAY, x, p=steps, doff=doff, ioff=ioff, key=("delay", x, steps, fill))
+
+    def window(self, x: int, width: int | None, maximum: bool) -> int:
+        if width is None:
+            doff, ioff = self.state([-math.inf if maximum else math.inf], [])
+            return self.emit(ONCE_U if maximum else HIST_U, x, doff=doff, ioff=ioff,
+                             key=("window", x, None, maximum))
+        if width == 1:
+            return x
+        doff, ioff = self.state([0.0] * width, [0, 0, 0] + [0] * width)
+        return self.emit(ONCE_W if maximum else HIST_W, x, p=width, doff=doff, ioff=ioff,
+                         key=("window", x, width, maximum))
+
+    def formula_node(self, node: s.FormulaNode) -> int:
+        if node in self.memo:
+            return self.memo[node]
+        if isinstance(node, s.Compare):
+            return self.atom(node)
+        if isinstance(node, s.Not):
+            slot = self.emit(NEG, self.formula_node(node.operand), key=node)
+        elif isinstance(node, (s.And, s.Or)):
+            slot = self.emit(MIN if isinstance(node, s.And) else MAX,
+                             self.formula_node(node.left), self.formula_node(node.right), key=node)
+        elif isinstance(node, s.Implies):
+            negated = self.emit(NEG, self.formula_node(node.left), key=s.Not(node.left))
+            slot = self.emit(MAX, negated, self.formula_node(node.right), key=node)
+        elif isinstance(node, (s.Once, s.Historically)):
+            maximum = isinstance(node, s.Once)
+            low, high = self.steps(node.interval)
+            delayed = self.delay(self.formula_node(node.operand), low,
+                                 -math.inf if maximum else math.inf)
+            slot = self.window(delayed, None if high is None else high - low + 1, maximum)
+        elif isinstance(node, s.Since):
+            slot = self.since(node)
+        elif isinstance(node, s.Prev):
+            slot = self.delay(self.formula_node(node.operand), 1, -math.inf)
+        else:
+            raise TypeError(f"not a formula: {node!r}")
+        self.memo[node] = slot
+        return slot
+
+    def since(self, node: s.Since) -> int:
+        low, high = self.steps(node.interval)
+        phi, psi = self.formula_node(node.left), self.formula_node(node.right)
+        if high is None:
+            doff, _ = self.state([-math.inf], [])
+            core = self.emit(SINCE_U, phi, psi, doff=doff, key=("since", phi, psi, None))
+        else:
+            width = high - low + 1
+            doff, ioff = self.state([0.0] * width, [0, 0, 0] + [0] * width)
+            core = self.emit(SINCE_W, phi, psi, p=width, doff=doff, ioff=ioff,
+                             key=("since", phi, psi, width))
+        if low == 0:
+            return core
+        held = self.window(phi, low, maximum=False)
+        return self.emit(MIN, held, self.delay(core, low, -math.inf))
+
+
+def lower(formula: Formula, dt: float) -> Program:
+    """Lower ``formula`` for step ``dt`` (SpecError with caret if a bound is not a multiple)."""
+    dt = check_dt(dt)
+    lowering = _Lowering(formula, dt)
+    for node in s.walk(formula.root):  # atoms first: they form the input-only phase
+        if isinstance(node, s.Compare):
+            lowering.atom(node)
+    n_pre = len(lowering.rows)
+    root = lowering.formula_node(formula.root)
+    slots = {node: lowering.memo[node] for node in formula.subformulas()}
+    return Program(
+        code=np.array(lowering.rows, dtype=np.int64).reshape(-1, 7),
+        consts=np.array(lowering.consts or [0.0], dtype=np.float64),
+        inputs=tuple(lowering.inputs),
+        n_slots=lowering.n_slots,
+        n_pre=n_pre,
+        root=root,
+        slots=slots,
+        atoms=tuple(lowering.atoms),
+        dstate_init=np.array(lowering.dstate or [0.0], dtype=np.float64),
+        istate_init=np.array(lowering.istate or [0], dtype=np.int64),
+        formula=formula,
+    )
