@@ -17,6 +17,7 @@ import os
 import platform
 import zipfile
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +31,8 @@ STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
 _PLATFORM = {2: "linux64", 3: "x86_64-linux"}
 _REAL_TYPES = {"Real", "Float64"}
-_INTEGER_TYPES = {"Integer", "Int32"}
+_VALUE_KINDS = {"Real": "real", "Float64": "real", "Integer": "integer", "Int32": "integer",
+                "Enumeration": "integer", "Boolean": "boolean"}
 
 
 def _fmu_log(instance: str, status: int, category: bytes | None, message: bytes | None) -> None:
@@ -39,6 +41,31 @@ def _fmu_log(instance: str, status: int, category: bytes | None, message: bytes 
     text = message.decode("utf-8", "replace") if message else ""
     cat = category.decode("utf-8", "replace") if category else ""
     logging.getLogger(f"cosim.fmu.{instance}").log(level, "[%s] %s", cat, text)
+
+
+@dataclass(frozen=True)
+class HotCalls:
+    """One step's FMI calls with their argument tuples built once.
+
+    ``step_args[1]`` is the communication point, replaced by the master before each call.
+    The functions are re-bound without ctypes ``argtypes`` (:func:`_unchecked`) and get
+    ready-made ctypes arguments: the per-call conversion is what made fmpy's bound calls
+    cost about twice as much.
+    """
+
+    set_function: Any
+    set_args: tuple
+    step_function: Any
+    step_args: list
+    get_function: Any
+    get_args: tuple
+    has_inputs: bool
+    has_outputs: bool
+
+
+def _unchecked(function: Any) -> Any:
+    """The same C function as a ctypes prototype without argtypes (returns a C int status)."""
+    return ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.cast(function, ctypes.c_void_p).value)
 
 
 class FMUInstance:
@@ -69,6 +96,10 @@ class FMUInstance:
         self._unzip_dir = _extract(name, path, unzip_dir, md.coSimulation.modelIdentifier, self.fmi_version)
         self._api: _Fmi2Api | _Fmi3Api = (_Fmi2Api if self.fmi_version == 2 else _Fmi3Api)(self)
         self._api.instantiate()
+        self._api.bind_life_cycle()
+        self._setters = self._api.setters()
+        self._start_arrays: dict[tuple[str, tuple[str, ...]], tuple[Any, Any]] = {}
+        self._start_kinds: dict[str, tuple[str, int]] = {}
         self.instantiated = True
         self.initialized = False
         self._input_vrs: Any = None
@@ -148,10 +179,10 @@ class FMUInstance:
         )
         return self._input_values
 
-    def step_calls(self) -> tuple[Any, Any, Any]:
-        """Three zero-argument-ish callables for the hot loop: set inputs, do step, get outputs."""
-        return self._api.step_calls(
-            self._input_vrs, self._n_inputs, self._input_values,
+    def hot_calls(self, dt: float) -> HotCalls:
+        """The three FMI calls of one step, bound to this instance's pre-allocated arrays."""
+        return self._api.hot_calls(
+            dt, self._input_vrs, self._n_inputs, self._input_values,
             self._output_vrs, self._n_outputs, self._output_target,
         )
 
@@ -167,10 +198,44 @@ class FMUInstance:
         if self.initialized:
             self._check("reset", api.reset(), start_time)
         self.initialized = True
+        groups: dict[str, tuple[list[str], list[StartValue]]] = {}
         for name, value in start_values.items():
-            variable = self.variable(name, where=f"start values of instance {self.name!r}")
-            self._check(f"set start value {name}={value!r}", api.set_start(variable, value), start_time)
+            names, values = groups.setdefault(self._start_variable(name)[0], ([], []))
+            names.append(name)
+            values.append(value)
+        for kind, (names, values) in groups.items():
+            setter, _ = self._setters[kind]
+            vr_array, value_array = self._start_buffers(kind, tuple(names))
+            value_array[:] = values
+            status = api.set_values(setter, vr_array, value_array, len(names))
+            if status > WARNING:
+                given = ", ".join(f"{n}={v!r}" for n, v in start_values.items() if self._start_variable(n)[0] == kind)
+                self._check(f"setting the start values {given}", status, start_time)
         self._check("enter initialization mode", api.enter_initialization(start_time, stop_time), start_time)
+
+    def _start_buffers(self, kind: str, names: tuple[str, ...]) -> tuple[Any, Any]:
+        """Value-reference and value arrays for one group of start values, built once."""
+        key = (kind, names)
+        buffers = self._start_arrays.get(key)
+        if buffers is None:
+            element = self._setters[kind][1]
+            vrs = (ctypes.c_uint32 * len(names))(*(self._start_variable(n)[1] for n in names))
+            buffers = self._start_arrays[key] = (vrs, (element * len(names))())
+        return buffers
+
+    def _start_variable(self, name: str) -> tuple[str, int]:
+        """Kind (real/integer/boolean) and value reference of a variable given a start value."""
+        cached = self._start_kinds.get(name)
+        if cached is None:
+            variable = self.variable(name, where=f"start values of instance {self.name!r}")
+            kind = _VALUE_KINDS.get(variable.type)
+            if kind is None:
+                raise ScenarioError(
+                    f"start value for {self.name}.{name}: variables of type {variable.type} cannot be set; "
+                    "supported: Real/Float64, Integer/Int32/Enumeration, Boolean"
+                )
+            cached = self._start_kinds[name] = (kind, variable.valueReference)
+        return cached
 
     def finish_initialization(self, start_time: float) -> None:
         """Leave initialisation mode once the master has set consistent inputs."""
@@ -267,42 +332,46 @@ class _Fmi2Api:
             raise FMULoadError(f"instance {name!r}: fmi2Instantiate failed for {self.fmu.path}: {error}") from error
         self.component = self.slave.component
 
-    def reset(self) -> int:
-        return self.dll.fmi2Reset(self.component)
+    def bind_life_cycle(self) -> None:
+        """Unchecked prototypes of the reset/initialisation calls (run once per episode each)."""
+        dll = self.dll
+        self._c = ctypes.c_void_p(self.component)
+        self._reset, self._setup = _unchecked(dll.fmi2Reset), _unchecked(dll.fmi2SetupExperiment)
+        self._enter, self._exit = _unchecked(dll.fmi2EnterInitializationMode), _unchecked(dll.fmi2ExitInitializationMode)
 
-    def set_start(self, variable: Any, value: StartValue) -> int:
-        vr = (ctypes.c_uint32 * 1)(variable.valueReference)
-        if variable.type == "Real":
-            return self.dll.fmi2SetReal(self.component, vr, 1, (ctypes.c_double * 1)(float(value)))
-        if variable.type in ("Integer", "Enumeration"):
-            return self.dll.fmi2SetInteger(self.component, vr, 1, (ctypes.c_int * 1)(int(value)))
-        if variable.type == "Boolean":
-            return self.dll.fmi2SetBoolean(self.component, vr, 1, (ctypes.c_int * 1)(int(bool(value))))
-        raise ScenarioError(f"start value for {self.fmu.name}.{variable.name}: type {variable.type} is not supported")
+    def reset(self) -> int:
+        return self._reset(self._c)
+
+    def setters(self) -> dict[str, tuple[Any, Any]]:
+        """Per value kind: the unchecked setter and its ctypes element type."""
+        dll = self.dll
+        return {
+            "real": (_unchecked(dll.fmi2SetReal), ctypes.c_double),
+            "integer": (_unchecked(dll.fmi2SetInteger), ctypes.c_int),
+            "boolean": (_unchecked(dll.fmi2SetBoolean), ctypes.c_int),
+        }
+
+    def set_values(self, setter: Any, vrs: Any, values: Any, n: int) -> int:
+        return setter(self._c, vrs, ctypes.c_size_t(n), values)
 
     def enter_initialization(self, start_time: float, stop_time: float) -> int:
-        status = self.dll.fmi2SetupExperiment(self.component, 0, 0.0, start_time, 1, stop_time)
+        false, true = ctypes.c_int(0), ctypes.c_int(1)
+        status = self._setup(self._c, false, ctypes.c_double(0.0), ctypes.c_double(start_time), true, ctypes.c_double(stop_time))
         if status > WARNING:
             return status
-        return self.dll.fmi2EnterInitializationMode(self.component)
+        return self._enter(self._c)
 
     def exit_initialization(self) -> int:
-        return self.dll.fmi2ExitInitializationMode(self.component)
+        return self._exit(self._c)
 
-    def step_calls(self, in_vrs, n_in, in_values, out_vrs, n_out, out_target):  # noqa: ANN001, ANN201
-        c, dll = self.component, self.dll
-        set_real, do_step, get_real = dll.fmi2SetReal, dll.fmi2DoStep, dll.fmi2GetReal
-
-        def set_inputs() -> int:
-            return set_real(c, in_vrs, n_in, in_values) if n_in else 0
-
-        def step(t: float, h: float) -> int:
-            return do_step(c, t, h, 1)
-
-        def get_outputs() -> int:
-            return get_real(c, out_vrs, n_out, out_target) if n_out else 0
-
-        return set_inputs, step, get_outputs
+    def hot_calls(self, dt, in_vrs, n_in, in_values, out_vrs, n_out, out_target) -> HotCalls:  # noqa: ANN001
+        c, dll = ctypes.c_void_p(self.component), self.dll
+        return HotCalls(
+            _unchecked(dll.fmi2SetReal), (c, in_vrs, ctypes.c_size_t(n_in), in_values),
+            _unchecked(dll.fmi2DoStep), [c, ctypes.c_double(0.0), ctypes.c_double(dt), ctypes.c_int(1)],
+            _unchecked(dll.fmi2GetReal), (c, out_vrs, ctypes.c_size_t(n_out), out_target),
+            n_in > 0, n_out > 0,
+        )
 
     def get_reals(self, vrs: list[int]) -> list[float]:
         return self.slave.getReal(vrs)
@@ -341,41 +410,45 @@ class _Fmi3Api:
             raise FMULoadError(f"instance {name!r}: fmi3InstantiateCoSimulation failed for {self.fmu.path}: {error}") from error
         self.component = self.slave.component
 
-    def reset(self) -> int:
-        return self.dll.fmi3Reset(self.component)
+    def bind_life_cycle(self) -> None:
+        """Unchecked prototypes of the reset/initialisation calls (run once per episode each)."""
+        dll = self.dll
+        self._c = ctypes.c_void_p(self.component)
+        self._reset = _unchecked(dll.fmi3Reset)
+        self._enter, self._exit = _unchecked(dll.fmi3EnterInitializationMode), _unchecked(dll.fmi3ExitInitializationMode)
 
-    def set_start(self, variable: Any, value: StartValue) -> int:
-        vr = (ctypes.c_uint32 * 1)(variable.valueReference)
-        if variable.type == "Float64":
-            return self.dll.fmi3SetFloat64(self.component, vr, 1, (ctypes.c_double * 1)(float(value)), 1)
-        if variable.type in ("Int32", "Enumeration"):
-            return self.dll.fmi3SetInt32(self.component, vr, 1, (ctypes.c_int32 * 1)(int(value)), 1)
-        if variable.type == "Boolean":
-            return self.dll.fmi3SetBoolean(self.component, vr, 1, (ctypes.c_bool * 1)(bool(value)), 1)
-        raise ScenarioError(f"start value for {self.fmu.name}.{variable.name}: type {variable.type} is not supported")
+    def reset(self) -> int:
+        return self._reset(self._c)
+
+    def setters(self) -> dict[str, tuple[Any, Any]]:
+        """Per value kind: the unchecked setter and its ctypes element type."""
+        dll = self.dll
+        return {
+            "real": (_unchecked(dll.fmi3SetFloat64), ctypes.c_double),
+            "integer": (_unchecked(dll.fmi3SetInt32), ctypes.c_int32),
+            "boolean": (_unchecked(dll.fmi3SetBoolean), ctypes.c_bool),
+        }
+
+    def set_values(self, setter: Any, vrs: Any, values: Any, n: int) -> int:
+        return setter(self._c, vrs, ctypes.c_size_t(n), values, ctypes.c_size_t(n))
 
     def enter_initialization(self, start_time: float, stop_time: float) -> int:
-        return self.dll.fmi3EnterInitializationMode(self.component, False, 0.0, start_time, True, stop_time)
+        false, true = ctypes.c_bool(False), ctypes.c_bool(True)
+        return self._enter(self._c, false, ctypes.c_double(0.0), ctypes.c_double(start_time), true, ctypes.c_double(stop_time))
 
     def exit_initialization(self) -> int:
-        return self.dll.fmi3ExitInitializationMode(self.component)
+        return self._exit(self._c)
 
-    def step_calls(self, in_vrs, n_in, in_values, out_vrs, n_out, out_target):  # noqa: ANN001, ANN201
-        c, dll = self.component, self.dll
-        set_f64, do_step, get_f64 = dll.fmi3SetFloat64, dll.fmi3DoStep, dll.fmi3GetFloat64
-        event, terminate, early = (ctypes.byref(f) for f in self._flags)
-        last = ctypes.byref(self._last_time)
-
-        def set_inputs() -> int:
-            return set_f64(c, in_vrs, n_in, in_values, n_in) if n_in else 0
-
-        def step(t: float, h: float) -> int:
-            return do_step(c, t, h, True, event, terminate, early, last)
-
-        def get_outputs() -> int:
-            return get_f64(c, out_vrs, n_out, out_target, n_out) if n_out else 0
-
-        return set_inputs, step, get_outputs
+    def hot_calls(self, dt, in_vrs, n_in, in_values, out_vrs, n_out, out_target) -> HotCalls:  # noqa: ANN001
+        c, dll = ctypes.c_void_p(self.component), self.dll
+        flags = [ctypes.byref(f) for f in self._flags]
+        return HotCalls(
+            _unchecked(dll.fmi3SetFloat64), (c, in_vrs, ctypes.c_size_t(n_in), in_values, ctypes.c_size_t(n_in)),
+            _unchecked(dll.fmi3DoStep),
+            [c, ctypes.c_double(0.0), ctypes.c_double(dt), ctypes.c_bool(True), *flags, ctypes.byref(self._last_time)],
+            _unchecked(dll.fmi3GetFloat64), (c, out_vrs, ctypes.c_size_t(n_out), out_target, ctypes.c_size_t(n_out)),
+            n_in > 0, n_out > 0,
+        )
 
     def get_reals(self, vrs: list[int]) -> list[float]:
         return self.slave.getFloat64(vrs)

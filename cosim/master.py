@@ -19,17 +19,16 @@ from __future__ import annotations
 import ctypes
 import logging
 import math
+import random
 import shutil
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from cosim.errors import FMUStepError, ScenarioError
 from cosim.expressions import VariableRef, compile_tuple
-from cosim.fmu import STATUS_NAMES, WARNING, FMUInstance, default_unzip_root
+from cosim.fmu import STATUS_NAMES, WARNING, FMUInstance, HotCalls, default_unzip_root
 from cosim.scenario import Scenario, StartValue, referenced_variables
 
 logger = logging.getLogger(__name__)
@@ -46,9 +45,7 @@ class _StepPlan:
     feed: Any  # f(buffer) -> tuple of input values, or None without inputs
     inputs: Any  # ctypes array filled from feed
     n_inputs: int
-    set_inputs: Any
-    do_step: Any
-    get_outputs: Any
+    calls: HotCalls
 
 
 class StepFailed(FMUStepError):
@@ -128,10 +125,7 @@ class CoSimulation:
             inputs = [variable for variable, _ in feeds[name]]
             input_values = instance.bind_io(inputs, read[name], self._values, offsets[name])
             feed = compile_tuple([source for _, source in feeds[name]], f"inputs of {name}") if inputs else None
-            set_inputs, do_step, get_outputs = instance.step_calls()
-            self._plans.append(
-                _StepPlan(name, feed, input_values, len(inputs), set_inputs, do_step, get_outputs)
-            )
+            self._plans.append(_StepPlan(name, feed, input_values, len(inputs), instance.hot_calls(self.dt)))
         self._signal_function = compile_tuple(
             [e.source(slots) for e in scenario.signals.values()] or ["0.0"], "signals"
         )
@@ -145,16 +139,15 @@ class CoSimulation:
     def start_values(self, seed: int | None, overrides: Mapping[str, StartValue] | None = None) -> dict[str, dict[str, StartValue]]:
         """Start values of every instance for an episode: scenario, then randomised, then overrides.
 
-        The randomised values are drawn from ``numpy.random.default_rng(seed)`` in the order of
+        The randomised values are drawn from ``random.Random(seed)`` (Mersenne Twister, stable
+        across Python versions, and 30x cheaper to seed than a numpy Generator) in the order of
         the ``[randomize]`` table, so an episode is reproducible from its seed alone.
         """
         values = {name: dict(spec.parameters) for name, spec in self.scenario.instances.items()}
         if seed is not None:
-            rng = np.random.default_rng(seed)
+            rng = random.Random(seed)
             for item in self.scenario.randomize:
-                drawn: StartValue = (
-                    int(rng.integers(0, 2**31 - 1)) if item.is_seed else float(rng.uniform(item.low, item.high))
-                )
+                drawn: StartValue = rng.randrange(2**31 - 1) if item.is_seed else rng.uniform(item.low, item.high)
                 values[item.target.instance][item.target.variable] = drawn
         for key, value in (overrides or {}).items():
             instance, _, variable = key.partition(".")
@@ -180,14 +173,18 @@ class CoSimulation:
         for index in range(len(self.action_names)):
             values[index] = 0.0
         for plan in self._plans:
+            calls = plan.calls
             if plan.feed is not None:
                 plan.inputs[0 : plan.n_inputs] = plan.feed(values)
-                self._check(plan.name, "set inputs at initialisation", plan.set_inputs())
-            self._check(plan.name, "get outputs at initialisation", plan.get_outputs())
+                self._check(plan.name, "set inputs at initialisation", calls.set_function(*calls.set_args))
+            if calls.has_outputs:
+                self._check(plan.name, "get outputs at initialisation", calls.get_function(*calls.get_args))
         for name, instance in self.instances.items():
             instance.finish_initialization(0.0)
         for plan in self._plans:  # some FMUs compute their initial outputs only on exit
-            self._check(plan.name, "get outputs after initialisation", plan.get_outputs())
+            calls = plan.calls
+            if calls.has_outputs:
+                self._check(plan.name, "get outputs after initialisation", calls.get_function(*calls.get_args))
         self.time = 0.0
         self.step_index = 0
         self.terminated_by = None
@@ -204,15 +201,18 @@ class CoSimulation:
         values = self._values
         values[0 : len(action)] = action
         t = self.step_index * self.dt
-        h = self.dt
+        communication_point = ctypes.c_double(t)
         for plan in self._plans:
+            calls = plan.calls
             if plan.feed is not None:
                 plan.inputs[0 : plan.n_inputs] = plan.feed(values)
-                if plan.set_inputs() > WARNING:
+                if calls.set_function(*calls.set_args) > WARNING:
                     self._fail(plan.name, "fmiSetReal of the inputs", t)
-            if plan.do_step(t, h) > WARNING:
-                self._fail(plan.name, f"doStep(t={t:g}, h={h:g})", t)
-            if plan.get_outputs() > WARNING:
+            step_args = calls.step_args
+            step_args[1] = communication_point
+            if calls.step_function(*step_args) > WARNING:
+                self._fail(plan.name, f"doStep(t={t:g}, h={self.dt:g})", t)
+            if calls.has_outputs and calls.get_function(*calls.get_args) > WARNING:
                 self._fail(plan.name, "fmiGetReal of the outputs", t)
         self.step_index += 1
         self.time = self.step_index * self.dt
@@ -225,7 +225,7 @@ class CoSimulation:
 
     def _evaluate_signals(self) -> tuple[float, ...]:
         signals = self._signal_function(self._values)
-        if not math.isfinite(math.fsum(signals)) and self.signal_names:
+        if not math.isfinite(sum(signals)) and self.signal_names:  # inf - inf is nan: one check
             self._non_finite(signals)
         return signals
 
