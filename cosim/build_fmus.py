@@ -166,10 +166,11 @@ def build_all(src_dir: Path | None = None, out_dir: Path | None = None, force: b
     """
     src_dir = Path(src_dir) if src_dir is not None else REPO_ROOT / "fmus"
     out_dir = Path(out_dir) if out_dir is not None else default_fmu_dir()
+    models = find_models(src_dir)
     framework_dir = src_dir / "framework"
     if not (framework_dir / "fw.h").is_file():
         raise FMUBuildError(f"{framework_dir}: the shared FMI framework (fw.h, fw_core.c, fmi2.c, fmi3.c) is missing")
-    specs = [fmu_spec.load_model_spec(path) for path in find_models(src_dir)]
+    specs = [fmu_spec.load_model_spec(path) for path in models]
     jobs = [(spec, 2, out_dir / f"{spec.name}.fmu") for spec in specs]
     jobs += [(spec, 3, out_dir / "fmi3" / f"{spec.name}.fmu") for spec in specs if spec.fmi3]
     with ThreadPoolExecutor(max_workers=2) as pool:  # compilers run as processes; 2 cores here
