@@ -42,11 +42,7 @@ def load_params(path: Path | None):
         table = tomllib.loads(path.read_text())
     except (OSError, tomllib.TOMLDecodeError) as error:
         raise SafeDistanceError(f"cannot read safe-distance parameters {path}: {error}") from error
-    known = set(SafeDistanceParams.__dataclass_fields__)
-    unknown = sorted(set(table) - known)
-    if unknown:
-        raise SafeDistanceError(f"{path}: unknown keys {unknown}; known: {sorted(known)}")
-    return SafeDistanceParams(**table)
+    return SafeDistanceParams.from_mapping(table, str(path))
 
 
 def run_derive(args: argparse.Namespace) -> int:

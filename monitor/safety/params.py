@@ -12,7 +12,9 @@ has both limits.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
+from typing import Any
 
 from monitor.safety.errors import SafeDistanceError
 
@@ -68,6 +70,15 @@ class SafeDistanceParams:
         """Every car brakes with the same ``a_max``, as the paper assumes."""
         braking = ("b_ego_min", "b_ego_max", "b_front_max", "b_rear_min")
         return cls(**{name: a_max for name in braking}, **others)
+
+    @classmethod
+    def from_mapping(cls, table: Mapping[str, Any], where: str = "safe-distance parameters") -> "SafeDistanceParams":
+        """Build from a TOML-like table; unknown keys are refused with the known ones listed."""
+        known = [f.name for f in fields(cls)]
+        unknown = sorted(set(table) - set(known))
+        if unknown:
+            raise SafeDistanceError(f"{where}: unknown keys {unknown}; known: {known}")
+        return cls(**table)
 
     def problems(self) -> list[str]:
         """Every reason these values are unusable, each naming the field and the fix."""
