@@ -7,7 +7,7 @@ import pytest
 from monitor.safety import SafeDistanceParams, jacobian_function
 from monitor.safety.closed_form import closed_form_distance, rss_distance
 from monitor.safety.kinematics import PAIR_INPUTS, pair_function
-from monitor.safety.verify import SAMPLE_BOX, boundary_samples, random_samples
+from monitor.safety.samples import SAMPLE_BOX, boundary_samples, random_samples
 
 
 def pair(v_follow, v_lead, t_react=1.0, a_react=0.0, b_follow=6.0, b_lead=6.0, eps_v=0.0, eps_d=0.0):
