@@ -92,6 +92,9 @@ FwStatus model_initialize(FwInstance *inst, ModelData *m) {
 FwStatus model_do_step(FwInstance *inst, ModelData *m, double t, double h) {
     size_t i, n = fw_substeps(h, m->max_substep);
     (void)inst;
-    for (i = 0; i < n; i++) drive(m, t + h * (double)i / (double)n, i + 1 == n ? t + h : t + h * (double)(i + 1) / (double)n);
+    for (i = 0; i < n; i++) {
+        double end = i + 1 == n ? t + h : t + h * (double)(i + 1) / (double)n;
+        drive(m, t + h * (double)i / (double)n, end);
+    }
     return FW_OK;
 }

@@ -87,10 +87,12 @@ static void substep(ModelData *m, double u, double k, double h) {
     if (tau <= 0.0) m->a_lag = u;
     if (m->v > 0.0 || m->a_lag > 0.0) {
         /* moving: v is smallest at the end or where a(t) crosses 0 upwards (a(t) is monotone) */
+        Motion lowest;
         double t_stop;
         if (tau > 0.0 && m->a_lag < 0.0 && u > 0.0) t_min = fmin(h, tau * log((u - m->a_lag) / u));
-        if (motion(m->a_lag, m->v, u, tau, t_min).v >= 0.0) {
-            advance(m, motion(m->a_lag, m->v, u, tau, h), k);
+        lowest = motion(m->a_lag, m->v, u, tau, t_min);
+        if (lowest.v >= 0.0) {
+            advance(m, t_min == h ? lowest : motion(m->a_lag, m->v, u, tau, h), k);
             return;
         }
         t_stop = stop_time(m->a_lag, m->v, u, tau, t_min);
