@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 OUT = ("x", "y", "psi", "v", "a")
 TAU = 0.2
@@ -124,3 +126,26 @@ def test_fmi2_and_fmi3_builds_give_identical_results(open_fmu):
         runs.append(np.vstack(parts))
     assert np.array_equal(runs[0], runs[1])
     assert np.all(runs[0][:, 4] >= 0.0)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    commands=st.lists(st.tuples(st.floats(-12.0, 5.0), st.floats(-0.7, 0.7)), min_size=1, max_size=12),
+    v0=st.floats(0.0, 30.0),
+    tau=st.sampled_from([0.0, 0.05, 0.3]),
+    max_substep=st.sampled_from([0.01, 0.07, 1.0]),
+)
+def test_result_does_not_depend_on_the_step_size(open_fmu, commands, v0, tau, max_substep):
+    """Exact integration: holding each command for one 0.4 s step or four 0.1 s steps is the same,
+    including stops and restarts inside steps; and the car never reverses."""
+    coarse, fine = open_fmu("Vehicle"), open_fmu("Vehicle")
+    for fmu in (coarse, fine):
+        fmu.reset()
+        fmu.initialize(v0=v0, tau_a=tau, max_substep=max_substep)
+    for a_cmd, steer in commands:
+        coarse_rows = coarse.run(0.4, 1, OUT, a_cmd=a_cmd, steer_cmd=steer)
+        fine_rows = fine.run(0.1, 4, OUT, a_cmd=a_cmd, steer_cmd=steer)
+        np.testing.assert_allclose(fine_rows[-1, 1:], coarse_rows[-1, 1:], rtol=1e-12, atol=1e-9)
+        assert np.all(fine_rows[:, 4] >= 0.0)
+        # psi' = v tan(delta) / L: driving backwards would turn the heading against the steering
+        assert np.all(np.diff(fine_rows[:, 3]) * steer >= 0.0)
