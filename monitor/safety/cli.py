@@ -26,6 +26,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--grid-step", type=float, default=0.5, help="speed grid spacing for --verify (m/s)")
     parser.add_argument("--samples", type=int, default=20000, help="random points for --verify")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    parser.add_argument("--fmu", type=Path,
+                        help="Vehicle FMU for the cross-check on the real model (default: "
+                        "build/fmus/Vehicle.fmu, skipped with a note if it is not built)")
+    parser.add_argument("--no-fmu", action="store_true", help="skip the Vehicle FMU cross-check")
     parser.set_defaults(handler=run_derive)
 
 
@@ -81,7 +85,14 @@ def _run_verify(args: argparse.Namespace, params) -> int:
     sets = dict(DEFAULT_PARAM_SETS)
     if args.params is not None:
         sets["user"] = params
-    config = VerifyConfig(param_sets=sets, grid_step=args.grid_step, samples=args.samples)
+    fmu = args.fmu
+    if fmu is None and not args.no_fmu:
+        from cosim.build_fmus import fmu_path
+
+        fmu = fmu_path("Vehicle") if fmu_path("Vehicle").exists() else None
+    elif args.no_fmu:
+        fmu = None
+    config = VerifyConfig(param_sets=sets, grid_step=args.grid_step, samples=args.samples, fmu=fmu)
     report = verify(config)
     outcomes = report.pop("_outcomes")
     print(format_report(report))
@@ -101,10 +112,12 @@ def format_report(report: dict[str, Any]) -> str:
     lines = ["safe-distance verification", "method: " + " ".join(report["method"].split())]
     for check in report["checks"]:
         lines.append(f"[{'PASS' if check['passed'] else 'FAIL'}] {check['name']}: {check['detail']}")
-    lines.append("findings (the paper's printed formulas, same simulation):")
+    lines.append("findings (the paper's printed formulas on the same simulation, and notes):")
     for name, finding in report["findings"].items():
-        if "skipped" in finding:
+        if "skipped" in finding and name.startswith("paper"):
             lines.append(f"  {name}: not defined for these limits ({finding['skipped'].split(';')[0]})")
+        elif "skipped" in finding:
+            lines.append(f"  {name}: skipped, {finding['skipped']}")
         elif "unsafe_points" in finding:
             lines.append(
                 f"  {name}: collision from d_safe+delta at {finding['unsafe_points']} of "

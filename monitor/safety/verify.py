@@ -22,6 +22,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
@@ -85,6 +86,7 @@ class VerifyConfig:
     :param samples: random points for the closed-form and physical checks.
     :param dt: the simulation's communication step (s); events split it.
     :param seed: of the random sampling.
+    :param fmu: a built ``Vehicle.fmu`` for the cross-check on the real model; None skips it.
     """
 
     param_sets: Mapping[str, SafeDistanceParams] = field(default_factory=lambda: dict(DEFAULT_PARAM_SETS))
@@ -94,6 +96,7 @@ class VerifyConfig:
     samples: int = 20000
     dt: float = 0.1
     seed: int = 0
+    fmu: Path | None = None
 
     def __post_init__(self) -> None:
         if not self.param_sets:
@@ -379,6 +382,38 @@ def check_simulator(config: VerifyConfig, rng: np.random.Generator) -> tuple[Che
     return check, pitfall
 
 
+def check_fmu(path: Path, dt: float = 0.02, step: float = 5.0, v_top: float = 40.0) -> list[Check]:
+    """The derived formula against two real Vehicle FMUs (see :mod:`monitor.safety.fmu_check`)."""
+    from monitor.safety.fmu_check import FmuManoeuvre, fmu_requirements
+
+    speeds = np.arange(0.0, v_top + step / 2, step)
+    follow, lead = np.meshgrid(speeds, speeds, indexing="ij")
+    checks = []
+    exact = FmuManoeuvre(t_command=0.8, a_react=1.0, b_follow=8.0, b_lead=4.0, tau_a=0.0)
+    required = fmu_requirements(path, speeds, exact, dt)
+    derived = closed_form_distance(follow, lead, 0.8, 1.0, 8.0, 4.0, 0.0, 0.0)
+    error = float(np.max(np.abs(derived - required)))
+    checks.append(Check(
+        "Vehicle FMU: derived formula equals the real model's requirement", error <= 1e-3,
+        f"two {path.name} instances, no actuator lag, t_react 0.8 s, a_react 1, b_follow 8 > b_lead 4, "
+        f"{follow.size} speed pairs 0..{v_top:g} m/s, gap sampled every {dt:g} s: max difference {error:.3g} m",
+        {"max_error_m": error, "points": int(follow.size)},
+    ))
+    tau = 0.2
+    lagged = FmuManoeuvre(t_command=0.6, a_react=0.0, b_follow=8.0, b_lead=8.0, tau_a=tau)
+    required = fmu_requirements(path, speeds, lagged, dt)
+    derived = closed_form_distance(follow, lead, 0.6 + tau, 0.0, 8.0, 8.0, 0.0, 0.0)
+    margin = derived - required
+    checks.append(Check(
+        "Vehicle FMU: actuator lag covered by t_react = latency + tau_a", bool(margin.min() >= -1e-3),
+        f"follower with tau_a = {tau:g} s commanded to brake at 0.6 s; the formula with t_react = "
+        f"{0.6 + tau:g} s exceeds the real requirement by {margin.min():.3g}..{margin.max():.3g} m "
+        f"(theory: b*tau_a^2/2 = {8.0 * tau**2 / 2:g} m while the follower moves)",
+        {"min_margin_m": float(margin.min()), "max_margin_m": float(margin.max())},
+    ))
+    return checks
+
+
 def verify(config: VerifyConfig | None = None) -> dict[str, Any]:
     """Run every check; returns the JSON-ready report (``passed`` is the verdict)."""
     config = config or VerifyConfig()
@@ -392,6 +427,11 @@ def verify(config: VerifyConfig | None = None) -> dict[str, Any]:
     simulator, pitfall = check_simulator(config, rng)
     checks += [simulator, *sim_checks]
     findings["semi-implicit Euler pitfall"] = pitfall
+    if config.fmu is not None:
+        log.info("cross-checking with %s", config.fmu)
+        checks += check_fmu(config.fmu)
+    else:
+        findings["Vehicle FMU cross-check"] = {"skipped": "no Vehicle.fmu given (build it with `pomsrl fmus build`)"}
     return {
         "passed": all(c.passed for c in checks),
         "method": METHOD,
@@ -399,6 +439,7 @@ def verify(config: VerifyConfig | None = None) -> dict[str, Any]:
             "param_sets": {k: asdict(v) for k, v in config.param_sets.items()},
             "v_top": config.v_top, "grid_step": config.grid_step, "deltas": list(config.deltas),
             "samples": config.samples, "dt": config.dt, "seed": config.seed,
+            "fmu": str(config.fmu) if config.fmu else None,
         },
         "checks": [asdict(c) for c in checks],
         "findings": findings,

@@ -41,7 +41,7 @@ def test_cli_writes_report_and_plots(tmp_path, capsys):
     params.write_text("t_react = 0.8\nb_front_max = 7.0\neps_v = 0.3\n")
     out = tmp_path / "derive"
     status = main(["derive", "--verify", "--out", str(out), "--params", str(params),
-                   "--grid-step", "5", "--samples", "300"])
+                   "--grid-step", "5", "--samples", "300", "--no-fmu"])
     printed = capsys.readouterr().out
     assert status == 0, printed
     assert "verdict: every check passed" in printed
