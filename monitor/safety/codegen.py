@@ -32,11 +32,15 @@ log = logging.getLogger(__name__)
 
 DEFAULT_CACHE_DIR = Path(__file__).resolve().parents[2] / "build" / "safety"
 
-_WRAPPER = r"""
-#define PY_SSIZE_T_CLEAN
+# Python.h must come before any standard header, so it precedes CasADi's code.
+_PRELUDE = """#define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
+#include <string.h>
 
+"""
+
+_WRAPPER = r"""
 #define N_IN {n_in}
 
 static double evaluate(const double* x) {{
@@ -150,7 +154,7 @@ def generate_source(function: ca.Function, module: str) -> str:
         name=function.name(),
         module=module,
     )
-    return generator.dump() + wrapper
+    return _PRELUDE + generator.dump() + wrapper
 
 
 def _compile(source: str, source_path: Path, target: Path) -> None:

@@ -1,17 +1,19 @@
 """``pomsrl derive --verify``: evidence that the safe distances are right, as a report.
 
-Four kinds of evidence, each a :class:`Check` that passes or fails:
+Five kinds of evidence, each a :class:`Check` that passes or fails:
 
 1. Equality with the hand-derived closed form (and with RSS where its assumptions hold) by
    numeric sampling: random points and points placed on every switching surface (stopping
    times, end of reaction, equal braking, the clip at zero). CasADi's ``is_equal`` and
-   ``simplify`` only compare expression graphs and cannot see through ``fmax``/``if_else``
-   branches, so they prove nothing here and are not used.
+   ``simplify`` only compare expression graphs: in CasADi 3.8.2 ``is_equal((x+y)**2,
+   x**2+2*x*y+y**2, 100)`` is False and ``simplify`` leaves their difference unreduced, let
+   alone ``fmax``/``if_else`` branches, so they prove nothing here and are not used.
 2. Physical properties: non-negative, monotone in the speeds, zero sensitivity to speeds
    where the requirement is clipped, and the disturbance's worst case at the box corner.
 3. Worst-case simulation (:mod:`monitor.safety.simulate`) over a grid of measured speeds:
    no collision from ``d_safe + delta``, a collision from ``d_safe - delta``.
 4. The compiled fast path equals the CasADi expression.
+5. Optionally, the real Vehicle FMU (:mod:`monitor.safety.fmu_check`) reproduces it.
 
 The paper's formulas go through the same simulation; their failures are *findings*, not
 failed checks, because they are expected.
@@ -56,7 +58,8 @@ METHOD = (
     "Equality is checked numerically: the CasADi expression (evaluated by CasADi) against a "
     "hand-derived numpy closed form and RSS, at random points and on every switching surface "
     "(nudged by +-1e-9), max relative error reported. CasADi's is_equal/simplify compare "
-    "expression graphs and cannot see through fmax/if_else branches, so they are not used. "
+    "expression graphs (they cannot even show (x+y)^2 = x^2+2xy+y^2, let alone fmax/if_else "
+    "branches), so they are not used. "
     "Soundness and tightness come from an independent forward simulation with exact "
     "constant-acceleration steps and located events (reaction end, stops)."
 )
