@@ -75,8 +75,10 @@ static void update_outputs(ModelData *m) {
     m->a = (m->v <= 0.0 && m->a_lag <= 0.0) ? 0.0 : m->a_lag;
 }
 
+/* v >= 0 on every interval advanced over, so s >= 0: the clamp only removes rounding (a
+ * near-zero speed gives s ~ -1e-35 from cancellation), so that the car never moves backwards. */
 static void advance(ModelData *m, Motion to, double k) {
-    move(m, to.s, k);
+    move(m, fmax(to.s, 0.0), k);
     m->v = to.v;
     m->a_lag = to.a;
 }
