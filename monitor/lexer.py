@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from monitor.errors import SpecError
 
@@ -25,6 +25,8 @@ _TOKEN = re.compile(
     r"|(?P<number>(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)"
     r"|(?P<name>[A-Za-z_][A-Za-z0-9_]*)"
     r"|(?P<op>->|>=|<=|==|!=|&&|\|\||[<>+\-*/^()\[\],:!&|~=])"
+    r"|(?P<bad>.)",
+    re.DOTALL,
 )
 
 SYMBOL_HINTS = {
@@ -40,8 +42,7 @@ SYMBOL_HINTS = {
 }
 
 
-@dataclass(frozen=True)
-class Token:
+class Token(NamedTuple):
     """One token: ``kind`` is 'number', 'name', 'keyword', an operator symbol, or 'end'."""
 
     kind: str
@@ -53,23 +54,19 @@ class Token:
 def tokenize(text: str) -> list[Token]:
     """Split ``text`` into tokens, ending with an 'end' token; SpecError on a stray character."""
     tokens: list[Token] = []
-    position = 0
-    length = len(text)
-    while position < length:
-        match = _TOKEN.match(text, position)
-        if match is None:
-            char = text[position]
-            raise SpecError(f"unexpected character {char!r}", text, position,
+    for match in _TOKEN.finditer(text):
+        kind = match.lastgroup
+        if kind == "ws":
+            continue
+        word = match.group()
+        if kind == "bad":
+            raise SpecError(f"unexpected character {word!r}", text, match.start(),
                             hint="a spec uses signal names, numbers, + - * / ^, comparisons "
                                  "> < >= <=, parentheses, [a, b] intervals and word operators")
-        kind = match.lastgroup or ""
-        if kind != "ws":
-            word = match.group()
-            if kind == "name" and word in KEYWORDS:
-                kind = "keyword"
-            elif kind == "op":
-                kind = word
-            tokens.append(Token(kind, word, position, match.end()))
-        position = match.end()
-    tokens.append(Token("end", "", length, length))
+        if kind == "name" and word in KEYWORDS:
+            kind = "keyword"
+        elif kind == "op":
+            kind = word
+        tokens.append(Token(kind, word, match.start(), match.end()))
+    tokens.append(Token("end", "", len(text), len(text)))
     return tokens
