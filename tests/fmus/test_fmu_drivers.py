@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 XVA = ("x", "v", "a")
 RANDOM = dict(profile=1, v0=20.0, v_min=10.0, v_max=25.0, t_change=3.0, a_comf=2.0)
@@ -28,10 +30,15 @@ def test_front_same_seed_same_trajectory_other_seed_differs(open_fmu):
     assert np.any(a[:, 3] != 0.0), "profile 1 must change speed"
 
 
-def test_front_profile_independent_of_step_size(open_fmu):
-    coarse = front_run(open_fmu, 0.2, 24.0, seed=3, **RANDOM)
-    fine = front_run(open_fmu, 0.05, 24.0, seed=3, **RANDOM)
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(-2**31, 2**31 - 1), t_change=st.floats(0.3, 6.0), a_comf=st.floats(0.5, 4.0),
+       t_brake=st.floats(-1.0, 20.0))
+def test_front_profile_independent_of_step_size(open_fmu, seed, t_change, a_comf, t_brake):
+    params = {**RANDOM, "profile": 2, "seed": seed, "t_change": t_change, "a_comf": a_comf, "t_brake": t_brake}
+    coarse = front_run(open_fmu, 0.2, 24.0, **params)
+    fine = front_run(open_fmu, 0.05, 24.0, **params)
     np.testing.assert_allclose(fine[::4, 1:3], coarse[:, 1:3], rtol=0, atol=1e-9)
+    assert np.all(coarse[:, 2] >= 0.0)
 
 
 def test_front_cruise_profile_is_constant_speed(open_fmu):
