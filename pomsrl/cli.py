@@ -23,6 +23,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "cosim.cli",
     "agents.cli",
     "monitor.safety.cli",
+    "pomsrl.experiments.cli",
 )
 
 
