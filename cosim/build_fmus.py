@@ -17,6 +17,7 @@ import hashlib
 import logging
 import os
 import re
+import shlex
 import shutil
 import subprocess
 import tempfile
@@ -81,6 +82,7 @@ def find_models(src_dir: Path) -> list[Path]:
 
 
 def _compiler() -> str:
+    """The C compiler command: ``$CC`` (may carry flags, e.g. ``"gcc -m64"``) or ``cc``."""
     return os.environ.get("CC", "cc")
 
 
@@ -116,7 +118,8 @@ def _compile(spec: ModelSpec, framework_dir: Path, fmi_version: int, token: str,
     (work / "model_vars.h").write_text(fmu_codegen.model_header(spec, token))
     (work / "model_vars.c").write_text(fmu_codegen.model_table(spec))
     binary = work / f"{spec.name}.so"
-    command = [_compiler(), *CFLAGS, "-I", str(work), "-I", str(framework_dir), "-I", str(fmi_headers_dir()),
+    command = [*shlex.split(_compiler()), *CFLAGS,
+               "-I", str(work), "-I", str(framework_dir), "-I", str(fmi_headers_dir()),
                str(framework_dir / "fw_core.c"), str(framework_dir / f"fmi{fmi_version}.c"),
                str(work / "model_vars.c"), str(model_c), "-o", str(binary), "-lm"]
     try:
@@ -127,7 +130,7 @@ def _compile(spec: ModelSpec, framework_dir: Path, fmi_version: int, token: str,
         located = _COMPILER_LOCATION.search(result.stderr)
         culprit = located.group(1) if located else str(model_c)
         raise FMUBuildError(f"{culprit}: compiling {spec.name} (FMI {fmi_version}) failed "
-                            f"({' '.join(command[:2])} ... exit {result.returncode}):\n{result.stderr.strip()}")
+                            f"({_compiler()} exit status {result.returncode}):\n{result.stderr.strip()}")
     return binary
 
 

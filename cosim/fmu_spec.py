@@ -162,7 +162,8 @@ def load_model_spec(path: Path) -> ModelSpec:
         raise FMUBuildError(f"{path}: unknown key(s) {sorted(unknown)} in [model]; allowed: {sorted(MODEL_KEYS)}")
     variables = tuple(_parse_variable(entry, f"{path}: variables[{i}]", i + 1)
                       for i, entry in enumerate(model.get("variables", [])))
-    internal = tuple(_parse_internal(entry, f"{path}: internal[{i}]") for i, entry in enumerate(model.get("internal", [])))
+    internal = tuple(_parse_internal(entry, f"{path}: internal[{i}]")
+                     for i, entry in enumerate(model.get("internal", [])))
     names = [v.name for v in variables] + [f.name for f in internal] + ["time"]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
