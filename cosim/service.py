@@ -1,0 +1,116 @@
+"""The co-simulation process: ``pomsrl cosim serve SCENARIO``.
+
+It serves one (run, worker): RESET and ACTION requests arrive on ``pomsrl/<run>/<worker>/action``;
+each is answered with an EPISODE_START or STEP on ``.../signals`` carrying the same (episode,
+step), which the monitor and the agent both receive. A request that does not fit (bad bytes,
+another episode, a step out of order, the wrong number of actions) is dropped and answered with
+an ERROR on ``.../error``; an FMU failure ends the episode with a FAILED step naming the
+instance. The process announces itself with a liveliness token on ``.../alive/cosim``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from cosim.errors import CosimError, FMUStepError
+from cosim.master import CoSimulation
+from cosim.scenario import load_scenario
+from pomsrl.transport import protocol
+from pomsrl.transport.errors import ProtocolError
+from pomsrl.transport.keys import Keys
+from pomsrl.transport.service import ServiceLoop, error_reply
+from pomsrl.transport.session import ZenohSettings, open_session
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class CosimServiceConfig:
+    """Everything ``pomsrl cosim serve`` needs."""
+
+    scenario: str
+    run: str = "default"
+    worker: str = "0"
+    zenoh: ZenohSettings = field(default_factory=ZenohSettings)
+    lifetime_s: float | None = None
+    """Stop after this many seconds (tests, demos); None = until SIGTERM/SIGINT."""
+
+
+class CosimService:
+    """Answers the requests of one worker with a :class:`~cosim.master.CoSimulation`."""
+
+    def __init__(self, sim: CoSimulation, keys: Keys, loop: ServiceLoop) -> None:
+        self.sim, self.keys, self.loop = sim, keys, loop
+        self.episode: int | None = None
+        self.running = False
+        self._signals = loop.publisher(keys.signals)
+        self._errors = loop.publisher(keys.error)
+
+    def handle(self, key: str, payload: bytes) -> None:
+        """Handle one request; bad ones are logged, dropped and answered with an ERROR."""
+        try:
+            message = protocol.decode(payload)
+            if isinstance(message, protocol.Reset):
+                reply = self._reset(message)
+            elif isinstance(message, protocol.Action):
+                reply = self._step(message)
+            else:
+                raise ProtocolError(f"{type(message).__name__} is not a request the cosim takes "
+                                    "(it takes RESET and ACTION)")
+        except (ProtocolError, CosimError) as error:
+            text = f"cosim {self.keys.run}/{self.keys.worker}: dropped a message on {key}: {error}"
+            logger.warning("%s", text)
+            self._errors.put(protocol.encode(error_reply(protocol.Source.COSIM, payload, text)))
+            return
+        self._signals.put(protocol.encode(reply))
+
+    def _reset(self, message: protocol.Reset) -> protocol.EpisodeStart:
+        self.running = False
+        signals = self.sim.reset(message.seed, message.overrides)
+        self.episode, self.running = message.episode, True
+        logger.info("episode %d (seed %s) started", message.episode, message.seed)
+        return protocol.EpisodeStart(message.episode, self.sim.time, signals, self.sim.signal_names,
+                                     self.sim.dt, self.sim.scenario.steps)
+
+    def _step(self, message: protocol.Action) -> protocol.StepResult:
+        expected = self.sim.step_index + 1
+        if not self.running or message.episode != self.episode:
+            state = f"episode {self.episode} is running" if self.running else "no episode is running"
+            raise ProtocolError(f"action for episode {message.episode} step {message.step}, but {state}: "
+                                "send RESET first")
+        if message.step != expected:
+            raise ProtocolError(f"action for step {message.step} out of order: episode {self.episode} "
+                                f"expects step {expected}")
+        if len(message.values) != len(self.sim.action_names):
+            raise ProtocolError(f"{len(message.values)} action values, the scenario has "
+                                f"{len(self.sim.action_names)} ({', '.join(self.sim.action_names)})")
+        try:
+            signals = self.sim.step(message.values)
+        except FMUStepError as failure:
+            self.running = False
+            logger.error("episode %d: %s", self.episode, failure)
+            text = json.dumps({"instance": failure.instance, "time": failure.time, "message": str(failure)})
+            return protocol.StepResult(message.episode, message.step, self.sim.time, protocol.Status.FAILED, (), text)
+        status, text = protocol.Status.RUNNING, ""
+        if self.sim.terminated_by is not None:
+            status, text = protocol.Status.TERMINATED, self.sim.terminated_by
+        elif self.sim.step_index >= self.sim.scenario.steps:
+            status = protocol.Status.TRUNCATED
+        self.running = status is protocol.Status.RUNNING
+        return protocol.StepResult(message.episode, message.step, self.sim.time, status, signals, text)
+
+
+def serve(config: CosimServiceConfig, ready: Callable[[], None] | None = None) -> None:
+    """Run the cosim service until SIGTERM/SIGINT or the lifetime ends."""
+    keys = Keys(config.run, config.worker)
+    scenario = load_scenario(config.scenario)
+    with CoSimulation(scenario) as sim:
+        loop = ServiceLoop(open_session(config.zenoh))
+        service = CosimService(sim, keys, loop)
+        loop.subscribe(keys.action)
+        token = loop.session.liveliness().declare_token(keys.cosim_token)  # noqa: F841 (lives with the session)
+        logger.info("cosim serves %s for run %s worker %s", scenario.name, keys.run, keys.worker)
+        loop.run(service.handle, lifetime_s=config.lifetime_s, ready=ready)

@@ -1,0 +1,249 @@
+"""The monitor process: ``pomsrl monitor serve --spec SPEC``.
+
+One process serves every run and worker at once: it subscribes to ``pomsrl/*/*/signals`` and
+keeps one :class:`~monitor.online.OnlineMonitor` state per (run, worker, episode), created by
+the EPISODE_START of the episode (the first signal) and dropped at its last step, its failure,
+or when the worker starts another episode. Each STEP is answered with a ROBUSTNESS on
+``pomsrl/<run>/<worker>/robustness`` carrying the same (episode, step). A step out of order,
+of an episode it never saw start, or bad bytes is dropped and answered with an ERROR.
+
+The process announces itself with a liveliness token ``pomsrl/_service/monitor/<zid>`` and
+answers queries on ``.../<zid>/info`` with its spec (JSON), so an agent can check that the
+monitor computes what its configuration says.
+
+Fault injection (:class:`FaultInjection`, for the delayed-reply tests only) sends each reply
+after a random delay from a second thread and, with some probability, first a forged stale
+reply (a step already answered, with a wrong value) that a correct client must ignore.
+"""
+
+from __future__ import annotations
+
+import heapq
+import json
+import logging
+import random
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+from monitor import DEFAULT_SPEC, OnlineMonitor, parse
+from monitor.errors import MonitorError
+from pomsrl.transport import protocol
+from pomsrl.transport.errors import ProtocolError, TransportError
+from pomsrl.transport.keys import Keys, ALL_SIGNALS, monitor_token
+from pomsrl.transport.service import ServiceLoop, error_reply
+from pomsrl.transport.session import ZenohSettings, open_session
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class FaultInjection:
+    """Deliberate delays and forged stale replies (tests of the reply matching)."""
+
+    delay_max_s: float = 0.0
+    """Each reply waits a uniform random time in [0, delay_max_s]."""
+    stale_p: float = 0.0
+    """Probability of a forged reply for the previous step (wrong value) before the real one."""
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class MonitorServiceConfig:
+    """Everything ``pomsrl monitor serve`` needs."""
+
+    spec: str = DEFAULT_SPEC
+    safe_distance: str = "derived"
+    """``derived`` or ``paper`` (monitor.safety)."""
+    safe_distance_params: Mapping[str, float] = field(default_factory=dict)
+    zenoh: ZenohSettings = field(default_factory=ZenohSettings)
+    max_workers: int = 4096
+    """Bound on live episode states; the least recently used is dropped beyond it."""
+    lifetime_s: float | None = None
+    faults: FaultInjection = field(default_factory=FaultInjection)
+
+    def describe(self) -> dict[str, object]:
+        """What the monitor computes, as its info queryable reports it."""
+        return describe_monitor(self.spec, self.safe_distance, self.safe_distance_params)
+
+
+def describe_monitor(spec: str, safe_distance: str, params: Mapping[str, float]) -> dict[str, object]:
+    """The description a monitor reports and an agent checks: spec in canonical text, safe distances."""
+    return {"protocol": protocol.PROTOCOL_VERSION, "spec": str(parse(spec)), "safe_distance": safe_distance,
+            "safe_distance_params": {name: float(value) for name, value in sorted(params.items())}}
+
+
+@dataclass
+class _Episode:
+    episode: int
+    next_step: int
+    monitor: OnlineMonitor
+    index: tuple[int, ...]
+    names: tuple[str, ...]
+
+
+class MonitorService:
+    """Turns signal messages into robustness replies (see the module docstring)."""
+
+    def __init__(self, config: MonitorServiceConfig, loop: ServiceLoop) -> None:
+        from monitor.safety import SafeDistanceParams, safe_distance_signals
+
+        self.config, self.loop = config, loop
+        self.formula = parse(config.spec)
+        self.derived = safe_distance_signals(SafeDistanceParams(**config.safe_distance_params),
+                                             variant=config.safe_distance)
+        self.episodes: OrderedDict[tuple[str, str], _Episode] = OrderedDict()
+        self._free: dict[float, list[OnlineMonitor]] = {}
+        self._publishers: dict[str, object] = {}
+        self._sender = _DelayedSender(self._put, config.faults) if config.faults.delay_max_s > 0 else None
+
+    def handle(self, key: str, payload: bytes) -> None:
+        """Handle one signal message; bad ones are logged, dropped and answered with an ERROR."""
+        try:
+            keys = Keys.from_key(key)
+        except TransportError as error:
+            logger.warning("dropped a message on %s: %s", key, error)
+            return
+        try:
+            reply = self._answer(keys, protocol.decode(payload))
+        except (ProtocolError, MonitorError) as error:
+            text = f"monitor: dropped a message on {key}: {error}"
+            logger.warning("%s", text)
+            self._put(keys.error, protocol.encode(error_reply(protocol.Source.MONITOR, payload, text)))
+            return
+        if reply is None:
+            return
+        data = protocol.encode(reply)
+        if self._sender is not None:
+            self._sender.send(keys.robustness, data, reply)
+        else:
+            self._put(keys.robustness, data)
+
+    def _answer(self, keys: Keys, message: protocol.Message) -> protocol.Robustness | None:
+        worker = (keys.run, keys.worker)
+        if isinstance(message, protocol.EpisodeStart):
+            self._drop(worker)
+            state = self._start(worker, message)
+            return self._update(worker, state, message.episode, 0, message.signals, protocol.Status.RUNNING)
+        if not isinstance(message, protocol.StepResult):
+            raise ProtocolError(f"{type(message).__name__} is not a message the monitor takes on "
+                                "signals (it takes EPISODE_START and STEP)")
+        state = self.episodes.get(worker)
+        if state is None or state.episode != message.episode:
+            raise ProtocolError(f"step {message.step} of episode {message.episode}, whose EPISODE_START this "
+                                "monitor never saw (was it started mid-episode?): the episode cannot be "
+                                "monitored; start a new one")
+        if message.step != state.next_step:
+            raise ProtocolError(f"step {message.step} out of order: episode {message.episode} expects "
+                                f"step {state.next_step}")
+        if message.status is protocol.Status.FAILED:
+            self._drop(worker)
+            return None
+        return self._update(worker, state, message.episode, message.step, message.signals, message.status)
+
+    def _start(self, worker: tuple[str, str], message: protocol.EpisodeStart) -> _Episode:
+        missing = [name for name in self.formula.signals if name not in message.signal_names]
+        if missing:
+            raise ProtocolError(f"episode start lacks the signal(s) {', '.join(missing)} the spec needs "
+                                f"(it has {', '.join(message.signal_names)})")
+        pool = self._free.setdefault(message.dt, [])
+        monitor = pool.pop() if pool else OnlineMonitor(self.formula, message.dt, derived=self.derived)
+        monitor.reset()
+        names = tuple(monitor.signals)
+        index = tuple(message.signal_names.index(name) for name in names)
+        state = _Episode(message.episode, 0, monitor, index, names)
+        self.episodes[worker] = state
+        if len(self.episodes) > self.config.max_workers:
+            oldest = next(iter(self.episodes))
+            logger.warning("more than %d live episodes: dropping the state of %s/%s",
+                           self.config.max_workers, *oldest)
+            self._drop(oldest)
+        return state
+
+    def _update(self, worker: tuple[str, str], state: _Episode, episode: int, step: int,
+                signals: tuple[float, ...], status: protocol.Status) -> protocol.Robustness:
+        if len(signals) <= max(state.index):
+            raise ProtocolError(f"step {step} carries {len(signals)} signals, the episode start named more")
+        rho = state.monitor.update({name: signals[i] for name, i in zip(state.names, state.index)})
+        state.next_step = step + 1
+        self.episodes.move_to_end(worker)
+        if status is not protocol.Status.RUNNING:
+            self._drop(worker)
+        return protocol.Robustness(episode, step, rho)
+
+    def _drop(self, worker: tuple[str, str]) -> None:
+        state = self.episodes.pop(worker, None)
+        if state is not None:
+            self._free.setdefault(state.monitor.dt, []).append(state.monitor)
+
+    def _put(self, key: str, data: bytes) -> None:
+        publisher = self._publishers.get(key)
+        if publisher is None:
+            publisher = self._publishers[key] = self.loop.publisher(key)
+        publisher.put(data)
+
+    def close(self) -> None:
+        if self._sender is not None:
+            self._sender.close()
+
+
+class _DelayedSender:
+    """Sends replies after random delays from its own thread (fault injection only)."""
+
+    def __init__(self, put: Callable[[str, bytes], None], faults: FaultInjection) -> None:
+        self._put, self._faults = put, faults
+        self._rng = random.Random(faults.seed)
+        self._heap: list[tuple[float, int, str, bytes]] = []
+        self._count = 0
+        self._wake = threading.Condition()
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="delayed-replies", daemon=True)
+        self._thread.start()
+
+    def send(self, key: str, data: bytes, reply: protocol.Robustness) -> None:
+        due = time.monotonic() + self._rng.uniform(0.0, self._faults.delay_max_s)
+        with self._wake:
+            if reply.step > 0 and self._rng.random() < self._faults.stale_p:
+                forged = protocol.Robustness(reply.episode, reply.step - 1, reply.rho + 1.0)
+                self._push(due, key, protocol.encode(forged))
+            self._push(due, key, data)
+            self._wake.notify()
+
+    def _push(self, due: float, key: str, data: bytes) -> None:
+        self._count += 1
+        heapq.heappush(self._heap, (due, self._count, key, data))
+
+    def _run(self) -> None:
+        with self._wake:
+            while not self._closed:
+                now = time.monotonic()
+                while self._heap and self._heap[0][0] <= now:
+                    _, _, key, data = heapq.heappop(self._heap)
+                    self._put(key, data)
+                timeout = self._heap[0][0] - now if self._heap else 0.1
+                self._wake.wait(max(timeout, 0.0))
+
+    def close(self) -> None:
+        with self._wake:
+            self._closed = True
+            self._wake.notify()
+        self._thread.join(timeout=1.0)
+
+
+def serve(config: MonitorServiceConfig, ready: Callable[[], None] | None = None) -> None:
+    """Run the monitor service until SIGTERM/SIGINT or the lifetime ends."""
+    loop = ServiceLoop(open_session(config.zenoh))
+    service = MonitorService(config, loop)
+    zid = str(loop.session.zid())
+    info = json.dumps(service.config.describe()).encode()
+    queryable = loop.session.declare_queryable(f"{monitor_token(zid)}/info",  # noqa: F841 (lives with the session)
+                                               lambda query: query.reply(query.key_expr, info))
+    loop.subscribe(ALL_SIGNALS)
+    token = loop.session.liveliness().declare_token(monitor_token(zid))  # noqa: F841
+    logger.info("monitor %s serves %s", zid, service.formula)
+    try:
+        loop.run(service.handle, lifetime_s=config.lifetime_s, ready=ready)
+    finally:
+        service.close()

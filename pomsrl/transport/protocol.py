@@ -1,0 +1,283 @@
+"""The pomsrl wire format: small binary messages, one per Zenoh sample.
+
+Every message starts with the same 12-byte header (little-endian)::
+
+    offset  size  field
+    0       2     magic   b"PS"
+    2       1     version PROTOCOL_VERSION
+    3       1     kind    a Kind value
+    4       4     episode uint32, chosen by the agent at reset
+    8       4     step    uint32, k of the step the message belongs to (0 = the reset state)
+
+followed by a body whose layout depends on the kind (docs/protocol.md has the full table,
+enough to write a compatible monitor or simulator in another language). A reply is matched
+to its request by (episode, step), never by arrival order. Floats are IEEE-754 binary64, so
+values cross the process boundary bit for bit (the in-process and distributed runs are
+identical). A step of the default scenario costs 30 bytes (ACTION) + 111 (STEP) + 20
+(ROBUSTNESS); JSON would be about 4x larger and 10x slower to encode (benchmarks/zenoh_step.py).
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import struct
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Union
+
+from pomsrl.transport.errors import ProtocolError
+
+PROTOCOL_VERSION = 1
+MAGIC = b"PS"
+HEADER = struct.Struct("<2sBBII")
+_COUNT = struct.Struct("<H")
+_DOUBLE = struct.Struct("<d")
+_RESET = struct.Struct("<Bq")
+_STEP = struct.Struct("<dBH")
+_START = struct.Struct("<dH")
+_SOURCE = struct.Struct("<B")
+MAX_VALUES = 4096
+"""Upper bound of a value array; a larger count is refused as corrupt."""
+
+
+class Kind(enum.IntEnum):
+    """Message kinds (byte 3 of the header)."""
+
+    RESET = 1
+    ACTION = 2
+    EPISODE_START = 3
+    STEP = 4
+    ROBUSTNESS = 5
+    ERROR = 6
+
+
+class Source(enum.IntEnum):
+    """Which kind of process sent an ERROR."""
+
+    COSIM = 1
+    MONITOR = 2
+    AGENT = 3
+
+
+class Status(enum.IntEnum):
+    """State of the episode after a STEP."""
+
+    RUNNING = 0
+    TERMINATED = 1
+    """A termination condition fired; the text is its name."""
+    TRUNCATED = 2
+    """The scenario's stop time was reached."""
+    FAILED = 3
+    """An FMU failed; no signals, the text is a JSON object {instance, time, message}."""
+
+
+@dataclass(frozen=True, slots=True)
+class Reset:
+    """agent -> cosim: start episode ``episode`` (its step is 0)."""
+
+    episode: int
+    seed: int | None
+    overrides: Mapping[str, float | int | bool | str] = field(default_factory=dict)
+    step: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class Action:
+    """agent -> cosim: apply ``values`` (physical units, scenario order) to go from step-1 to step."""
+
+    episode: int
+    step: int
+    values: tuple[float, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class EpisodeStart:
+    """cosim -> monitor, agent: the initial signals of an episode, with their names."""
+
+    episode: int
+    time: float
+    signals: tuple[float, ...]
+    signal_names: tuple[str, ...]
+    dt: float
+    steps: int
+    step: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class StepResult:
+    """cosim -> monitor, agent: the signals after step ``step``."""
+
+    episode: int
+    step: int
+    time: float
+    status: Status
+    signals: tuple[float, ...]
+    text: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Robustness:
+    """monitor -> agent: rho(Phi, step) of the episode."""
+
+    episode: int
+    step: int
+    rho: float
+
+
+@dataclass(frozen=True, slots=True)
+class Error:
+    """any -> the sender's error key: a message was dropped; ``text`` says where and why."""
+
+    episode: int
+    step: int
+    source: Source
+    text: str
+
+
+Message = Union[Reset, Action, EpisodeStart, StepResult, Robustness, Error]
+
+
+def _header(kind: Kind, episode: int, step: int) -> bytes:
+    return HEADER.pack(MAGIC, PROTOCOL_VERSION, kind, episode, step)
+
+
+def _values(values: Sequence[float]) -> bytes:
+    return _COUNT.pack(len(values)) + struct.pack(f"<{len(values)}d", *values)
+
+
+def encode(message: Message) -> bytes:
+    """The bytes of ``message`` (see the module docstring and docs/protocol.md)."""
+    if isinstance(message, Action):
+        return _header(Kind.ACTION, message.episode, message.step) + _values(message.values)
+    if isinstance(message, StepResult):
+        n = len(message.signals)
+        return (_header(Kind.STEP, message.episode, message.step)
+                + _STEP.pack(message.time, message.status, n)
+                + struct.pack(f"<{n}d", *message.signals) + message.text.encode())
+    if isinstance(message, Robustness):
+        return _header(Kind.ROBUSTNESS, message.episode, message.step) + _DOUBLE.pack(message.rho)
+    if isinstance(message, Reset):
+        has_seed = message.seed is not None
+        body = _RESET.pack(1 if has_seed else 0, message.seed if has_seed else 0)
+        text = json.dumps(dict(message.overrides), separators=(",", ":")) if message.overrides else ""
+        return _header(Kind.RESET, message.episode, 0) + body + text.encode()
+    if isinstance(message, EpisodeStart):
+        n = len(message.signals)
+        meta = json.dumps({"signals": list(message.signal_names), "dt": message.dt, "steps": message.steps},
+                          separators=(",", ":"))
+        return (_header(Kind.EPISODE_START, message.episode, 0) + _START.pack(message.time, n)
+                + struct.pack(f"<{n}d", *message.signals) + meta.encode())
+    if isinstance(message, Error):
+        return (_header(Kind.ERROR, message.episode, message.step) + _SOURCE.pack(message.source)
+                + message.text.encode())
+    raise TypeError(f"not a protocol message: {message!r}")
+
+
+def peek(data: bytes) -> tuple[Kind, int, int]:
+    """Check the header and return (kind, episode, step) without decoding the body."""
+    if len(data) < HEADER.size:
+        raise ProtocolError(f"truncated message: {len(data)} bytes, the header alone has {HEADER.size}")
+    magic, version, kind, episode, step = HEADER.unpack_from(data)
+    if magic != MAGIC:
+        raise ProtocolError(f"byte 0: magic is {magic!r}, expected {MAGIC!r} (not a pomsrl message)")
+    if version != PROTOCOL_VERSION:
+        raise ProtocolError(f"byte 2: protocol version {version}, this process speaks {PROTOCOL_VERSION}; "
+                            "run the same pomsrl version on every process")
+    try:
+        return Kind(kind), episode, step
+    except ValueError:
+        raise ProtocolError(f"byte 3: unknown message kind {kind}; known: "
+                            + ", ".join(f"{k.value} {k.name}" for k in Kind)) from None
+
+
+def decode(data: bytes) -> Message:
+    """Parse one message; raise :class:`ProtocolError` naming the field and offset on bad input."""
+    data = bytes(data)
+    kind, episode, step = peek(data)
+    reader = _Reader(data, kind)
+    if kind is Kind.ACTION:
+        message: Message = Action(episode, step, reader.values("actions"))
+    elif kind is Kind.STEP:
+        time, status, n = reader.unpack(_STEP, "time, status, count")
+        try:
+            status = Status(status)
+        except ValueError:
+            raise reader.error(f"unknown status {status}", back=_STEP.size - 8) from None
+        message = StepResult(episode, step, time, status, reader.array(n, "signals"), reader.text("text"))
+    elif kind is Kind.ROBUSTNESS:
+        (rho,) = reader.unpack(_DOUBLE, "rho")
+        message = Robustness(episode, step, rho)
+    elif kind is Kind.RESET:
+        has_seed, seed = reader.unpack(_RESET, "seed")
+        text = reader.text("overrides")
+        overrides = reader.json_object(text, "overrides") if text else {}
+        message = Reset(episode, seed if has_seed else None, overrides, step)
+    elif kind is Kind.EPISODE_START:
+        time, n = reader.unpack(_START, "time, count")
+        signals = reader.array(n, "signals")
+        meta = reader.json_object(reader.text("metadata"), "metadata")
+        names = meta.get("signals")
+        if not isinstance(names, list) or len(names) != n or not all(isinstance(x, str) for x in names):
+            raise reader.error(f"metadata 'signals' must list {n} names, got {names!r}")
+        if not isinstance(meta.get("dt"), (int, float)) or not isinstance(meta.get("steps"), int):
+            raise reader.error(f"metadata needs a number 'dt' and an integer 'steps', got {meta!r}")
+        message = EpisodeStart(episode, time, signals, tuple(names), float(meta["dt"]), meta["steps"], step)
+    else:
+        (source,) = reader.unpack(_SOURCE, "source")
+        try:
+            source = Source(source)
+        except ValueError:
+            raise reader.error(f"unknown source {source}", back=1) from None
+        message = Error(episode, step, source, reader.text("text"))
+    reader.done()
+    return message
+
+
+class _Reader:
+    """Sequential reader that turns every short read into an error naming field and offset."""
+
+    def __init__(self, data: bytes, kind: Kind) -> None:
+        self.data, self.kind, self.offset = data, kind, HEADER.size
+
+    def error(self, what: str, back: int = 0) -> ProtocolError:
+        return ProtocolError(f"{self.kind.name} message, byte {self.offset - back}: {what}")
+
+    def unpack(self, layout: struct.Struct, name: str) -> tuple[Any, ...]:
+        if len(self.data) - self.offset < layout.size:
+            raise self.error(f"truncated: field(s) {name} need {layout.size} bytes, "
+                             f"{len(self.data) - self.offset} left")
+        values = layout.unpack_from(self.data, self.offset)
+        self.offset += layout.size
+        return values
+
+    def array(self, n: int, name: str) -> tuple[float, ...]:
+        if n > MAX_VALUES:
+            raise self.error(f"{name}: count {n} exceeds {MAX_VALUES}", back=2)
+        return self.unpack(struct.Struct(f"<{n}d"), f"{name} ({n} doubles)")
+
+    def values(self, name: str) -> tuple[float, ...]:
+        (n,) = self.unpack(_COUNT, f"{name} count")
+        return self.array(n, name)
+
+    def text(self, name: str) -> str:
+        raw = self.data[self.offset:]
+        try:
+            text = raw.decode()
+        except UnicodeDecodeError as error:
+            raise self.error(f"{name} is not UTF-8 ({error.reason} at +{error.start})") from None
+        self.offset = len(self.data)
+        return text
+
+    def json_object(self, text: str, name: str) -> dict[str, Any]:
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError as error:
+            raise self.error(f"{name} is not JSON: {error.msg} at character {error.pos}") from None
+        if not isinstance(value, dict):
+            raise self.error(f"{name} must be a JSON object, got {type(value).__name__}")
+        return value
+
+    def done(self) -> None:
+        if self.offset != len(self.data):
+            raise self.error(f"{len(self.data) - self.offset} unexpected trailing byte(s)")

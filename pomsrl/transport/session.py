@@ -1,0 +1,93 @@
+"""Opening Zenoh sessions by the project's rules (docs/protocol.md, "Zenoh configuration").
+
+The rules exist because of pitfalls measured here: a peer without explicit listen endpoints
+listens on every interface, and the default 10 s lease hides a frozen peer for 10 s. So a
+session starts from ``configs/zenoh/default.json5`` (peer mode, multicast scouting off, 1 s
+lease) or the user's file, command-line endpoints replace the file's, and when nothing says
+where to listen the session listens on ``tcp/127.0.0.1:0`` (loopback, a free port) only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from pomsrl.transport.errors import ZenohConfigError
+
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs" / "zenoh"
+DEFAULT_CONFIG = CONFIG_DIR / "default.json5"
+LOOPBACK_ANY_PORT = "tcp/127.0.0.1:0"
+_ENDPOINT = re.compile(r"(tcp|udp|tls|quic|unixsock-stream|ws)/\S+")
+
+
+@dataclass(frozen=True)
+class ZenohSettings:
+    """Where a process's Zenoh session listens and whom it connects to."""
+
+    config: str | None = None
+    """A Zenoh JSON5 config file; None = configs/zenoh/default.json5."""
+    listen: tuple[str, ...] = ()
+    """Listen endpoints (replace the file's); none anywhere = tcp/127.0.0.1:0."""
+    connect: tuple[str, ...] = ()
+    """Endpoints of other processes to connect to (replace the file's when given)."""
+
+
+def check_endpoints(what: str, endpoints: Sequence[str]) -> tuple[str, ...]:
+    """Return the endpoints if each looks like ``proto/address``, else a specific error."""
+    for endpoint in endpoints:
+        if not _ENDPOINT.fullmatch(endpoint):
+            raise ZenohConfigError(f"{what} endpoint {endpoint!r} is not a Zenoh locator: write it as "
+                                   "tcp/HOST:PORT (or tls/HOST:PORT with a TLS config)")
+    return tuple(endpoints)
+
+
+def build_config(settings: ZenohSettings):  # -> zenoh.Config (imported lazily)
+    """The :class:`zenoh.Config` for ``settings`` (see the module docstring)."""
+    import zenoh
+
+    path = Path(settings.config) if settings.config else DEFAULT_CONFIG
+    if not path.is_file():
+        raise ZenohConfigError(f"Zenoh config {path} does not exist (the defaults are in {CONFIG_DIR})")
+    try:
+        config = zenoh.Config.from_file(str(path))
+    except Exception as error:  # zenoh raises ZError with the JSON5/schema message
+        raise ZenohConfigError(f"Zenoh config {path} is invalid: {error}") from error
+    for key, endpoints in (("listen/endpoints", settings.listen), ("connect/endpoints", settings.connect)):
+        if endpoints:
+            config.insert_json5(key, json.dumps(list(check_endpoints(key.split("/")[0], endpoints))))
+    if not json.loads(config.get_json("listen/endpoints") or "[]"):
+        config.insert_json5("listen/endpoints", json.dumps([LOOPBACK_ANY_PORT]))
+    return config
+
+
+def open_session(settings: ZenohSettings):  # -> zenoh.Session
+    """Open a session; a bind or connect failure becomes a :class:`ZenohConfigError`."""
+    import zenoh
+
+    config = build_config(settings)
+    try:
+        return zenoh.open(config)
+    except Exception as error:
+        raise ZenohConfigError(
+            f"cannot open a Zenoh session (listen {config.get_json('listen/endpoints')}, connect "
+            f"{config.get_json('connect/endpoints')}): {error}; is the port in use, or the address not on this host?"
+        ) from error
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The ``--zenoh``, ``--listen`` and ``--connect`` options every service shares."""
+    parser.add_argument("--zenoh", metavar="CONFIG", default=None,
+                        help=f"Zenoh JSON5 config (default: {DEFAULT_CONFIG.name}: peer, loopback, no multicast)")
+    parser.add_argument("--listen", metavar="ENDPOINT", action="append", default=[],
+                        help="listen endpoint, e.g. tcp/127.0.0.1:7447 (repeatable; default: loopback, free port)")
+    parser.add_argument("--connect", metavar="ENDPOINT", action="append", default=[],
+                        help="endpoint of another pomsrl process or router (repeatable)")
+
+
+def settings_from_args(args: argparse.Namespace) -> ZenohSettings:
+    """Settings from the options :func:`add_arguments` added."""
+    return ZenohSettings(args.zenoh, tuple(args.listen), tuple(args.connect))
