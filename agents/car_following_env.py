@@ -31,12 +31,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from agents.backends import InProcessBackend, SimulationBackend
 from agents.history import RollingHistory
 from agents.rewards import RewardConfig, car_following_reward
 from cosim.errors import FMUStepError, ScenarioError
 from cosim.master import CoSimulation
 from cosim.scenario import load_scenario
-from monitor import DEFAULT_SPEC
+from monitor import DEFAULT_SPEC, OnlineMonitor
+from pomsrl.transport.errors import MonitorUnavailable
 
 logger = logging.getLogger(__name__)
 
@@ -90,6 +92,10 @@ class CarFollowingConfig:
     history: int = 0
     """States per observation; 0 = the spec's horizon in steps + 1."""
     reward: RewardConfig = field(default_factory=RewardConfig)
+    zenoh: Mapping[str, Any] = field(default_factory=dict)
+    """Empty: co-simulation and monitor run in this process. Otherwise the fields of
+    :class:`agents.remote.RemoteConfig` (run, worker, connect, ...): the steps go over Zenoh to
+    ``pomsrl cosim serve`` and ``pomsrl monitor serve`` (docs/protocol.md), with identical results."""
 
 
 class CarFollowingEnv(gym.Env):
@@ -98,7 +104,7 @@ class CarFollowingEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, config: CarFollowingConfig | Mapping[str, Any] | None = None, **overrides: Any) -> None:
-        from monitor import OnlineMonitor, parse
+        from monitor import parse
         from monitor.safety import SafeDistanceParams, safe_distance_signals
 
         self.config = _make_config(config, overrides)
@@ -114,16 +120,14 @@ class CarFollowingEnv(gym.Env):
         derived = safe_distance_signals(
             SafeDistanceParams(**self.config.safe_distance_params), variant=self.config.safe_distance
         )
-        self.monitor = OnlineMonitor(self.formula, self.scenario.dt, derived=derived)
         self.history_length = self.config.history or self.formula.horizon_steps(self.scenario.dt) + 1
-        self.sim = CoSimulation(self.scenario)
-        self._feature_index = np.array([self.sim.signal_names.index(name) for name in dict(FEATURES)])
+        self.backend = self._make_backend(derived)
+        names = self.backend.signal_names
+        self._feature_index = np.array([names.index(name) for name in dict(FEATURES)])
         self._feature_scale = np.array([scale for _, scale in FEATURES])
-        self._monitor_signals = tuple(self.monitor.signals)
-        self._monitor_index = [self.sim.signal_names.index(name) for name in self._monitor_signals]
-        self._speed_index = self.sim.signal_names.index(TRUE_SPEED)
-        self._lateral_index = self.sim.signal_names.index(TRUE_LATERAL)
-        self._actions = [self.scenario.actions[name] for name in self.sim.action_names]
+        self._speed_index = names.index(TRUE_SPEED)
+        self._lateral_index = names.index(TRUE_LATERAL)
+        self._actions = [self.scenario.actions[name] for name in self.backend.action_names]
         self._history = RollingHistory((len(FEATURES),), self.history_length)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(len(self._actions),), dtype=np.float32)
         self.observation_space = gym.spaces.Box(
@@ -142,10 +146,9 @@ class CarFollowingEnv(gym.Env):
         super().reset(seed=seed)
         self.episode_seed = int(self.np_random.integers(0, 2**31 - 1)) if seed is None else int(seed)
         overrides = (options or {}).get("start_values")
-        signals = self.sim.reset(self.episode_seed, overrides)
-        self.monitor.reset()
-        rho = self._robustness(signals)
-        observation = self._history.reset(self._state(signals))
+        outcome = self.backend.reset(self.episode_seed, overrides)
+        rho = outcome.rho
+        observation = self._history.reset(self._state(outcome.signals))
         return observation, {"rho": rho, "sat": rho >= 0.0, "episode_seed": self.episode_seed}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
@@ -154,27 +157,61 @@ class CarFollowingEnv(gym.Env):
             raise ValueError(f"action must be {self.action_space.shape[0]} finite numbers in [-1, 1], got {action!r}")
         physical = [a.scale(float(np.clip(x, -1.0, 1.0))) for a, x in zip(self._actions, action)]
         try:
-            signals = self.sim.step(physical)
+            outcome = self.backend.step(physical)
         except FMUStepError as failure:
             logger.error("episode %s ended by an FMU failure: %s", self.episode_seed, failure)
             observation = self._history.stacked()
             info = {"rho": math.nan, "sat": False, "collision": False, "reward_unshaped": 0.0,
-                    "fmu_error": str(failure), "t": self.sim.time}
+                    "fmu_error": str(failure), "t": failure.time}
             return observation, 0.0, True, False, info
-        rho = self._robustness(signals)
-        ended_by = self.sim.terminated_by
+        except MonitorUnavailable as lost:
+            if not self.backend.waits_for_monitor:
+                raise
+            logger.error("episode %s ended: %s", self.episode_seed, lost)
+            info = {"rho": math.nan, "sat": False, "collision": False, "reward_unshaped": 0.0,
+                    "monitor_error": str(lost), "t": math.nan}
+            return self._history.stacked(), 0.0, False, True, info
+        signals, rho, ended_by = outcome.signals, outcome.rho, outcome.terminated_by
         collided = ended_by is not None and ended_by.startswith("collision")
         reward = car_following_reward(signals[self._speed_index], signals[self._lateral_index], collided, self.config.reward)
         shaped = reward + self.config.eta * min(max(rho, -self.config.rho_clip), self.config.rho_clip)
         terminated = ended_by is not None
-        truncated = not terminated and self.sim.step_index >= self.scenario.steps
+        truncated = not terminated and outcome.step_index >= self.scenario.steps
         info = {"rho": rho, "sat": rho >= 0.0, "collision": collided, "reward_unshaped": reward,
-                "terminated_by": ended_by, "t": self.sim.time}
+                "terminated_by": ended_by, "t": outcome.time}
         return self._history.push(self._state(signals)), float(shaped), terminated, truncated, info
 
     def close(self) -> None:
-        self.sim.close()
+        self.backend.close()
         super().close()
+
+    def _make_backend(self, derived: list) -> SimulationBackend:
+        """In-process without a ``zenoh`` table, else over Zenoh to the cosim and monitor processes."""
+        if not self.config.zenoh:
+            from monitor import OnlineMonitor
+
+            return InProcessBackend(self.scenario, OnlineMonitor(self.formula, self.scenario.dt, derived=derived))
+        from agents.remote import RemoteBackend, RemoteConfig
+        from monitor.service import describe_monitor
+
+        expected = describe_monitor(self.config.spec, self.config.safe_distance, self.config.safe_distance_params)
+        return RemoteBackend(RemoteConfig.from_mapping(self.config.zenoh), self.scenario, expected)
+
+    @property
+    def sim(self) -> CoSimulation:
+        """The in-process co-simulation (only without a ``zenoh`` table)."""
+        return self._in_process().sim
+
+    @property
+    def monitor(self) -> OnlineMonitor:
+        """The in-process monitor (only without a ``zenoh`` table)."""
+        return self._in_process().monitor
+
+    def _in_process(self) -> InProcessBackend:
+        if not isinstance(self.backend, InProcessBackend):
+            raise AttributeError("this environment steps over Zenoh: the co-simulation and the monitor run in "
+                                 "other processes (use env.signals, info['rho'])")
+        return self.backend
 
     # -- helpers ---------------------------------------------------------------------------
 
@@ -182,14 +219,10 @@ class CarFollowingEnv(gym.Env):
         values = np.asarray(signals)[self._feature_index] / self._feature_scale
         return np.clip(values, -OBSERVATION_CLIP, OBSERVATION_CLIP).astype(np.float32)
 
-    def _robustness(self, signals: tuple[float, ...]) -> float:
-        sample = {name: signals[i] for name, i in zip(self._monitor_signals, self._monitor_index)}
-        return self.monitor.update(sample)
-
     @property
     def signals(self) -> dict[str, float]:
         """The current named signals of the co-simulation (for plots and diagnostics)."""
-        return self.sim.signal_dict()
+        return self.backend.signal_dict()
 
 
 def _make_config(config: CarFollowingConfig | Mapping[str, Any] | None, overrides: Mapping[str, Any]) -> CarFollowingConfig:
