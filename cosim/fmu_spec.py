@@ -34,6 +34,7 @@ VARIABILITIES = {
 }
 C_TYPES = ("double", "int32_t", "uint64_t")
 VARIABLE_KEYS = {"name", "causality", "variability", "type", "unit", "start", "description"}
+INTERNAL_KEYS = {"name", "ctype", "description"}
 MODEL_KEYS = {"description", "fmi3", "stop_time", "step_size", "variables", "internal"}
 
 
@@ -139,6 +140,10 @@ def _parse_variable(entry: object, where: str, vr: int) -> Variable:
 def _parse_internal(entry: object, where: str) -> InternalField:
     if not isinstance(entry, dict) or not _c_identifier(entry.get("name")):
         raise FMUBuildError(f"{where}: each internal field needs a C identifier 'name', got {entry!r}")
+    unknown = set(entry) - INTERNAL_KEYS
+    if unknown:
+        raise FMUBuildError(f"{where} ({entry['name']}): unknown key(s) {sorted(unknown)}; "
+                            f"allowed: {sorted(INTERNAL_KEYS)}")
     ctype = entry.get("ctype")
     if ctype not in C_TYPES:
         raise FMUBuildError(f"{where} ({entry['name']}): ctype {ctype!r} is not one of {C_TYPES}")
