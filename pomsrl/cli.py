@@ -24,6 +24,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "agents.cli",
     "monitor.safety.cli",
     "pomsrl.experiments.cli",
+    "cosim.service_cli",
+    "monitor.service_cli",
 )
 
 
