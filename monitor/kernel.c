@@ -77,45 +77,53 @@ static inline double since_w_update(double phi, double psi, int64_t w, double *v
 static inline double dmin(double a, double b) { return b < a ? b : a; }
 static inline double dmax(double a, double b) { return b > a ? b : a; }
 
-/* Run instructions [begin, end) for monitor m; returns 0 or an error kind. */
-static int run(const pstl_ctx *c, int64_t m, int64_t begin, int64_t end) {
-    double *s = c->slots + m * c->n_slots;
-    double *ds = c->dstate + m * c->n_dstate;
-    int64_t *is = c->istate + m * c->n_istate;
-    const double *in = c->inputs + m * c->n_inputs;
+/* Run instructions [begin, end) for every monitor. The loop over monitors is inside each
+ * instruction so that one switch dispatch serves the whole batch. Returns 0 or an error
+ * kind (then err holds kind, monitor, index). */
+static int run(const pstl_ctx *c, int64_t begin, int64_t end) {
+    const int64_t S = c->n_slots, D = c->n_dstate, I = c->n_istate, N = c->n_mon;
     for (int64_t i = begin; i < end; i++) {
         const int64_t *op = c->code + 7 * i;
-        int64_t dst = op[1], x = op[2], y = op[3], p = op[4];
-        double *dv = ds + op[5];
-        int64_t *iv = is + op[6];
+        const int64_t dst = op[1], x = op[2], y = op[3], p = op[4];
+        double *s = c->slots;
+        double *dv = c->dstate + op[5];
+        int64_t *iv = c->istate + op[6];
+#define EACH(body) for (int64_t m = 0; m < N; m++) { body; }
         switch (op[0]) {
-        case OP_CONST: s[dst] = c->consts[p]; break;
+        case OP_CONST: EACH(s[m * S + dst] = c->consts[p]) break;
         case OP_LOAD:
-            s[dst] = in[p];
-            if (isnan(s[dst])) { c->err[0] = 1; c->err[1] = m; c->err[2] = p; return 1; }
+            EACH(
+                double v = c->inputs[m * c->n_inputs + p];
+                if (isnan(v)) { c->err[0] = 1; c->err[1] = m; c->err[2] = p; return 1; }
+                s[m * S + dst] = v)
             break;
-        case OP_ADD: s[dst] = s[x] + s[y]; break;
-        case OP_SUB: s[dst] = s[x] - s[y]; break;
-        case OP_MUL: s[dst] = s[x] * s[y]; break;
-        case OP_DIV: s[dst] = s[x] / s[y]; break;
-        case OP_NEG: s[dst] = -s[x]; break;
+        case OP_ADD: EACH(s[m * S + dst] = s[m * S + x] + s[m * S + y]) break;
+        case OP_SUB: EACH(s[m * S + dst] = s[m * S + x] - s[m * S + y]) break;
+        case OP_MUL: EACH(s[m * S + dst] = s[m * S + x] * s[m * S + y]) break;
+        case OP_DIV: EACH(s[m * S + dst] = s[m * S + x] / s[m * S + y]) break;
+        case OP_NEG: EACH(s[m * S + dst] = -s[m * S + x]) break;
         case OP_CHECK:
-            if (isnan(s[x])) { c->err[0] = 2; c->err[1] = m; c->err[2] = p; return 2; }
+            EACH(if (isnan(s[m * S + x])) { c->err[0] = 2; c->err[1] = m; c->err[2] = p; return 2; })
             break;
-        case OP_MIN: s[dst] = dmin(s[x], s[y]); break;
-        case OP_MAX: s[dst] = dmax(s[x], s[y]); break;
-        case OP_DELAY: {
-            int64_t pos = iv[0];
-            s[dst] = dv[pos]; dv[pos] = s[x]; iv[0] = wrap(pos + 1, p);
+        case OP_MIN: EACH(s[m * S + dst] = dmin(s[m * S + x], s[m * S + y])) break;
+        case OP_MAX: EACH(s[m * S + dst] = dmax(s[m * S + x], s[m * S + y])) break;
+        case OP_DELAY:
+            EACH(
+                double *ring = dv + m * D; int64_t *pos = iv + m * I;
+                s[m * S + dst] = ring[*pos]; ring[*pos] = s[m * S + x]; *pos = wrap(*pos + 1, p))
+            break;
+        case OP_ONCE_W: EACH(s[m * S + dst] = window_update(s[m * S + x], p, dv + m * D, iv + m * I, 1)) break;
+        case OP_HIST_W: EACH(s[m * S + dst] = window_update(s[m * S + x], p, dv + m * D, iv + m * I, -1)) break;
+        case OP_ONCE_U: EACH(dv[m * D] = dmax(dv[m * D], s[m * S + x]); s[m * S + dst] = dv[m * D]) break;
+        case OP_HIST_U: EACH(dv[m * D] = dmin(dv[m * D], s[m * S + x]); s[m * S + dst] = dv[m * D]) break;
+        case OP_SINCE_W:
+            EACH(s[m * S + dst] = since_w_update(s[m * S + x], s[m * S + y], p, dv + m * D, iv + m * I))
+            break;
+        case OP_SINCE_U:
+            EACH(dv[m * D] = dmax(s[m * S + y], dmin(s[m * S + x], dv[m * D])); s[m * S + dst] = dv[m * D])
             break;
         }
-        case OP_ONCE_W: s[dst] = window_update(s[x], p, dv, iv, 1); break;
-        case OP_HIST_W: s[dst] = window_update(s[x], p, dv, iv, -1); break;
-        case OP_ONCE_U: dv[0] = dmax(dv[0], s[x]); s[dst] = dv[0]; break;
-        case OP_HIST_U: dv[0] = dmin(dv[0], s[x]); s[dst] = dv[0]; break;
-        case OP_SINCE_W: s[dst] = since_w_update(s[x], s[y], p, dv, iv); break;
-        case OP_SINCE_U: dv[0] = dmax(s[y], dmin(s[x], dv[0])); s[dst] = dv[0]; break;
-        }
+#undef EACH
     }
     return 0;
 }
@@ -124,9 +132,8 @@ static int run(const pstl_ctx *c, int64_t m, int64_t begin, int64_t end) {
  * temporal state changes, so a NaN leaves the whole batch as it was. Returns the root
  * robustness of monitor 0, or NaN with err filled in. */
 double pstl_step(const pstl_ctx *c) {
-    for (int64_t m = 0; m < c->n_mon; m++)
-        if (run(c, m, 0, c->n_pre)) return NAN;
-    for (int64_t m = 0; m < c->n_mon; m++) run(c, m, c->n_pre, c->n_code);
+    if (run(c, 0, c->n_pre)) return NAN;
+    run(c, c->n_pre, c->n_code);
     return c->slots[c->root];
 }
 

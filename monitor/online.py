@@ -186,6 +186,9 @@ class BatchMonitor(_MonitorBase):
         super().__init__(formula, dt, derived, n)
         self.n = n
         self.robustness = np.full(n, np.nan)
+        # update_array's columns are self.signals; map them onto the kernel's input columns
+        self._order = [self._columns.get(name, -1) for name in self.signals]
+        self._identity = self._order == list(range(self._kernel.inputs.shape[1]))
 
     def reset(self, indices: Sequence[int] | np.ndarray | None = None) -> None:
         """Reset all monitors, or only those at ``indices``."""
@@ -224,8 +227,13 @@ class BatchMonitor(_MonitorBase):
         if self._functions:
             raise SignalError("update_array needs a spec without DerivedSignal functions; "
                               "use update(samples)")
-        order = [self._columns[name] for name in self.signals]
-        self._kernel.inputs[:, order] = values
+        if np.shape(values) != (self.n, len(self.signals)):
+            raise SignalError(f"update_array takes shape ({self.n}, {len(self.signals)}) for "
+                              f"signals {', '.join(self.signals)}; got {np.shape(values)}")
+        if self._identity:
+            self._kernel.inputs[:] = values
+        else:
+            self._kernel.inputs[:, self._order] = values
         return self._run()
 
     def _run(self) -> np.ndarray:

@@ -1,0 +1,177 @@
+"""Per-sample cost of online pSTL robustness: pomsrl vs rtamt vs reelay, side by side.
+
+Specs (window T in samples, dt = 1):
+  default  historically[0,T]((a > 0) and once[0,T](b > 0))     (the paper's formula 16)
+  since    historically[0,T]((a > 0) since[0,T] (b > 0))
+For each T in 10, 100, 1000, 10000 the table gives microseconds per sample for
+pomsrl's OnlineMonitor.update(dict), pomsrl's offline evaluate (per sample of a long
+trace), pomsrl's BatchMonitor at N = 64 (per monitor-sample), rtamt's discrete-time
+online monitor and reelay's discrete-timed robustness monitor. pomsrl runs past 2T
+samples first so every window is full. rtamt's timed operators rescan their window
+every sample (O(T) for once, O(T^2) for since); a cell is skipped ("-") when its
+extrapolated cost exceeds the time budget. Run: ``python -m benchmarks.monitor_online``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from benchmarks.report import write_report
+
+WINDOWS = (10, 100, 1000, 10_000)
+SPECS = {
+    "default": "historically[0, {T}]((a > 0) and once[0, {T}](b > 0))",
+    "since": "historically[0, {T}]((a > 0) since[0, {T}] (b > 0))",
+}
+RTAMT = {
+    "default": "out = historically[0:{T}]((a > 0) and once[0:{T}](b > 0))",
+    "since": "out = historically[0:{T}]((a > 0) since[0:{T}] (b > 0))",
+}
+REELAY = {
+    "default": "historically[0:{T}]({{a > 0}} and once[0:{T}]{{b > 0}})",
+    "since": "historically[0:{T}]({{a > 0}} since[0:{T}] {{b > 0}})",
+}
+BATCH = 64
+BUDGET_S = 2.0
+"""Most seconds spent timing one slow third-party cell."""
+
+
+def _signals(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    # slowly varying signals so that verdicts change and deques hold several elements
+    a = np.sin(np.arange(n) / 50.0) + 0.3 * rng.normal(size=n)
+    b = np.cos(np.arange(n) / 70.0) + 0.3 * rng.normal(size=n)
+    return a, b
+
+
+def _per_sample(run: Callable[[int, int], None], warm: int, count: int, repeats: int = 3) -> float:
+    """Best microseconds per sample of ``run(start, stop)`` over ``repeats`` timed runs."""
+    run(0, warm)
+    best = np.inf
+    for r in range(repeats):
+        start = warm + r * count
+        began = time.perf_counter()
+        run(start, start + count)
+        best = min(best, (time.perf_counter() - began) / count)
+    return best * 1e6
+
+
+def _pomsrl_online(spec: str, samples: list[dict], T: int) -> float:
+    from monitor import OnlineMonitor
+
+    m = OnlineMonitor(spec, 1.0)
+    update = m.update
+
+    def run(start: int, stop: int) -> None:
+        for sample in samples[start:stop]:
+            update(sample)
+
+    return _per_sample(run, warm=2 * T + 100, count=100_000)
+
+
+def _pomsrl_offline(spec: str, a: np.ndarray, b: np.ndarray) -> float:
+    from monitor import evaluate
+
+    trace = {"a": a, "b": b}
+    evaluate(spec, trace, 1.0)
+    best = np.inf
+    for _ in range(3):
+        began = time.perf_counter()
+        evaluate(spec, trace, 1.0)
+        best = min(best, time.perf_counter() - began)
+    return best / len(a) * 1e6
+
+
+def _pomsrl_batch(spec: str, T: int) -> float:
+    from monitor import BatchMonitor
+
+    batch = BatchMonitor(spec, 1.0, BATCH)
+    steps = 2 * T + 3000
+    rng = np.random.default_rng(1)
+    values = rng.normal(size=(steps, BATCH, 2))
+    update = batch.update_array
+
+    def run(start: int, stop: int) -> None:
+        for k in range(start, stop):
+            update(values[k % steps])
+
+    return _per_sample(run, warm=2 * T + 100, count=2000) / BATCH
+
+
+def _budgeted(step: Callable[[int], None], estimate_us: float | None) -> float | None:
+    """Time ``step(k)`` for up to BUDGET_S; None when a prior estimate says it would not fit."""
+    if estimate_us is not None and estimate_us * 3 > BUDGET_S * 1e6:
+        return None
+    step(0)
+    count, began = 0, time.perf_counter()
+    while time.perf_counter() - began < BUDGET_S and count < 20_000:
+        count += 1
+        step(count)
+    return (time.perf_counter() - began) / count * 1e6
+
+
+def _rtamt(kind: str, T: int, a: np.ndarray, b: np.ndarray, estimate: float | None) -> float | None:
+    import rtamt
+
+    spec = rtamt.StlDiscreteTimeSpecification()
+    for name in ("a", "b", "out"):
+        spec.declare_var(name, "float")
+    spec.spec = RTAMT[kind].format(T=T)
+    spec.parse()
+    n = len(a)
+    return _budgeted(lambda k: spec.update(k, [("a", float(a[k % n])), ("b", float(b[k % n]))]),
+                     estimate)
+
+
+def _reelay(kind: str, T: int, samples: list[dict]) -> float:
+    import reelay
+
+    m = reelay.discrete_timed_monitor(pattern=REELAY[kind].format(T=T), semantics="robustness",
+                                      condense=False)
+    update = m.update
+
+    def run(start: int, stop: int) -> None:
+        for sample in samples[start:stop]:
+            update(sample)
+
+    return _per_sample(run, warm=2 * T + 100, count=20_000, repeats=2)
+
+
+def main() -> None:
+    logging.getLogger().setLevel(logging.ERROR)  # rtamt logs a warning per implicit variable
+    n = 2 * max(WINDOWS) + 400_000
+    a, b = _signals(n)
+    samples = [{"a": float(x), "b": float(y)} for x, y in zip(a, b)]
+    rows = []
+    for kind in SPECS:
+        estimate = None
+        base = None
+        for T in WINDOWS:
+            spec = SPECS[kind].format(T=T)
+            online = _pomsrl_online(spec, samples, T)
+            base = base or online
+            rtamt_us = _rtamt(kind, T, a, b, estimate)
+            growth = T / 10 if kind == "default" else (T / 10) ** 2
+            estimate = None if rtamt_us is None else rtamt_us * growth
+            if rtamt_us is None and estimate is None:
+                estimate = np.inf
+            rows.append({
+                "spec": kind, "T": T,
+                "pomsrl_online_us": online,
+                "vs_T10": online / base,
+                "pomsrl_offline_us": _pomsrl_offline(spec, a, b),
+                f"pomsrl_batch{BATCH}_us": _pomsrl_batch(spec, T),
+                "rtamt_us": "-" if rtamt_us is None else rtamt_us,
+                "reelay_us": _reelay(kind, T, samples),
+            })
+            logging.getLogger(__name__).info("done %s T=%d", kind, T)
+    write_report("monitor_online", rows, budget_s=BUDGET_S, batch=BATCH,
+                 note="microseconds per sample (batch: per monitor-sample); dt = 1, T in samples")
+
+
+if __name__ == "__main__":
+    main()
