@@ -131,3 +131,14 @@ def test_cli_prints_each_result(built, capsys):
     lines = capsys.readouterr().out.strip().splitlines()
     assert len(lines) == len(EXPECTED)
     assert all(line.split()[0] == "up-to-date" and line.endswith(".fmu") for line in lines)
+
+
+def test_descriptions_cannot_break_the_generated_code(tmp_path):
+    src = _copy_sources(tmp_path, ("Sensor",))
+    toml = src / "Sensor" / "model.toml"
+    nasty = r'ends a comment */ has \"quotes\", a \\ and a\nnewline'
+    toml.write_text(toml.read_text().replace('description = "Seed of the disturbance"', f'description = "{nasty}"'))
+    [result] = build_all(src, tmp_path / "out")
+    seed = {v.name: v for v in read_model_description(str(result.path)).modelVariables}["seed"]
+    assert seed.description == 'ends a comment */ has "quotes", a \\ and a\nnewline'
+    assert validate_fmu(str(result.path)) == []
