@@ -50,3 +50,30 @@ def to_text(node: s.Node) -> str:
     if isinstance(node, s.Prev):
         return f"(prev {to_text(node.operand)})"
     raise TypeError(f"not a pSTL node: {node!r}")
+
+
+def tree(node: s.Node, indent: str = "") -> str:
+    """An indented outline of the AST, one node per line (for ``pomsrl spec check``)."""
+    lines = []
+    stack: list[tuple[s.Node, int]] = [(node, 0)]
+    while stack:
+        current, level = stack.pop()
+        lines.append(f"{indent}{'  ' * level}{_label(current)}")
+        stack.extend((child, level + 1) for child in reversed(s.children(current)))
+    return "\n".join(lines)
+
+
+def _label(node: s.Node) -> str:
+    name = type(node).__name__
+    if isinstance(node, s.Number):
+        return f"Number {_number(node.value)}"
+    if isinstance(node, s.Signal):
+        return f"Signal {node.name}"
+    if isinstance(node, (s.Arithmetic, s.Compare)):
+        return f"{name} {node.op}"
+    if isinstance(node, s.Power):
+        return f"Power ^{node.exponent}"
+    interval = getattr(node, "interval", None)
+    if isinstance(node, s.TEMPORAL):
+        return f"{name} {_interval(interval) or '[0, inf) (unbounded)'}"
+    return name

@@ -22,6 +22,7 @@ from pomsrl.errors import PomsrlError
 COMMAND_MODULES: tuple[str, ...] = (
     "cosim.cli",
     "agents.cli",
+    "monitor.cli",
     "monitor.safety.cli",
     "pomsrl.experiments.cli",
     "cosim.service_cli",
