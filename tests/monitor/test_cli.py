@@ -1,0 +1,53 @@
+"""``pomsrl spec check`` and ``pomsrl spec eval`` run end to end through the real CLI entry."""
+
+from __future__ import annotations
+
+import numpy as np
+
+import monitor
+from pomsrl.cli import main
+
+
+def test_check_prints_ast_horizon_and_signals(capsys):
+    assert main(["spec", "check", monitor.DEFAULT_SPEC, "--dt", "0.1"]) == 0
+    out = capsys.readouterr().out
+    assert "horizon:  4 s = 40 steps (h-MDP history of 41 samples)" in out
+    assert "signals:  d_b, d_b_safe, d_f, d_f_safe" in out
+    assert "  Historically [0.0, 2.0]\n    And\n      Compare >" in out
+
+
+def test_check_error_has_caret_and_exit_status_1(capsys):
+    assert main(["spec", "check", "once[0, 0.25](x > 1)", "--dt", "0.1"]) == 1
+    err = capsys.readouterr().err
+    assert "1:5: bound 0.25 s is not a multiple of dt = 0.1 s" in err
+    assert "\n      ^^^^^^^^^\n" in err
+
+
+def test_eval_writes_robustness_csv_and_plot(tmp_path, capsys):
+    t = np.round(np.arange(0, 5, 0.1), 10)
+    v = 10 + np.sin(t)
+    d_f = 18 - 6 * np.sin(t)
+    trace = tmp_path / "trajectory.csv"
+    rows = ["time,v,d_f"] + [",".join(map(repr, r)) for r in zip(t.tolist(), v.tolist(), d_f.tolist())]
+    trace.write_text("\n".join(rows) + "\n")
+    out_csv, png = tmp_path / "rho.csv", tmp_path / "rho.png"
+    spec = "historically[0, 1](d_f > d_f_safe)"
+    derived = "d_f_safe = 1.0*v + v^2/16"
+    assert main(["spec", "eval", spec, str(trace), "--derived", derived, "--out", str(out_csv),
+                 "--plot", str(png)]) == 0
+    table = np.loadtxt(out_csv, delimiter=",", skiprows=1)
+    expected = monitor.evaluate(spec, {"v": v, "d_f": d_f}, 0.1,
+                                derived=[monitor.expression_signal(derived)])
+    assert np.array_equal(table[:, 1], expected)
+    assert np.array_equal(table[:, 2], (expected >= 0).astype(float))
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "first violation: t = " in capsys.readouterr().out
+
+
+def test_eval_reports_uneven_time_and_unknown_signal(tmp_path, capsys):
+    trace = tmp_path / "bad.csv"
+    trace.write_text("time,x\n0,1\n0.1,2\n0.3,3\n")
+    assert main(["spec", "eval", "x > 0", str(trace)]) == 1
+    assert "not evenly sampled" in capsys.readouterr().err
+    assert main(["spec", "eval", "y > 0", str(trace), "--dt", "0.1"]) == 1
+    assert "known signals: time, x" in capsys.readouterr().err
