@@ -144,14 +144,15 @@ class MonitorService:
         return self._update(worker, state, message.episode, message.step, message.signals, message.status)
 
     def _start(self, worker: tuple[str, str], message: protocol.EpisodeStart) -> _Episode:
-        missing = [name for name in self.formula.signals if name not in message.signal_names]
-        if missing:
-            raise ProtocolError(f"episode start lacks the signal(s) {', '.join(missing)} the spec needs "
-                                f"(it has {', '.join(message.signal_names)})")
         pool = self._free.setdefault(message.dt, [])
         monitor = pool.pop() if pool else OnlineMonitor(self.formula, message.dt, derived=self.derived)
-        monitor.reset()
         names = tuple(monitor.signals)
+        missing = [name for name in names if name not in message.signal_names]
+        if missing:
+            pool.append(monitor)
+            raise ProtocolError(f"episode start lacks the signal(s) {', '.join(missing)} the spec needs "
+                                f"(it has {', '.join(message.signal_names)})")
+        monitor.reset()
         index = tuple(message.signal_names.index(name) for name in names)
         state = _Episode(message.episode, 0, monitor, index, names)
         self.episodes[worker] = state
@@ -238,8 +239,9 @@ def serve(config: MonitorServiceConfig, ready: Callable[[], None] | None = None)
     service = MonitorService(config, loop)
     zid = str(loop.session.zid())
     info = json.dumps(service.config.describe()).encode()
-    queryable = loop.session.declare_queryable(f"{monitor_token(zid)}/info",  # noqa: F841 (lives with the session)
-                                               lambda query: query.reply(query.key_expr, info))
+    info_key = f"{monitor_token(zid)}/info"
+    queryable = loop.session.declare_queryable(info_key,  # noqa: F841 (lives with the session)
+                                               lambda query: query.reply(info_key, info))
     loop.subscribe(ALL_SIGNALS)
     token = loop.session.liveliness().declare_token(monitor_token(zid))  # noqa: F841
     logger.info("monitor %s serves %s", zid, service.formula)

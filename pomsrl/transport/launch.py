@@ -1,0 +1,105 @@
+"""Starting and stopping the service processes (demo, tests, benchmarks).
+
+Services are started as fresh interpreters (``python -m pomsrl ...``), never forked: after a
+``fork`` an inherited Zenoh session silently sends nothing and a new one can hang. Each child
+gets a lifetime bound as well, and :func:`stop` sends SIGTERM, then SIGKILL after a grace
+period, so no process outlives its caller by much even when the caller is killed.
+"""
+
+from __future__ import annotations
+
+import atexit
+import logging
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+from pomsrl.transport.errors import TransportError
+
+logger = logging.getLogger(__name__)
+
+_RUNNING: set[subprocess.Popen] = set()
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that was free a moment ago on ``host`` (the kernel's choice)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind((host, 0))
+        return probe.getsockname()[1]
+
+
+@dataclass
+class ServiceProcess:
+    """A running ``pomsrl`` service and where it listens."""
+
+    name: str
+    process: subprocess.Popen
+    endpoint: str
+    log_path: str
+    stop_seconds: float | None = field(default=None)
+
+    def log(self) -> str:
+        """What the process wrote to stderr so far."""
+        with open(self.log_path, errors="replace") as log:
+            return log.read()
+
+
+def start(name: str, arguments: Sequence[str], endpoint: str, *, ready_timeout_s: float = 60.0,
+          prefix: Sequence[str] = (), verbose: bool = True) -> ServiceProcess:
+    """Start ``python -m pomsrl ARGUMENTS --listen ENDPOINT`` and wait for its ready line."""
+    log = tempfile.NamedTemporaryFile("w", prefix=f"pomsrl-{name}-", suffix=".log", delete=False)
+    command = [*prefix, sys.executable, "-m", "pomsrl", *(["-v"] if verbose else []), *arguments, "--listen", endpoint]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=log, stdin=subprocess.DEVNULL, text=True,
+                               env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    _RUNNING.add(process)
+    service = ServiceProcess(name, process, endpoint, log.name)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.append(process.stdout.readline()), daemon=True)
+    reader.start()
+    reader.join(ready_timeout_s)
+    if not lines or "ready" not in lines[0]:
+        stop(service)
+        raise TransportError(f"{name} ({' '.join(command)}) did not become ready within {ready_timeout_s:g} s; "
+                             f"its log:\n{service.log()[-3000:]}")
+    return service
+
+
+def stop(service: ServiceProcess, grace_s: float = 2.0) -> int:
+    """SIGTERM, wait up to ``grace_s``, then SIGKILL; records :attr:`ServiceProcess.stop_seconds`."""
+    process = service.process
+    started = time.monotonic()
+    if process.poll() is None:
+        process.send_signal(signal.SIGTERM)
+        try:
+            process.wait(grace_s)
+            service.stop_seconds = time.monotonic() - started
+        except subprocess.TimeoutExpired:
+            logger.warning("%s did not stop within %.1f s of SIGTERM: killing it", service.name, grace_s)
+            process.kill()
+            process.wait()
+    _RUNNING.discard(process)
+    if process.stdout is not None:
+        process.stdout.close()
+    return process.returncode
+
+
+def monitor_arguments(spec: str, safe_distance: str, params: Mapping[str, float]) -> list[str]:
+    """``pomsrl monitor serve`` options for a monitor that computes what an env config says."""
+    arguments = ["monitor", "serve", "--spec", spec, "--safe-distance", safe_distance]
+    for name, value in sorted(params.items()):
+        arguments += ["--param", f"{name}={float(value)!r}"]
+    return arguments
+
+
+@atexit.register
+def _kill_leftovers() -> None:
+    for process in list(_RUNNING):
+        if process.poll() is None:
+            process.kill()

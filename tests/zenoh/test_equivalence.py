@@ -1,0 +1,38 @@
+"""The same seeded episodes in-process and over three real processes are identical, step by step."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agents.car_following_env import CarFollowingEnv
+from conftest import remote_env
+
+
+def rollout(env: CarFollowingEnv, seed: int, steps: int) -> list[tuple]:
+    observation, info = env.reset(seed=seed)
+    rows = [(observation, 0.0, info["rho"], False, False)]
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        action = np.array([rng.uniform(-1.0, 0.6), rng.uniform(-0.01, 0.01)], dtype=np.float32)
+        observation, reward, terminated, truncated, info = env.step(action)
+        rows.append((observation, reward, info["rho"], terminated, truncated, info["terminated_by"]))
+        if terminated or truncated:
+            break
+    return rows
+
+
+def test_in_process_and_distributed_episodes_are_identical(cosim):
+    run, service = cosim
+    remote, local = remote_env(run, service), CarFollowingEnv()
+    try:
+        for seed in (0, 11, 12345):
+            distributed, reference = rollout(remote, seed, 300), rollout(local, seed, 300)
+            assert len(distributed) == len(reference) > 1
+            for k, (a, b) in enumerate(zip(distributed, reference)):
+                assert np.array_equal(a[0], b[0]), f"seed {seed} step {k}: observations differ"
+                assert a[1:] == b[1:], f"seed {seed} step {k}: reward/rho/flags {a[1:]} != {b[1:]}"
+            assert remote.signals == local.signals
+        assert remote.backend.stale == 0
+    finally:
+        remote.close()
+        local.close()
