@@ -36,7 +36,7 @@ MODULE = "_pstl_kernel"
 # -ffp-contract=off: no fused multiply-add, so arithmetic rounds exactly as numpy does.
 CFLAGS = ("-O2", "-shared", "-fPIC", "-ffp-contract=off", "-fno-fast-math", "-std=c99")
 
-_I64P = ctypes.POINTER(ctypes.c_int64)  # noqa: N816
+_I64P = ctypes.POINTER(ctypes.c_int64)
 _F64P = ctypes.POINTER(ctypes.c_double)
 
 
