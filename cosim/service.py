@@ -61,11 +61,19 @@ class CosimService:
                 raise ProtocolError(f"{type(message).__name__} is not a request the cosim takes "
                                     "(it takes RESET and ACTION)")
         except (ProtocolError, CosimError) as error:
-            text = f"cosim {self.keys.run}/{self.keys.worker}: dropped a message on {key}: {error}"
-            logger.warning("%s", text)
-            self._errors.put(protocol.encode(error_reply(protocol.Source.COSIM, payload, text)))
+            self._refuse(key, payload, str(error))
+            return
+        except Exception as error:  # a bug below us must not take the service down with it
+            logger.exception("request on %s failed unexpectedly", key)
+            self.running = False
+            self._refuse(key, payload, f"internal error {type(error).__name__}: {error} (a bug: please report it)")
             return
         self._signals.put(protocol.encode(reply))
+
+    def _refuse(self, key: str, payload: bytes, reason: str) -> None:
+        text = f"cosim {self.keys.run}/{self.keys.worker}: dropped a message on {key}: {reason}"
+        logger.warning("%s", text)
+        self._errors.put(protocol.encode(error_reply(protocol.Source.COSIM, payload, text)))
 
     def _reset(self, message: protocol.Reset) -> protocol.EpisodeStart:
         self.running = False

@@ -1,0 +1,222 @@
+"""Faults with real processes: bad messages, killed and crashed peers, FMU failures, signals."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.car_following_env import DEFAULT_SCENARIO, CarFollowingEnv
+from conftest import new_run, remote_env, start_cosim, start_monitor
+from pomsrl.transport import launch, protocol
+from pomsrl.transport.errors import CosimUnavailable, MonitorUnavailable, RemoteRefused
+from pomsrl.transport.keys import Keys
+from pomsrl.transport.session import ZenohSettings, open_session
+
+THIRD_PARTY = Path(__file__).resolve().parent.parent / "cosim" / "third_party"
+ACTION = np.array([0.0, 0.0], dtype=np.float32)
+
+
+class Listener:
+    """A test's own Zenoh session that records the ERROR messages of one worker."""
+
+    def __init__(self, keys: Keys, *services: launch.ServiceProcess) -> None:
+        self.keys = keys
+        self.session = open_session(ZenohSettings(connect=tuple(s.endpoint for s in services)))
+        self.errors: list[protocol.Error] = []
+        self.arrived = threading.Event()
+        self.subscriber = self.session.declare_subscriber(keys.error, self._on_error)
+        time.sleep(0.3)  # let the services learn the subscription before we provoke errors
+
+    def _on_error(self, sample) -> None:
+        self.errors.append(protocol.decode(sample.payload.to_bytes()))
+        self.arrived.set()
+
+    def provoke(self, key: str, data: bytes) -> protocol.Error:
+        self.arrived.clear()
+        count = len(self.errors)
+        self.session.put(key, data)
+        assert self.arrived.wait(5.0), f"no ERROR came back for {data!r} on {key}"
+        return self.errors[count]
+
+    def close(self) -> None:
+        self.session.close()
+
+
+def test_bad_messages_are_dropped_answered_and_the_services_keep_serving(monitor, cosim):
+    run, service = cosim
+    keys = Keys(run, "0")
+    listener = Listener(keys, monitor, service)
+    try:
+        cases = [
+            (keys.action, b"PS\x01", protocol.Source.COSIM, "truncated message: 3 bytes"),
+            (keys.action, b"PS\x07\x02" + bytes(8), protocol.Source.COSIM, "protocol version 7, this process speaks 1"),
+            (keys.action, protocol.encode(protocol.Action(5, 1, (0.0, 0.0))), protocol.Source.COSIM,
+             "no episode is running: send RESET first"),
+            (keys.action, protocol.encode(protocol.Robustness(5, 1, 0.0)), protocol.Source.COSIM,
+             "Robustness is not a request the cosim takes"),
+            (keys.signals, b"garbage!" * 3, protocol.Source.MONITOR, "magic is b'ga'"),
+            (keys.signals, protocol.encode(protocol.StepResult(77, 3, 0.3, protocol.Status.RUNNING, (1.0,))),
+             protocol.Source.MONITOR, "step 3 of episode 77, whose EPISODE_START this monitor never saw"),
+        ]
+        for key, data, source, text in cases:
+            error = listener.provoke(key, data)
+            assert error.source is source and text in error.text, error
+        # an action out of order inside a running episode is refused with the expected step
+        env = remote_env(run, monitor, service)
+        try:
+            env.reset(seed=4)
+            error = listener.provoke(keys.action, protocol.encode(protocol.Action(env.backend._episode, 9, (0.0, 0.0))))
+            assert "step 9 out of order" in error.text and "expects step 1" in error.text
+            assert (error.episode, error.step) == (env.backend._episode, 9)
+            for _ in range(20):  # the episode goes on undisturbed
+                _, _, terminated, truncated, info = env.step(ACTION)
+            assert np.isfinite(info["rho"]) and not terminated
+        finally:
+            env.close()
+    finally:
+        listener.close()
+    assert service.process.poll() is None and monitor.process.poll() is None
+
+
+def test_bad_start_value_is_refused_with_the_cosim_message(monitor, cosim):
+    run, service = cosim
+    env = remote_env(run, monitor, service)
+    try:
+        with pytest.raises(RemoteRefused, match=r"start value override 'nonsense': write it as instance.variable"):
+            env.reset(seed=1, options={"start_values": {"nonsense": 1.0}})
+        env.reset(seed=1)
+    finally:
+        env.close()
+
+
+def test_killed_monitor_is_reported_at_once_and_a_restarted_one_serves_new_episodes():
+    first = start_monitor()
+    run = new_run()
+    cosim = start_cosim(run, (first.endpoint,))
+    env = remote_env(run, first, cosim)
+    try:
+        env.reset(seed=2)
+        for _ in range(5):
+            env.step(ACTION)
+        first.process.kill()
+        # noticed through the liveliness token (milliseconds), not the 2 s reply timeout
+        with pytest.raises(MonitorUnavailable, match="no monitor is alive .*liveliness token disappeared"):
+            for _ in range(100):
+                env.step(ACTION)
+        second = start_monitor(connect=(cosim.endpoint,))
+        try:
+            observation, info = env.reset(seed=2)
+            reference = CarFollowingEnv()
+            expected, expected_info = reference.reset(seed=2)
+            rows = [env.step(ACTION) for _ in range(30)]
+            expected_rows = [reference.step(ACTION) for _ in range(30)]
+            reference.close()
+            assert info["rho"] == expected_info["rho"]
+            assert [r[1:4] + (r[4]["rho"],) for r in rows] == [r[1:4] + (r[4]["rho"],) for r in expected_rows]
+        finally:
+            launch.stop(second)
+    finally:
+        env.close()
+        launch.stop(cosim)
+        launch.stop(first)
+
+
+def test_waiting_client_ends_the_episode_and_continues_when_the_monitor_returns():
+    first = start_monitor()
+    run = new_run()
+    cosim = start_cosim(run, (first.endpoint,))
+    env = remote_env(run, first, cosim, monitor_wait_s=30.0)
+    try:
+        env.reset(seed=3)
+        env.step(ACTION)
+        launch.stop(first)
+        _, reward, terminated, truncated, info = env.step(ACTION)
+        assert truncated and not terminated and reward == 0.0 and "no monitor is alive" in info["monitor_error"]
+        second = start_monitor(connect=(cosim.endpoint,))
+        try:
+            _, info = env.reset(seed=3)
+            _, _, _, _, info = env.step(ACTION)
+            assert np.isfinite(info["rho"])
+        finally:
+            launch.stop(second)
+    finally:
+        env.close()
+        launch.stop(cosim)
+
+
+def test_crashed_cosim_is_reported_and_the_monitor_keeps_serving_other_runs(monitor, cosim):
+    other_run, other = cosim
+    run = new_run()
+    doomed = start_cosim(run, (monitor.endpoint,))
+    env = remote_env(run, monitor, doomed)
+    survivor = remote_env(other_run, monitor, other)
+    try:
+        env.reset(seed=5)
+        env.step(ACTION)
+        os.kill(doomed.process.pid, signal.SIGSEGV)  # what a segfaulting FMU does to its process
+        with pytest.raises(CosimUnavailable, match=f"run {run} worker 0: the cosim process is gone"):
+            for _ in range(100):
+                env.step(ACTION)
+        assert doomed.process.wait(5) == -signal.SIGSEGV
+        survivor.reset(seed=5)
+        _, _, _, _, info = survivor.step(ACTION)
+        assert np.isfinite(info["rho"])
+    finally:
+        env.close()
+        survivor.close()
+        launch.stop(doomed)
+
+
+@pytest.fixture(scope="module")
+def faulty_scenario(tmp_path_factory) -> Path:
+    """The default scenario plus a third-party FMU (pythonfmu's ForceCar) that fails at t = 0.5 s."""
+    out = tmp_path_factory.mktemp("faulty")
+    pythonfmu = Path(sys.executable).parent / "pythonfmu"
+    subprocess.run([str(pythonfmu), "build", "-f", str(THIRD_PARTY / "ForceCar.py"), "-d", str(out)],
+                   check=True, capture_output=True, text=True)
+    text = DEFAULT_SCENARIO.read_text().replace('fmu = "../build/fmus/', f'fmu = "{DEFAULT_SCENARIO.parent.parent}/build/fmus/')
+    text += (f'\n[instances.faulty]\nfmu = "{out / "ForceCar.fmu"}"\n'
+             "parameters = { start_speed = 20.0, mass = 1500.0, fail_at_time = 0.5 }\n")
+    path = out / "faulty.toml"
+    path.write_text(text)
+    return path
+
+
+def test_fmu_failure_names_the_instance_as_in_process(monitor, faulty_scenario):
+    run = new_run()
+    cosim = launch.start("cosim", ["cosim", "serve", str(faulty_scenario), "--run", run, "--lifetime", "120",
+                                   "--connect", monitor.endpoint], f"tcp/127.0.0.1:{launch.free_port()}")
+    results = []
+    zenoh = {"run": run, "connect": [monitor.endpoint, cosim.endpoint]}
+    try:
+        for options in (zenoh, {}):
+            env = CarFollowingEnv(scenario=str(faulty_scenario), zenoh=options)
+            try:
+                env.reset(seed=6)
+                steps = [env.step(ACTION) for _ in range(6)]
+                results.append(steps[-1])
+                assert np.isfinite(steps[-2][4]["rho"])  # the step before the failure was monitored
+            finally:
+                env.close()
+    finally:
+        launch.stop(cosim)
+    (_, reward, terminated, truncated, info), (_, reward_in, terminated_in, _, info_in) = results
+    assert terminated and not truncated and reward == 0.0
+    assert "instance 'faulty'" in info["fmu_error"] and "failed at t=0.5 s" in info["fmu_error"]
+    assert info["fmu_error"] == info_in["fmu_error"] and terminated_in and reward_in == 0.0
+
+
+def test_sigterm_stops_every_service_cleanly_within_a_second():
+    monitor = start_monitor()
+    cosim = start_cosim(new_run(), (monitor.endpoint,))
+    for service in (cosim, monitor):
+        assert launch.stop(service, grace_s=1.0) == 0, service.log()[-2000:]
+        assert service.stop_seconds is not None  # exited on SIGTERM, not killed after the grace period
