@@ -1,7 +1,8 @@
 """One writer for metrics: JSONL (every row), CSV per kind, TensorBoard scalars.
 
-Rows are keyed by episode. After a resume from a checkpoint at episode E, rows written after E
-by the killed process are dropped first (files rewritten, TensorBoard events purged from the
+Every row has an "episode" key: the 0-based index of the training episode it belongs to (or,
+for an evaluation, of the last training episode before it). After a resume from a checkpoint
+taken after E episodes, rows of episodes >= E written by the killed process are dropped first (files rewritten, TensorBoard events purged from the
 checkpoint's step), so every episode appears exactly once.
 """
 
@@ -20,8 +21,8 @@ class MetricsLog:
     """Append-only metrics of one run folder.
 
     :param run_dir: the run folder.
-    :param keep_until: on resume, the checkpoint's episode count and step (rows of later
-        episodes are removed); None for a fresh run.
+    :param keep_until: on resume, the checkpoint's (episode count, step): rows of episodes at
+        or after that count and TensorBoard events after that step are removed; None for a fresh run.
     """
 
     def __init__(self, run_dir: Path, keep_until: tuple[int, int] | None = None) -> None:
@@ -32,7 +33,7 @@ class MetricsLog:
         rows: list[dict[str, Any]] = []
         if keep_until is not None and self.jsonl_path.exists():
             rows = [json.loads(line) for line in self.jsonl_path.read_text().splitlines() if line.strip()]
-            rows = [row for row in rows if row["episode"] <= keep_until[0]]
+            rows = [row for row in rows if row["episode"] < keep_until[0]]
         self.jsonl_path.write_text("".join(json.dumps(row) + "\n" for row in rows))
         for kind, path in self.csv_paths.items():
             kept = [{k: v for k, v in row.items() if k != "kind"} for row in rows if row["kind"] == kind]

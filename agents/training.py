@@ -263,7 +263,7 @@ class Trainer:
                     self.checkpoint()
         finally:
             bar.close()
-        if not self.last_evaluation or self.last_evaluation.get("episode") != self.episode:
+        if self.last_evaluation.get("episode") != self.episode - 1:
             self._evaluate_and_log(metrics)
         self.checkpoint()
         metrics.flush()
@@ -272,9 +272,9 @@ class Trainer:
 
     def _evaluate_and_log(self, metrics: MetricsLog) -> None:
         _, summary = self.evaluate()
-        self.last_evaluation = {"episode": self.episode, "step": self.step, **summary}
+        self.last_evaluation = {"episode": self.episode - 1, "step": self.step, **summary}
         metrics.write("eval", self.step, self.last_evaluation)
-        log.info("evaluation after episode %d: return %.1f ± %.1f", self.episode,
+        log.info("evaluation after %d episodes: return %.1f ± %.1f", self.episode,
                  summary["return_mean"], summary["return_std"])
 
 

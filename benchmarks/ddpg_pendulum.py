@@ -1,0 +1,120 @@
+"""DDPG on Pendulum-v1: training speed side by side with Stable-Baselines3, then learning quality.
+
+Speed: our DDPG and SB3's DDPG with the same networks (400-300 actor and critic), batch 256,
+one update per environment step, Gaussian noise 0.1, gamma 0.98, on the same environment, each
+timed over the same number of steps (a random warm-up episode, then learning), alternating
+rounds so a slow moment of the shared machine hits both. Env steps/s without learning too.
+
+Quality: RL-Zoo's DDPG hyper-parameters for Pendulum-v1 (20k steps, learning starts at 10k,
+400-300 nets, lr 1e-3, gamma 0.98, noise 0.1, batch 256); RL-Zoo reports -152 ± 94 after 20k
+steps. Evaluated on 10 fixed evaluation episodes with the deterministic policy.
+
+Run: ``python -m benchmarks.ddpg_pendulum`` (several minutes; ``--quick`` for a short check).
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from benchmarks.report import write_report
+
+SPEED_STEPS = 1200  # 6 episodes: 1 random warm-up + 5 learning
+LEARNING_STARTS = 200
+ROUNDS = 2
+
+
+def _ours_steps_per_s(seed: int) -> float:
+    from agents.config import config_from_dict
+    from agents.training import Trainer
+
+    cfg = config_from_dict(
+        {"seed": seed, "train": {"total_steps": SPEED_STEPS, "learning_starts": LEARNING_STARTS, "progress": False}}
+    )
+    with tempfile.TemporaryDirectory() as folder:
+        trainer = Trainer(cfg, Path(folder))
+        started = time.perf_counter()
+        while trainer.step < SPEED_STEPS:
+            trainer.run_episode()
+        return trainer.step / (time.perf_counter() - started)
+
+
+def _sb3_steps_per_s(seed: int) -> float:
+    import gymnasium as gym
+    from stable_baselines3 import DDPG
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    env = gym.make("Pendulum-v1")
+    model = DDPG(
+        "MlpPolicy", env, learning_rate=1e-3, buffer_size=200_000, learning_starts=LEARNING_STARTS,
+        batch_size=256, tau=0.005, gamma=0.98, train_freq=1, gradient_steps=1,
+        action_noise=NormalActionNoise(np.zeros(1), 0.1 * np.ones(1)),
+        policy_kwargs={"net_arch": [400, 300]}, seed=seed, device="cpu", verbose=0,
+    )
+    started = time.perf_counter()
+    model.learn(SPEED_STEPS)
+    return SPEED_STEPS / (time.perf_counter() - started)
+
+
+def _env_steps_per_s(steps: int = 20_000) -> float:
+    import gymnasium as gym
+
+    env = gym.make("Pendulum-v1")
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-2, 2, (steps, 1)).astype(np.float32)
+    started = time.perf_counter()
+    for action in actions:
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    return steps / (time.perf_counter() - started)
+
+
+def _quality(seed: int, total_steps: int, learning_starts: int) -> dict[str, float]:
+    from agents.config import config_from_dict
+    from agents.training import train
+
+    folder = Path(tempfile.mkdtemp(prefix="ddpg-pendulum-"))
+    try:
+        cfg = config_from_dict({"seed": seed, "train": {
+            "total_steps": total_steps, "learning_starts": learning_starts, "eval_episodes": 10,
+            "checkpoint_every": 100, "progress": False}})
+        started = time.perf_counter()
+        result = train(cfg, folder / "run")
+        return {**result.evaluation, "train_s": time.perf_counter() - started}
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def main(quick: bool = False) -> None:
+    rows = []
+    ours, theirs = [], []
+    for round_ in range(ROUNDS):
+        ours.append(_ours_steps_per_s(round_))
+        theirs.append(_sb3_steps_per_s(round_))
+    ours_sps, sb3_sps = float(np.median(ours)), float(np.median(theirs))
+    env_sps = _env_steps_per_s()
+    rows.append({"measure": "train steps/s, pomsrl DDPG", "value": ours_sps})
+    rows.append({"measure": "train steps/s, SB3 DDPG", "value": sb3_sps})
+    rows.append({"measure": "speed ratio pomsrl / SB3", "value": ours_sps / sb3_sps})
+    rows.append({"measure": "env steps/s (no learning)", "value": env_sps})
+    steps, starts = (2000, 500) if quick else (20_000, 10_000)
+    quality = _quality(seed=0, total_steps=steps, learning_starts=starts)
+    rows.append({"measure": f"eval return after {steps} steps (mean)", "value": quality["return_mean"]})
+    rows.append({"measure": f"eval return after {steps} steps (std)", "value": quality["return_std"]})
+    rows.append({"measure": "training wall time (s)", "value": quality["train_s"]})
+    write_report(
+        "ddpg_pendulum", rows,
+        rounds={"ours": ours, "sb3": theirs}, torch_threads=torch.get_num_threads(),
+        rl_zoo_reference="DDPG Pendulum-v1: -152 +/- 94 after 20k steps", quick=quick,
+    )
+
+
+if __name__ == "__main__":
+    main(quick="--quick" in sys.argv[1:])

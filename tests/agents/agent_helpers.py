@@ -1,0 +1,62 @@
+"""Helpers of the training tests: a tiny config, a Pendulum that reports rho, row comparison."""
+
+import math
+
+import gymnasium as gym
+
+from agents.config import RunConfig, config_from_dict
+
+
+class PendulumWithRho(gym.Wrapper):
+    """Pendulum reporting info["rho"] = robustness of "cos(theta) > 0" (upright half), a stand-in
+    for an attached monitor, and optionally a NaN reward from step ``nan_after`` on."""
+
+    def __init__(self, env: gym.Env, nan_after: int = -1) -> None:
+        super().__init__(env)
+        self.nan_after = nan_after
+        self.steps = 0
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.steps += 1
+        info = {**info, "rho": float(obs[0])}  # obs[0] = cos(theta)
+        if 0 <= self.nan_after <= self.steps:
+            reward = math.nan
+        return obs, reward, terminated, truncated, info
+
+
+gym.register("tests/PendulumRho-v0", entry_point=lambda **kw: PendulumWithRho(gym.make("Pendulum-v1"), **kw))
+
+
+def tiny(algo: str = "ddpg", **sections) -> RunConfig:
+    """A config that trains in about a second: small nets, few steps."""
+    values = {
+        "algo": algo,
+        "env": {"id": "tests/PendulumRho-v0"},
+        "agent": {"actor_hidden": [16, 16], "critic_hidden": [16, 16], "batch_size": 16},
+        "replay": {"capacity": 5000, "resort_every": 50},
+        "train": {"total_steps": 600, "learning_starts": 100, "checkpoint_every": 1, "eval_episodes": 1,
+                  "progress": False},
+    }
+    for name, value in sections.items():
+        if isinstance(value, dict):
+            values[name] = {**values.get(name, {}), **value}
+        else:
+            values[name] = value
+    return config_from_dict(values)
+
+
+def comparable(rows):
+    """Metric rows without wall-clock columns."""
+    return [{k: v for k, v in row.items() if k != "steps_per_s"} for row in rows]
+
+
+def same_rows(a, b):
+    """Rows equal, NaN equal to NaN."""
+    assert len(a) == len(b)
+    for x, y in zip(comparable(a), comparable(b)):
+        assert x.keys() == y.keys()
+        for key in x:
+            both_nan = isinstance(x[key], float) and math.isnan(x[key]) and math.isnan(y[key])
+            assert both_nan or x[key] == y[key], (key, x[key], y[key])
+

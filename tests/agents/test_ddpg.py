@@ -1,0 +1,71 @@
+"""DDPG pieces: soft update math, one update against a hand-written computation, noise."""
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from agents.config import AgentConfig
+from agents.ddpg import DDPG
+from agents.networks import soft_update
+from agents.noise import GaussianNoise, OrnsteinUhlenbeckNoise
+from agents.replay import ReplaySample
+
+
+def test_soft_update_is_polyak_averaging():
+    torch.manual_seed(0)
+    source, target = torch.nn.Linear(4, 3), torch.nn.Linear(4, 3)
+    before = [p.detach().clone() for p in target.parameters()]
+    soft_update(target, source, 0.1)
+    for old, new, src in zip(before, target.parameters(), source.parameters()):
+        torch.testing.assert_close(new, 0.1 * src + 0.9 * old)
+    soft_update(target, source, 1.0)
+    for new, src in zip(target.parameters(), source.parameters()):
+        torch.testing.assert_close(new, src)
+
+
+def _batch(rng, n, obs_dim, action_dim):
+    f = lambda *shape: rng.standard_normal(shape).astype(np.float32)  # noqa: E731
+    return ReplaySample(f(n, obs_dim), np.tanh(f(n, action_dim)), f(n), f(n, obs_dim),
+                        (rng.random(n) < 0.3).astype(np.float32), f(n), np.arange(n), rng.random(n).astype(np.float32))
+
+
+def test_one_update_matches_a_hand_written_ddpg_step():
+    torch.manual_seed(1)
+    cfg = AgentConfig(actor_hidden=(8,), critic_hidden=(8,), gamma=0.9, tau=0.05, actor_lr=1e-2, critic_lr=1e-2)
+    agent = DDPG(3, 2, cfg)
+    reference = copy.deepcopy(agent)
+    batch = _batch(np.random.default_rng(0), 16, 3, 2)
+    result = agent.update(batch)
+
+    t = {k: torch.from_numpy(v) for k, v in batch._asdict().items() if k != "indices"}
+    y = t["rewards"] + 0.9 * (1 - t["terminated"]) * reference.critic_target(
+        t["next_observations"], reference.actor_target(t["next_observations"])).detach()
+    q = reference.critic(t["observations"], t["actions"])
+    critic_loss = (t["weights"] * (q - y) ** 2).mean()
+    np.testing.assert_allclose(result.td_errors, (q - y).detach().numpy(), rtol=1e-5, atol=1e-6)
+    assert result.critic_loss.item() == pytest.approx(critic_loss.item(), rel=1e-5)
+    # The critic moved by one Adam step: its first step is lr * sign(grad) for every weight.
+    reference.critic_optimizer.zero_grad()
+    critic_loss.backward()
+    for p_new, p_old in zip(agent.critic.parameters(), reference.critic.parameters()):
+        expected = p_old - 1e-2 * torch.sign(p_old.grad)
+        torch.testing.assert_close(p_new, expected, atol=1e-6, rtol=1e-4)
+    # Targets moved towards the updated networks by tau.
+    for target, old, new in zip(agent.critic_target.parameters(), reference.critic_target.parameters(),
+                                agent.critic.parameters()):
+        torch.testing.assert_close(target, 0.05 * new + 0.95 * old)
+
+
+def test_noise_statistics_and_reset():
+    gaussian = GaussianNoise(2, 0.3, seed=0)
+    draws = np.array([gaussian() for _ in range(5000)])
+    assert draws.std(axis=0) == pytest.approx([0.3, 0.3], rel=0.05)
+    ou = OrnsteinUhlenbeckNoise(1, 0.2, seed=0, theta=0.5, dt=0.1)
+    xs = np.array([ou()[0] for _ in range(20000)])
+    # Stationary variance of the Euler-discretised OU process: sigma^2 dt / (1 - (1 - theta dt)^2).
+    stationary = 0.2**2 * 0.1 / (1 - (1 - 0.05) ** 2)
+    assert xs[1000:].var() == pytest.approx(stationary, rel=0.1)
+    ou.reset()
+    assert np.all(ou.x == 0)
