@@ -1,0 +1,58 @@
+"""Configuration: algorithms as presets, clear errors for unknown keys and contradictions, CLI."""
+
+import pytest
+
+from agents.config import ALGORITHMS, config_from_dict, load_config
+from agents.errors import AgentConfigError
+from pomsrl.cli import main
+
+
+def test_the_four_algorithms_are_presets_of_one_config():
+    ddpg, rrs, rper, pom = (config_from_dict({}, algo=name) for name in ALGORITHMS)
+    assert (ddpg.eta, ddpg.replay.kind, ddpg.agent.history) == (0.0, "uniform", 1)
+    assert (rrs.eta, rrs.replay.kind, rrs.agent.history) == (1.0, "uniform", 1)
+    assert (rper.eta, rper.replay.kind, rper.agent.history) == (0.0, "rper", 1)
+    assert (pom.eta, pom.replay.kind, pom.agent.history) == (1.0, "rper", 41)
+    assert not ddpg.needs_rho and rrs.needs_rho and rper.needs_rho and pom.needs_rho
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [
+        ({"algo": "td3"}, "unknown algorithm 'td3'; valid: ddpg, rrs-sddpg, rper-sddpg, pom-sddpg"),
+        ({"sead": 1}, "unknown config key(s) sead in the top level; valid keys: algo, seed, eta, env, agent, replay, train"),
+        ({"agent": {"hiden": [3]}}, "unknown config key(s) hiden in [agent]; valid keys: actor_hidden,"),
+        ({"eta": 0.5}, "algorithm 'ddpg': no reward shaping means eta = 0, the config sets eta = 0.5"),
+        ({"algo": "rrs-sddpg", "eta": 0}, "algorithm 'rrs-sddpg': reward shaping needs eta > 0"),
+        ({"algo": "rper-sddpg", "replay": {"kind": "per"}}, 'it replays with replay.kind = "rper"'),
+        ({"agent": {"history": 5}}, "the h-history belongs to pom-sddpg"),
+        ({"replay": {"kind": "lifo"}}, "replay.kind = 'lifo' is not valid; choose one of uniform, per, rper"),
+        ({"replay": {"priority": "score"}}, "choose one of rank, inverse-score"),
+        ({"agent": {"batch_size": 2.5}}, "config key agent.batch_size must be int, got 2.5"),
+        ({"agent": {"tau": 0}}, "agent.tau must be in (0, 1], got 0.0"),
+        ({"train": 3}, "config key train must be a table [train], got 3"),
+    ],
+)
+def test_bad_configs_are_refused_with_the_fix(values, message):
+    with pytest.raises(AgentConfigError) as error:
+        config_from_dict(values)
+    assert message in str(error.value)
+
+
+def test_toml_file_and_command_line_overrides(tmp_path):
+    path = tmp_path / "run.toml"
+    path.write_text('algo = "rper-sddpg"\nseed = 3\n[replay]\nk1 = 2\nreward_norm = "printed"\n')
+    cfg = load_config(path, seed=7)
+    assert (cfg.algo, cfg.seed, cfg.replay.k1, cfg.replay.reward_norm) == ("rper-sddpg", 7, 2.0, "printed")
+    assert cfg.replay.alpha == 0.7  # the preset's default survives a partial [replay] table
+    path.write_text("seed = [")
+    with pytest.raises(AgentConfigError, match="is not valid TOML"):
+        load_config(path)
+
+
+def test_cli_reports_config_errors_without_a_traceback(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text("[agent]\nlayers = 3\n")
+    assert main(["train", "--config", str(path), "--out", str(tmp_path / "run")]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("pomsrl train: error: ") and "unknown config key(s) layers in [agent]" in err
