@@ -40,6 +40,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     disturbance.add_argument("--out", type=Path, default=Path("runs/disturbance"), help="study folder")
     disturbance.set_defaults(handler=_disturbance)
 
+    compare = kinds.add_parser("compare", help="train every algorithm over the same seeds and compare them")
+    compare.add_argument("--algos", default="ddpg,rrs-sddpg,rper-sddpg,pom-sddpg",
+                         help="comma-separated algorithms (default: all four)")
+    compare.add_argument("--seeds", type=_seeds, default=tuple(range(5)), help="seed count or list (default 5)")
+    compare.add_argument("--episodes", type=int, default=60, help="training episodes per run (default 60)")
+    compare.add_argument("--config", type=Path, default=None, help="shared training config (default configs/car_following.toml)")
+    compare.add_argument("--jobs", type=int, default=0, help="parallel runs (default: CPU cores)")
+    compare.add_argument("--aggregate-only", action="store_true", help="only rebuild the report from the run folders")
+    compare.add_argument("--out", type=Path, default=Path("runs/compare"), help="comparison folder")
+    compare.set_defaults(handler=_compare)
+
 
 def _disturbance(args: argparse.Namespace) -> int:
     from pomsrl.experiments.disturbance import DisturbanceConfig, run_disturbance_study
@@ -52,4 +63,22 @@ def _disturbance(args: argparse.Namespace) -> int:
         print(f"{row['eps']:6g}  {row['violating_episodes']:4d}/{row['episodes']:<4d}  {row['first_violation_s']:>30}  "
               f"{row['min_rho']:>28}  {row['collisions']}")
     print(f"wrote {args.out}/ (fig6_gaps.png, fig7_monitoring.png, table.csv, summary.json, traces.npz)")
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from pomsrl.experiments.aggregate import write_report
+    from pomsrl.experiments.compare import DEFAULT_CONFIG, CompareConfig, run_comparison
+
+    algos = tuple(a.strip() for a in args.algos.split(",") if a.strip())
+    config = CompareConfig(algos=algos, seeds=args.seeds, episodes=args.episodes,
+                           config=str(args.config or DEFAULT_CONFIG), jobs=args.jobs)
+    if not args.aggregate_only:
+        run_comparison(config, args.out)
+    summary = write_report(args.out, algos, args.seeds)
+    for row in summary["rows"]:
+        print(f"{row['algo']:>11}: episodes to threshold {row['episodes_to_threshold']} (reached {row['reached']}), "
+              f"final eval return {row['final_eval_return']}, training collisions {row['train_collisions']}")
+    print("\n".join(summary["conclusion"]))
+    print(f"wrote {args.out}/report.md, summary.json, fig8_returns.png, fig_safety.png")
     return 0
