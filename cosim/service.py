@@ -116,9 +116,9 @@ def serve(config: CosimServiceConfig, ready: Callable[[], None] | None = None) -
     keys = Keys(config.run, config.worker)
     scenario = load_scenario(config.scenario)
     with CoSimulation(scenario) as sim:
-        loop = ServiceLoop(open_session(config.zenoh))
+        loop = ServiceLoop(open_session(config.zenoh), lambda key, payload: service.handle(key, payload))
         service = CosimService(sim, keys, loop)
         loop.subscribe(keys.action)
         token = loop.session.liveliness().declare_token(keys.cosim_token)  # noqa: F841 (lives with the session)
         logger.info("cosim serves %s for run %s worker %s", scenario.name, keys.run, keys.worker)
-        loop.run(service.handle, lifetime_s=config.lifetime_s, ready=ready)
+        loop.run(lifetime_s=config.lifetime_s, ready=ready)

@@ -235,7 +235,7 @@ class _DelayedSender:
 
 def serve(config: MonitorServiceConfig, ready: Callable[[], None] | None = None) -> None:
     """Run the monitor service until SIGTERM/SIGINT or the lifetime ends."""
-    loop = ServiceLoop(open_session(config.zenoh))
+    loop = ServiceLoop(open_session(config.zenoh), lambda key, payload: service.handle(key, payload))
     service = MonitorService(config, loop)
     zid = str(loop.session.zid())
     info = json.dumps(service.config.describe()).encode()
@@ -246,6 +246,6 @@ def serve(config: MonitorServiceConfig, ready: Callable[[], None] | None = None)
     token = loop.session.liveliness().declare_token(monitor_token(zid))  # noqa: F841
     logger.info("monitor %s serves %s", zid, service.formula)
     try:
-        loop.run(service.handle, lifetime_s=config.lifetime_s, ready=ready)
+        loop.run(lifetime_s=config.lifetime_s, ready=ready)
     finally:
         service.close()

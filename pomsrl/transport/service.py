@@ -1,19 +1,21 @@
 """The run loop the cosim and monitor services share.
 
-Zenoh delivers samples on its own threads; a service's callbacks only copy the bytes into a
-bounded queue, and the main thread does the work (FMU steps, monitor updates). That keeps CPU
-work off Zenoh's threads (one busy Python thread there pushed the p99 latency from 0.3 ms to
-9-20 ms here) and lets SIGTERM/SIGINT stop the loop between two messages: the session is then
-closed (its liveliness token disappears at once) and the process exits within a second.
+Zenoh delivers samples on its own threads. A service handles each sample right there, under
+one lock (so handlers never run concurrently): the work per message is short (an FMU step,
+a monitor update: tens of microseconds), and a hand-off to the main thread through a queue
+cost about 100 us per hop on this machine (measured in benchmarks/zenoh_step.py before this
+design). No learning or other long CPU work ever runs in a service process, so nothing competes
+with Zenoh's threads for the GIL (one busy Python thread pushed Zenoh's p99 from 0.3 ms to
+9-20 ms here). The main thread only waits for SIGTERM/SIGINT or the lifetime; it then closes
+the session (its liveliness token disappears at once) and the process exits within a second.
 
-When the queue is full, new samples are dropped and counted (DESIGN.md: no unbounded queue
-between processes); in lockstep operation the queue holds at most one message per worker.
+Zenoh's own transmission queues are bounded; with BLOCK congestion control a publisher waits
+(bounded by Zenoh's timeout) rather than drop a lockstep message (DESIGN.md: bounded channels).
 """
 
 from __future__ import annotations
 
 import logging
-import queue
 import signal
 import threading
 import time
@@ -29,27 +31,25 @@ POLL_S = 0.1
 
 
 class ServiceLoop:
-    """Queue, stop flag and signal handlers of one service process.
+    """Subscriptions, stop flag and signal handlers of one service process.
 
     :param session: an open Zenoh session (closed by :meth:`run` on exit).
-    :param queue_size: bound of the inbox (samples beyond it are dropped and counted).
+    :param handle: ``handle(key, payload)`` for every sample; it must catch what bad input raises.
     """
 
-    def __init__(self, session, *, queue_size: int = 1024) -> None:
+    def __init__(self, session, handle: Callable[[str, bytes], None]) -> None:
         self.session = session
-        self.inbox: queue.Queue[tuple[str, bytes]] = queue.Queue(queue_size)
-        self.dropped = 0
+        self._handle = handle
+        self._lock = threading.Lock()
         self._stop = threading.Event()
         self._subscribers: list = []
 
     def subscribe(self, key_expr: str) -> None:
-        """Queue every sample on ``key_expr`` (the subscriber lives as long as the loop)."""
+        """Handle every sample on ``key_expr`` (the subscriber lives as long as the loop)."""
         def on_sample(sample) -> None:
-            try:
-                self.inbox.put_nowait((str(sample.key_expr), sample.payload.to_bytes()))
-            except queue.Full:
-                self.dropped += 1
-                logger.warning("inbox full (%d): dropped a sample on %s", self.inbox.maxsize, sample.key_expr)
+            with self._lock:
+                if not self._stop.is_set():
+                    self._handle(str(sample.key_expr), sample.payload.to_bytes())
 
         self._subscribers.append(self.session.declare_subscriber(key_expr, on_sample))
 
@@ -63,13 +63,8 @@ class ServiceLoop:
         """Ask the loop to finish (safe from signal handlers and other threads)."""
         self._stop.set()
 
-    def run(self, handle: Callable[[str, bytes], None], *, lifetime_s: float | None = None,
-            ready: Callable[[], None] | None = None) -> None:
-        """Handle queued samples until stopped, a signal arrives, or ``lifetime_s`` passes.
-
-        ``handle(key, payload)`` may raise :class:`~pomsrl.transport.errors.ProtocolError`
-        (logged by the caller's error path) but must not raise anything else for bad input.
-        """
+    def run(self, *, lifetime_s: float | None = None, ready: Callable[[], None] | None = None) -> None:
+        """Serve until stopped, SIGTERM/SIGINT arrives, or ``lifetime_s`` passes; then close the session."""
         previous = {}
         if threading.current_thread() is threading.main_thread():
             for number in (signal.SIGTERM, signal.SIGINT):
@@ -78,20 +73,17 @@ class ServiceLoop:
         try:
             if ready is not None:
                 ready()
-            while not self._stop.is_set():
+            while not self._stop.wait(POLL_S):
                 if deadline is not None and time.monotonic() > deadline:
                     logger.info("lifetime of %.1f s reached: stopping", lifetime_s)
                     break
-                try:
-                    key, payload = self.inbox.get(timeout=POLL_S)
-                except queue.Empty:
-                    continue
-                handle(key, payload)
         finally:
+            self._stop.set()
             for number, handler in previous.items():
                 signal.signal(number, handler)
-            for subscriber in self._subscribers:
-                subscriber.undeclare()
+            with self._lock:  # let a message being handled finish
+                for subscriber in self._subscribers:
+                    subscriber.undeclare()
             self.session.close()
 
 
