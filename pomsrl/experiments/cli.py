@@ -51,6 +51,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     compare.add_argument("--out", type=Path, default=Path("runs/compare"), help="comparison folder")
     compare.set_defaults(handler=_compare)
 
+    report = kinds.add_parser("report", help="assemble docs/results.md from the experiments' folders")
+    report.add_argument("--disturbance", type=Path, default=Path("runs/disturbance"), help="disturbance study folder")
+    report.add_argument("--compare", type=Path, default=Path("runs/compare"), help="comparison folder")
+    report.add_argument("--out", type=Path, default=Path("docs/results.md"), help="markdown file to write")
+    report.set_defaults(handler=_report)
+
 
 def _disturbance(args: argparse.Namespace) -> int:
     from pomsrl.experiments.disturbance import DisturbanceConfig, run_disturbance_study
@@ -81,4 +87,12 @@ def _compare(args: argparse.Namespace) -> int:
               f"final eval return {row['final_eval_return']}, training collisions {row['train_collisions']}")
     print("\n".join(summary["conclusion"]))
     print(f"wrote {args.out}/report.md, summary.json, fig8_returns.png, fig_safety.png")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from pomsrl.experiments.report import write_results
+
+    path = write_results(args.disturbance, args.compare, args.out)
+    print(f"wrote {path} and its figures in {path.parent / 'results'}/")
     return 0
