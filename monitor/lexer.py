@@ -20,13 +20,14 @@ KEYWORDS = {
 # Future-time operators users may reach for out of habit: named in the error hint.
 FUTURE_OPERATORS = {"always", "eventually", "until", "next", "G", "F", "U", "X"}
 
+# One match per token: leading whitespace, then number | name | operator | any other
+# character (reported as a stray). findall() returns plain tuples, the cheapest form.
 _TOKEN = re.compile(
-    r"(?P<ws>\s+)"
-    r"|(?P<number>(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)"
-    r"|(?P<name>[A-Za-z_][A-Za-z0-9_]*)"
-    r"|(?P<op>->|>=|<=|==|!=|&&|\|\||[<>+\-*/^()\[\],:!&|~=])"
-    r"|(?P<bad>.)",
-    re.DOTALL,
+    r"(\s*)(?:"
+    r"((?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)"
+    r"|([A-Za-z_][A-Za-z0-9_]*)"
+    r"|(->|>=|<=|==|!=|&&|\|\||[<>+\-*/^()\[\],:!&|~=])"
+    r"|(\S))"
 )
 
 SYMBOL_HINTS = {
@@ -54,19 +55,21 @@ class Token(NamedTuple):
 def tokenize(text: str) -> list[Token]:
     """Split ``text`` into tokens, ending with an 'end' token; SpecError on a stray character."""
     tokens: list[Token] = []
-    for match in _TOKEN.finditer(text):
-        kind = match.lastgroup
-        if kind == "ws":
-            continue
-        word = match.group()
-        if kind == "bad":
-            raise SpecError(f"unexpected character {word!r}", text, match.start(),
+    append = tokens.append
+    position = 0
+    for space, number, name, operator, stray in _TOKEN.findall(text):
+        position += len(space)
+        if number:
+            word, kind = number, "number"
+        elif name:
+            word, kind = name, "keyword" if name in KEYWORDS else "name"
+        elif operator:
+            word, kind = operator, operator
+        else:
+            raise SpecError(f"unexpected character {stray!r}", text, position,
                             hint="a spec uses signal names, numbers, + - * / ^, comparisons "
                                  "> < >= <=, parentheses, [a, b] intervals and word operators")
-        if kind == "name" and word in KEYWORDS:
-            kind = "keyword"
-        elif kind == "op":
-            kind = word
-        tokens.append(Token(kind, word, match.start(), match.end()))
-    tokens.append(Token("end", "", len(text), len(text)))
+        append(Token(kind, word, position, position + len(word)))
+        position += len(word)
+    append(Token("end", "", len(text), len(text)))
     return tokens

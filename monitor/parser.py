@@ -35,19 +35,18 @@ class _Parser:
         self.text = text
         self.tokens = tokenize(text)
         self.index = 0
+        self.token = self.tokens[0]
+        """The current token (an attribute, not a property: the parser reads it constantly)."""
         self.signals = signals
         self.nesting = 0
         self.heights: dict[int, int] = {}
 
     # --- helpers ---------------------------------------------------------------------
-    @property
-    def token(self) -> Token:
-        return self.tokens[self.index]
-
     def advance(self) -> Token:
-        token = self.tokens[self.index]
+        token = self.token
         if token.kind != "end":
             self.index += 1
+            self.token = self.tokens[self.index]
         return token
 
     def canonical(self, token: Token) -> str:
