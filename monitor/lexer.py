@@ -24,7 +24,7 @@ FUTURE_OPERATORS = {"always", "eventually", "until", "next", "G", "F", "U", "X"}
 # character (reported as a stray). findall() returns plain tuples, the cheapest form.
 _TOKEN = re.compile(
     r"(\s*)(?:"
-    r"((?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)"
+    r"((?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?)"
     r"|([A-Za-z_][A-Za-z0-9_]*)"
     r"|(->|>=|<=|==|!=|&&|\|\||[<>+\-*/^()\[\],:!&|~=])"
     r"|(\S))"
