@@ -27,6 +27,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "pomsrl.experiments.cli",
     "cosim.service_cli",
     "monitor.service_cli",
+    "pomsrl.demo",
 )
 
 

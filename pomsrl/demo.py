@@ -1,0 +1,178 @@
+"""``pomsrl demo``: the product's shape in one command.
+
+Starts ``pomsrl monitor serve`` and ``pomsrl cosim serve`` as separate processes on loopback,
+runs a few episodes of the car-following environment over Zenoh (the env's third process is
+this one) with a baseline policy, writes what happened to the output folder, and stops both
+services with SIGTERM. Files written (docs/protocol.md, "The demo"):
+
+- ``config.toml`` — the resolved demo and environment configuration (re-runnable);
+- ``episodes.csv`` — one row per episode: seed, steps, return, min robustness, violations, end;
+- ``steps.csv`` — one row per step: action, reward, rho, gaps and speeds;
+- ``summary.json`` — totals, step latency, dropped stale replies, how each service stopped;
+- ``logs/monitor.log``, ``logs/cosim.log`` — the services' own logs.
+
+Rows are written as episodes finish, so a failure (a service lost mid-run) keeps what was
+recorded so far, and the summary names the error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import shutil
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+logger = logging.getLogger(__name__)
+
+POLICIES = ("idm", "random")
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """What ``pomsrl demo`` runs."""
+
+    out: str = "runs/demo"
+    episodes: int = 3
+    seed: int = 0
+    policy: str = "idm"
+    """``idm`` (the baseline controller of cosim.controllers) or ``random`` (uniform actions)."""
+    run: str = "demo"
+    lifetime_s: float = 120.0
+    """Upper bound on the services' life, in case this process dies without stopping them."""
+    env: dict[str, Any] = field(default_factory=dict)
+    """Extra CarFollowingConfig fields (scenario, spec, eta, ...)."""
+
+
+def run_demo(config: DemoConfig) -> dict[str, Any]:
+    """Run the demo (see the module docstring) and return its summary."""
+    import numpy as np
+    import tomli_w
+
+    from agents.car_following_env import CarFollowingConfig, CarFollowingEnv
+    from cosim.controllers import make_controller
+    from pomsrl.transport import launch
+    from pomsrl.transport.errors import TransportError
+
+    if config.policy not in POLICIES:
+        raise TransportError(f"unknown demo policy {config.policy!r}; choose one of {', '.join(POLICIES)}")
+    out = Path(config.out)
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    env_config = CarFollowingConfig(**config.env)
+    lifetime = ["--lifetime", str(config.lifetime_s)]
+    started = time.monotonic()
+    services: list[launch.ServiceProcess] = []
+    summary: dict[str, Any] = {"episodes": [], "error": None}
+    try:
+        services.append(launch.start("monitor", launch.monitor_arguments(
+            env_config.spec, env_config.safe_distance, env_config.safe_distance_params) + lifetime,
+            f"tcp/127.0.0.1:{launch.free_port()}"))
+        services.append(launch.start("cosim", ["cosim", "serve", env_config.scenario, "--run", config.run,
+                                               "--connect", services[0].endpoint, *lifetime],
+                                     f"tcp/127.0.0.1:{launch.free_port()}"))
+        summary["startup_s"] = time.monotonic() - started
+        zenoh = {"run": config.run, "connect": [s.endpoint for s in services]}
+        env = CarFollowingEnv(env_config, zenoh=zenoh)
+        resolved = {"demo": {k: v for k, v in asdict(config).items() if k != "env"},
+                    "env": _plain(asdict(env.config))}
+        (out / "config.toml").write_text(tomli_w.dumps(resolved))
+        controller = make_controller("idm", env.backend.signal_names) if config.policy == "idm" else None
+        rng = np.random.default_rng(config.seed)
+        try:
+            with open(out / "episodes.csv", "w", newline="") as episodes_file, \
+                 open(out / "steps.csv", "w", newline="") as steps_file:
+                episodes = csv.writer(episodes_file)
+                steps = csv.writer(steps_file)
+                episodes.writerow(["episode", "seed", "steps", "return", "min_rho", "violation_steps", "ended_by"])
+                steps.writerow(["episode", "step", "t", "acceleration", "steering", "reward", "rho",
+                                "d_f", "d_b", "v"])
+                step_times: list[float] = []
+                for episode in range(config.episodes):
+                    seed = config.seed + episode
+                    row = _episode(env, episode, seed, controller, rng, steps, step_times)
+                    episodes.writerow(row)
+                    episodes_file.flush()
+                    steps_file.flush()
+                    summary["episodes"].append(dict(zip(["episode", "seed", "steps", "return", "min_rho",
+                                                         "violation_steps", "ended_by"], row)))
+                times = np.array(step_times) * 1e6
+                summary["step_us"] = {"p50": float(np.percentile(times, 50)), "p99": float(np.percentile(times, 99))}
+                summary["stale_replies_dropped"] = env.backend.stale
+        finally:
+            env.close()
+    except Exception as error:
+        summary["error"] = f"{type(error).__name__}: {error}"
+        raise
+    finally:
+        summary["services"] = {}
+        for service in reversed(services):
+            code = launch.stop(service)
+            summary["services"][service.name] = {"exit_code": code, "stop_s": service.stop_seconds}
+            shutil.copy(service.log_path, out / "logs" / f"{service.name}.log")
+        summary["wall_s"] = time.monotonic() - started
+        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def _episode(env, episode: int, seed: int, controller, rng, steps, step_times: list[float]) -> list[Any]:
+    """One episode; appends its steps to the CSV writer; returns the episode row."""
+    import numpy as np
+
+    _, info = env.reset(seed=seed)
+    ranges = [(env.scenario.actions[name].low, env.scenario.actions[name].high) for name in env.backend.action_names]
+    total, rhos, ended_by, k = 0.0, [info["rho"]], "stop time", 0
+    while True:
+        if controller is None:
+            action = rng.uniform(-1.0, 1.0, size=env.action_space.shape).astype(np.float32)
+        else:
+            physical = controller.act(env.signals)
+            action = np.array([2.0 * (np.clip(physical[name], low, high) - low) / (high - low) - 1.0
+                               for name, (low, high) in zip(env.backend.action_names, ranges)], dtype=np.float32)
+        started = time.perf_counter()
+        _, reward, terminated, truncated, info = env.step(action)
+        step_times.append(time.perf_counter() - started)
+        k += 1
+        total += reward
+        rhos.append(info["rho"])
+        signals = env.signals
+        steps.writerow([episode, k, info["t"], *action.tolist(), reward, info["rho"],
+                        signals["d_f"], signals["d_b"], signals["v"]])
+        if terminated or truncated:
+            ended_by = info.get("terminated_by") or info.get("fmu_error") or info.get("monitor_error") or "stop time"
+            break
+    rho = np.array(rhos)
+    return [episode, seed, k, total, float(np.nanmin(rho)), int(np.sum(rho < 0)), ended_by]
+
+
+def _plain(value: Any) -> Any:
+    """A TOML-writable copy (mappings and lists, no None)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items() if v is not None}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``pomsrl demo`` to the top-level parser."""
+    demo = subparsers.add_parser("demo", help="start monitor and cosim processes, run a short session over Zenoh")
+    demo.add_argument("--out", default="runs/demo", help="output folder (default: runs/demo)")
+    demo.add_argument("--episodes", type=int, default=3, help="episodes to run (default: 3)")
+    demo.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
+    demo.add_argument("--policy", default="idm", choices=POLICIES, help="baseline policy (default: idm)")
+    demo.set_defaults(handler=_demo)
+
+
+def _demo(args: argparse.Namespace) -> int:
+    summary = run_demo(DemoConfig(out=args.out, episodes=args.episodes, seed=args.seed, policy=args.policy))
+    for row in summary["episodes"]:
+        print(f"episode {row['episode']} (seed {row['seed']}): {row['steps']} steps, return {row['return']:.1f}, "
+              f"min rho {row['min_rho']:.2f}, {row['violation_steps']} violating steps, ended by {row['ended_by']}")
+    print(f"step over Zenoh: p50 {summary['step_us']['p50']:.0f} us, p99 {summary['step_us']['p99']:.0f} us; "
+          f"services stopped: " + ", ".join(f"{name} exit {s['exit_code']}" for name, s in summary["services"].items()))
+    print(f"wrote {args.out}/ (config.toml, episodes.csv, steps.csv, summary.json, logs/) in {summary['wall_s']:.1f} s")
+    return 0
