@@ -11,13 +11,20 @@ from monitor.errors import SpecError
 from monitor.parser import parse_node
 from monitor.printer import to_text
 
+MAX_STEPS = 10**7
+"""Longest bound in steps: window state takes 16 bytes per step per monitor."""
+
 STEP_TOLERANCE = 1e-9
 """Relative slack when checking that a bound in seconds is a whole number of steps."""
 
 
 def to_steps(seconds: float, dt: float, text: str = "", span: s.Span = (0, 0)) -> int:
     """``seconds / dt`` as an int; SpecError (caret at ``span``) when it is not a whole number."""
-    steps = round(seconds / dt)
+    ratio = seconds / dt
+    if not math.isfinite(ratio) or ratio > MAX_STEPS:
+        raise SpecError(f"bound {seconds:g} s is {ratio:g} steps of dt = {dt:g} s (most "
+                        f"{MAX_STEPS:g})", text, *span, hint="use a shorter interval or a larger dt")
+    steps = round(ratio)
     if abs(steps * dt - seconds) > STEP_TOLERANCE * max(1.0, abs(seconds)):
         raise SpecError(f"bound {seconds:g} s is not a multiple of dt = {dt:g} s", text, *span,
                         hint=f"use a multiple of {dt:g}, e.g. {steps * dt:g}")

@@ -22,16 +22,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from monitor import syntax as s
-from monitor.errors import SpecError
 from monitor.formula import Formula, check_dt, to_steps
 
 (CONST, LOAD, ADD, SUB, MUL, DIV, NEG, CHECK, MIN, MAX, DELAY, ONCE_W, HIST_W, ONCE_U, HIST_U,
  SINCE_W, SINCE_U) = range(17)
 TEMPORAL_OPS = frozenset({DELAY, ONCE_W, HIST_W, ONCE_U, HIST_U, SINCE_W, SINCE_U})
 _ARITHMETIC = {"+": ADD, "-": SUB, "*": MUL, "/": DIV}
-
-MAX_WINDOW = 10**8
-"""Largest window in steps: its state takes 16 bytes per step per monitor."""
 
 
 @dataclass(frozen=True)
@@ -146,10 +142,6 @@ class _Lowering:
         low = to_steps(interval.low, self.dt, self.formula.text, interval.span)
         high = (to_steps(interval.high, self.dt, self.formula.text, interval.span)
                 if interval.bounded else None)
-        if high is not None and high - low + 1 > MAX_WINDOW:
-            raise SpecError(f"window of {high - low + 1} steps is too long (most {MAX_WINDOW})",
-                            self.formula.text, *interval.span, hint="use a shorter interval or a "
-                            "larger dt")
         return low, high
 
     def delay(self, x: int, steps: int, fill: float) -> int:

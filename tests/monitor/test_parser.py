@@ -133,3 +133,9 @@ def test_formula_equality_ignores_text_and_spans():
     assert monitor.parse("a>0") == monitor.parse("(a > 0.0)")
     assert isinstance(monitor.parse("a>0"), Formula)
     assert hash(monitor.parse("a>0").root) == hash(monitor.parse(" a >  0 ").root)
+
+
+def test_absurd_bounds_are_spec_errors():
+    for text in ("once[0, 1e308](a > 0)", "historically[1e7, inf](a > 0)"):
+        with pytest.raises(monitor.SpecError, match=r"steps of dt = 0.1 s \(most 1e\+07\)"):
+            monitor.OnlineMonitor(text, 0.1)
