@@ -17,7 +17,7 @@ Equal subtrees share one slot.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -26,7 +26,6 @@ from monitor.formula import Formula, check_dt, to_steps
 
 (CONST, LOAD, ADD, SUB, MUL, DIV, NEG, CHECK, MIN, MAX, DELAY, ONCE_W, HIST_W, ONCE_U, HIST_U,
  SINCE_W, SINCE_U) = range(17)
-TEMPORAL_OPS = frozenset({DELAY, ONCE_W, HIST_W, ONCE_U, HIST_U, SINCE_W, SINCE_U})
 _ARITHMETIC = {"+": ADD, "-": SUB, "*": MUL, "/": DIV}
 
 
@@ -56,7 +55,6 @@ class Program:
     atoms: tuple[s.Compare, ...]
     dstate_init: np.ndarray
     istate_init: np.ndarray
-    formula: Formula = field(compare=False)
 
 
 class _Lowering:
@@ -227,5 +225,4 @@ def lower(formula: Formula, dt: float) -> Program:
         atoms=tuple(lowering.atoms),
         dstate_init=np.array(lowering.dstate or [0.0], dtype=np.float64),
         istate_init=np.array(lowering.istate or [0], dtype=np.int64),
-        formula=formula,
     )

@@ -45,9 +45,6 @@ class Negate(Expr):
     span: Span = field(default=_NO_SPAN, compare=False, repr=False)
 
 
-ARITHMETIC_OPERATORS = ("+", "-", "*", "/")
-
-
 @dataclass(frozen=True)
 class Arithmetic(Expr):
     """``left op right`` with ``op`` one of ``+ - * /``."""
@@ -200,10 +197,3 @@ def walk(node: Node) -> list[Node]:
         stack.extend((child, False) for child in reversed(children(current)))
     return order
 
-
-def depth(node: Node) -> int:
-    """Height of the tree (a leaf has depth 1), computed without recursion."""
-    heights: dict[int, int] = {}
-    for current in walk(node):
-        heights[id(current)] = 1 + max((heights[id(c)] for c in children(current)), default=0)
-    return heights[id(node)]
