@@ -30,6 +30,8 @@ typedef struct {
     double *dstate;
     int64_t *istate;
     int64_t *err; /* kind (1 = NaN input, 2 = NaN atom), monitor, index */
+    int64_t count; /* single-monitor bookkeeping of kernel_module.c's update: steps taken */
+    double last;   /* and the robustness they ended with */
 } pstl_ctx;
 
 /* Deque header in istate: [counter, head, size, idx[w]]; values in dstate (w doubles).

@@ -48,6 +48,7 @@ class Context(ctypes.Structure):
                  "root")] + [
         ("code", _I64P), ("consts", _F64P), ("inputs", _F64P), ("slots", _F64P),
         ("dstate", _F64P), ("istate", _I64P), ("err", _I64P),
+        ("count", ctypes.c_int64), ("last", ctypes.c_double),
     ]
 
 

@@ -10,16 +10,17 @@ static pstl_ctx *as_ctx(PyObject *address) {
     return (pstl_ctx *)PyLong_AsVoidPtr(address);
 }
 
-/* update(ctx_address, names, sample) -> float: inputs[0, j] = float(sample[names[j]]), then
- * one step. Returns NaN when the kernel refused (err filled in); KeyError for a missing name. */
+/* update(ctx_address, names, on_error, sample) -> float: inputs[0, j] = float(sample[names[j]]),
+ * one step, count and remember the result. On any failure (missing name, not a number, NaN
+ * refused by the kernel) it returns on_error(sample), which raises the explanatory error. */
 static PyObject *update(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
-    if (nargs != 3 || !PyTuple_Check(args[1])) {
-        PyErr_SetString(PyExc_TypeError, "update(ctx_address, names: tuple, sample)");
+    if (nargs != 4 || !PyTuple_Check(args[1])) {
+        PyErr_SetString(PyExc_TypeError, "update(ctx_address, names: tuple, on_error, sample)");
         return NULL;
     }
     pstl_ctx *c = as_ctx(args[0]);
     if (c == NULL && PyErr_Occurred()) return NULL;
-    PyObject *names = args[1], *sample = args[2];
+    PyObject *names = args[1], *on_error = args[2], *sample = args[3];
     double *row = (double *)c->inputs;
     Py_ssize_t n = PyTuple_GET_SIZE(names);
     int is_dict = PyDict_Check(sample);
@@ -27,21 +28,25 @@ static PyObject *update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
         PyObject *key = PyTuple_GET_ITEM(names, j), *item;
         if (is_dict) {
             item = PyDict_GetItemWithError(sample, key);
-            if (item == NULL) {
-                if (!PyErr_Occurred()) PyErr_SetObject(PyExc_KeyError, key);
-                return NULL;
-            }
+            if (item == NULL) goto refused;
             Py_INCREF(item);
         } else {
             item = PyObject_GetItem(sample, key);
-            if (item == NULL) return NULL;
+            if (item == NULL) goto refused;
         }
         double value = PyFloat_AsDouble(item);
         Py_DECREF(item);
-        if (value == -1.0 && PyErr_Occurred()) return NULL;
+        if (value == -1.0 && PyErr_Occurred()) goto refused;
         row[j] = value;
     }
-    return PyFloat_FromDouble(pstl_step(c));
+    double rho = pstl_step(c);
+    if (rho != rho) goto refused;
+    c->count++;
+    c->last = rho;
+    return PyFloat_FromDouble(rho);
+refused:
+    PyErr_Clear();
+    return PyObject_CallOneArg(on_error, sample);
 }
 
 /* step(ctx_address) -> float: one step of every monitor from the inputs already in place. */

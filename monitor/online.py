@@ -13,8 +13,10 @@ step, and leaves the monitor state as it was before the call. A missing signal r
 from __future__ import annotations
 
 import ctypes
+import functools
 import math
 from collections.abc import Iterable, Mapping, Sequence
+from typing import NoReturn
 
 import numpy as np
 
@@ -24,6 +26,14 @@ from monitor.formula import Formula
 from monitor.printer import to_text
 from monitor.program import Program, lower
 from monitor.resolve import Derived, Resolved, resolve
+
+
+def _is_number(value: object) -> bool:
+    try:
+        float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return False
+    return True
 
 
 def _pointer(array: np.ndarray, kind: type) -> ctypes._Pointer:
@@ -121,23 +131,30 @@ class OnlineMonitor(_MonitorBase):
     def __init__(self, formula: Formula | str, dt: float,
                  derived: Iterable[Derived] = ()) -> None:
         super().__init__(formula, dt, derived, 1)
-        self._names = self.program.inputs
-        self._address = self._kernel.address
-        self._fill = self._fill_with_functions if self._functions else self._kernel.library.update
-        self._count = 0
-        self.robustness = math.nan
-        """Robustness of the last update (NaN before the first)."""
+        self._context = self._kernel.context
+        self._context.last = math.nan
+        self._step_kernel = functools.partial(self._kernel.library.update, self._kernel.address,
+                                              self.program.inputs, self._refuse)
+        if not self._functions:
+            # Fast path: the C function itself reads the sample dict, steps and counts, so a
+            # call costs one C call instead of a Python frame around it (~40 % of the step).
+            self.update = self._step_kernel  # type: ignore[method-assign]
 
     def reset(self) -> None:
         """Forget every past sample (start of a new episode)."""
         self._kernel.reset()
-        self._count = 0
-        self.robustness = math.nan
+        self._context.count = 0
+        self._context.last = math.nan
 
     @property
     def step(self) -> int:
         """Samples seen since the last reset."""
-        return self._count
+        return self._context.count
+
+    @property
+    def robustness(self) -> float:
+        """Robustness of the last update (NaN before the first)."""
+        return self._context.last
 
     @property
     def verdict(self) -> bool:
@@ -145,26 +162,28 @@ class OnlineMonitor(_MonitorBase):
         return self.robustness >= 0
 
     def update(self, sample: Mapping[str, float]) -> float:
-        """Take one sample (signal name -> value) and return the robustness now."""
-        try:
-            value = self._fill(self._address, self._names, sample)
-        except KeyError:
-            raise self._missing(sample) from None
-        except TypeError as error:
-            raise SignalError(f"sample values must be numbers: {error}") from None
-        if value != value:
-            raise self._kernel.error(np.array([self._count]), self._names, batched=False)
-        self._count += 1
-        self.robustness = value
-        return value
+        """Take one sample (signal name -> value) and return the robustness now.
 
-    def _fill_with_functions(self, address: int, names: tuple[str, ...],
-                             sample: Mapping[str, float]) -> float:
-        """The kernel's update after computing the opaque derived signals in Python."""
-        values = {name: sample[name] for name in self.signals}
+        Without opaque derived functions this method is replaced per instance by the C
+        kernel's update, which behaves identically (same results, same errors).
+        """
+        try:
+            values = {name: sample[name] for name in self.signals}
+        except KeyError:
+            return self._refuse(sample)
         for function in self._functions:
             values[function.name] = function.function(*(values[n] for n in function.inputs))
-        return self._kernel.library.update(address, names, values)
+        return self._step_kernel(values)
+
+    def _refuse(self, sample: Mapping[str, object]) -> NoReturn:
+        """Raise the SignalError that explains why the kernel refused ``sample``."""
+        if any(name not in sample for name in self.program.inputs):
+            raise self._missing(sample)
+        for name in self.program.inputs:
+            value = sample[name]
+            if isinstance(value, (str, bytes)) or not _is_number(value):
+                raise SignalError(f"signal {name!r} must be a number, got {value!r}")
+        raise self._kernel.error(np.array([self.step]), self.program.inputs, batched=False)
 
     def subformulas(self) -> dict[str, float]:
         """Current robustness of every subformula, keyed by its canonical text."""

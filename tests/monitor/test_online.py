@@ -79,7 +79,7 @@ def test_missing_and_malformed_signals():
     m = monitor.OnlineMonitor(SPEC, 0.1)
     with pytest.raises(monitor.SignalError, match=r"lacks signal\(s\) 'b'; the spec needs a, b"):
         m.update({"a": 1.0})
-    with pytest.raises(monitor.SignalError, match="must be numbers"):
+    with pytest.raises(monitor.SignalError, match="signal .a. must be a number, got .fast."):
         m.update({"a": "fast", "b": 1.0})
     with pytest.raises(monitor.SignalError, match="different lengths"):
         monitor.evaluate(SPEC, {"a": np.ones(3), "b": np.ones(4)}, 0.1)
@@ -141,3 +141,15 @@ def test_constant_spec_and_bad_batch_size():
     assert monitor.evaluate("1 > 0", {"a": np.zeros(4)}, 0.1).tolist() == [1.0] * 4
     with pytest.raises(monitor.SignalError, match="n >= 1"):
         monitor.BatchMonitor(SPEC, 0.1, 0)
+
+
+def test_errors_are_the_same_on_the_fast_and_the_derived_path():
+    fast = monitor.OnlineMonitor("x > y", 0.1)
+    slow = monitor.OnlineMonitor("x > y", 0.1, derived=[DerivedSignal("y", ("v",), lambda v: v)])
+    for m, sample in ((fast, {"x": 1.0, "y": math.nan}), (slow, {"x": 1.0, "v": math.nan})):
+        assert m.update({k: 0.5 for k in sample}) == 0.0
+        with pytest.raises(monitor.SignalError, match="is NaN at step 1"):
+            m.update(sample)
+        with pytest.raises(monitor.SignalError, match="lacks signal"):
+            m.update({"x": 1.0})
+        assert m.step == 1 and m.robustness == 0.0
