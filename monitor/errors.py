@@ -45,7 +45,7 @@ class SpecError(MonitorError):
         source_line = text[clip:min(line_end, self.start + _CONTEXT)]
         prefix = "..." if clip > line_start else ""
         width = max(1, min(self.end, line_end + 1, self.start + _CONTEXT) - self.start)
-        parts = [f"{self.line}:{self.column}: {message}"]
+        parts = [f"{self.line}:{self.column}: {message}" if text else message]
         if text:
             parts += [f"  {prefix}{source_line}",
                       "  " + " " * (len(prefix) + self.start - clip) + "^" * width]

@@ -1,8 +1,8 @@
 """Online robustness monitors: one environment (:class:`OnlineMonitor`) or N (:class:`BatchMonitor`).
 
 Both run the formula's lowered program in the C kernel (:mod:`monitor.kernel`); a step is
-one ctypes call whatever the formula, and each temporal operator costs O(1) amortised per
-step with state bounded by its window. Results equal :func:`monitor.offline.evaluate` bit
+one call into the C extension whatever the formula, and each temporal operator costs O(1)
+amortised per step with state bounded by its window. Results equal :func:`monitor.offline.evaluate` bit
 for bit because both execute the same program.
 
 NaN policy: a NaN in a measured or derived signal, or an atom that evaluates to NaN (e.g.
@@ -22,7 +22,7 @@ import numpy as np
 
 from monitor import kernel
 from monitor.errors import SignalError
-from monitor.formula import Formula
+from monitor.formula import Formula, check_dt
 from monitor.printer import to_text
 from monitor.program import Program, lower
 from monitor.resolve import Derived, Resolved, resolve
@@ -89,12 +89,11 @@ class _MonitorBase:
 
     def __init__(self, formula: Formula | str, dt: float, derived: Iterable[Derived], n: int) -> None:
         self.resolved: Resolved = resolve(formula, derived)
-        self.dt = float(dt)
-        self.program = lower(self.resolved.formula, dt)
+        self.dt = check_dt(dt)
+        self.program = lower(self.resolved.formula, self.dt)
         self._kernel = _Kernel(self.program, n)
         self._functions = self.resolved.functions
         self._columns = {name: i for i, name in enumerate(self.program.inputs)}
-        self._steps = np.zeros(n, dtype=np.int64)
 
     @property
     def formula(self) -> Formula:
@@ -204,6 +203,7 @@ class BatchMonitor(_MonitorBase):
             raise SignalError(f"a batch needs n >= 1 monitors, got {n!r}")
         super().__init__(formula, dt, derived, n)
         self.n = n
+        self._steps = np.zeros(n, dtype=np.int64)
         self.robustness = np.full(n, np.nan)
         # update_array's columns are self.signals; map them onto the kernel's input columns
         self._order = [self._columns.get(name, -1) for name in self.signals]
