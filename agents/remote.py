@@ -24,6 +24,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
+import numpy as np
+
 from agents.backends import Outcome
 from cosim.errors import FMUStepError
 from cosim.scenario import Scenario, StartValue
@@ -167,14 +169,14 @@ class RemoteBackend:
     def _on_signals(self, sample) -> None:
         with self._lock:
             message = self._match(sample.payload.to_bytes(), "signals")
-            if isinstance(message, (protocol.EpisodeStart, protocol.StepResult)) and self._reply is None:
+            if isinstance(message, (protocol.EpisodeStart, protocol.StepResult, protocol.BatchStep)) and self._reply is None:
                 self._reply = message
                 self._check_done()
 
     def _on_robustness(self, sample) -> None:
         with self._lock:
             message = self._match(sample.payload.to_bytes(), "robustness")
-            if isinstance(message, protocol.Robustness) and self._rho is None:
+            if isinstance(message, (protocol.Robustness, protocol.BatchRobustness)) and self._rho is None:
                 self._rho = message.rho
                 self._check_done()
 
@@ -209,7 +211,6 @@ class RemoteBackend:
         failed = isinstance(reply, protocol.StepResult) and reply.status is protocol.Status.FAILED
         if failed or self._rho is not None:
             self._done.set()
-
     # -- requests --------------------------------------------------------------------------
 
     def _exchange(self, request: protocol.Message) -> tuple[protocol.EpisodeStart | protocol.StepResult, float]:
@@ -291,3 +292,32 @@ class RemoteBackend:
     def close(self) -> None:
         if not self.session.is_closed():
             self.session.close()
+
+
+class BatchRemote(RemoteBackend):
+    """All environments of a worker served by ``pomsrl cosim serve --envs N``, one message each way.
+
+    The episodes of a batch start together (:meth:`reset_batch`); an environment whose episode
+    ended keeps its status and last signals, with NaN robustness, until the next reset. This is
+    the throughput path (benchmarks/zenoh_step.py): one round trip carries N env-steps.
+    """
+
+    def reset_batch(self, seeds: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        """Start an episode in every environment; returns signals ``(n, m)`` and rho ``(n,)``."""
+        self._await_monitor()
+        self._episode = self._episode % (2**32 - 1) + 1
+        self._step = 0
+        reply, rho = self._exchange(protocol.BatchReset(self._episode, tuple(int(s) for s in seeds)))
+        return self._checked(reply).signals, rho
+
+    def step_batch(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Apply ``actions`` (physical units, ``(n, n_actions)``); returns status, signals, rho."""
+        self._step += 1
+        reply, rho = self._exchange(protocol.BatchAction(self._episode, self._step, np.asarray(actions, dtype=float)))
+        reply = self._checked(reply)
+        return reply.status, reply.signals, rho
+
+    def _checked(self, reply) -> protocol.BatchStep:
+        if not isinstance(reply, protocol.BatchStep):
+            raise ProtocolError(f"the cosim answered a batch request with {type(reply).__name__}, expected BATCH_STEP")
+        return reply

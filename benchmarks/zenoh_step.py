@@ -9,6 +9,8 @@ run on one machine, side by side:
 - *distributed step*: the same ``env.step`` over ``pomsrl cosim serve`` and ``pomsrl monitor
   serve`` (three processes, three hops: action, signals, robustness);
 - *backend step*: the distributed step without the env's own work (``RemoteBackend.step``);
+- *batched step*: ``BatchRemote.step_batch`` with BATCH environments per message (``pomsrl cosim
+  serve --envs BATCH``); its steps/s counts env-steps;
 - *encode+decode*: the binary STEP message vs the same content as JSON.
 
 Latencies are per step in microseconds (p50, p99); steps/s is lockstep, no learning.
@@ -27,6 +29,7 @@ import numpy as np
 from benchmarks.report import write_report
 
 STEPS = 3000
+BATCH = 64
 PINGS = 3000
 ECHO_IN, ECHO_OUT = "pomsrl/bench/0/ping", "pomsrl/bench/0/pong"
 
@@ -88,6 +91,35 @@ def env_steps(env, steps: int, timer) -> list[float]:
     return samples
 
 
+def batched(config, monitor) -> dict[str, float]:
+    """Env-step latency and throughput with BATCH environments per message."""
+    from agents.remote import BatchRemote, RemoteConfig
+    from cosim.scenario import load_scenario
+    from monitor.service import describe_monitor
+    from pomsrl.transport import launch
+
+    cosim = launch.start("cosim", ["cosim", "serve", "--run", "batch", "--envs", str(BATCH), "--lifetime", "600",
+                                   "--connect", monitor.endpoint], f"tcp/127.0.0.1:{launch.free_port()}", verbose=False)
+    client = BatchRemote(RemoteConfig(run="batch", connect=(monitor.endpoint, cosim.endpoint)),
+                         load_scenario(config.scenario),
+                         describe_monitor(config.spec, config.safe_distance, config.safe_distance_params))
+    try:
+        actions = np.zeros((BATCH, 2))
+        samples, episode = [], 0
+        client.reset_batch(range(BATCH))
+        while len(samples) < STEPS // 10:
+            start = time.perf_counter()
+            status, _, _ = client.step_batch(actions)
+            samples.append((time.perf_counter() - start) / BATCH)
+            if (status != 0).all():
+                episode += 1
+                client.reset_batch(range(episode * BATCH, (episode + 1) * BATCH))
+    finally:
+        client.close()
+        launch.stop(cosim)
+    return _percentiles(samples)
+
+
 def main() -> None:
     import subprocess
 
@@ -131,6 +163,7 @@ def main() -> None:
         stale = remote.backend.stale
         local.close()
         remote.close()
+        rows.append({"case": f"distributed batch of {BATCH} (per env-step)", **batched(config, monitor)})
     finally:
         launch.stop(cosim)
         launch.stop(monitor)

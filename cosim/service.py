@@ -13,7 +13,10 @@ from __future__ import annotations
 import json
 import logging
 from collections.abc import Callable
+from contextlib import ExitStack
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from cosim.errors import CosimError, FMUStepError
 from cosim.master import CoSimulation
@@ -37,15 +40,18 @@ class CosimServiceConfig:
     zenoh: ZenohSettings = field(default_factory=ZenohSettings)
     lifetime_s: float | None = None
     """Stop after this many seconds (tests, demos); None = until SIGTERM/SIGINT."""
+    envs: int = 1
+    """Environments of this worker: BATCH_* messages step all of them at once; RESET/ACTION use the first."""
 
 
 class CosimService:
-    """Answers the requests of one worker with a :class:`~cosim.master.CoSimulation`."""
+    """Answers the requests of one worker with its :class:`~cosim.master.CoSimulation` (s)."""
 
-    def __init__(self, sim: CoSimulation, keys: Keys, loop: ServiceLoop) -> None:
-        self.sim, self.keys, self.loop = sim, keys, loop
+    def __init__(self, sims: list[CoSimulation], keys: Keys, loop: ServiceLoop) -> None:
+        self.sims, self.sim, self.keys, self.loop = sims, sims[0], keys, loop
         self.episode: int | None = None
         self.running = False
+        self.batch = _Batch(sims)
         self._signals = loop.publisher(keys.signals)
         self._errors = loop.publisher(keys.error)
 
@@ -57,9 +63,13 @@ class CosimService:
                 reply = self._reset(message)
             elif isinstance(message, protocol.Action):
                 reply = self._step(message)
+            elif isinstance(message, protocol.BatchReset):
+                reply = self.batch.reset(message)
+            elif isinstance(message, protocol.BatchAction):
+                reply = self.batch.step(message)
             else:
                 raise ProtocolError(f"{type(message).__name__} is not a request the cosim takes "
-                                    "(it takes RESET and ACTION)")
+                                    "(it takes RESET, ACTION, BATCH_RESET and BATCH_ACTION)")
         except (ProtocolError, CosimError) as error:
             self._refuse(key, payload, str(error))
             return
@@ -111,13 +121,64 @@ class CosimService:
         return protocol.StepResult(message.episode, message.step, self.sim.time, status, signals, text)
 
 
+class _Batch:
+    """All environments of the worker, stepped by one BATCH_ACTION (episodes start together)."""
+
+    def __init__(self, sims: list[CoSimulation]) -> None:
+        self.sims = sims
+        self.episode: int | None = None
+        self.step_index = 0
+        self.status = np.zeros(len(sims), dtype=np.uint8)
+        self.signals = np.zeros((len(sims), len(sims[0].signal_names)))
+
+    def reset(self, message: protocol.BatchReset) -> protocol.BatchStep:
+        if len(message.seeds) != len(self.sims):
+            raise ProtocolError(f"BATCH_RESET with {len(message.seeds)} seeds, this worker has {len(self.sims)} "
+                                "environments (pomsrl cosim serve --envs)")
+        self.episode = None
+        for i, (sim, seed) in enumerate(zip(self.sims, message.seeds)):
+            self.signals[i] = sim.reset(seed)
+        self.status[:] = protocol.Status.RUNNING
+        self.episode, self.step_index = message.episode, 0
+        sim = self.sims[0]
+        metadata = {"signals": list(sim.signal_names), "dt": sim.dt, "steps": sim.scenario.steps}
+        return protocol.BatchStep(message.episode, 0, self.status.copy(), self.signals.copy(), metadata)
+
+    def step(self, message: protocol.BatchAction) -> protocol.BatchStep:
+        if message.episode != self.episode:
+            raise ProtocolError(f"batch action for episode {message.episode}, but the batch runs episode "
+                                f"{self.episode}: send BATCH_RESET first")
+        if message.step != self.step_index + 1:
+            raise ProtocolError(f"batch action for step {message.step} out of order: expected step {self.step_index + 1}")
+        expected = (len(self.sims), len(self.sims[0].action_names))
+        if message.actions.shape != expected:
+            raise ProtocolError(f"batch actions of shape {message.actions.shape}, this worker takes {expected}")
+        for i in np.flatnonzero(self.status == protocol.Status.RUNNING):
+            sim = self.sims[i]
+            try:
+                self.signals[i] = sim.step(message.actions[i].tolist())
+            except FMUStepError as failure:
+                logger.error("batch episode %d, environment %d: %s", self.episode, i, failure)
+                self.status[i] = protocol.Status.FAILED
+                continue
+            if sim.terminated_by is not None:
+                self.status[i] = protocol.Status.TERMINATED
+            elif sim.step_index >= sim.scenario.steps:
+                self.status[i] = protocol.Status.TRUNCATED
+        self.step_index = message.step
+        return protocol.BatchStep(message.episode, message.step, self.status.copy(), self.signals.copy())
+
+
 def serve(config: CosimServiceConfig, ready: Callable[[], None] | None = None) -> None:
     """Run the cosim service until SIGTERM/SIGINT or the lifetime ends."""
     keys = Keys(config.run, config.worker)
     scenario = load_scenario(config.scenario)
-    with CoSimulation(scenario) as sim:
+    if config.envs < 1:
+        raise CosimError(f"--envs must be >= 1, got {config.envs}")
+    with ExitStack() as stack:
+        sims = [stack.enter_context(CoSimulation(scenario)) for _ in range(config.envs)]
         loop = ServiceLoop(open_session(config.zenoh), lambda key, payload: service.handle(key, payload))
-        service = CosimService(sim, keys, loop)
+        service = CosimService(sims, keys, loop)
         loop.subscribe(keys.action)
         token = loop.session.liveliness().declare_token(keys.cosim_token)  # noqa: F841 (lives with the session)
         logger.info("cosim serves %s for run %s worker %s", scenario.name, keys.run, keys.worker)

@@ -17,6 +17,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     serve = actions.add_parser("serve", help="step the FMUs of one worker on request (docs/protocol.md)")
     serve.add_argument("scenario", type=Path, nargs="?", default=DEFAULT_SCENARIO,
                        help="scenario TOML (default: scenarios/car_following.toml)")
+    serve.add_argument("--envs", type=int, default=1,
+                       help="environments of this worker, stepped together by batch messages (default: 1)")
     add_service_arguments(serve)
     serve.set_defaults(handler=_serve)
 
@@ -34,6 +36,7 @@ def _serve(args: argparse.Namespace) -> int:
     from cosim.service import CosimServiceConfig, serve
     from pomsrl.transport.session import settings_from_args
 
-    config = CosimServiceConfig(str(args.scenario), args.run, args.worker, settings_from_args(args), args.lifetime)
+    config = CosimServiceConfig(str(args.scenario), args.run, args.worker, settings_from_args(args), args.lifetime,
+                                args.envs)
     serve(config, ready=lambda: print(f"cosim ready: run {args.run} worker {args.worker}", flush=True))
     return 0

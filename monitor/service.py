@@ -28,7 +28,9 @@ from collections import OrderedDict
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
-from monitor import DEFAULT_SPEC, OnlineMonitor, parse
+import numpy as np
+
+from monitor import DEFAULT_SPEC, BatchMonitor, OnlineMonitor, parse
 from monitor.errors import MonitorError
 from pomsrl.transport import protocol
 from pomsrl.transport.errors import ProtocolError, TransportError
@@ -84,6 +86,15 @@ class _Episode:
     names: tuple[str, ...]
 
 
+@dataclass
+class _BatchEpisode:
+    episode: int
+    next_step: int
+    monitor: BatchMonitor
+    columns: dict[str, int]
+    ended: np.ndarray
+
+
 class MonitorService:
     """Turns signal messages into robustness replies (see the module docstring)."""
 
@@ -95,6 +106,8 @@ class MonitorService:
         self.derived = safe_distance_signals(SafeDistanceParams(**config.safe_distance_params),
                                              variant=config.safe_distance)
         self.episodes: OrderedDict[tuple[str, str], _Episode] = OrderedDict()
+        self.batches: OrderedDict[tuple[str, str], _BatchEpisode] = OrderedDict()
+        self._free_batches: dict[tuple[float, int], list[BatchMonitor]] = {}
         self._free: dict[float, list[OnlineMonitor]] = {}
         self._publishers: dict[str, object] = {}
         self._sender = _DelayedSender(self._put, config.faults) if config.faults.delay_max_s > 0 else None
@@ -116,20 +129,22 @@ class MonitorService:
         if reply is None:
             return
         data = protocol.encode(reply)
-        if self._sender is not None:
+        if self._sender is not None and isinstance(reply, protocol.Robustness):
             self._sender.send(keys.robustness, data, reply)
         else:
             self._put(keys.robustness, data)
 
-    def _answer(self, keys: Keys, message: protocol.Message) -> protocol.Robustness | None:
+    def _answer(self, keys: Keys, message: protocol.Message) -> protocol.Robustness | protocol.BatchRobustness | None:
         worker = (keys.run, keys.worker)
         if isinstance(message, protocol.EpisodeStart):
             self._drop(worker)
             state = self._start(worker, message)
             return self._update(worker, state, message.episode, 0, message.signals, protocol.Status.RUNNING)
+        if isinstance(message, protocol.BatchStep):
+            return self._batch(worker, message)
         if not isinstance(message, protocol.StepResult):
             raise ProtocolError(f"{type(message).__name__} is not a message the monitor takes on "
-                                "signals (it takes EPISODE_START and STEP)")
+                                "signals (it takes EPISODE_START, STEP and BATCH_STEP)")
         state = self.episodes.get(worker)
         if state is None or state.episode != message.episode:
             raise ProtocolError(f"step {message.step} of episode {message.episode}, whose EPISODE_START this "
@@ -173,6 +188,50 @@ class MonitorService:
         if status is not protocol.Status.RUNNING:
             self._drop(worker)
         return protocol.Robustness(episode, step, rho)
+
+    def _batch(self, worker: tuple[str, str], message: protocol.BatchStep) -> protocol.BatchRobustness:
+        """A batch: one BatchMonitor per worker, environments that ended get NaN."""
+        n = message.signals.shape[0]
+        if message.step == 0:
+            self._drop_batch(worker)
+            names = message.metadata.get("signals")
+            dt = message.metadata.get("dt")
+            if not isinstance(names, list) or len(names) != message.signals.shape[1] or not isinstance(dt, (int, float)):
+                raise ProtocolError("BATCH_STEP 0 needs metadata with one name per signal column and dt")
+            pool = self._free_batches.setdefault((float(dt), n), [])
+            monitor = pool.pop() if pool else BatchMonitor(self.formula, float(dt), n, derived=self.derived)
+            missing = [name for name in monitor.signals if name not in names]
+            if missing:
+                pool.append(monitor)
+                raise ProtocolError(f"batch start lacks the signal(s) {', '.join(missing)} the spec needs")
+            monitor.reset()
+            state = _BatchEpisode(message.episode, 0, monitor, {name: names.index(name) for name in monitor.signals},
+                                  np.zeros(n, dtype=bool))
+            self.batches[worker] = state
+            if len(self.batches) > self.config.max_workers:
+                self._drop_batch(next(iter(self.batches)))
+        else:
+            state = self.batches.get(worker)
+            if state is None or state.episode != message.episode:
+                raise ProtocolError(f"batch step {message.step} of episode {message.episode}, whose start this "
+                                    "monitor never saw: start a new batch episode")
+            if message.step != state.next_step or n != state.monitor.n:
+                raise ProtocolError(f"batch step {message.step} ({n} environments) out of order: expected step "
+                                    f"{state.next_step} of {state.monitor.n} environments")
+        rho = state.monitor.update({name: message.signals[:, column] for name, column in state.columns.items()}).copy()
+        rho[state.ended] = np.nan
+        state.ended |= message.status != protocol.Status.RUNNING
+        rho[message.status == protocol.Status.FAILED] = np.nan
+        state.next_step = message.step + 1
+        self.batches.move_to_end(worker)
+        if state.ended.all():
+            self._drop_batch(worker)
+        return protocol.BatchRobustness(message.episode, message.step, rho)
+
+    def _drop_batch(self, worker: tuple[str, str]) -> None:
+        state = self.batches.pop(worker, None)
+        if state is not None:
+            self._free_batches.setdefault((state.monitor.dt, state.monitor.n), []).append(state.monitor)
 
     def _drop(self, worker: tuple[str, str]) -> None:
         state = self.episodes.pop(worker, None)

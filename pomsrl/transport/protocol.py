@@ -26,6 +26,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Union
 
+import numpy as np
+
 from pomsrl.transport.errors import ProtocolError
 
 PROTOCOL_VERSION = 1
@@ -50,6 +52,10 @@ class Kind(enum.IntEnum):
     STEP = 4
     ROBUSTNESS = 5
     ERROR = 6
+    BATCH_RESET = 7
+    BATCH_ACTION = 8
+    BATCH_STEP = 9
+    BATCH_ROBUSTNESS = 10
 
 
 class Source(enum.IntEnum):
@@ -135,7 +141,53 @@ class Error:
     text: str
 
 
-Message = Union[Reset, Action, EpisodeStart, StepResult, Robustness, Error]
+@dataclass(frozen=True, slots=True, eq=False)
+class BatchReset:
+    """agent -> cosim: start an episode in each of ``len(seeds)`` environments of the worker."""
+
+    episode: int
+    seeds: tuple[int, ...]
+    step: int = 0
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class BatchAction:
+    """agent -> cosim: ``actions[i]`` for environment i (shape ``(n_envs, n_actions)``)."""
+
+    episode: int
+    step: int
+    actions: np.ndarray
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class BatchStep:
+    """cosim -> monitor, agent: per environment a Status and its signals (``(n_envs, n_signals)``).
+
+    At step 0 (the answer to BATCH_RESET) ``metadata`` carries the signal names, dt and steps.
+    An environment whose episode ended keeps its status and last signals until the next reset.
+    """
+
+    episode: int
+    step: int
+    status: np.ndarray
+    signals: np.ndarray
+    metadata: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class BatchRobustness:
+    """monitor -> agent: rho of every environment (NaN where its episode already ended)."""
+
+    episode: int
+    step: int
+    rho: np.ndarray
+
+
+Message = Union[Reset, Action, EpisodeStart, StepResult, Robustness, Error, BatchReset, BatchAction,
+                BatchStep, BatchRobustness]
+BATCH_MAX = 4096
+"""Upper bound of environments per batch message."""
+_SHAPE = struct.Struct("<HH")
 
 
 def _header(kind: Kind, episode: int, step: int) -> bytes:
@@ -171,6 +223,22 @@ def encode(message: Message) -> bytes:
     if isinstance(message, Error):
         return (_header(Kind.ERROR, message.episode, message.step) + _SOURCE.pack(message.source)
                 + message.text.encode())
+    if isinstance(message, BatchAction):
+        n, m = message.actions.shape
+        return (_header(Kind.BATCH_ACTION, message.episode, message.step) + _SHAPE.pack(n, m)
+                + np.ascontiguousarray(message.actions, dtype="<f8").tobytes())
+    if isinstance(message, BatchStep):
+        n, m = message.signals.shape
+        meta = json.dumps(dict(message.metadata), separators=(",", ":")).encode() if message.metadata else b""
+        return (_header(Kind.BATCH_STEP, message.episode, message.step) + _SHAPE.pack(n, m)
+                + np.ascontiguousarray(message.status, dtype="u1").tobytes()
+                + np.ascontiguousarray(message.signals, dtype="<f8").tobytes() + meta)
+    if isinstance(message, BatchRobustness):
+        return (_header(Kind.BATCH_ROBUSTNESS, message.episode, message.step) + _COUNT.pack(len(message.rho))
+                + np.ascontiguousarray(message.rho, dtype="<f8").tobytes())
+    if isinstance(message, BatchReset):
+        return (_header(Kind.BATCH_RESET, message.episode, 0) + _COUNT.pack(len(message.seeds))
+                + struct.pack(f"<{len(message.seeds)}q", *message.seeds))
     raise TypeError(f"not a protocol message: {message!r}")
 
 
@@ -223,6 +291,25 @@ def decode(data: bytes) -> Message:
         if not isinstance(meta.get("dt"), (int, float)) or not isinstance(meta.get("steps"), int):
             raise reader.error(f"metadata needs a number 'dt' and an integer 'steps', got {meta!r}")
         message = EpisodeStart(episode, time, signals, tuple(names), float(meta["dt"]), meta["steps"], step)
+    elif kind is Kind.BATCH_ACTION:
+        n, m = reader.unpack(_SHAPE, "shape")
+        message = BatchAction(episode, step, reader.matrix(n, m, "<f8", "actions"))
+    elif kind is Kind.BATCH_STEP:
+        n, m = reader.unpack(_SHAPE, "shape")
+        status = reader.matrix(n, 1, "u1", "status").reshape(n)
+        if status.size and int(status.max()) > max(Status):
+            raise reader.error(f"unknown status {int(status.max())}", back=n)
+        signals = reader.matrix(n, m, "<f8", "signals")
+        text = reader.text("metadata")
+        message = BatchStep(episode, step, status, signals, reader.json_object(text, "metadata") if text else {})
+    elif kind is Kind.BATCH_ROBUSTNESS:
+        (n,) = reader.unpack(_COUNT, "count")
+        message = BatchRobustness(episode, step, reader.matrix(n, 1, "<f8", "rho").reshape(n))
+    elif kind is Kind.BATCH_RESET:
+        (n,) = reader.unpack(_COUNT, "count")
+        if n > BATCH_MAX:
+            raise reader.error(f"seeds: count {n} exceeds {BATCH_MAX}", back=2)
+        message = BatchReset(episode, reader.unpack(struct.Struct(f"<{n}q"), f"seeds ({n} int64)"), step)
     else:
         (source,) = reader.unpack(_SOURCE, "source")
         try:
@@ -255,6 +342,17 @@ class _Reader:
         if n > MAX_VALUES:
             raise self.error(f"{name}: count {n} exceeds {MAX_VALUES}", back=2)
         return self.unpack(struct.Struct(f"<{n}d"), f"{name} ({n} doubles)")
+
+    def matrix(self, n: int, m: int, dtype: str, name: str) -> np.ndarray:
+        if n > BATCH_MAX or m > MAX_VALUES:
+            raise self.error(f"{name}: shape ({n}, {m}) exceeds ({BATCH_MAX}, {MAX_VALUES})")
+        size = n * m * np.dtype(dtype).itemsize
+        if len(self.data) - self.offset < size:
+            raise self.error(f"truncated: {name} ({n} x {m} {dtype}) need {size} bytes, "
+                             f"{len(self.data) - self.offset} left")
+        array = np.frombuffer(self.data, dtype=dtype, count=n * m, offset=self.offset).reshape(n, m)
+        self.offset += size
+        return array
 
     def values(self, name: str) -> tuple[float, ...]:
         (n,) = self.unpack(_COUNT, f"{name} count")
