@@ -68,11 +68,13 @@ class PrioritizedReplay(ReplayBuffer):
         self.mins.set(slots, values)
 
     def _admit(self, slot: int) -> None:
-        self._set(np.array([slot]), np.array([self.max_priority]))
+        value = self.max_priority**self.alpha
+        self.sums.set_one(slot, value)
+        self.mins.set_one(slot, value)
 
     def _forget(self, slot: int) -> None:
-        self.sums.set(np.array([slot]), np.array([0.0]))
-        self.mins.set(np.array([slot]), np.array([np.inf]))
+        self.sums.set_one(slot, 0.0)
+        self.mins.set_one(slot, np.inf)
 
     def priorities_from_td(self, indices: np.ndarray, td_errors: np.ndarray) -> np.ndarray:
         """p_i before the alpha power; subclasses score differently."""

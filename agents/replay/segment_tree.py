@@ -7,6 +7,9 @@ tree level in numpy.
 
 from __future__ import annotations
 
+import operator
+from collections.abc import Callable
+
 import numpy as np
 
 
@@ -15,14 +18,17 @@ class SegmentTree:
 
     :param capacity: number of leaves used.
     :param op: vectorised binary combiner.
+    :param scalar_op: the same combiner on two floats.
     :param neutral: value of an empty leaf (0 for sums, +inf for minima).
     """
 
-    def __init__(self, capacity: int, op: np.ufunc, neutral: float) -> None:
+    def __init__(self, capacity: int, op: np.ufunc, scalar_op: Callable[[float, float], float], neutral: float) -> None:
         self.size = 1 << max(0, (capacity - 1).bit_length())
         self.op = op
+        self.scalar_op = scalar_op
         self.neutral = neutral
         self.tree = np.full(2 * self.size, neutral, dtype=np.float64)
+        self._cells = memoryview(self.tree)  # plain-float access to the same memory, for set_one
 
     def set(self, indices: np.ndarray, values: np.ndarray) -> None:
         """Set leaves (duplicates: the last one wins) and refresh their ancestors."""
@@ -34,6 +40,16 @@ class SegmentTree:
         while nodes[0] >= 1:
             self.tree[nodes] = self.op(self.tree[2 * nodes], self.tree[2 * nodes + 1])
             nodes = nodes >> 1
+
+    def set_one(self, index: int, value: float) -> None:
+        """Set one leaf: a plain loop up the tree, ~20x cheaper than the batch path for one item."""
+        tree, op = self._cells, self.scalar_op
+        node = index + self.size
+        tree[node] = value
+        node >>= 1
+        while node:
+            tree[node] = op(tree[2 * node], tree[2 * node + 1])
+            node >>= 1
 
     def get(self, indices: np.ndarray) -> np.ndarray:
         """Leaf values."""
@@ -49,7 +65,7 @@ class SumTree(SegmentTree):
     """Sum tree with prefix-sum search, for sampling proportional to leaf values."""
 
     def __init__(self, capacity: int) -> None:
-        super().__init__(capacity, np.add, 0.0)
+        super().__init__(capacity, np.add, operator.add, 0.0)
 
     def find(self, values: np.ndarray) -> np.ndarray:
         """Leaf index i with prefix(i) <= value < prefix(i+1), for each value in [0, total)."""
@@ -73,4 +89,4 @@ class MinTree(SegmentTree):
     """Min tree: the smallest stored priority gives the largest IS weight."""
 
     def __init__(self, capacity: int) -> None:
-        super().__init__(capacity, np.minimum, np.inf)
+        super().__init__(capacity, np.minimum, min, np.inf)
