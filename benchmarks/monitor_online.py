@@ -60,17 +60,31 @@ def _per_sample(run: Callable[[int, int], None], warm: int, count: int, repeats:
     return best * 1e6
 
 
-def _pomsrl_online(spec: str, samples: list[dict], T: int) -> float:
+def _pomsrl_online(samples: list[dict], rounds: int = 7,
+                   count: int = 30_000) -> dict[tuple[str, int], float]:
+    """Best us/sample of OnlineMonitor.update for every (spec, T), timed in interleaved rounds.
+
+    Round-robin over specs and windows so that load from other processes on this shared
+    machine hits every cell alike, which keeps the T = 10^4 / T = 10 ratio meaningful.
+    """
     from monitor import OnlineMonitor
 
-    m = OnlineMonitor(spec, 1.0)
-    update = m.update
-
-    def run(start: int, stop: int) -> None:
-        for sample in samples[start:stop]:
-            update(sample)
-
-    return _per_sample(run, warm=2 * T + 100, count=100_000)
+    monitors = {(kind, T): OnlineMonitor(SPECS[kind].format(T=T), 1.0)
+                for kind in SPECS for T in WINDOWS}
+    warm = 2 * max(WINDOWS) + 100
+    for m in monitors.values():
+        for sample in samples[:warm]:
+            m.update(sample)
+    best = {key: np.inf for key in monitors}
+    for r in range(rounds):
+        chunk = samples[warm + r * count:warm + (r + 1) * count]
+        for key, m in monitors.items():
+            update = m.update
+            began = time.perf_counter()
+            for sample in chunk:
+                update(sample)
+            best[key] = min(best[key], (time.perf_counter() - began) / count * 1e6)
+    return best
 
 
 def _pomsrl_offline(spec: str, a: np.ndarray, b: np.ndarray) -> float:
@@ -143,17 +157,16 @@ def _reelay(kind: str, T: int, samples: list[dict]) -> float:
 
 def main() -> None:
     logging.getLogger().setLevel(logging.ERROR)  # rtamt logs a warning per implicit variable
-    n = 2 * max(WINDOWS) + 400_000
+    n = 2 * max(WINDOWS) + 300_000
     a, b = _signals(n)
     samples = [{"a": float(x), "b": float(y)} for x, y in zip(a, b)]
     rows = []
+    online_us = _pomsrl_online(samples)
     for kind in SPECS:
         estimate = None
-        base = None
         for T in WINDOWS:
             spec = SPECS[kind].format(T=T)
-            online = _pomsrl_online(spec, samples, T)
-            base = base or online
+            online = online_us[kind, T]
             rtamt_us = _rtamt(kind, T, a, b, estimate)
             growth = T / 10 if kind == "default" else (T / 10) ** 2
             estimate = None if rtamt_us is None else rtamt_us * growth
@@ -162,7 +175,7 @@ def main() -> None:
             rows.append({
                 "spec": kind, "T": T,
                 "pomsrl_online_us": online,
-                "vs_T10": online / base,
+                "vs_T10": online / online_us[kind, WINDOWS[0]],
                 "pomsrl_offline_us": _pomsrl_offline(spec, a, b),
                 f"pomsrl_batch{BATCH}_us": _pomsrl_batch(spec, T),
                 "rtamt_us": "-" if rtamt_us is None else rtamt_us,
