@@ -117,9 +117,8 @@ class CarFollowingEnv(gym.Env):
                 f"{', '.join(missing)} in [signals] (it reads {', '.join(needed)})"
             )
         self.formula = parse(self.config.spec)
-        derived = safe_distance_signals(
-            SafeDistanceParams(**self.config.safe_distance_params), variant=self.config.safe_distance
-        )
+        params = SafeDistanceParams.from_mapping(self.config.safe_distance_params, "safe_distance_params")
+        derived = safe_distance_signals(params, variant=self.config.safe_distance)
         self.history_length = self.config.history or self.formula.horizon_steps(self.scenario.dt) + 1
         self.backend = self._make_backend(derived)
         names = self.backend.signal_names

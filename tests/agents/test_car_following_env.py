@@ -95,7 +95,7 @@ def test_robustness_equals_the_offline_evaluation_of_the_recorded_signals(env) -
 def _derived_of(env: CarFollowingEnv):
     from monitor.safety import SafeDistanceParams, safe_distance_signals
 
-    return safe_distance_signals(SafeDistanceParams(**env.config.safe_distance_params), env.config.safe_distance)
+    return safe_distance_signals(SafeDistanceParams.from_mapping(env.config.safe_distance_params), env.config.safe_distance)
 
 
 def test_reward_is_the_paper_reward_plus_eta_rho() -> None:
@@ -179,6 +179,13 @@ def test_vector_environments_reproduce_the_single_environment(vector: str) -> No
 def test_unknown_option_lists_the_valid_ones() -> None:
     with pytest.raises(ScenarioError, match=r"unknown car-following option\(s\) etta; valid: .*eta"):
         CarFollowingEnv(etta=1.0)
+
+
+def test_unknown_safe_distance_parameter_is_refused() -> None:
+    from monitor.safety import SafeDistanceError
+
+    with pytest.raises(SafeDistanceError, match=r"safe_distance_params: unknown keys \['t_reaction'\]"):
+        CarFollowingEnv(safe_distance_params={"t_reaction": 1.0})
 
 
 def test_bad_action_is_refused(env) -> None:
