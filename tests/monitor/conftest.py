@@ -1,4 +1,4 @@
-"""Make the oracle helpers of this folder importable and keep the kernel cache private."""
+"""Make the oracle helpers of this folder (pstl_reference, pstl_random) importable."""
 
 import sys
 from pathlib import Path
