@@ -282,6 +282,11 @@ class RemoteBackend:
             time.sleep(SETTLE_S - (time.monotonic() - newest))
 
     @property
+    def episode(self) -> int:
+        """The id of the current (or last) episode on the wire."""
+        return self._episode
+
+    @property
     def waits_for_monitor(self) -> bool:
         """True when a lost monitor should end the episode instead of raising."""
         return self.config.monitor_wait_s > 0

@@ -5,9 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from cosim.cli import DEFAULT_SCENARIO
 from pomsrl.transport.session import add_arguments as add_zenoh_arguments
-
-DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "car_following.toml"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,9 +32,12 @@ def add_service_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _serve(args: argparse.Namespace) -> int:
+    import faulthandler
+
     from cosim.service import CosimServiceConfig, serve
     from pomsrl.transport.session import settings_from_args
 
+    faulthandler.enable()  # an FMU that segfaults leaves the Python stack of the step in the log
     config = CosimServiceConfig(str(args.scenario), args.run, args.worker, settings_from_args(args), args.lifetime,
                                 args.envs)
     serve(config, ready=lambda: print(f"cosim ready: run {args.run} worker {args.worker}", flush=True))

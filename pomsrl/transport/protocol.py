@@ -14,7 +14,8 @@ enough to write a compatible monitor or simulator in another language). A reply 
 to its request by (episode, step), never by arrival order. Floats are IEEE-754 binary64, so
 values cross the process boundary bit for bit (the in-process and distributed runs are
 identical). A step of the default scenario costs 30 bytes (ACTION) + 111 (STEP) + 20
-(ROBUSTNESS); JSON would be about 4x larger and 10x slower to encode (benchmarks/zenoh_step.py).
+(ROBUSTNESS); the STEP as JSON is 169 bytes and 1.7x slower to encode and decode
+(benchmarks/zenoh_step.py). BATCH_* messages carry many environments of one worker at once.
 """
 
 from __future__ import annotations

@@ -73,9 +73,9 @@ def test_bad_messages_are_dropped_answered_and_the_services_keep_serving(monitor
         env = remote_env(run, monitor, service)
         try:
             env.reset(seed=4)
-            error = listener.provoke(keys.action, protocol.encode(protocol.Action(env.backend._episode, 9, (0.0, 0.0))))
+            error = listener.provoke(keys.action, protocol.encode(protocol.Action(env.backend.episode, 9, (0.0, 0.0))))
             assert "step 9 out of order" in error.text and "expects step 1" in error.text
-            assert (error.episode, error.step) == (env.backend._episode, 9)
+            assert (error.episode, error.step) == (env.backend.episode, 9)
             for _ in range(20):  # the episode goes on undisturbed
                 _, _, terminated, truncated, info = env.step(ACTION)
             assert np.isfinite(info["rho"]) and not terminated
