@@ -142,3 +142,17 @@ def test_window_of_ten_thousand_steps():
     inner = np.concatenate([np.full(10_000, np.inf), np.minimum(trace["a"] + 3.5, once)])
     assert np.array_equal(np.lib.stride_tricks.sliding_window_view(inner, 10_001).min(axis=1),
                           offline)
+
+
+def test_batched_monitors_equal_offline_on_random_formulas():
+    rng = random.Random(6)
+    for root, _, _ in _cases(seed=6, count=60):
+        traces = [random_trace(rng, 20) for _ in range(5)]
+        try:
+            expected = [monitor.evaluate(Formula(root), trace, 1.0) for trace in traces]
+        except monitor.SignalError:
+            continue
+        batch = monitor.BatchMonitor(Formula(root), 1.0, len(traces))
+        rows = [batch.update({k: np.array([tr[k][t] for tr in traces]) for k in SIGNALS})
+                for t in range(20)]
+        assert np.array_equal(np.array(rows).T, np.array(expected)), str(Formula(root))
