@@ -69,6 +69,10 @@ def build(destination: Path | None = None) -> Path:
     source = b"".join(path.read_bytes() for path in SOURCES)
     compiler = _compiler()
     include = sysconfig.get_paths()["include"]
+    if not (Path(include) / "Python.h").exists():
+        raise KernelError(f"Python headers not found (no {include}/Python.h), needed to build "
+                          "the monitor kernel; install the Python development package "
+                          "(e.g. python3.11-dev)")
     flags = (*CFLAGS, f"-I{include}")
     key = hashlib.sha256(source + " ".join((compiler, *flags)).encode()).hexdigest()[:16]
     suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
