@@ -34,13 +34,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _derived_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--derived", action="append", default=[], metavar="'NAME = EXPR'",
                         help="a derived signal, e.g. 'd_f_safe = 1.0*v + v^2/16' (repeatable)")
+    parser.add_argument("--safe-distances", choices=("derived", "paper"), default=None,
+                        help="add d_f_safe and d_b_safe from monitor.safety (default limits)")
+
+
+def _derived_signals(args: argparse.Namespace) -> list:
+    """The --derived expressions plus, if asked, the CasADi safe distances."""
+    import monitor
+
+    derived: list = [monitor.expression_signal(text) for text in args.derived]
+    if args.safe_distances is not None:
+        from monitor.safety import safe_distance_signals
+
+        derived += safe_distance_signals(variant=args.safe_distances)
+    return derived
 
 
 def _check(args: argparse.Namespace) -> int:
     import monitor
     from monitor.printer import tree
 
-    derived = [monitor.expression_signal(text) for text in args.derived]
+    derived = _derived_signals(args)
     known = None
     if args.signals is not None:
         known = [n.strip() for n in args.signals.split(",") if n.strip()]
@@ -52,7 +66,8 @@ def _check(args: argparse.Namespace) -> int:
     print(f"horizon:  {_horizon_text(formula, args.dt)}")
     print(f"signals:  {', '.join(sorted(formula.signals))}")
     for d in derived:
-        print(f"derived:  {d.name} = {d.text.partition('=')[2].strip()} (reads {', '.join(d.inputs)})")
+        what = d.text.partition("=")[2].strip() if hasattr(d, "text") else d.description
+        print(f"derived:  {d.name}: {what} (reads {', '.join(d.inputs)})")
     return 0
 
 
@@ -80,7 +95,7 @@ def _eval(args: argparse.Namespace) -> int:
 
     trace = load_trace(args.trace)
     dt = args.dt if args.dt is not None else infer_dt(trace)
-    derived = [monitor.expression_signal(text) for text in args.derived]
+    derived = _derived_signals(args)
     known = [*trace, *(d.name for d in derived)]
     formula = monitor.parse(args.formula, signals=known, dt=dt)
     rho = monitor.evaluate(formula, trace, dt, derived=derived)

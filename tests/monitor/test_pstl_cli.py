@@ -51,3 +51,19 @@ def test_eval_reports_uneven_time_and_unknown_signal(tmp_path, capsys):
     assert "not evenly sampled" in capsys.readouterr().err
     assert main(["spec", "eval", "y > 0", str(trace), "--dt", "0.1"]) == 1
     assert "known signals: time, x" in capsys.readouterr().err
+
+
+def test_eval_with_the_casadi_safe_distances(tmp_path, capsys):
+    from monitor.safety import safe_distance_signals
+
+    t = np.arange(60) * 0.1
+    columns = {"time": t, "v": 12 + np.sin(t), "v_f": 11 + np.cos(t), "v_b": 12 + 0 * t,
+               "d_f": 30 - 2 * t, "d_b": 25 + t}
+    trace = tmp_path / "trajectory.npz"
+    np.savez(trace, **columns)
+    out_csv = tmp_path / "rho.csv"
+    assert main(["spec", "eval", monitor.DEFAULT_SPEC, str(trace), "--safe-distances", "derived",
+                 "--out", str(out_csv)]) == 0
+    expected = monitor.evaluate(monitor.DEFAULT_SPEC, columns, 0.1,
+                                derived=safe_distance_signals(variant="derived"))
+    assert np.array_equal(np.loadtxt(out_csv, delimiter=",", skiprows=1)[:, 1], expected)
