@@ -15,6 +15,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import math
+import operator
 from collections.abc import Iterable, Mapping, Sequence
 from typing import NoReturn
 
@@ -134,6 +135,10 @@ class OnlineMonitor(_MonitorBase):
         self._context.last = math.nan
         self._step_kernel = functools.partial(self._kernel.library.update, self._kernel.address,
                                               self.program.inputs, self._refuse)
+        # (name, function, getter of its inputs, one input?): itemgetter instead of a
+        # generator of lookups, which costs ~1 us per call here.
+        self._plan = [(f.name, f.function, operator.itemgetter(*f.inputs), len(f.inputs) == 1)
+                      for f in self._functions]
         if not self._functions:
             # Fast path: the C function itself reads the sample dict, steps and counts, so a
             # call costs one C call instead of a Python frame around it (~40 % of the step).
@@ -166,12 +171,12 @@ class OnlineMonitor(_MonitorBase):
         Without opaque derived functions this method is replaced per instance by the C
         kernel's update, which behaves identically (same results, same errors).
         """
+        values = dict(sample)
         try:
-            values = {name: sample[name] for name in self.signals}
+            for name, function, get, single in self._plan:
+                values[name] = function(get(values)) if single else function(*get(values))
         except KeyError:
             return self._refuse(sample)
-        for function in self._functions:
-            values[function.name] = function.function(*(values[n] for n in function.inputs))
         return self._step_kernel(values)
 
     def _refuse(self, sample: Mapping[str, object]) -> NoReturn:
