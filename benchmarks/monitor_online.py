@@ -9,7 +9,9 @@ trace), pomsrl's BatchMonitor at N = 64 (per monitor-sample), rtamt's discrete-t
 online monitor and reelay's discrete-timed robustness monitor. pomsrl runs past 2T
 samples first so every window is full. rtamt's timed operators rescan their window
 every sample (O(T) for once, O(T^2) for since); a cell is skipped ("-") when its
-extrapolated cost exceeds the time budget. Run: ``python -m benchmarks.monitor_online``.
+extrapolated cost exceeds the time budget. A second table prices the derived safe
+distances: precomputed, inlined ExpressionSignals, and monitor.safety's compiled C.
+Run: ``python -m benchmarks.monitor_online``.
 """
 
 from __future__ import annotations
@@ -155,6 +157,38 @@ def _reelay(kind: str, T: int, samples: list[dict]) -> float:
     return _per_sample(run, warm=2 * T + 100, count=20_000, repeats=2)
 
 
+def _derived_rows(count: int = 30_000, rounds: int = 5) -> list[dict]:
+    """Cost of the default spec (dt = 0.1 s) with its safe distances computed three ways."""
+    from monitor import DEFAULT_SPEC, OnlineMonitor, expression_signal
+    from monitor.safety import safe_distance_signals
+
+    rng = np.random.default_rng(2)
+    n = count
+    columns = {"v": rng.uniform(5, 30, n), "v_f": rng.uniform(5, 30, n),
+               "v_b": rng.uniform(5, 30, n), "d_f": rng.uniform(5, 80, n),
+               "d_b": rng.uniform(5, 80, n)}
+    columns["d_f_safe"] = columns["v"] + columns["v"] ** 2 / 16
+    columns["d_b_safe"] = columns["v_b"] + columns["v_b"] ** 2 / 16
+    samples = [{k: float(v[i]) for k, v in columns.items()} for i in range(n)]
+    variants = {
+        "precomputed d_*_safe in the sample": OnlineMonitor(DEFAULT_SPEC, 0.1),
+        "ExpressionSignal (inlined in the kernel)": OnlineMonitor(DEFAULT_SPEC, 0.1, derived=[
+            expression_signal("d_f_safe = 1.0*v + v^2/16"),
+            expression_signal("d_b_safe = 1.0*v_b + v_b^2/16")]),
+        "monitor.safety compiled C (DerivedSignal)": OnlineMonitor(
+            DEFAULT_SPEC, 0.1, derived=safe_distance_signals()),
+    }
+    best = {name: np.inf for name in variants}
+    for _ in range(rounds):
+        for name, m in variants.items():
+            update = m.update
+            began = time.perf_counter()
+            for sample in samples:
+                update(sample)
+            best[name] = min(best[name], (time.perf_counter() - began) / n * 1e6)
+    return [{"safe distances": name, "pomsrl_online_us": us} for name, us in best.items()]
+
+
 def main() -> None:
     logging.getLogger().setLevel(logging.ERROR)  # rtamt logs a warning per implicit variable
     n = 2 * max(WINDOWS) + 300_000
@@ -184,6 +218,8 @@ def main() -> None:
             logging.getLogger(__name__).info("done %s T=%d", kind, T)
     write_report("monitor_online", rows, budget_s=BUDGET_S, batch=BATCH,
                  note="microseconds per sample (batch: per monitor-sample); dt = 1, T in samples")
+    write_report("monitor_derived", _derived_rows(),
+                 note="default spec, dt = 0.1 s, microseconds per OnlineMonitor.update")
 
 
 if __name__ == "__main__":
