@@ -28,6 +28,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "cosim.service_cli",
     "monitor.service_cli",
     "pomsrl.demo",
+    "pomsrl.transport.cli",
 )
 
 

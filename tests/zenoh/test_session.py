@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from agents.car_following_env import CarFollowingEnv
-from conftest import new_run, remote_env, start_monitor
+from conftest import loopback, new_run, remote_env, start_monitor
 from pomsrl.transport import launch
 from pomsrl.transport.errors import TransportError, ZenohConfigError
 from pomsrl.transport.keys import Keys
@@ -95,3 +95,29 @@ def test_an_episode_over_tls_matches_in_process(tmp_path):
         if cosim is not None:
             launch.stop(cosim)
         launch.stop(monitor)
+
+
+def test_an_episode_through_a_router_only():
+    # the three processes are clients of the router: they know nothing but its endpoint
+    client = str(CONFIG_DIR / "client.json5")
+    router = launch.start("router", ["router", "--lifetime", "120"], loopback())
+    run = new_run()
+    services = [router]
+    try:
+        services.append(start_monitor("--zenoh", client, connect=(router.endpoint,)))
+        services.append(launch.start("cosim", ["cosim", "serve", "--run", run, "--lifetime", "120", "--zenoh",
+                                               client, "--connect", router.endpoint], loopback()))
+        remote = remote_env(run, router, config=client)
+        local = CarFollowingEnv()
+        try:
+            rows = []
+            for env in (remote, local):
+                _, info = env.reset(seed=9)
+                rows.append([info["rho"]] + [env.step(np.zeros(2, dtype=np.float32))[4]["rho"] for _ in range(50)])
+            assert rows[0] == rows[1]
+        finally:
+            remote.close()
+            local.close()
+    finally:
+        for service in reversed(services):
+            launch.stop(service)
