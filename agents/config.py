@@ -115,7 +115,7 @@ class TrainConfig:
     """Steps of uniformly random actions before the first update."""
     updates_per_step: int = 1
     """Gradient updates per environment step once learning has started."""
-    checkpoint_every: int = 10
+    checkpoint_every: int = 1
     """Write a checkpoint every K finished episodes (and at the end)."""
     eval_every: int = 0
     """Evaluate every K episodes; 0 = only at the end."""

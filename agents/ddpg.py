@@ -42,8 +42,9 @@ class DDPG:
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_parameters = list(self.actor.parameters())
-        self.actor_optimizer = torch.optim.Adam(self.actor_parameters, lr=cfg.actor_lr)
-        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr)
+        # fused: one kernel per optimiser step instead of ~5 per tensor (same Adam, ~3x cheaper).
+        self.actor_optimizer = torch.optim.Adam(self.actor_parameters, lr=cfg.actor_lr, fused=True)
+        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
 
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:

@@ -9,7 +9,8 @@ Quality: RL-Zoo's DDPG hyper-parameters for Pendulum-v1 (20k steps, learning sta
 400-300 nets, lr 1e-3, gamma 0.98, noise 0.1, batch 256); RL-Zoo reports -152 ± 94 after 20k
 steps. Evaluated on 10 fixed evaluation episodes with the deterministic policy.
 
-Run: ``python -m benchmarks.ddpg_pendulum`` (several minutes; ``--quick`` for a short check).
+Run: ``python -m benchmarks.ddpg_pendulum`` (several minutes; ``--quick`` for a short check,
+``--speed-only`` to skip the 20k-step quality run).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from benchmarks.report import write_report
 
 SPEED_STEPS = 1200  # 6 episodes: 1 random warm-up + 5 learning
 LEARNING_STARTS = 200
-ROUNDS = 2
+ROUNDS = 3
 
 
 def _ours_steps_per_s(seed: int) -> float:
@@ -92,29 +93,32 @@ def _quality(seed: int, total_steps: int, learning_starts: int) -> dict[str, flo
         shutil.rmtree(folder, ignore_errors=True)
 
 
-def main(quick: bool = False) -> None:
+def main(quick: bool = False, speed_only: bool = False) -> None:
     rows = []
     ours, theirs = [], []
     for round_ in range(ROUNDS):
         ours.append(_ours_steps_per_s(round_))
         theirs.append(_sb3_steps_per_s(round_))
-    ours_sps, sb3_sps = float(np.median(ours)), float(np.median(theirs))
+    # The machine is shared: the best round of each is the least disturbed, the median the typical.
+    for label, pick in (("best", max), ("median", np.median)):
+        ours_sps, sb3_sps = float(pick(ours)), float(pick(theirs))
+        rows.append({"measure": f"train steps/s, pomsrl DDPG ({label} of {ROUNDS})", "value": ours_sps})
+        rows.append({"measure": f"train steps/s, SB3 DDPG ({label} of {ROUNDS})", "value": sb3_sps})
+        rows.append({"measure": f"speed ratio pomsrl / SB3 ({label})", "value": ours_sps / sb3_sps})
     env_sps = _env_steps_per_s()
-    rows.append({"measure": "train steps/s, pomsrl DDPG", "value": ours_sps})
-    rows.append({"measure": "train steps/s, SB3 DDPG", "value": sb3_sps})
-    rows.append({"measure": "speed ratio pomsrl / SB3", "value": ours_sps / sb3_sps})
     rows.append({"measure": "env steps/s (no learning)", "value": env_sps})
-    steps, starts = (2000, 500) if quick else (20_000, 10_000)
-    quality = _quality(seed=0, total_steps=steps, learning_starts=starts)
-    rows.append({"measure": f"eval return after {steps} steps (mean)", "value": quality["return_mean"]})
-    rows.append({"measure": f"eval return after {steps} steps (std)", "value": quality["return_std"]})
-    rows.append({"measure": "training wall time (s)", "value": quality["train_s"]})
+    if not speed_only:
+        steps, starts = (2000, 500) if quick else (20_000, 10_000)
+        quality = _quality(seed=0, total_steps=steps, learning_starts=starts)
+        rows.append({"measure": f"eval return after {steps} steps (mean)", "value": quality["return_mean"]})
+        rows.append({"measure": f"eval return after {steps} steps (std)", "value": quality["return_std"]})
+        rows.append({"measure": "training wall time (s)", "value": quality["train_s"]})
     write_report(
-        "ddpg_pendulum", rows,
+        "ddpg_pendulum_speed" if speed_only else "ddpg_pendulum", rows,
         rounds={"ours": ours, "sb3": theirs}, torch_threads=torch.get_num_threads(),
         rl_zoo_reference="DDPG Pendulum-v1: -152 +/- 94 after 20k steps", quick=quick,
     )
 
 
 if __name__ == "__main__":
-    main(quick="--quick" in sys.argv[1:])
+    main(quick="--quick" in sys.argv[1:], speed_only="--speed-only" in sys.argv[1:])

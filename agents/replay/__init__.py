@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from agents.errors import AgentConfigError
 from agents.replay.base import ReplayBuffer, ReplaySample, UniformReplay
 from agents.replay.prioritized import PrioritizedReplay
 from agents.replay.robustness_score import RobustnessScore
 from agents.replay.rper import InverseScoreReplay, RankPrioritizedReplay
 from agents.replay.storage import TransitionStorage
+
+if TYPE_CHECKING:  # agents.config imports this package for its choice lists
+    from agents.config import ReplayConfig
 
 __all__ = [
     "ReplayBuffer",
@@ -22,7 +27,7 @@ __all__ = [
 
 
 def make_buffer(
-    cfg: "ReplayConfig",  # noqa: F821 (agents.config imports this module)
+    cfg: ReplayConfig,
     state_shape: tuple[int, ...],
     action_dim: int,
     history: int,
