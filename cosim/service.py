@@ -10,8 +10,10 @@ instance. The process announces itself with a liveliness token on ``.../alive/co
 
 from __future__ import annotations
 
+import faulthandler
 import json
 import logging
+import sys
 from collections.abc import Callable
 from contextlib import ExitStack
 from dataclasses import dataclass, field
@@ -172,6 +174,8 @@ class _Batch:
 def serve(config: CosimServiceConfig, ready: Callable[[], None] | None = None) -> None:
     """Run the cosim service until SIGTERM/SIGINT or the lifetime ends."""
     keys = Keys(config.run, config.worker)
+    if not faulthandler.is_enabled():  # an FMU that segfaults leaves the Python stack of the step in the log
+        faulthandler.enable(sys.__stderr__)
     scenario = load_scenario(config.scenario)
     if config.envs < 1:
         raise CosimError(f"--envs must be >= 1, got {config.envs}")

@@ -32,12 +32,9 @@ def add_service_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _serve(args: argparse.Namespace) -> int:
-    import faulthandler
-
     from cosim.service import CosimServiceConfig, serve
     from pomsrl.transport.session import settings_from_args
 
-    faulthandler.enable()  # an FMU that segfaults leaves the Python stack of the step in the log
     config = CosimServiceConfig(str(args.scenario), args.run, args.worker, settings_from_args(args), args.lifetime,
                                 args.envs)
     serve(config, ready=lambda: print(f"cosim ready: run {args.run} worker {args.worker}", flush=True))

@@ -93,6 +93,7 @@ class _BatchEpisode:
     monitor: BatchMonitor
     columns: dict[str, int]
     ended: np.ndarray
+    width: int
 
 
 class MonitorService:
@@ -122,9 +123,11 @@ class MonitorService:
         try:
             reply = self._answer(keys, protocol.decode(payload))
         except (ProtocolError, MonitorError) as error:
-            text = f"monitor: dropped a message on {key}: {error}"
-            logger.warning("%s", text)
-            self._put(keys.error, protocol.encode(error_reply(protocol.Source.MONITOR, payload, text)))
+            self._refuse(keys, key, payload, str(error))
+            return
+        except Exception as error:  # a bug must not take down the monitor of every other run
+            logger.exception("message on %s failed unexpectedly", key)
+            self._refuse(keys, key, payload, f"internal error {type(error).__name__}: {error} (a bug: please report it)")
             return
         if reply is None:
             return
@@ -133,6 +136,11 @@ class MonitorService:
             self._sender.send(keys.robustness, data, reply)
         else:
             self._put(keys.robustness, data)
+
+    def _refuse(self, keys: Keys, key: str, payload: bytes, reason: str) -> None:
+        text = f"monitor: dropped a message on {key}: {reason}"
+        logger.warning("%s", text)
+        self._put(keys.error, protocol.encode(error_reply(protocol.Source.MONITOR, payload, text)))
 
     def _answer(self, keys: Keys, message: protocol.Message) -> protocol.Robustness | protocol.BatchRobustness | None:
         worker = (keys.run, keys.worker)
@@ -206,7 +214,7 @@ class MonitorService:
                 raise ProtocolError(f"batch start lacks the signal(s) {', '.join(missing)} the spec needs")
             monitor.reset()
             state = _BatchEpisode(message.episode, 0, monitor, {name: names.index(name) for name in monitor.signals},
-                                  np.zeros(n, dtype=bool))
+                                  np.zeros(n, dtype=bool), len(names))
             self.batches[worker] = state
             if len(self.batches) > self.config.max_workers:
                 self._drop_batch(next(iter(self.batches)))
@@ -215,9 +223,10 @@ class MonitorService:
             if state is None or state.episode != message.episode:
                 raise ProtocolError(f"batch step {message.step} of episode {message.episode}, whose start this "
                                     "monitor never saw: start a new batch episode")
-            if message.step != state.next_step or n != state.monitor.n:
-                raise ProtocolError(f"batch step {message.step} ({n} environments) out of order: expected step "
-                                    f"{state.next_step} of {state.monitor.n} environments")
+            if message.step != state.next_step or message.signals.shape != (state.monitor.n, state.width):
+                raise ProtocolError(f"batch step {message.step} with signals {message.signals.shape} out of order "
+                                    f"or misshapen: expected step {state.next_step}, signals "
+                                    f"({state.monitor.n}, {state.width})")
         rho = state.monitor.update({name: message.signals[:, column] for name, column in state.columns.items()}).copy()
         rho[state.ended] = np.nan
         state.ended |= message.status != protocol.Status.RUNNING

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import struct
 
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -76,3 +77,36 @@ def test_episode_start_metadata_must_name_every_signal():
     bad = good.replace(b'"signals":["a","b"]', b'"signals":["a"]')
     with pytest.raises(ProtocolError, match=r"metadata 'signals' must list 2 names, got \['a'\]"):
         protocol.decode(bad)
+
+
+VALID = [
+    protocol.encode(protocol.Reset(8, -12345, {"ego.v0": 12.5})),
+    protocol.encode(protocol.Action(1, 2, (0.5, -0.5))),
+    protocol.encode(protocol.EpisodeStart(9, 0.0, (1.0, -2.0), ("d_f", "v"), 0.1, 300)),
+    protocol.encode(protocol.StepResult(1, 2, 0.2, protocol.Status.FAILED, (), '{"instance": "ego"}')),
+    protocol.encode(protocol.Robustness(1, 2, 0.25)),
+    protocol.encode(protocol.Error(1, 2, protocol.Source.COSIM, "x")),
+    protocol.encode(protocol.BatchReset(3, (1, 2))),
+    protocol.encode(protocol.BatchAction(3, 1, np.zeros((2, 2)))),
+    protocol.encode(protocol.BatchStep(3, 0, np.zeros(2, dtype=np.uint8), np.ones((2, 3)), {"signals": ["a", "b", "c"]})),
+    protocol.encode(protocol.BatchRobustness(3, 1, np.ones(2))),
+]
+
+
+@given(st.binary(max_size=64))
+def test_random_bytes_decode_or_raise_protocol_error_only(data):
+    try:
+        protocol.decode(data)
+    except ProtocolError:
+        pass
+
+
+@given(st.sampled_from(VALID), st.integers(0, 200), st.integers(0, 255), st.integers(0, 40))
+def test_corrupted_or_truncated_messages_decode_or_raise_protocol_error_only(data, position, value, cut):
+    corrupted = bytearray(data)
+    corrupted[position % len(corrupted)] = value
+    for candidate in (bytes(corrupted), data[: max(0, len(data) - cut)]):
+        try:
+            protocol.decode(candidate)
+        except ProtocolError:
+            pass

@@ -121,3 +121,14 @@ def test_an_episode_through_a_router_only():
     finally:
         for service in reversed(services):
             launch.stop(service)
+
+
+def test_service_command_lines_refuse_bad_options(capsys):
+    from pomsrl.cli import main
+
+    assert main(["cosim", "serve", "--listen", "127.0.0.1:7447"]) == 1
+    assert "listen endpoint '127.0.0.1:7447' is not a Zenoh locator" in capsys.readouterr().err
+    assert main(["monitor", "serve", "--param", "t_react"]) == 1
+    assert "--param 't_react': write NAME=NUMBER, e.g. t_react=1.2" in capsys.readouterr().err
+    assert main(["cosim", "serve", "--run", "bad/run"]) == 1
+    assert "run name 'bad/run' is not allowed" in capsys.readouterr().err
