@@ -71,17 +71,20 @@ def start(name: str, arguments: Sequence[str], endpoint: str, *, ready_timeout_s
     return service
 
 
-def stop(service: ServiceProcess, grace_s: float = 2.0) -> int:
-    """SIGTERM, wait up to ``grace_s``, then SIGKILL; records :attr:`ServiceProcess.stop_seconds`."""
+def stop(service: ServiceProcess, grace_s: float = 2.0, signal_number: int = signal.SIGTERM) -> int:
+    """Send ``signal_number`` (SIGTERM), wait up to ``grace_s``, then SIGKILL.
+
+    Records :attr:`ServiceProcess.stop_seconds` when the process exited within the grace period.
+    """
     process = service.process
     started = time.monotonic()
     if process.poll() is None:
-        process.send_signal(signal.SIGTERM)
+        process.send_signal(signal_number)
         try:
             process.wait(grace_s)
             service.stop_seconds = time.monotonic() - started
         except subprocess.TimeoutExpired:
-            logger.warning("%s did not stop within %.1f s of SIGTERM: killing it", service.name, grace_s)
+            logger.warning("%s did not stop within %.1f s of signal %d: killing it", service.name, grace_s, signal_number)
             process.kill()
             process.wait()
     _RUNNING.discard(process)

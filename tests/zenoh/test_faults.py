@@ -214,9 +214,10 @@ def test_fmu_failure_names_the_instance_as_in_process(monitor, faulty_scenario):
     assert info["fmu_error"] == info_in["fmu_error"] and terminated_in and reward_in == 0.0
 
 
-def test_sigterm_stops_every_service_cleanly_within_a_second():
+@pytest.mark.parametrize("signal_number", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_stops_every_service_cleanly_within_a_second(signal_number):
     monitor = start_monitor()
     cosim = start_cosim(new_run(), (monitor.endpoint,))
     for service in (cosim, monitor):
-        assert launch.stop(service, grace_s=1.0) == 0, service.log()[-2000:]
-        assert service.stop_seconds is not None  # exited on SIGTERM, not killed after the grace period
+        assert launch.stop(service, grace_s=1.0, signal_number=signal_number) == 0, service.log()[-2000:]
+        assert service.stop_seconds is not None  # exited by itself, not killed after the grace period
