@@ -36,3 +36,19 @@ def test_in_process_and_distributed_episodes_are_identical(cosim):
     finally:
         remote.close()
         local.close()
+
+
+def test_gymnasium_make_passes_the_zenoh_table_through(cosim):
+    import gymnasium as gym
+
+    import agents  # noqa: F401  (registers pomsrl/CarFollowing-v0)
+
+    run, service = cosim
+    env = gym.make("pomsrl/CarFollowing-v0", zenoh={"run": run, "connect": [service.endpoint]})
+    try:
+        assert type(env.unwrapped.backend).__name__ == "RemoteBackend"
+        _, info = env.reset(seed=1)
+        _, _, _, _, step_info = env.step(np.zeros(2, dtype=np.float32))
+        assert np.isfinite(info["rho"]) and np.isfinite(step_info["rho"])
+    finally:
+        env.close()
