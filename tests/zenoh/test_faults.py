@@ -16,7 +16,7 @@ import pytest
 from agents.car_following_env import DEFAULT_SCENARIO, CarFollowingEnv
 from conftest import new_run, remote_env, start_cosim, start_monitor
 from pomsrl.transport import launch, protocol
-from pomsrl.transport.errors import CosimUnavailable, MonitorUnavailable, RemoteRefused
+from pomsrl.transport.errors import CosimUnavailable, MonitorUnavailable, RemoteRefused, TransportError
 from pomsrl.transport.keys import Keys
 from pomsrl.transport.session import ZenohSettings, open_session
 
@@ -221,3 +221,13 @@ def test_a_signal_stops_every_service_cleanly_within_a_second(signal_number):
     for service in (cosim, monitor):
         assert launch.stop(service, grace_s=1.0, signal_number=signal_number) == 0, service.log()[-2000:]
         assert service.stop_seconds is not None  # exited by itself, not killed after the grace period
+
+
+def test_a_missing_cosim_and_a_mismatched_monitor_are_refused_at_start(monitor, cosim):
+    with pytest.raises(CosimUnavailable, match=r"no cosim process serves run nobody worker 0 .* after 1 s: start "
+                                               r"`pomsrl cosim serve SCENARIO --run nobody --worker 0`"):
+        remote_env("nobody", monitor, connect_timeout_s=1.0)
+    run, service = cosim
+    with pytest.raises(TransportError, match=r"computes .*'safe_distance': 'derived'.* but this environment is "
+                                             r"configured for .*'safe_distance': 'paper'.*restart the monitor"):
+        CarFollowingEnv(safe_distance="paper", zenoh={"run": run, "connect": [monitor.endpoint, service.endpoint]})
