@@ -21,6 +21,7 @@ identical). A step of the default scenario costs 30 bytes (ACTION) + 111 (STEP) 
 from __future__ import annotations
 
 import enum
+import functools
 import json
 import struct
 from collections.abc import Mapping, Sequence
@@ -322,6 +323,12 @@ def decode(data: bytes) -> Message:
     return message
 
 
+@functools.lru_cache(maxsize=64)
+def _doubles(n: int) -> struct.Struct:
+    """The layout of n doubles (cached: building a Struct costs more than using it)."""
+    return struct.Struct(f"<{n}d")
+
+
 class _Reader:
     """Sequential reader that turns every short read into an error naming field and offset."""
 
@@ -342,7 +349,7 @@ class _Reader:
     def array(self, n: int, name: str) -> tuple[float, ...]:
         if n > MAX_VALUES:
             raise self.error(f"{name}: count {n} exceeds {MAX_VALUES}", back=2)
-        return self.unpack(struct.Struct(f"<{n}d"), f"{name} ({n} doubles)")
+        return self.unpack(_doubles(n), f"{name} ({n} doubles)")
 
     def matrix(self, n: int, m: int, dtype: str, name: str) -> np.ndarray:
         if n > BATCH_MAX or m > MAX_VALUES:
