@@ -191,11 +191,12 @@ def main() -> None:
     distributed = rows[2]
     write_report("zenoh_step", rows, codec=codec, payload_bytes_per_step=payload,
                  total_bytes_per_step=sum(payload.values()), stale_replies=stale,
-                 distributed_over_ping_pong_p50=distributed["p50_us"] / ping)
+                 distributed_over_ping_pong_p50=distributed["p50_us"] / ping,
+                 backend_over_ping_pong_p50=rows[3]["p50_us"] / ping)
     for row in codec:
         print(f"  {row['encoding']:>6}: {row['bytes']} bytes, encode+decode {row['encode_decode_us']:.2f} us")
     print(f"  payload per step {payload} = {sum(payload.values())} bytes; "
-          f"distributed/ping-pong p50 = {distributed['p50_us'] / ping:.2f}")
+          f"p50 over ping-pong: env.step {distributed['p50_us'] / ping:.2f}, backend.step {rows[3]['p50_us'] / ping:.2f}")
 
 
 if __name__ == "__main__":
