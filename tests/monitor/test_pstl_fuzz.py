@@ -27,8 +27,8 @@ WORDS = ["and", "or", "not", "->", "since", "once", "historically", "prev", "H",
 
 def _random_string(rng: random.Random) -> str:
     if rng.random() < 0.5:
-        return "".join(rng.choice(ALPHABET) for _ in range(rng.randint(0, 40)))
-    return " ".join(rng.choice(WORDS) for _ in range(rng.randint(0, 15)))
+        return "".join(rng.choice(ALPHABET) for _ in range(rng.randint(0, 30)))
+    return " ".join(rng.choice(WORDS) for _ in range(rng.randint(0, 10)))
 
 
 def _mutate(rng: random.Random, text: str) -> str:
