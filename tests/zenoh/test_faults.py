@@ -231,3 +231,22 @@ def test_a_missing_cosim_and_a_mismatched_monitor_are_refused_at_start(monitor, 
     with pytest.raises(TransportError, match=r"computes .*'safe_distance': 'derived'.* but this environment is "
                                              r"configured for .*'safe_distance': 'paper'.*restart the monitor"):
         CarFollowingEnv(safe_distance="paper", zenoh={"run": run, "connect": [monitor.endpoint, service.endpoint]})
+
+
+def test_a_frozen_monitor_is_noticed_through_the_1_s_lease():
+    monitor = start_monitor()
+    run = new_run()
+    cosim = start_cosim(run, (monitor.endpoint,))
+    env = remote_env(run, monitor, cosim, reply_timeout_s=5.0)
+    try:
+        env.reset(seed=2)
+        env.step(ACTION)
+        monitor.process.send_signal(signal.SIGSTOP)  # alive but silent: only the lease can tell
+        # with the default 10 s lease the 5 s reply timeout would fire first ("no reply ... within 5 s")
+        with pytest.raises(MonitorUnavailable, match="no monitor is alive .*liveliness token disappeared"):
+            env.step(ACTION)
+    finally:
+        monitor.process.send_signal(signal.SIGCONT)
+        env.close()
+        launch.stop(cosim)
+        launch.stop(monitor)
