@@ -246,10 +246,10 @@ class FMUInstance:
         return self._api.get_reals([self.variables[n].valueReference for n in names])
 
     def close(self) -> None:
-        """Terminate and free the instance (errors at this point are only logged)."""
+        """Terminate (if it was ever initialised) and free the instance; errors are only logged."""
         if self.instantiated:
             try:
-                self._api.free()
+                self._api.free(terminate=self.initialized)
             except Exception as error:  # noqa: BLE001 - a dying FMU must not hide the real error
                 logger.warning("instance %s: freeing the FMU failed: %s", self.name, error)
             self.instantiated = False
@@ -376,8 +376,9 @@ class _Fmi2Api:
     def get_reals(self, vrs: list[int]) -> list[float]:
         return self.slave.getReal(vrs)
 
-    def free(self) -> None:
-        self.dll.fmi2Terminate(self.component)
+    def free(self, terminate: bool) -> None:
+        if terminate:
+            self.dll.fmi2Terminate(self.component)
         self.slave.freeInstance()
 
 
@@ -453,8 +454,9 @@ class _Fmi3Api:
     def get_reals(self, vrs: list[int]) -> list[float]:
         return self.slave.getFloat64(vrs)
 
-    def free(self) -> None:
-        self.dll.fmi3Terminate(self.component)
+    def free(self, terminate: bool) -> None:
+        if terminate:
+            self.dll.fmi3Terminate(self.component)
         self.slave.freeInstance()
 
 

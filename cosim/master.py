@@ -225,8 +225,9 @@ class CoSimulation:
 
     def _evaluate_signals(self) -> tuple[float, ...]:
         signals = self._signal_function(self._values)
-        if not math.isfinite(sum(signals)) and self.signal_names:  # inf - inf is nan: one check
-            self._non_finite(signals)
+        if not math.isfinite(sum(signals)):  # one check per step; inf - inf is nan
+            if not all(math.isfinite(value) for value in signals):  # not just a sum that overflowed
+                self._non_finite(signals)
         return signals
 
     def signal_dict(self) -> dict[str, float]:

@@ -174,3 +174,12 @@ def test_simulate_keeps_the_data_recorded_before_a_failure(force_car_scenario, t
     assert math.isnan(trajectory["acceleration"][0]) and trajectory["acceleration"][1] == -1.0
     assert (tmp_path / "run" / "car_following.png").stat().st_size > 0
     assert "seed = 3" in (tmp_path / "run" / "config.toml").read_text()
+
+
+def test_huge_but_finite_signals_are_not_reported_as_non_finite(force_car_scenario) -> None:
+    # 1e308 + 1e308 overflows the master's one-sum check; the values themselves are finite.
+    path = force_car_scenario(extra=", start_position = 1e308", append='x_again = "car.position"\n')
+    with open_sim(path) as sim:
+        signals = sim.reset()
+        assert signals[0] == 1e308 and signals[-1] == 1e308
+

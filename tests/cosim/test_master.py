@@ -122,3 +122,12 @@ def test_simulate_command_reports_a_bad_scenario(tmp_path: Path, capsys: pytest.
     bad.write_text("[simulation]\ndt = -1\n[instances.a]\nfmu = 'x.fmu'\n")
     assert main(["simulate", str(bad)]) == 1
     assert "dt must be a positive number of seconds, got -1" in capsys.readouterr().err
+
+
+def test_closing_a_never_started_simulation_logs_no_fmu_error(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    # fmi2Terminate is not allowed before initialisation; our framework would log it as an error.
+    with caplog.at_level("DEBUG", logger="cosim.fmu"):
+        CoSimulation(load_scenario(vehicle_scenario(tmp_path))).close()
+        with CoSimulation(load_scenario(vehicle_scenario(tmp_path))) as sim:
+            sim.reset()
+    assert not [r for r in caplog.records if r.levelname == "ERROR"], caplog.text
