@@ -50,15 +50,19 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
+    from agents.plots import plot_trajectories
     from agents.training import load_agent
 
     trainer, _ = load_agent(args.run_dir)
-    rows, summary = trainer.evaluate(args.episodes)
+    trajectories: list = []
+    rows, summary = trainer.evaluate(args.episodes, trajectories)
     path = args.run_dir / "evaluation.json"
     path.write_text(json.dumps({"summary": summary, "episodes": rows}, indent=2))
+    plot = plot_trajectories(trajectories, args.run_dir / "evaluation.png",
+                             f"{trainer.cfg.algo} on {trainer.cfg.env.id}: evaluation episodes")
     for row in rows:
         print(f"episode {row['episode']:3d}: return {row['return']:9.2f}  length {row['length']}  "
               f"rho {row['rho_mean']:.3g}  collisions {row['collisions']}")
     print(f"mean return {summary['return_mean']:.2f} ± {summary['return_std']:.2f} over "
-          f"{summary['episodes']:.0f} episodes; wrote {path}")
+          f"{summary['episodes']:.0f} episodes; wrote {path} and {plot}")
     return 0

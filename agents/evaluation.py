@@ -25,11 +25,14 @@ def evaluate_policy(
     eval_seed: int,
     rho_key: str = "rho",
     shield: Shield | None = None,
+    trajectories: list[dict[str, np.ndarray]] | None = None,
 ) -> list[dict[str, Any]]:
     """Run ``episodes`` episodes of ``policy`` (normalised actions) and return one row per episode.
 
     Episode j always resets with ``eval_episode_seed(eval_seed, j)``, so every evaluation of a
-    run (and of different runs) sees the same start states.
+    run (and of different runs) sees the same start states. If ``trajectories`` is a list, one
+    dict per episode with per-step ``reward``, ``rho`` (NaN where absent) and ``action`` (as
+    executed, normalised) is appended to it, for plots.
     """
     scaler = ActionScaler(env.action_space)
     rolling = RollingHistory(env.observation_space.shape, history)
@@ -39,14 +42,20 @@ def evaluate_policy(
         state, _ = env.reset(seed=eval_episode_seed(eval_seed, j))
         obs = rolling.reset(state)
         stats = EpisodeStats(episode=j)
+        steps: list[tuple[float, float, np.ndarray]] = []
         while True:
             action, intervened = shielded(shield, obs, policy(obs))
             state, reward, terminated, truncated, info = env.step(scaler.to_env(action))
-            stats.record(reward, read_rho(info, rho_key, False, env_id), info, intervened)
+            rho = read_rho(info, rho_key, False, env_id)
+            stats.record(reward, rho, info, intervened)
+            steps.append((float(reward), math.nan if rho is None else rho, action))
             obs = rolling.push(state)
             if terminated or truncated:
                 break
         rows.append(stats.row())
+        if trajectories is not None:
+            rewards, rhos, actions = zip(*steps)
+            trajectories.append({"reward": np.array(rewards), "rho": np.array(rhos), "action": np.array(actions)})
     return rows
 
 

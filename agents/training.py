@@ -180,7 +180,9 @@ class Trainer:
         )
 
     # -- evaluation -------------------------------------------------------------------------
-    def evaluate(self, episodes: int | None = None) -> tuple[list[dict[str, Any]], dict[str, float]]:
+    def evaluate(
+        self, episodes: int | None = None, trajectories: list[dict[str, np.ndarray]] | None = None
+    ) -> tuple[list[dict[str, Any]], dict[str, float]]:
         """Deterministic policy on the fixed evaluation seeds, in a separate env instance."""
         env = make_env(self.cfg.env)
         try:
@@ -192,6 +194,7 @@ class Trainer:
                 eval_seed=self.cfg.train.eval_seed,
                 rho_key=self.cfg.train.rho_key,
                 shield=self.shield,
+                trajectories=trajectories,
             )
         finally:
             env.close()

@@ -157,3 +157,18 @@ def test_a_second_train_into_the_same_folder_is_refused(tmp_path):
     train(tiny(train={"total_steps": 200}), tmp_path / "run")
     with pytest.raises(Exception, match="already holds a run"):
         train(tiny(train={"total_steps": 200}), tmp_path / "run")
+
+
+def test_cli_trains_and_evaluates_with_plots(tmp_path, capsys):
+    from pomsrl.cli import main
+
+    values = config_to_dict(tiny("rrs-sddpg", train={"total_steps": 200}))
+    config = tmp_path / "cfg.toml"
+    config.write_text(tomli_w.dumps(values))
+    run = tmp_path / "run"
+    assert main(["train", "--config", str(config), "--out", str(run), "--seed", "4", "--no-progress"]) == 0
+    assert "1 episodes, 200 steps" in capsys.readouterr().out
+    assert main(["evaluate", str(run), "--episodes", "2"]) == 0
+    summary = json.loads((run / "evaluation.json").read_text())["summary"]
+    assert summary["episodes"] == 2 and -1 <= summary["rho_mean"] <= 1
+    assert (run / "evaluation.png").stat().st_size > 10_000
