@@ -29,10 +29,20 @@ def _rows(run_dir: Path, kind: str = "train"):
     return [{k: v for k, v in row.items() if k != "kind"} for row in rows if row["kind"] == kind]
 
 
-@pytest.mark.parametrize("algo", ["ddpg", "rrs-sddpg", "rper-sddpg", "pom-sddpg"])
-def test_every_algorithm_trains_and_writes_its_run_folder(tmp_path, algo):
-    agent = {"history": 3} if algo == "pom-sddpg" else {}
-    result = train(tiny(algo, agent=agent, train={"total_steps": 400}), tmp_path / "run")
+@pytest.mark.parametrize(
+    ("algo", "sections"),
+    [
+        ("ddpg", {}),
+        ("ddpg", {"replay": {"kind": "per"}, "agent": {"noise": "ou"}}),
+        ("rrs-sddpg", {}),
+        ("rper-sddpg", {}),
+        ("rper-sddpg", {"replay": {"priority": "inverse-score", "reward_norm": "printed"}}),
+        ("pom-sddpg", {"agent": {"history": 3}}),
+    ],
+    ids=["ddpg", "ddpg-per-ou", "rrs-sddpg", "rper-sddpg", "rper-sddpg-printed", "pom-sddpg"],
+)
+def test_every_algorithm_trains_and_writes_its_run_folder(tmp_path, algo, sections):
+    result = train(tiny(algo, **sections, train={"total_steps": 400}), tmp_path / "run")
     assert result.steps == 400 and result.episodes == 2 and result.updates == 300
     run = tmp_path / "run"
     for name in ("config.toml", "checkpoint.pt", "metrics.jsonl", "train.csv", "eval.csv"):
