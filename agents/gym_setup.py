@@ -16,7 +16,7 @@ def make_env(cfg: EnvConfig) -> gym.Env:
         kwargs["max_episode_steps"] = cfg.max_episode_steps
     try:
         env = gym.make(cfg.id, **kwargs)
-    except gym.error.Error as error:
+    except (gym.error.Error, ImportError) as error:
         raise AgentConfigError(
             f"env.id {cfg.id!r} could not be made ({error}); use a registered Gymnasium id, or "
             f'"module:Id" to import the module that registers it'

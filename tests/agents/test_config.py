@@ -56,3 +56,20 @@ def test_cli_reports_config_errors_without_a_traceback(tmp_path, capsys):
     assert main(["train", "--config", str(path), "--out", str(tmp_path / "run")]) == 1
     err = capsys.readouterr().err
     assert err.startswith("pomsrl train: error: ") and "unknown config key(s) layers in [agent]" in err
+
+
+@pytest.mark.parametrize(
+    ("env_id", "message"),
+    [
+        ("Nope-v0", "env.id 'Nope-v0' could not be made"),
+        ("no_such_module:Foo-v0", "env.id 'no_such_module:Foo-v0' could not be made"),
+        ("CartPole-v1", "has action space Discrete(2); DDPG needs a Box"),
+    ],
+)
+def test_unusable_environments_are_refused(env_id, message):
+    from agents.config import EnvConfig
+    from agents.gym_setup import make_env
+
+    with pytest.raises(AgentConfigError) as error:
+        make_env(EnvConfig(id=env_id))
+    assert message in str(error.value)
