@@ -98,7 +98,7 @@ class FMUInstance:
         self._api.instantiate()
         self._api.bind_life_cycle()
         self._setters = self._api.setters()
-        self._start_arrays: dict[tuple[str, tuple[str, ...]], tuple[Any, Any]] = {}
+        self._start_plans: dict[tuple[str, ...], list[tuple[str, Any, Any, Any, list[int]]]] = {}
         self._start_kinds: dict[str, tuple[str, int]] = {}
         self.instantiated = True
         self.initialized = False
@@ -198,30 +198,30 @@ class FMUInstance:
         if self.initialized:
             self._check("reset", api.reset(), start_time)
         self.initialized = True
-        groups: dict[str, tuple[list[str], list[StartValue]]] = {}
-        for name, value in start_values.items():
-            names, values = groups.setdefault(self._start_variable(name)[0], ([], []))
-            names.append(name)
-            values.append(value)
-        for kind, (names, values) in groups.items():
-            setter, _ = self._setters[kind]
-            vr_array, value_array = self._start_buffers(kind, tuple(names))
-            value_array[:] = values
-            status = api.set_values(setter, vr_array, value_array, len(names))
+        names = tuple(start_values)
+        plan = self._start_plans.get(names)
+        if plan is None:
+            plan = self._start_plans[names] = self._start_plan(names)
+        values = tuple(start_values.values())
+        for kind, setter, vr_array, value_array, positions in plan:
+            value_array[:] = [values[i] for i in positions]
+            status = api.set_values(setter, vr_array, value_array, len(positions))
             if status > WARNING:
-                given = ", ".join(f"{n}={v!r}" for n, v in start_values.items() if self._start_variable(n)[0] == kind)
-                self._check(f"setting the start values {given}", status, start_time)
+                given = ", ".join(f"{names[i]}={values[i]!r}" for i in positions)
+                self._check(f"setting the {kind} start values {given}", status, start_time)
         self._check("enter initialization mode", api.enter_initialization(start_time, stop_time), start_time)
 
-    def _start_buffers(self, kind: str, names: tuple[str, ...]) -> tuple[Any, Any]:
-        """Value-reference and value arrays for one group of start values, built once."""
-        key = (kind, names)
-        buffers = self._start_arrays.get(key)
-        if buffers is None:
-            element = self._setters[kind][1]
-            vrs = (ctypes.c_uint32 * len(names))(*(self._start_variable(n)[1] for n in names))
-            buffers = self._start_arrays[key] = (vrs, (element * len(names))())
-        return buffers
+    def _start_plan(self, names: tuple[str, ...]) -> list[tuple[str, Any, Any, Any, list[int]]]:
+        """One setter call per value kind for this set of names, with its arrays built once."""
+        positions: dict[str, list[int]] = {}
+        for index, name in enumerate(names):
+            positions.setdefault(self._start_variable(name)[0], []).append(index)
+        plan = []
+        for kind, indices in positions.items():
+            setter, element = self._setters[kind]
+            vrs = (ctypes.c_uint32 * len(indices))(*(self._start_variable(names[i])[1] for i in indices))
+            plan.append((kind, setter, vrs, (element * len(indices))(), indices))
+        return plan
 
     def _start_variable(self, name: str) -> tuple[str, int]:
         """Kind (real/integer/boolean) and value reference of a variable given a start value."""

@@ -19,7 +19,6 @@ from __future__ import annotations
 import ctypes
 import logging
 import math
-import random
 import shutil
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -139,15 +138,16 @@ class CoSimulation:
     def start_values(self, seed: int | None, overrides: Mapping[str, StartValue] | None = None) -> dict[str, dict[str, StartValue]]:
         """Start values of every instance for an episode: scenario, then randomised, then overrides.
 
-        The randomised values are drawn from ``random.Random(seed)`` (Mersenne Twister, stable
-        across Python versions, and 30x cheaper to seed than a numpy Generator) in the order of
-        the ``[randomize]`` table, so an episode is reproducible from its seed alone.
+        The randomised values are drawn in the order of the ``[randomize]`` table from the
+        SplitMix64 sequence of the seed (:func:`splitmix64`), so an episode is reproducible
+        from its seed alone, on any platform and Python version.
         """
         values = {name: dict(spec.parameters) for name, spec in self.scenario.instances.items()}
         if seed is not None:
-            rng = random.Random(seed)
+            state = seed
             for item in self.scenario.randomize:
-                drawn: StartValue = rng.randrange(2**31 - 1) if item.is_seed else rng.uniform(item.low, item.high)
+                state, unit = splitmix64(state)
+                drawn: StartValue = int(unit * (2**31 - 1)) if item.is_seed else item.low + unit * (item.high - item.low)
                 values[item.target.instance][item.target.variable] = drawn
         for key, value in (overrides or {}).items():
             instance, _, variable = key.partition(".")
@@ -293,6 +293,20 @@ class CoSimulation:
 
     def __exit__(self, *exc_info: object) -> None:
         self.close()
+
+
+def splitmix64(state: int) -> tuple[int, float]:
+    """One step of SplitMix64 (Steele, Lea & Flood 2014): the next state and a float in [0, 1).
+
+    Seeding a ``random.Random`` costs about 9 us, more than the rest of an episode reset;
+    this costs well under one per draw and needs no generator object.
+    """
+    state = (state + 0x9E3779B97F4A7C15) & 0xFFFFFFFFFFFFFFFF
+    z = state
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & 0xFFFFFFFFFFFFFFFF
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & 0xFFFFFFFFFFFFFFFF
+    z ^= z >> 31
+    return state, (z >> 11) * 2.0**-53
 
 
 def gauss_seidel_order(scenario: Scenario, instances: Mapping[str, FMUInstance]) -> list[str]:

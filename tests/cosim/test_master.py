@@ -131,3 +131,20 @@ def test_closing_a_never_started_simulation_logs_no_fmu_error(tmp_path: Path, ca
         with CoSimulation(load_scenario(vehicle_scenario(tmp_path))) as sim:
             sim.reset()
     assert not [r for r in caplog.records if r.levelname == "ERROR"], caplog.text
+
+
+def test_episode_draws_follow_the_splitmix64_reference_sequence() -> None:
+    from cosim.master import splitmix64
+
+    # Reference outputs of SplitMix64 from state 0 (Vigna's splitmix64.c): 0xE220A8397B1DCDAF, 0x6E789E6AA1B965F4
+    state, first = splitmix64(0)
+    state, second = splitmix64(state)
+    assert first == (0xE220A8397B1DCDAF >> 11) * 2.0**-53
+    assert second == (0x6E789E6AA1B965F4 >> 11) * 2.0**-53
+    with CoSimulation(load_scenario(DEFAULT_SCENARIO)) as sim:
+        drawn = sim.start_values(0)
+        low, high = 35.0, 55.0  # "front.x0" = [35.0, 55.0], the third entry of [randomize]
+        _, u1 = splitmix64(0)
+        _, u3 = splitmix64(splitmix64(splitmix64(0)[0])[0])
+        assert drawn["front"]["seed"] == int(u1 * (2**31 - 1))
+        assert drawn["front"]["x0"] == low + u3 * (high - low)
