@@ -1,8 +1,11 @@
 """Per-episode statistics shared by training and evaluation, and reading rho from ``info``.
 
-Robustness arrives as ``info[rho_key]`` each step when a monitor is attached. When it is absent
-(e.g. Pendulum), a run that needs it (eta != 0, or RPER with k3 != 0) stops with a clear error
-at the first step; a run that does not need it stores rho = 0 and reports no robustness.
+Robustness arrives as ``info[rho_key]`` each step when a monitor is attached. When the key is
+absent (e.g. Pendulum), a run that needs it (eta != 0, or RPER with k3 != 0) stops with a clear
+error at the first step; a run that does not need it stores rho = 0 and reports no robustness.
+A non-finite value (an env reports NaN on a step it could not monitor, e.g. after an FMU
+failure) counts as "no robustness for this step": rho = 0 is stored and the step is left out of
+the robustness statistics, so one failed step cannot turn the losses into NaN.
 """
 
 from __future__ import annotations
@@ -26,7 +29,8 @@ def read_rho(info: Mapping[str, Any], key: str, required: bool, env_id: str) -> 
                 f"replay.k3 = 0)"
             )
         return None
-    return float(value)
+    rho = float(value)
+    return rho if math.isfinite(rho) else None
 
 
 @dataclass

@@ -182,3 +182,13 @@ def test_cli_trains_and_evaluates_with_plots(tmp_path, capsys):
     summary = json.loads((run / "evaluation.json").read_text())["summary"]
     assert summary["episodes"] == 2 and -1 <= summary["rho_mean"] <= 1
     assert (run / "evaluation.png").stat().st_size > 10_000
+
+
+def test_a_nan_rho_is_a_step_without_robustness():
+    from agents.episode import read_rho
+
+    assert read_rho({"rho": float("nan")}, "rho", True, "env") is None
+    assert read_rho({"rho": 0.25}, "rho", True, "env") == 0.25
+    assert read_rho({}, "rho", False, "env") is None
+    with pytest.raises(MissingRobustnessError):
+        read_rho({}, "rho", True, "env")
