@@ -16,7 +16,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--seed", type=int, default=None, help="root seed (overrides the config)")
     train.add_argument("--out", type=Path, default=None, help="run folder (default: runs/<algo>-<time>)")
     train.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
-                       help="continue the run in RUN_DIR from its last checkpoint (other flags are ignored)")
+                       help="continue the run in RUN_DIR from its last checkpoint (with its own config)")
     train.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     train.set_defaults(handler=_train)
 
@@ -30,9 +30,16 @@ def _train(args: argparse.Namespace) -> int:
     import dataclasses
 
     from agents.config import config_from_dict, load_config
+    from agents.errors import AgentConfigError
     from agents.training import resume, train
 
     if args.resume is not None:
+        given = [flag for flag, value in (("--algo", args.algo), ("--config", args.config),
+                                           ("--seed", args.seed), ("--out", args.out)) if value is not None]
+        if given:
+            raise AgentConfigError(
+                f"--resume continues a run with the config it was started with; drop {', '.join(given)}"
+            )
         result = resume(args.resume)
     else:
         cfg = load_config(args.config, args.algo, args.seed) if args.config else config_from_dict({}, args.algo, args.seed)

@@ -56,6 +56,8 @@ def test_cli_reports_config_errors_without_a_traceback(tmp_path, capsys):
     assert main(["train", "--config", str(path), "--out", str(tmp_path / "run")]) == 1
     err = capsys.readouterr().err
     assert err.startswith("pomsrl train: error: ") and "unknown config key(s) layers in [agent]" in err
+    assert main(["train", "--resume", str(tmp_path / "run"), "--seed", "3"]) == 1
+    assert "drop --seed" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
