@@ -61,3 +61,24 @@ def test_evicted_transitions_are_never_sampled():
     drawn = set(per.sample(500).indices.tolist())
     assert drawn <= valid
     assert per.sums.root == pytest.approx(per.sums.get(np.array(sorted(valid))).sum())
+
+
+def test_state_dict_round_trip_samples_identically():
+    rng = np.random.default_rng(7)
+    a = _per(capacity=40, alpha=0.6, beta0=0.4, beta_steps=50)
+    for i in range(60):  # wraps the ring: some slots evicted
+        _add(a, i, done=(i % 9 == 8))
+    for _ in range(5):
+        batch = a.sample(8)
+        a.update_priorities(batch.indices, rng.standard_normal(8))
+    b = _per(capacity=40, alpha=0.6, beta0=0.4, beta_steps=50)
+    b.load_state_dict(a.state_dict())
+    assert b.mins.root == a.mins.root and b.max_priority == a.max_priority
+    for _ in range(5):
+        batch_a, batch_b = a.sample(8), b.sample(8)
+        np.testing.assert_array_equal(batch_a.indices, batch_b.indices)
+        np.testing.assert_array_equal(batch_a.weights, batch_b.weights)
+        np.testing.assert_array_equal(batch_a.observations, batch_b.observations)
+        td = rng.standard_normal(8)
+        a.update_priorities(batch_a.indices, td)
+        b.update_priorities(batch_b.indices, td)
