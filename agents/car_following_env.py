@@ -117,10 +117,11 @@ class CarFollowingEnv(gym.Env):
                 f"{', '.join(missing)} in [signals] (it reads {', '.join(needed)})"
             )
         self.formula = parse(self.config.spec)
-        params = SafeDistanceParams.from_mapping(self.config.safe_distance_params, "safe_distance_params")
-        derived = safe_distance_signals(params, variant=self.config.safe_distance)
+        self.safe_distance_params = SafeDistanceParams.from_mapping(self.config.safe_distance_params, "safe_distance_params")
+        self.derived_signals = safe_distance_signals(self.safe_distance_params, variant=self.config.safe_distance)
+        """The monitor's derived signals (d_f_safe, d_b_safe), also used by the safety shield."""
         self.history_length = self.config.history or self.formula.horizon_steps(self.scenario.dt) + 1
-        self.backend = self._make_backend(derived)
+        self.backend = self._make_backend(self.derived_signals)
         names = self.backend.signal_names
         self._feature_index = np.array([names.index(name) for name in dict(FEATURES)])
         self._feature_scale = np.array([scale for _, scale in FEATURES])

@@ -127,6 +127,8 @@ class TrainConfig:
     """Show a progress bar."""
     rho_key: str = "rho"
     """The info key carrying the monitor's robustness."""
+    shield: str = ""
+    """Safety shield: "" (none, the default) or "car-following" (see agents.car_following_shield)."""
 
 
 @dataclass(frozen=True)
@@ -199,6 +201,7 @@ _CHOICES = {
     ("replay", "kind"): ("uniform", "per", "rper"),
     ("replay", "reward_norm"): REWARD_NORMS,
     ("replay", "priority"): PRIORITY_READINGS,
+    ("train", "shield"): ("", "car-following"),
 }
 
 

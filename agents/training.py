@@ -71,9 +71,9 @@ class Trainer:
     def __init__(self, cfg: RunConfig, run_dir: Path, shield: Shield | None = None) -> None:
         self.cfg = cfg
         self.run_dir = run_dir
-        self.shield = shield
         set_random_seed(cfg.seed)
         self.env = make_env(cfg.env)
+        self.shield = shield or _configured_shield(cfg.train.shield, self.env)
         self.env_id = cfg.env.id
         state_shape = self.env.observation_space.shape
         action_dim = int(np.prod(self.env.action_space.shape))
@@ -279,6 +279,15 @@ class Trainer:
         metrics.write("eval", self.step, self.last_evaluation)
         log.info("evaluation after %d episodes: return %.1f ± %.1f", self.episode,
                  summary["return_mean"], summary["return_std"])
+
+
+def _configured_shield(name: str, env: Any) -> Shield | None:
+    """The shield named by ``train.shield``, built for this environment (None for "")."""
+    if not name:
+        return None
+    from agents.car_following_shield import SHIELDS
+
+    return SHIELDS[name](env.unwrapped)
 
 
 def train(cfg: RunConfig, run_dir: str | Path, shield: Shield | None = None) -> TrainResult:
