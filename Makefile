@@ -1,5 +1,6 @@
 # The two commands of the README:
-#   make run   set everything up, build the FMUs, run the default scenario end to end
+#   make run   set everything up, build the FMUs, train a short pom-sddpg run on the default
+#              scenario, then drive it over the three Zenoh processes (pomsrl demo)
 #   make test  set everything up, build the FMUs, run the test suite
 # Both are idempotent: a second call only re-runs what changed.
 PYTHON ?= python3.11
@@ -11,7 +12,9 @@ OUT    ?= runs/demo
 .PHONY: run test setup fmus bench clean
 
 run: setup
-	$(BIN)/pomsrl simulate scenarios/car_following.toml --out $(OUT)
+	rm -rf $(OUT)
+	$(BIN)/pomsrl train --config configs/quickstart.toml --out $(OUT)/train
+	$(BIN)/pomsrl demo --agent $(OUT)/train --out $(OUT)/zenoh
 
 test: setup
 	$(BIN)/python -m pytest -q

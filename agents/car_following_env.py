@@ -14,7 +14,8 @@ default spec at dt = 0.1 s). At an episode start the missing past repeats the fi
 stacks are identical either way.
 
 Episodes terminate on collision (a termination condition whose name starts with
-``collision``), on leaving the road, or when an FMU fails (``info["fmu_error"]``), and are
+``collision``, reported as ``info["collision"]``), on leaving the road (both crashes, so both
+earn the crash penalty R_c), or when an FMU fails (``info["fmu_error"]``), and are
 truncated at the scenario's stop time. ``reset(seed=...)`` draws every random start value
 (front profile seed, start gaps, sensor noise seed) from that seed alone.
 """
@@ -173,7 +174,9 @@ class CarFollowingEnv(gym.Env):
             return self._history.stacked(), 0.0, False, True, info
         signals, rho, ended_by = outcome.signals, outcome.rho, outcome.terminated_by
         collided = ended_by is not None and ended_by.startswith("collision")
-        reward = car_following_reward(signals[self._speed_index], signals[self._lateral_index], collided, self.config.reward)
+        # R_c applies to every crash the scenario terminates on: a collision or leaving the road.
+        crashed = ended_by is not None
+        reward = car_following_reward(signals[self._speed_index], signals[self._lateral_index], crashed, self.config.reward)
         shaped = reward + self.config.eta * min(max(rho, -self.config.rho_clip), self.config.rho_clip)
         terminated = ended_by is not None
         truncated = not terminated and outcome.step_index >= self.scenario.steps

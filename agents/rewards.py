@@ -5,8 +5,11 @@ The paper prints ``R_v = exp(-(v_max - v)^2)`` for ``v <= v_max`` and ``-1`` abo
 term is a Gaussian bump at ``v_max`` with unit width in m/s, so a car 2 m/s below the limit
 earns almost nothing; :attr:`RewardConfig.speed_width` (default 1.0: the printed form)
 widens it without changing its shape. ``d_mid`` is the absolute lateral offset from the lane
-centre. Robustness shaping ``r* = r + eta * rho`` is applied by the environment, which owns
-the monitor.
+centre. The paper names collisions only; the environment also applies R_c when the car leaves
+the road (a crash into the roadside): without it, ending an episode early by steering off the
+road costs nothing but the lost future reward, and early DDPG policies learn exactly that.
+Robustness shaping ``r* = r + eta * rho`` is applied by the environment, which owns the
+monitor.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ class RewardConfig:
     speed_width: float = 1.0
     """Width of the speed bump (m/s); the paper's printed form is 1."""
     collision_penalty: float = -1000.0
-    """R_c on collision."""
+    """R_c on a crash (collision or leaving the road)."""
 
 
 def speed_reward(v: float, config: RewardConfig) -> float:

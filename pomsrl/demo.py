@@ -29,7 +29,7 @@ from typing import Any
 
 logger = logging.getLogger(__name__)
 
-POLICIES = ("idm", "random")
+POLICIES = ("idm", "random", "agent")
 
 
 @dataclass(frozen=True)
@@ -40,7 +40,10 @@ class DemoConfig:
     episodes: int = 3
     seed: int = 0
     policy: str = "idm"
-    """``idm`` (the baseline controller of cosim.controllers) or ``random`` (uniform actions)."""
+    """``idm`` (the baseline controller of cosim.controllers), ``random`` (uniform actions), or
+    ``agent`` (the deterministic policy of the trained run in ``agent``)."""
+    agent: str = ""
+    """Run folder written by ``pomsrl train`` (for ``policy = "agent"``)."""
     run: str = "demo"
     lifetime_s: float = 120.0
     """Upper bound on the services' life, in case this process dies without stopping them."""
@@ -60,9 +63,12 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
 
     if config.policy not in POLICIES:
         raise TransportError(f"unknown demo policy {config.policy!r}; choose one of {', '.join(POLICIES)}")
+    if (config.policy == "agent") != bool(config.agent):
+        raise TransportError("the agent policy needs --agent RUN_DIR (a folder written by pomsrl train), and only it")
     out = Path(config.out)
     (out / "logs").mkdir(parents=True, exist_ok=True)
-    env_config = CarFollowingConfig(**config.env)
+    trained = _load_trained(Path(config.agent)) if config.agent else None
+    env_config = CarFollowingConfig(**{**(trained.env_kwargs if trained else {}), **config.env})
     lifetime = ["--lifetime", str(config.lifetime_s)]
     started = time.monotonic()
     services: list[launch.ServiceProcess] = []
@@ -80,8 +86,7 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
         resolved = {"demo": {k: v for k, v in asdict(config).items() if k != "env"},
                     "env": _plain(asdict(env.config))}
         (out / "config.toml").write_text(tomli_w.dumps(resolved))
-        controller = make_controller("idm", env.backend.signal_names) if config.policy == "idm" else None
-        rng = np.random.default_rng(config.seed)
+        policy = _policy(config, env, trained, make_controller)
         try:
             with open(out / "episodes.csv", "w", newline="") as episodes_file, \
                  open(out / "steps.csv", "w", newline="") as steps_file:
@@ -93,7 +98,7 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
                 step_times: list[float] = []
                 for episode in range(config.episodes):
                     seed = config.seed + episode
-                    row = _episode(env, episode, seed, controller, rng, steps, step_times)
+                    row = _episode(env, episode, seed, policy, steps, step_times)
                     episodes.writerow(row)
                     episodes_file.flush()
                     steps_file.flush()
@@ -118,22 +123,61 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
     return summary
 
 
-def _episode(env, episode: int, seed: int, controller, rng, steps, step_times: list[float]) -> list[Any]:
+@dataclass
+class _Trained:
+    """A trained run's deterministic policy and the env settings it was trained with."""
+
+    act: Any
+    history: int
+    env_kwargs: dict[str, Any]
+
+
+def _load_trained(run_dir: Path) -> _Trained:
+    from agents.training import load_agent
+
+    trainer, _ = load_agent(run_dir)
+    trainer.env.close()  # only the networks are needed; the demo's env runs over Zenoh
+    return _Trained(trainer.agent.act, trainer.cfg.agent.history, dict(trainer.cfg.env.kwargs))
+
+
+def _policy(config: DemoConfig, env, trained: _Trained | None, make_controller) -> Any:
+    """``(observation, first_step) -> normalised action`` for the configured policy."""
+    import numpy as np
+
+    if trained is not None:
+        from agents.history import RollingHistory
+
+        history = RollingHistory(env.observation_space.shape, trained.history)
+
+        def act(observation: np.ndarray, first: bool) -> np.ndarray:
+            stacked = history.reset(observation) if first else history.push(observation)
+            return np.clip(trained.act(stacked), -1.0, 1.0).astype(np.float32)
+
+        return act
+    if config.policy == "random":
+        rng = np.random.default_rng(config.seed)
+        return lambda observation, first: rng.uniform(-1.0, 1.0, size=env.action_space.shape).astype(np.float32)
+    controller = make_controller("idm", env.backend.signal_names)
+    ranges = [(env.scenario.actions[name].low, env.scenario.actions[name].high) for name in env.backend.action_names]
+
+    def follow(observation: np.ndarray, first: bool) -> np.ndarray:
+        physical = controller.act(env.signals)
+        return np.array([2.0 * (np.clip(physical[name], low, high) - low) / (high - low) - 1.0
+                         for name, (low, high) in zip(env.backend.action_names, ranges)], dtype=np.float32)
+
+    return follow
+
+
+def _episode(env, episode: int, seed: int, policy, steps, step_times: list[float]) -> list[Any]:
     """One episode; appends its steps to the CSV writer; returns the episode row."""
     import numpy as np
 
-    _, info = env.reset(seed=seed)
-    ranges = [(env.scenario.actions[name].low, env.scenario.actions[name].high) for name in env.backend.action_names]
+    observation, info = env.reset(seed=seed)
     total, rhos, ended_by, k = 0.0, [info["rho"]], "stop time", 0
     while True:
-        if controller is None:
-            action = rng.uniform(-1.0, 1.0, size=env.action_space.shape).astype(np.float32)
-        else:
-            physical = controller.act(env.signals)
-            action = np.array([2.0 * (np.clip(physical[name], low, high) - low) / (high - low) - 1.0
-                               for name, (low, high) in zip(env.backend.action_names, ranges)], dtype=np.float32)
+        action = policy(observation, k == 0)
         started = time.perf_counter()
-        _, reward, terminated, truncated, info = env.step(action)
+        observation, reward, terminated, truncated, info = env.step(action)
         step_times.append(time.perf_counter() - started)
         k += 1
         total += reward
@@ -163,12 +207,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     demo.add_argument("--out", default="runs/demo", help="output folder (default: runs/demo)")
     demo.add_argument("--episodes", type=int, default=3, help="episodes to run (default: 3)")
     demo.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
-    demo.add_argument("--policy", default="idm", choices=POLICIES, help="baseline policy (default: idm)")
+    demo.add_argument("--policy", default=None, choices=POLICIES,
+                      help="idm or random baseline, or agent (default: agent with --agent, else idm)")
+    demo.add_argument("--agent", default="", metavar="RUN_DIR", help="drive the ego with this trained run's policy")
     demo.set_defaults(handler=_demo)
 
 
 def _demo(args: argparse.Namespace) -> int:
-    summary = run_demo(DemoConfig(out=args.out, episodes=args.episodes, seed=args.seed, policy=args.policy))
+    policy = args.policy or ("agent" if args.agent else "idm")
+    summary = run_demo(DemoConfig(out=args.out, episodes=args.episodes, seed=args.seed, policy=policy, agent=args.agent))
     for row in summary["episodes"]:
         print(f"episode {row['episode']} (seed {row['seed']}): {row['steps']} steps, return {row['return']:.1f}, "
               f"min rho {row['min_rho']:.2f}, {row['violation_steps']} violating steps, ended by {row['ended_by']}")

@@ -192,3 +192,14 @@ def test_bad_action_is_refused(env) -> None:
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"action must be 2 finite numbers"):
         env.step(np.array([np.nan, 0.0]))
+
+
+def test_leaving_the_road_is_a_crash_with_the_penalty() -> None:
+    env = CarFollowingEnv(history=1)
+    try:
+        rows = rollout(env, 3, 300, policy=lambda _: np.array([0.5, 1.0], dtype=np.float32))
+        _, reward, _ = rows[-1]
+        assert env.sim.terminated_by == "off_road"
+        assert reward < -900
+    finally:
+        env.close()

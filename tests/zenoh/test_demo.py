@@ -38,3 +38,40 @@ def test_demo_writes_its_results_and_stops_the_services(tmp_path):
                 assert (reward, info["rho"]) == (float(row["reward"]), float(row["rho"]))
     finally:
         env.close()
+
+
+def test_demo_drives_the_ego_with_a_trained_agent(tmp_path):
+    """A (tiny) trained run's deterministic policy acts over the three processes, as in-process."""
+    from agents.config import config_from_dict
+    from agents.history import RollingHistory
+    from agents.training import load_agent, train
+
+    cfg = config_from_dict({
+        "env": {"id": "agents:pomsrl/CarFollowing-v0", "kwargs": {"history": 1}},
+        "agent": {"actor_hidden": [8], "critic_hidden": [8], "batch_size": 16, "history": 3},
+        "train": {"total_steps": 300, "learning_starts": 200, "eval_episodes": 1, "progress": False},
+        "replay": {"kind": "rper"}, "eta": 0.5,
+    }, "pom-sddpg", 0)
+    train(cfg, tmp_path / "run")
+    out = tmp_path / "demo"
+    done = subprocess.run([sys.executable, "-m", "pomsrl", "demo", "--out", str(out), "--episodes", "1",
+                           "--agent", str(tmp_path / "run")], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-3000:]
+    with open(out / "steps.csv") as f:
+        recorded = [np.array([float(r["acceleration"]), float(r["steering"])], dtype=np.float32) for r in csv.DictReader(f)]
+    trainer, _ = load_agent(tmp_path / "run")
+    env = trainer.env.unwrapped
+    history = RollingHistory(env.observation_space.shape, 3)
+    observation, _ = env.reset(seed=0)
+    stacked = history.reset(observation)
+    for action in recorded:
+        np.testing.assert_array_equal(np.clip(trainer.agent.act(stacked), -1, 1).astype(np.float32), action)
+        observation, *_ = env.step(action)
+        stacked = history.push(observation)
+    env.close()
+
+
+def test_demo_refuses_the_agent_policy_without_a_run(tmp_path):
+    done = subprocess.run([sys.executable, "-m", "pomsrl", "demo", "--out", str(tmp_path), "--policy", "agent"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 1 and "needs --agent RUN_DIR" in done.stderr
