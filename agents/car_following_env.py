@@ -62,17 +62,6 @@ TRUE_SPEED, TRUE_LATERAL = "v_true", "lat_offset"
 
 OBSERVATION_CLIP = 10.0
 
-SCENARIO_SAFETY: Mapping[str, float] = {
-    "t_react": 1.0,
-    "b_ego_min": 8.0,
-    "b_ego_max": 8.0,
-    "b_front_max": 8.0,
-    "b_rear_min": 8.0,
-}
-"""Safe-distance parameters of the default scenario: every car brakes at up to a_max = 8 m/s2
-(its FMU parameters), and a follower reacts within 1 s (>= dt + tau_a, the ego's command
-delay; the paper's t_react). A scenario with a disturbed sensor should add its eps_v/eps_d."""
-
 
 @dataclass(frozen=True)
 class CarFollowingConfig:
@@ -84,8 +73,10 @@ class CarFollowingConfig:
     """Safety specification in pSTL."""
     safe_distance: str = "derived"
     """``derived`` (CasADi derivation) or ``paper`` (the printed formulas)."""
-    safe_distance_params: Mapping[str, float] = field(default_factory=lambda: dict(SCENARIO_SAFETY))
-    """:class:`monitor.safety.SafeDistanceParams` fields; the default matches the default scenario."""
+    safe_distance_params: Mapping[str, float] = field(default_factory=dict)
+    """Overrides of :class:`monitor.safety.SafeDistanceParams`, whose defaults match the default
+    scenario (every car brakes at up to 8 m/s2, reaction within 1 s >= dt + tau_a); a scenario
+    with a disturbed sensor should add its ``eps_v``/``eps_d``."""
     eta: float = 0.0
     """Weight of the robustness in the shaped reward r* = r + eta * rho."""
     rho_clip: float = 100.0

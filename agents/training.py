@@ -136,8 +136,9 @@ class Trainer:
             action, intervened = shielded(self.shield, obs, proposal)
             next_state, reward, terminated, truncated, info = self.env.step(self.scaler.to_env(action))
             rho = read_rho(info, train.rho_key, cfg.needs_rho, self.env_id)
-            learned_reward = reward + eta * rho if eta else reward
-            buffer.add(state, action, learned_reward, next_state, terminated, truncated, rho or 0.0)
+            stored_rho = 0.0 if rho is None else rho  # a step without robustness counts as 0
+            learned_reward = reward + eta * stored_rho if eta else reward
+            buffer.add(state, action, learned_reward, next_state, terminated, truncated, stored_rho)
             stats.record(reward, rho, info, intervened)
             obs = self.rolling.push(next_state)
             state = next_state

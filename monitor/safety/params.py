@@ -52,10 +52,10 @@ class SafeDistanceParams:
 
     t_react: float = 1.0
     a_react: float = 0.0
-    b_ego_min: float = 6.0
-    b_ego_max: float = 6.0
-    b_front_max: float = 6.0
-    b_rear_min: float = 6.0
+    b_ego_min: float = 8.0
+    b_ego_max: float = 8.0
+    b_front_max: float = 8.0
+    b_rear_min: float = 8.0
     eps_v: float = 0.0
     eps_d: float = 0.0
     v_max: float = 40.0

@@ -97,7 +97,7 @@ def run_disturbance_study(config: DisturbanceConfig, out_dir: Path, progress: bo
     """Run every (eps, seed) episode, write figures, table and traces; return the table rows."""
     from tqdm import tqdm
 
-    from agents.car_following_env import DEFAULT_SCENARIO, SCENARIO_SAFETY
+    from agents.car_following_env import DEFAULT_SCENARIO
     from cosim.controllers import make_controller
     from cosim.errors import ScenarioError
     from cosim.master import CoSimulation
@@ -120,7 +120,7 @@ def run_disturbance_study(config: DisturbanceConfig, out_dir: Path, progress: bo
         jobs = [(eps, seed) for eps in config.eps for seed in config.seeds]
         for eps, seed in tqdm(jobs, desc="disturbance study", disable=not progress, unit="episode"):
             bounds = {name: eps for name in disturbed} if config.monitor_knows_eps else {}
-            derived = safe_distance_signals(SafeDistanceParams(**{**SCENARIO_SAFETY, **bounds}))
+            derived = safe_distance_signals(SafeDistanceParams.from_mapping(bounds))
             results.append(run_episode(sim, controller, formula, derived, scenario.dt, eps, seed, disturbed))
     rows = summarise(results, config)
     _write_table(rows, out_dir / "table.csv")

@@ -9,17 +9,21 @@ from agents.config import RunConfig, config_from_dict
 
 class PendulumWithRho(gym.Wrapper):
     """Pendulum reporting info["rho"] = robustness of "cos(theta) > 0" (upright half), a stand-in
-    for an attached monitor, and optionally a NaN reward from step ``nan_after`` on."""
+    for an attached monitor, and optionally a NaN reward from step ``nan_after`` on, or a NaN rho
+    every ``nan_rho_every`` steps (as after a failed monitor update)."""
 
-    def __init__(self, env: gym.Env, nan_after: int = -1) -> None:
+    def __init__(self, env: gym.Env, nan_after: int = -1, nan_rho_every: int = 0) -> None:
         super().__init__(env)
         self.nan_after = nan_after
+        self.nan_rho_every = nan_rho_every
         self.steps = 0
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         self.steps += 1
         info = {**info, "rho": float(obs[0])}  # obs[0] = cos(theta)
+        if self.nan_rho_every and self.steps % self.nan_rho_every == 0:
+            info["rho"] = math.nan
         if 0 <= self.nan_after <= self.steps:
             reward = math.nan
         return obs, reward, terminated, truncated, info

@@ -1,6 +1,7 @@
 """The training loop for real on Pendulum: smoke runs, determinism, checkpoints, kill -9 resume, errors."""
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -182,6 +183,12 @@ def test_cli_trains_and_evaluates_with_plots(tmp_path, capsys):
     summary = json.loads((run / "evaluation.json").read_text())["summary"]
     assert summary["episodes"] == 2 and -1 <= summary["rho_mean"] <= 1
     assert (run / "evaluation.png").stat().st_size > 10_000
+
+
+def test_shaped_training_survives_steps_without_robustness(tmp_path):
+    cfg = tiny("rrs-sddpg", env={"id": "tests/PendulumRho-v0", "kwargs": {"nan_rho_every": 7}})
+    result = train(cfg, tmp_path / "run")
+    assert result.steps >= 600 and math.isfinite(result.evaluation["return_mean"])
 
 
 def test_a_nan_rho_is_a_step_without_robustness():

@@ -49,7 +49,7 @@ def test_pairs_pick_the_rss_limits():
 
 def test_paper_variant_needs_one_braking_limit_and_no_reaction_acceleration():
     with pytest.raises(SafeDistanceError, match=r"SafeDistanceParams.uniform\(a_max=...\)"):
-        safe_distance_signals(SafeDistanceParams(b_front_max=8.0), "paper")
+        safe_distance_signals(SafeDistanceParams(b_front_max=6.0), "paper")
     with pytest.raises(SafeDistanceError, match="set a_react=0 for variant 'paper'"):
         safe_distance_signals(SafeDistanceParams(a_react=2.0), "paper")
     assert SafeDistanceParams.uniform(a_max=7.0, t_react=0.5).paper_a_max() == 7.0

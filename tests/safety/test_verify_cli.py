@@ -60,4 +60,4 @@ def test_cli_refuses_unknown_parameter(tmp_path, capsys):
 
 
 def test_default_params_are_uniform_so_both_variants_build():
-    assert SafeDistanceParams().paper_a_max() == 6.0
+    assert SafeDistanceParams().paper_a_max() == 8.0
