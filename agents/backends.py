@@ -15,6 +15,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
+from cosim.errors import ScenarioError
 from cosim.master import CoSimulation
 from cosim.scenario import Scenario, StartValue
 from monitor import OnlineMonitor
@@ -58,6 +59,12 @@ class InProcessBackend:
     waits_for_monitor = False
 
     def __init__(self, scenario: Scenario, monitor: OnlineMonitor) -> None:
+        missing = [name for name in monitor.signals if name not in scenario.signals]
+        if missing:
+            raise ScenarioError(
+                f"scenario {scenario.name}: the spec reads {', '.join(missing)}, which [signals] does not define "
+                f"(it defines {', '.join(scenario.signals)})"
+            )
         self.sim = CoSimulation(scenario)
         self.monitor = monitor
         self.signal_names = self.sim.signal_names

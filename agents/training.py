@@ -75,6 +75,13 @@ class Trainer:
         self.env = make_env(cfg.env)
         self.shield = shield or _configured_shield(cfg.train.shield, self.env)
         self.env_id = cfg.env.id
+        stacked = getattr(self.env.unwrapped, "history_length", 1)
+        if cfg.agent.history > 1 and stacked > 1:
+            self.env.close()
+            raise AgentConfigError(
+                f"agent.history = {cfg.agent.history} stacks states that env {cfg.env.id!r} already stacks "
+                f"({stacked} per observation); set env.kwargs.history = 1 (the agent then stores each state once)"
+            )
         state_shape = self.env.observation_space.shape
         action_dim = int(np.prod(self.env.action_space.shape))
         h = cfg.agent.history

@@ -59,7 +59,6 @@ class HotCalls:
     step_args: list
     get_function: Any
     get_args: tuple
-    has_inputs: bool
     has_outputs: bool
 
 
@@ -370,7 +369,7 @@ class _Fmi2Api:
             _unchecked(dll.fmi2SetReal), (c, in_vrs, ctypes.c_size_t(n_in), in_values),
             _unchecked(dll.fmi2DoStep), [c, ctypes.c_double(0.0), ctypes.c_double(dt), ctypes.c_int(1)],
             _unchecked(dll.fmi2GetReal), (c, out_vrs, ctypes.c_size_t(n_out), out_target),
-            n_in > 0, n_out > 0,
+            n_out > 0,
         )
 
     def get_reals(self, vrs: list[int]) -> list[float]:
@@ -448,7 +447,7 @@ class _Fmi3Api:
             _unchecked(dll.fmi3DoStep),
             [c, ctypes.c_double(0.0), ctypes.c_double(dt), ctypes.c_bool(True), *flags, ctypes.byref(self._last_time)],
             _unchecked(dll.fmi3GetFloat64), (c, out_vrs, ctypes.c_size_t(n_out), out_target, ctypes.c_size_t(n_out)),
-            n_in > 0, n_out > 0,
+            n_out > 0,
         )
 
     def get_reals(self, vrs: list[int]) -> list[float]:

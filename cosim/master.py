@@ -20,6 +20,7 @@ import ctypes
 import logging
 import math
 import shutil
+import weakref
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -68,6 +69,8 @@ class CoSimulation:
         self.dt = scenario.dt
         self._owns_unzip_dir = unzip_dir is None
         self._unzip_dir = unzip_dir or default_unzip_root()
+        if self._owns_unzip_dir:  # removed even if close() is never called
+            weakref.finalize(self, shutil.rmtree, self._unzip_dir, True)
         self.instances: dict[str, FMUInstance] = {}
         try:
             for name, spec in scenario.instances.items():
@@ -167,6 +170,8 @@ class CoSimulation:
         """
         start_values = self.start_values(seed, overrides)
         stop_time = self.scenario.stop_time
+        self.time = 0.0  # errors during initialisation report t = 0, not the last episode's end
+        self.step_index = 0
         for name, instance in self.instances.items():
             instance.start(start_values[name], 0.0, stop_time)
         values = self._values
@@ -185,8 +190,6 @@ class CoSimulation:
             calls = plan.calls
             if calls.has_outputs:
                 self._check(plan.name, "get outputs after initialisation", calls.get_function(*calls.get_args))
-        self.time = 0.0
-        self.step_index = 0
         self.terminated_by = None
         self.signals = self._evaluate_signals()
         return self.signals
@@ -198,6 +201,10 @@ class CoSimulation:
         termination expression that is <= 0, if any. Raises :class:`StepFailed` when an FMU
         refuses the step and :class:`NonFiniteSignal` on NaN/inf, naming instance and time.
         """
+        if len(action) != len(self.action_names):
+            raise ScenarioError(
+                f"step: expected {len(self.action_names)} action values ({', '.join(self.action_names)}), got {len(action)}"
+            )
         values = self._values
         values[0 : len(action)] = action
         t = self.step_index * self.dt

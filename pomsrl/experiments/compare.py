@@ -58,6 +58,7 @@ def run_dir(out: Path, algo: str, seed: int) -> Path:
 def prepare_config(cfg: CompareConfig, out: Path) -> Path:
     """The shared config with the episode budget applied, written once into ``out``."""
     from agents.car_following_env import DEFAULT_SCENARIO
+    from agents.config import TrainConfig
     from cosim.scenario import load_scenario
 
     source = Path(cfg.config)
@@ -68,7 +69,8 @@ def prepare_config(cfg: CompareConfig, out: Path) -> Path:
     steps_per_episode = load_scenario(scenario).steps
     train = dict(values.get("train", {}))
     train["total_steps"] = cfg.episodes * steps_per_episode
-    train["learning_starts"] = min(int(train.get("learning_starts", 0)), train["total_steps"] // 4)
+    learning_starts = int(train.get("learning_starts", TrainConfig().learning_starts))
+    train["learning_starts"] = min(learning_starts, train["total_steps"] // 4)
     train["progress"] = False
     values["train"] = train
     path = out / "train_config.toml"

@@ -203,3 +203,18 @@ def test_leaving_the_road_is_a_crash_with_the_penalty() -> None:
         assert reward < -900
     finally:
         env.close()
+
+
+def test_spec_over_an_unknown_signal_is_refused_by_name() -> None:
+    with pytest.raises(ScenarioError, match=r"the spec reads d_side, which \[signals\] does not define"):
+        CarFollowingEnv(spec="historically[0,1](d_side > 1)")
+
+
+def test_history_is_not_stacked_twice(tmp_path) -> None:
+    from agents.config import config_from_dict
+    from agents.errors import AgentConfigError
+    from agents.training import Trainer
+
+    cfg = config_from_dict({"env": {"id": "agents:pomsrl/CarFollowing-v0"}}, "pom-sddpg", 0)
+    with pytest.raises(AgentConfigError, match=r"agent.history = 41 stacks states that env .* already stacks \(41"):
+        Trainer(cfg, tmp_path)

@@ -92,3 +92,4 @@ def test_unknown_shield_name_is_refused() -> None:
 
     with pytest.raises(AgentConfigError, match=r"train.shield = 'rss' is not valid; choose one of , car-following"):
         config_from_dict({"train": {"shield": "rss"}}, "ddpg", 0)
+

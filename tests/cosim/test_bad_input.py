@@ -183,3 +183,11 @@ def test_huge_but_finite_signals_are_not_reported_as_non_finite(force_car_scenar
         signals = sim.reset()
         assert signals[0] == 1e308 and signals[-1] == 1e308
 
+
+
+def test_wrong_number_of_action_values(force_car_scenario) -> None:
+    with open_sim(force_car_scenario()) as sim:
+        sim.reset()
+        with pytest.raises(ScenarioError, match=r"expected 1 action values \(acceleration\), got 2"):
+            sim.step([0.0, 1.0])
+

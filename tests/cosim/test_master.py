@@ -148,3 +148,15 @@ def test_episode_draws_follow_the_splitmix64_reference_sequence() -> None:
         _, u3 = splitmix64(splitmix64(splitmix64(0)[0])[0])
         assert drawn["front"]["seed"] == int(u1 * (2**31 - 1))
         assert drawn["front"]["x0"] == low + u3 * (high - low)
+
+
+def test_refused_start_value_after_an_episode_reports_time_zero(tmp_path: Path) -> None:
+    from cosim.errors import FMUStepError
+
+    with CoSimulation(load_scenario(vehicle_scenario(tmp_path))) as sim:
+        sim.reset()
+        for _ in range(15):
+            sim.step([0.0, 0.0])
+        with pytest.raises(FMUStepError, match=r"instance 'ego'.* at t=0 s") as caught:
+            sim.reset(overrides={"ego.wheelbase": -1.0})
+    assert caught.value.time == 0.0
