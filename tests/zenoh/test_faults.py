@@ -113,6 +113,7 @@ def test_killed_monitor_is_reported_at_once_and_a_restarted_one_serves_new_episo
                 env.step(ACTION)
         second = start_monitor(connect=(cosim.endpoint,))
         try:
+            env.backend._wait_for_peers(20.0)  # the new monitor's token reached the agent (bounded wait)
             observation, info = env.reset(seed=2)
             reference = CarFollowingEnv()
             expected, expected_info = reference.reset(seed=2)
