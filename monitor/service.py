@@ -72,9 +72,18 @@ class MonitorServiceConfig:
 
 
 def describe_monitor(spec: str, safe_distance: str, params: Mapping[str, float]) -> dict[str, object]:
-    """The description a monitor reports and an agent checks: spec in canonical text, safe distances."""
+    """The description a monitor reports and an agent checks: spec in canonical text, safe distances.
+
+    The parameters are described resolved (every field, defaults filled in), so two
+    configurations that mean the same limits match however they were spelled.
+    """
+    from dataclasses import asdict
+
+    from monitor.safety import SafeDistanceParams
+
+    resolved = asdict(SafeDistanceParams.from_mapping(params, "monitor --param"))
     return {"protocol": protocol.PROTOCOL_VERSION, "spec": str(parse(spec)), "safe_distance": safe_distance,
-            "safe_distance_params": {name: float(value) for name, value in sorted(params.items())}}
+            "safe_distance_params": {name: float(value) for name, value in sorted(resolved.items())}}
 
 
 @dataclass
@@ -104,7 +113,7 @@ class MonitorService:
 
         self.config, self.loop = config, loop
         self.formula = parse(config.spec)
-        self.derived = safe_distance_signals(SafeDistanceParams(**config.safe_distance_params),
+        self.derived = safe_distance_signals(SafeDistanceParams.from_mapping(config.safe_distance_params, "--param"),
                                              variant=config.safe_distance)
         self.episodes: OrderedDict[tuple[str, str], _Episode] = OrderedDict()
         self.batches: OrderedDict[tuple[str, str], _BatchEpisode] = OrderedDict()

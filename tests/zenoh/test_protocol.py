@@ -110,3 +110,14 @@ def test_corrupted_or_truncated_messages_decode_or_raise_protocol_error_only(dat
             protocol.decode(candidate)
         except ProtocolError:
             pass
+
+
+def test_monitor_descriptions_match_however_the_limits_are_spelled():
+    from monitor import DEFAULT_SPEC
+    from monitor.safety import SafeDistanceError
+    from monitor.service import describe_monitor
+
+    assert describe_monitor(DEFAULT_SPEC, "derived", {}) == describe_monitor(DEFAULT_SPEC, "derived", {"b_ego_min": 8.0})
+    assert describe_monitor(DEFAULT_SPEC, "derived", {}) != describe_monitor(DEFAULT_SPEC, "derived", {"t_react": 0.5})
+    with pytest.raises(SafeDistanceError, match=r"monitor --param: unknown keys \['foo'\]"):
+        describe_monitor(DEFAULT_SPEC, "derived", {"foo": 1.0})
