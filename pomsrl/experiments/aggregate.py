@@ -5,12 +5,15 @@ Definitions, fixed before looking at any result:
 - **return curve** of a run: its per-episode training return, smoothed by a trailing moving
   average over ``window = max(1, episodes // 20)`` episodes; curves of one algorithm are cut
   to the shortest run (early terminations give some runs more, shorter episodes).
+- **learning episodes**: those after ``train.learning_starts`` (the warm-up episodes act
+  uniformly at random with the same seeds in every algorithm, so they say nothing about it).
 - **threshold**: 90% of the way from the worst early return (lowest, over algorithms, of the
-  mean smoothed return over the first 10% of episodes) to the best final return (highest
-  mean over the last 10%).
-- **episodes to threshold** of a run: the first episode whose smoothed return reaches the
-  threshold; a run that never does counts as ``budget + 1`` in the tests and is reported
-  separately ("reached k/n").
+  mean smoothed return over the first 10% of learning episodes) to the best final return
+  (highest mean over the last 10%).
+- **episodes to threshold** ("becomes stable"): the first learning episode from which the
+  smoothed return stays at or above the threshold until the end of the budget, counted from
+  the first episode; a run that never does counts as ``budget + 1`` in the tests and is
+  reported separately ("reached k/n").
 - **fluctuation**: standard deviation of the raw training return over the last 25% episodes.
 - tests against DDPG: two-sided permutation tests on the difference of means
   (:func:`pomsrl.experiments.stats.permutation_p_value`); 95% percentile-bootstrap CIs.
@@ -19,6 +22,7 @@ Definitions, fixed before looking at any result:
 from __future__ import annotations
 
 import json
+import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +42,7 @@ class Run:
     algo: str
     seed: int
     returns: np.ndarray
+    first_learning_episode: int
     rho: np.ndarray
     collisions: np.ndarray
     violation_rate: np.ndarray
@@ -57,7 +62,9 @@ def load_run(folder: Path, algo: str, seed: int) -> Run:
     if not train or not evaluations:
         raise ExperimentError(f"{metrics} has no training or no evaluation rows")
     column = lambda key: np.array([float(r[key]) for r in train])  # noqa: E731
-    return Run(algo, seed, column("return"), column("rho_mean"), column("collisions"),
+    learning_starts = tomllib.loads((folder / "config.toml").read_text())["train"]["learning_starts"]
+    first_learning = int(np.searchsorted(column("step"), learning_starts, side="right"))
+    return Run(algo, seed, column("return"), first_learning, column("rho_mean"), column("collisions"),
                column("violation_rate"), evaluations[-1], json.loads((folder / DONE).read_text())["wall_s"])
 
 
@@ -90,15 +97,19 @@ def summarise(runs: dict[str, list[Run]]) -> dict:
     """The table, the threshold and the tests against DDPG (see the module docstring)."""
     budget = min(len(r.returns) for group in runs.values() for r in group)
     window = max(1, budget // 20)
-    head, tail = max(1, budget // 10), max(1, budget // 10)
+    start = min(max(r.first_learning_episode for group in runs.values() for r in group), budget - 1)
+    head, tail = max(1, (budget - start) // 10), max(1, (budget - start) // 10)
     smoothed = {a: np.stack([smooth(r.returns[:budget], window) for r in group]) for a, group in runs.items()}
-    worst_start = min(float(m[:, :head].mean()) for m in smoothed.values())
+    worst_start = min(float(m[:, start : start + head].mean()) for m in smoothed.values())
     best_final = max(float(m[:, -tail:].mean()) for m in smoothed.values())
     threshold = worst_start + 0.9 * (best_final - worst_start)
 
     def to_threshold(curve: np.ndarray) -> float:
-        reached = np.flatnonzero(curve >= threshold)
-        return float(reached[0] + 1) if reached.size else float("nan")
+        below = np.flatnonzero(curve[start:] < threshold)
+        if below.size == 0:
+            return float(start + 1)
+        stable_from = start + below[-1] + 1
+        return float(stable_from + 1) if stable_from < len(curve) else float("nan")
 
     rows, samples = [], {}
     for algo, group in runs.items():
@@ -133,7 +144,8 @@ def summarise(runs: dict[str, list[Run]]) -> dict:
                 "final_return_diff": float(np.mean(samples[algo]["final"]) - np.mean(samples[BASELINE]["final"])),
                 "final_return_p": permutation_p_value(samples[algo]["final"], samples[BASELINE]["final"]),
             })
-    return {"budget_episodes": budget, "window": window, "threshold": threshold, "rows": rows, "tests": tests}
+    return {"budget_episodes": budget, "first_learning_episode": start + 1, "window": window,
+            "threshold": threshold, "rows": rows, "tests": tests}
 
 
 def conclusion(summary: dict, seeds: int) -> list[str]:

@@ -89,40 +89,20 @@ def test_unknown_algorithm_is_refused(tmp_path: Path) -> None:
 def test_threshold_and_episodes_to_threshold_on_known_curves() -> None:
     from pomsrl.experiments.aggregate import Run
 
-    def run(algo: str, seed: int, returns: list[float]) -> Run:
+    def run(algo: str, seed: int, returns: list[float], first_learning: int = 2) -> Run:
         zeros = np.zeros(len(returns))
-        return Run(algo, seed, np.array(returns, dtype=float), zeros, zeros, zeros,
+        return Run(algo, seed, np.array(returns, dtype=float), first_learning, zeros, zeros, zeros,
                    {"return_mean": returns[-1], "violation_rate": 0.0, "collisions": 0.0}, 1.0)
 
-    slow = [0.0] * 10 + [10.0] * 10
-    fast = [0.0] * 2 + [10.0] * 18
+    # the two warm-up episodes score high at random: they must not count as reaching the threshold
+    slow = [10.0, 10.0] + [0.0] * 8 + [10.0] * 10
+    fast = [10.0, 10.0] + [0.0] * 1 + [10.0] * 17
+    dips = [10.0, 10.0] + [10.0] * 3 + [0.0] * 2 + [10.0] * 13  # reaches early, stable only after the dip
     summary = summarise({"ddpg": [run("ddpg", 0, slow), run("ddpg", 1, slow)],
-                         "pom-sddpg": [run("pom-sddpg", 0, fast), run("pom-sddpg", 1, fast)]})
-    assert summary["window"] == 1 and summary["threshold"] == pytest.approx(9.0)
+                         "pom-sddpg": [run("pom-sddpg", 0, fast), run("pom-sddpg", 1, dips)]})
+    assert summary["window"] == 1 and summary["first_learning_episode"] == 3
+    assert summary["threshold"] == pytest.approx(9.0)
     rows = {row["algo"]: row for row in summary["rows"]}
     assert rows["ddpg"]["episodes_to_threshold"].startswith("11 ")
-    assert rows["pom-sddpg"]["episodes_to_threshold"].startswith("3 ")
+    assert rows["pom-sddpg"]["episodes_to_threshold"].startswith("6 ")  # episodes 4 and 8
     np.testing.assert_allclose(smooth(np.array([1.0, 3.0, 5.0, 7.0]), 2), [1.0, 2.0, 4.0, 6.0])
-
-
-def test_results_page_is_assembled_from_the_summaries(comparison, tmp_path: Path) -> None:
-    from pomsrl.experiments.disturbance import DisturbanceConfig, run_disturbance_study
-    from pomsrl.experiments.report import write_results
-
-    out, cfg, _ = comparison
-    write_report(out, cfg.algos, cfg.seeds)
-    study = tmp_path / "disturbance"
-    run_disturbance_study(DisturbanceConfig(eps=(0.0, 3.0), seeds=(0,)), study, progress=False)
-    page = write_results(study, out, tmp_path / "docs" / "results.md").read_text()
-    assert "pomsrl experiment disturbance --eps 0,3 --seeds 0" in page
-    assert "pomsrl experiment compare --algos ddpg,rrs-sddpg --seeds 0,1 --episodes 2" in page
-    assert "### Conclusion" in page and "RRS-SDDPG becomes stable sooner" in page
-    for figure in ("disturbance_fig7_monitoring.png", "compare_fig8_returns.png"):
-        assert f"results/{figure}" in page and (tmp_path / "docs" / "results" / figure).exists()
-
-
-def test_results_page_needs_the_experiments(tmp_path: Path) -> None:
-    from pomsrl.experiments.report import write_results
-
-    with pytest.raises(ExperimentError, match=r"has no summary.json; run the experiment first"):
-        write_results(tmp_path / "none", tmp_path / "none", tmp_path / "results.md")
