@@ -59,6 +59,8 @@ class EpisodeResult:
     eps: float
     seed: int
     first_violation: float
+    """Time of the first rho < 0, or the episode's end time if there is none (censored)."""
+    violated: bool
     min_rho: float
     collided: bool
     columns: dict[str, np.ndarray] = field(repr=False)
@@ -86,7 +88,9 @@ def run_episode(sim, controller, formula, derived, dt: float, eps: float, seed: 
     return EpisodeResult(
         eps=eps,
         seed=seed,
-        first_violation=float(columns["time"][violated[0]]) if violated.size else float("nan"),
+        # an episode without a violation is censored at its end: "no violation within the episode"
+        first_violation=float(columns["time"][violated[0] if violated.size else -1]),
+        violated=bool(violated.size),
         min_rho=float(rho.min()),
         collided=bool(sim.terminated_by and sim.terminated_by.startswith("collision")),
         columns=columns,
@@ -136,12 +140,13 @@ def run_disturbance_study(config: DisturbanceConfig, out_dir: Path, progress: bo
 
 
 def summarise(results: Sequence[EpisodeResult], config: DisturbanceConfig) -> list[dict]:
-    """One row per eps: first violation time and min robustness over the seeds, with CIs."""
+    """One row per eps: first violation time (censored at the episode end) and min robustness
+    over the seeds, with CIs."""
     rows = []
     for eps in config.eps:
         group = [r for r in results if r.eps == eps]
         first = [r.first_violation for r in group]
-        violated = sum(np.isfinite(first))
+        violated = sum(r.violated for r in group)
         rows.append({
             "eps": eps,
             "episodes": len(group),

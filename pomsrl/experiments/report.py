@@ -55,6 +55,25 @@ def _table(rows: list[dict], columns: list[str]) -> list[str]:
     return lines
 
 
+def disturbance_conclusion(rows: list[dict]) -> list[str]:
+    """The paper's Fig. 7 claims, checked on the table: robustness shrinks and the verdict
+    turns false earlier as eps grows."""
+    eps = [row["eps"] for row in rows]
+    rho = [row["min_rho_mean"] for row in rows]
+    first = [row["first_violation_mean_s"] for row in rows]
+    shrinks = all(b < a for a, b in zip(rho, rho[1:]))
+    earlier = all(b <= a for a, b in zip(first, first[1:]))
+    lines = [
+        f"- Robustness shrinks as eps grows: **{'confirmed' if shrinks else 'not confirmed'}** "
+        f"(mean minimum robustness {', '.join(f'{r:.3g}' for r in rho)} m for eps {', '.join(f'{e:g}' for e in eps)}).",
+        f"- The Boolean verdict turns false earlier as eps grows: **{'confirmed' if earlier else 'not confirmed'}** "
+        f"(mean first violation, an episode without one counted at its end: "
+        f"{', '.join(f'{t:.3g} s at eps {e:g}' for e, t in zip(eps, first))}; "
+        f"{sum(row['violating_episodes'] for row in rows)} of {sum(row['episodes'] for row in rows)} episodes violate somewhere).",
+    ]
+    return lines
+
+
 def write_results(disturbance_dir: Path, compare_dir: Path, out: Path) -> Path:
     """Assemble ``out`` (a markdown file) and its figure folder next to it."""
     for folder in (disturbance_dir, compare_dir):
@@ -82,9 +101,13 @@ def write_results(disturbance_dir: Path, compare_dir: Path, out: Path) -> Path:
         f"Default scenario, baseline IDM ego controller on the measured signals, disturbance on the "
         f"{disturbance_config['disturb']} sensors uniform in [-eps, eps]; the safe distances "
         f"{'take' if disturbance_config['monitor_knows_eps'] else 'ignore'} the worst case of the bound. "
-        f"First violation time and minimum robustness: mean and 95% bootstrap CI over seeds.",
+        f"First violation time (an episode without one counts at its end, 30 s) and minimum robustness: "
+        f"mean and 95% bootstrap CI over seeds. A violation at t = 0 means the randomised start "
+        f"(front and rear gaps) is already below the safe distance.",
         "",
         *_table(disturbance["rows"], ["eps", "episodes", "violating_episodes", "first_violation_s", "min_rho", "collisions"]),
+        "",
+        *disturbance_conclusion(disturbance["rows"]),
         "",
         *[f"![{Path(p).stem}]({p})" for p in _copy_figures(disturbance_dir, ["fig6_gaps.png", "fig7_monitoring.png"], figures_dir, "disturbance_")],
         "",
