@@ -106,3 +106,27 @@ def test_threshold_and_episodes_to_threshold_on_known_curves() -> None:
     assert rows["ddpg"]["episodes_to_threshold"].startswith("11 ")
     assert rows["pom-sddpg"]["episodes_to_threshold"].startswith("6 ")  # episodes 4 and 8
     np.testing.assert_allclose(smooth(np.array([1.0, 3.0, 5.0, 7.0]), 2), [1.0, 2.0, 4.0, 6.0])
+
+
+def test_results_page_is_assembled_from_the_summaries(comparison, tmp_path: Path) -> None:
+    from pomsrl.experiments.disturbance import DisturbanceConfig, run_disturbance_study
+    from pomsrl.experiments.report import write_results
+
+    out, cfg, _ = comparison
+    write_report(out, cfg.algos, cfg.seeds)
+    study = tmp_path / "disturbance"
+    run_disturbance_study(DisturbanceConfig(eps=(0.0, 3.0), seeds=(0,)), study, progress=False)
+    page = write_results(study, out, tmp_path / "docs" / "results.md").read_text()
+    assert "pomsrl experiment disturbance --eps 0,3 --seeds 0" in page
+    assert "pomsrl experiment compare --algos ddpg,rrs-sddpg --seeds 0,1 --episodes 2" in page
+    assert "### Conclusion" in page and "RRS-SDDPG becomes stable sooner" in page
+    assert "- Robustness shrinks as eps grows: **" in page
+    for figure in ("disturbance_fig7_monitoring.png", "compare_fig8_returns.png"):
+        assert f"results/{figure}" in page and (tmp_path / "docs" / "results" / figure).exists()
+
+
+def test_results_page_needs_the_experiments(tmp_path: Path) -> None:
+    from pomsrl.experiments.report import write_results
+
+    with pytest.raises(ExperimentError, match=r"has no summary.json; run the experiment first"):
+        write_results(tmp_path / "none", tmp_path / "none", tmp_path / "results.md")
