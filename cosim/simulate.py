@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -21,7 +22,7 @@ from cosim.errors import FMUStepError
 from cosim.master import CoSimulation
 from cosim.plots import plot_car_following
 from cosim.recording import Recorder
-from cosim.scenario import Scenario
+from cosim.scenario import Scenario, StartValue
 
 logger = logging.getLogger(__name__)
 
@@ -38,6 +39,31 @@ class SimulationResult:
     min_signals: dict[str, float]
 
 
+def run_episode(sim: CoSimulation, controller: Controller, seed: int, recorder: Recorder,
+                overrides: Mapping[str, StartValue] | None = None) -> str | None:
+    """Drive one episode with ``controller`` into ``recorder``; returns the FMU error, if any.
+
+    The episode ends at the stop time, at a termination condition, or when an FMU fails; the
+    rows reached so far stay in the recorder either way.
+    """
+    nan_action = [math.nan] * len(sim.action_names)
+    try:
+        signals = sim.reset(seed, overrides)
+        recorder.append(sim.time, nan_action, signals)
+        for _ in range(sim.scenario.steps):
+            wanted = controller.act(sim.signal_dict())
+            action = [wanted.get(name, 0.0) for name in sim.action_names]
+            signals = sim.step(action)
+            recorder.append(sim.time, action, signals)
+            if sim.terminated_by:
+                logger.info("episode terminated by %s at t=%g s", sim.terminated_by, sim.time)
+                break
+    except FMUStepError as failure:
+        logger.error("%s", failure)
+        return str(failure)
+    return None
+
+
 def simulate(
     scenario: Scenario, controller: Controller, controller_name: str, *, seed: int, out_dir: Path
 ) -> SimulationResult:
@@ -47,22 +73,7 @@ def simulate(
         start_values = sim.start_values(seed)
         _write_config(out_dir / "config.toml", scenario, controller_name, seed, start_values)
         recorder = Recorder(sim.action_names, sim.signal_names, scenario.steps + 1)
-        error = None
-        nan_action = [math.nan] * len(sim.action_names)
-        try:
-            signals = sim.reset(seed)
-            recorder.append(sim.time, nan_action, signals)
-            for _ in range(scenario.steps):
-                wanted = controller.act(sim.signal_dict())
-                action = [wanted.get(name, 0.0) for name in sim.action_names]
-                signals = sim.step(action)
-                recorder.append(sim.time, action, signals)
-                if sim.terminated_by:
-                    logger.info("episode terminated by %s at t=%g s", sim.terminated_by, sim.time)
-                    break
-        except FMUStepError as failure:
-            error = str(failure)
-            logger.error("%s", failure)
+        error = run_episode(sim, controller, seed, recorder)
         terminated_by = sim.terminated_by
     recorder.save(out_dir)
     columns = recorder.as_dict()

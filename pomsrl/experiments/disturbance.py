@@ -61,25 +61,22 @@ class EpisodeResult:
     first_violation: float
     """Time of the first rho < 0, or the episode's end time if there is none (censored)."""
     violated: bool
-    min_rho: float
     collided: bool
+    error: str | None
+    """The FMU failure that ended the episode early, if any (its data up to then is kept)."""
+    min_rho: float
     columns: dict[str, np.ndarray] = field(repr=False)
 
 
 def run_episode(sim, controller, formula, derived, dt: float, eps: float, seed: int, disturbed: Sequence[str]) -> EpisodeResult:
     """One episode at disturbance bound ``eps``; robustness evaluated over its measured signals."""
+    from cosim.recording import Recorder
+    from cosim.simulate import run_episode as drive
     from monitor import evaluate
 
-    overrides = {f"sensor.{name}": eps for name in disturbed}
-    signals = [sim.reset(seed, overrides)]
-    for _ in range(sim.scenario.steps):
-        action = controller.act(sim.signal_dict())
-        signals.append(sim.step([action.get(name, 0.0) for name in sim.action_names]))
-        if sim.terminated_by:
-            break
-    rows = np.asarray(signals)
-    columns = {name: rows[:, i] for i, name in enumerate(sim.signal_names)}
-    columns["time"] = np.arange(len(rows)) * dt
+    recorder = Recorder(sim.action_names, sim.signal_names, sim.scenario.steps + 1)
+    error = drive(sim, controller, seed, recorder, {f"sensor.{name}": eps for name in disturbed})
+    columns = {name: np.array(values) for name, values in recorder.as_dict().items()}
     rho = evaluate(formula, columns, dt, derived=derived)
     for signal in derived:
         columns[signal.name] = np.asarray(signal.function(*(columns[n] for n in signal.inputs)), dtype=float)
@@ -93,6 +90,7 @@ def run_episode(sim, controller, formula, derived, dt: float, eps: float, seed: 
         violated=bool(violated.size),
         min_rho=float(rho.min()),
         collided=bool(sim.terminated_by and sim.terminated_by.startswith("collision")),
+        error=error,
         columns=columns,
     )
 
@@ -156,6 +154,7 @@ def summarise(results: Sequence[EpisodeResult], config: DisturbanceConfig) -> li
             "min_rho": str(mean_ci([r.min_rho for r in group])),
             "min_rho_mean": mean_ci([r.min_rho for r in group]).mean,
             "collisions": sum(r.collided for r in group),
+            "fmu_failures": sum(r.error is not None for r in group),
         })
     return rows
 

@@ -33,6 +33,8 @@ def test_disturbance_stays_within_its_bound(study) -> None:
     with np.load(out / "traces.npz") as traces:
         clean = traces["eps0_seed0_d_f"] - traces["eps0_seed0_d_f_true"]
         noisy = traces["eps5_seed0_d_f"] - traces["eps5_seed0_d_f_true"]
+        # every episode's clock starts at 0 (the study reuses one co-simulation)
+        assert traces["eps5_seed1_time"][0] == 0.0 and traces["eps5_seed1_time"][1] == pytest.approx(0.1)
     assert np.all(clean == 0.0)
     assert np.max(np.abs(noisy)) <= 5.0 and np.max(np.abs(noisy)) > 1.0
 
