@@ -116,7 +116,9 @@ def run_comparison(cfg: CompareConfig, out: Path, report: Callable[[str], None] 
     if cfg.episodes < 2:
         raise ExperimentError(f"--episodes must be at least 2, got {cfg.episodes}")
     out.mkdir(parents=True, exist_ok=True)
-    (out / "compare.json").write_text(json.dumps(asdict(cfg), indent=2))
+    from pomsrl.experiments.report import commit
+
+    (out / "compare.json").write_text(json.dumps({**asdict(cfg), "commit": commit()}, indent=2))
     config = prepare_config(cfg, out)
     pending = [(a, s) for a in cfg.algos for s in cfg.seeds if not (run_dir(out, a, s) / DONE).exists()]
     done = len(cfg.algos) * len(cfg.seeds) - len(pending)

@@ -112,7 +112,9 @@ def run_disturbance_study(config: DisturbanceConfig, out_dir: Path, progress: bo
     if any(eps < 0 for eps in config.eps):
         raise ScenarioError(f"disturbance bounds must be >= 0, got {list(config.eps)}")
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "config.json").write_text(json.dumps(asdict(config), indent=2))
+    from pomsrl.experiments.report import commit
+
+    (out_dir / "config.json").write_text(json.dumps({**asdict(config), "commit": commit()}, indent=2))
     scenario = load_scenario(config.scenario or DEFAULT_SCENARIO)
     formula = parse(config.spec or DEFAULT_SPEC)
     controller = make_controller(config.controller, tuple(scenario.signals))
