@@ -130,6 +130,8 @@ class _Trained:
     act: Any
     history: int
     env_kwargs: dict[str, Any]
+    shield: Any
+    """The run's safety shield (``[train] shield``), applied in the demo as in evaluation; or None."""
 
 
 def _load_trained(run_dir: Path) -> _Trained:
@@ -137,7 +139,7 @@ def _load_trained(run_dir: Path) -> _Trained:
 
     trainer, _ = load_agent(run_dir)
     trainer.env.close()  # only the networks are needed; the demo's env runs over Zenoh
-    return _Trained(trainer.agent.act, trainer.cfg.agent.history, dict(trainer.cfg.env.kwargs))
+    return _Trained(trainer.agent.act, trainer.cfg.agent.history, dict(trainer.cfg.env.kwargs), trainer.shield)
 
 
 def _policy(config: DemoConfig, env, trained: _Trained | None, make_controller) -> Any:
@@ -151,7 +153,8 @@ def _policy(config: DemoConfig, env, trained: _Trained | None, make_controller) 
 
         def act(observation: np.ndarray, first: bool) -> np.ndarray:
             stacked = history.reset(observation) if first else history.push(observation)
-            return np.clip(trained.act(stacked), -1.0, 1.0).astype(np.float32)
+            action = np.clip(trained.act(stacked), -1.0, 1.0).astype(np.float32)
+            return action if trained.shield is None else trained.shield(stacked, action)
 
         return act
     if config.policy == "random":

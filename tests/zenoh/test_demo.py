@@ -75,3 +75,19 @@ def test_demo_refuses_the_agent_policy_without_a_run(tmp_path):
     done = subprocess.run([sys.executable, "-m", "pomsrl", "demo", "--out", str(tmp_path), "--policy", "agent"],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 1 and "needs --agent RUN_DIR" in done.stderr
+
+
+def test_demo_applies_the_runs_shield(tmp_path):
+    from agents.car_following_shield import CarFollowingShield
+    from agents.config import config_from_dict
+    from agents.training import train
+    from pomsrl.demo import _load_trained
+
+    cfg = config_from_dict({
+        "env": {"id": "agents:pomsrl/CarFollowing-v0", "kwargs": {"history": 1}},
+        "agent": {"actor_hidden": [8], "critic_hidden": [8], "batch_size": 16},
+        "train": {"total_steps": 200, "learning_starts": 200, "eval_episodes": 1, "progress": False,
+                  "shield": "car-following"},
+    }, "ddpg", 0)
+    train(cfg, tmp_path / "run")
+    assert isinstance(_load_trained(tmp_path / "run").shield, CarFollowingShield)
