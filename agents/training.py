@@ -75,6 +75,13 @@ class Trainer:
         self.env = make_env(cfg.env)
         self.shield = shield or _configured_shield(cfg.train.shield, self.env)
         self.env_id = cfg.env.id
+        env_config = getattr(self.env.unwrapped, "config", None)
+        if cfg.eta and getattr(env_config, "eta", 0.0):
+            self.env.close()
+            raise AgentConfigError(
+                f"both the run (eta = {cfg.eta}) and env {cfg.env.id!r} (eta = {env_config.eta}) shape the reward "
+                "with the robustness; keep the run's eta and set env.kwargs.eta = 0"
+            )
         stacked = getattr(self.env.unwrapped, "history_length", 1)
         if cfg.agent.history > 1 and stacked > 1:
             self.env.close()

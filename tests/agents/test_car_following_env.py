@@ -218,3 +218,14 @@ def test_history_is_not_stacked_twice(tmp_path) -> None:
     cfg = config_from_dict({"env": {"id": "agents:pomsrl/CarFollowing-v0"}}, "pom-sddpg", 0)
     with pytest.raises(AgentConfigError, match=r"agent.history = 41 stacks states that env .* already stacks \(41"):
         Trainer(cfg, tmp_path)
+
+
+def test_reward_is_not_shaped_twice(tmp_path) -> None:
+    from agents.config import config_from_dict
+    from agents.errors import AgentConfigError
+    from agents.training import Trainer
+
+    cfg = config_from_dict({"env": {"id": "agents:pomsrl/CarFollowing-v0", "kwargs": {"history": 1, "eta": 0.5}}},
+                           "rrs-sddpg", 0)
+    with pytest.raises(AgentConfigError, match=r"both the run \(eta = 1.0\) and env .* \(eta = 0.5\) shape the reward"):
+        Trainer(cfg, tmp_path)
