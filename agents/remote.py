@@ -98,6 +98,7 @@ class RemoteBackend:
         self._error: protocol.Error | None = None
         self._cosim_alive = False
         self._monitors: dict[str, float] = {}
+        self._monitors_checked_at = 0.0  # when the monitors' descriptions were last checked
         self._episode = random.SystemRandom().randrange(1, 2**31)
         self._step = 0
         self._signals: tuple[float, ...] = ()
@@ -141,6 +142,7 @@ class RemoteBackend:
         self._check_monitors()
 
     def _check_monitors(self) -> None:
+        self._monitors_checked_at = time.monotonic()
         for reply in self.session.get(f"{MONITOR_TOKENS}/info", timeout=self.config.reply_timeout_s):
             if reply.ok is None:
                 continue
@@ -280,6 +282,8 @@ class RemoteBackend:
             newest = max(self._monitors.values(), default=None)
         if newest is not None and time.monotonic() - newest < SETTLE_S:
             time.sleep(SETTLE_S - (time.monotonic() - newest))
+        if newest is not None and newest > self._monitors_checked_at:
+            self._check_monitors()  # a replacement monitor must compute the same spec too
 
     @property
     def episode(self) -> int:

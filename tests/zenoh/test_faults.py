@@ -153,6 +153,25 @@ def test_waiting_client_ends_the_episode_and_continues_when_the_monitor_returns(
         launch.stop(cosim)
 
 
+def test_waiting_client_refuses_a_replacement_monitor_with_other_limits():
+    first = start_monitor()
+    run = new_run()
+    cosim = start_cosim(run, (first.endpoint,))
+    env = remote_env(run, first, cosim, monitor_wait_s=30.0)
+    try:
+        env.reset(seed=3)
+        launch.stop(first)
+        second = start_monitor("--param", "t_react=0.5", connect=(cosim.endpoint,))
+        try:
+            with pytest.raises(TransportError, match=r"computes .* but this environment is configured for"):
+                env.reset(seed=3)
+        finally:
+            launch.stop(second)
+    finally:
+        env.close()
+        launch.stop(cosim)
+
+
 def test_crashed_cosim_is_reported_and_the_monitor_keeps_serving_other_runs(monitor, cosim):
     other_run, other = cosim
     run = new_run()
