@@ -40,6 +40,9 @@ logger = logging.getLogger(__name__)
 SETTLE_S = 0.2
 """A monitor seen for less than this is given the rest of it to learn our subscriptions."""
 
+CRASH_REPORT_WAIT_S = 2.0
+"""How long a client waits, once the cosim's token is gone, for its supervisor's crash report."""
+
 
 @dataclass(frozen=True)
 class RemoteConfig:
@@ -232,13 +235,16 @@ class RemoteBackend:
                 if error is not None:
                     if error.source is protocol.Source.MONITOR:
                         raise MonitorUnavailable(f"{where}: {error.text}")
+                    if error.text.startswith(protocol.CRASH_REPORT_PREFIX):  # the cosim supervisor's report
+                        raise CosimUnavailable(f"{where}: {error.text}")
                     raise RemoteRefused(f"{where}: {error.text}")
                 if reply is not None and (rho is not None or isinstance(reply, protocol.StepResult)
                                           and reply.status is protocol.Status.FAILED):
                     return reply, rho if rho is not None else float("nan")
-                if reply is None and not self._cosim_alive:
-                    raise CosimUnavailable(f"{where}: the cosim process is gone (its liveliness token "
-                                           "disappeared: crashed or stopped) before it answered")
+                cosim_gone = reply is None and not self._cosim_alive
+            if cosim_gone:
+                raise CosimUnavailable(f"{where}: {self._crash_report()}")
+            with self._lock:
                 if rho is None and not self._monitors:
                     raise MonitorUnavailable(f"{where}: no monitor is alive (its liveliness token disappeared: "
                                              "killed or stopped) before it answered")
@@ -246,6 +252,18 @@ class RemoteBackend:
                     missing = "the cosim's signals" if reply is None else "the monitor's robustness"
                     error_type = CosimUnavailable if reply is None else MonitorUnavailable
                     raise error_type(f"{where}: no reply ({missing}) within {self.config.reply_timeout_s:g} s")
+
+    def _crash_report(self) -> str:
+        """Why the cosim is gone: its supervisor's report naming the FMU, if it comes soon."""
+        deadline = time.monotonic() + CRASH_REPORT_WAIT_S
+        while time.monotonic() < deadline:
+            with self._lock:
+                error = self._error
+            if error is not None and error.text.startswith(protocol.CRASH_REPORT_PREFIX):
+                return error.text
+            self._done.wait(0.02)
+        return ("the cosim process is gone (its liveliness token disappeared: crashed or stopped) "
+                "before it answered")
 
     def reset(self, seed: int, overrides: Mapping[str, StartValue] | None) -> Outcome:
         self._await_monitor()

@@ -42,6 +42,7 @@ class _StepPlan:
     """Everything one instance needs in the hot loop, bound once."""
 
     name: str
+    index: int  # position of the instance in the scenario's declaration order
     feed: Any  # f(buffer) -> tuple of input values, or None without inputs
     inputs: Any  # ctypes array filled from feed
     n_inputs: int
@@ -85,6 +86,9 @@ class CoSimulation:
         self.step_index = 0
         self.signals: tuple[float, ...] = ()
         self.terminated_by: str | None = None
+        self.progress: Any = None
+        """Optional shared int array: element 0 is set to the declaration index of the instance
+        before its FMI calls, so a supervisor can name the FMU if one kills the process."""
 
     # -- set-up --------------------------------------------------------------------------
 
@@ -127,7 +131,8 @@ class CoSimulation:
             inputs = [variable for variable, _ in feeds[name]]
             input_values = instance.bind_io(inputs, read[name], self._values, offsets[name])
             feed = compile_tuple([source for _, source in feeds[name]], f"inputs of {name}") if inputs else None
-            self._plans.append(_StepPlan(name, feed, input_values, len(inputs), instance.hot_calls(self.dt)))
+            self._plans.append(_StepPlan(name, list(scenario.instances).index(name), feed, input_values,
+                                         len(inputs), instance.hot_calls(self.dt)))
         self._signal_function = compile_tuple(
             [e.source(slots) for e in scenario.signals.values()] or ["0.0"], "signals"
         )
@@ -172,19 +177,26 @@ class CoSimulation:
         stop_time = self.scenario.stop_time
         self.time = 0.0  # errors during initialisation report t = 0, not the last episode's end
         self.step_index = 0
-        for name, instance in self.instances.items():
+        progress = self.progress
+        for index, (name, instance) in enumerate(self.instances.items()):
+            if progress is not None:
+                progress[0] = index
             instance.start(start_values[name], 0.0, stop_time)
         values = self._values
         for index in range(len(self.action_names)):
             values[index] = 0.0
         for plan in self._plans:
             calls = plan.calls
+            if progress is not None:
+                progress[0] = plan.index
             if plan.feed is not None:
                 plan.inputs[0 : plan.n_inputs] = plan.feed(values)
                 self._check(plan.name, "set inputs at initialisation", calls.set_function(*calls.set_args))
             if calls.has_outputs:
                 self._check(plan.name, "get outputs at initialisation", calls.get_function(*calls.get_args))
-        for name, instance in self.instances.items():
+        for index, (name, instance) in enumerate(self.instances.items()):
+            if progress is not None:
+                progress[0] = index
             instance.finish_initialization(0.0)
         for plan in self._plans:  # some FMUs compute their initial outputs only on exit
             calls = plan.calls
@@ -209,8 +221,11 @@ class CoSimulation:
         values[0 : len(action)] = action
         t = self.step_index * self.dt
         communication_point = ctypes.c_double(t)
+        progress = self.progress
         for plan in self._plans:
             calls = plan.calls
+            if progress is not None:
+                progress[0] = plan.index
             if plan.feed is not None:
                 plan.inputs[0 : plan.n_inputs] = plan.feed(values)
                 if calls.set_function(*calls.set_args) > WARNING:

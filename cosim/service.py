@@ -13,16 +13,18 @@ from __future__ import annotations
 import faulthandler
 import json
 import logging
+import os
 import sys
 from collections.abc import Callable
 from contextlib import ExitStack
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from cosim.errors import CosimError, FMUStepError
 from cosim.master import CoSimulation
 from cosim.scenario import load_scenario
+from pomsrl.errors import PomsrlError
 from pomsrl.transport import protocol
 from pomsrl.transport.errors import ProtocolError
 from pomsrl.transport.keys import Keys
@@ -49,8 +51,9 @@ class CosimServiceConfig:
 class CosimService:
     """Answers the requests of one worker with its :class:`~cosim.master.CoSimulation` (s)."""
 
-    def __init__(self, sims: list[CoSimulation], keys: Keys, loop: ServiceLoop) -> None:
+    def __init__(self, sims: list[CoSimulation], keys: Keys, loop: ServiceLoop, progress=None) -> None:
         self.sims, self.sim, self.keys, self.loop = sims, sims[0], keys, loop
+        self.progress = progress
         self.episode: int | None = None
         self.running = False
         self.batch = _Batch(sims)
@@ -61,6 +64,8 @@ class CosimService:
         """Handle one request; bad ones are logged, dropped and answered with an ERROR."""
         try:
             message = protocol.decode(payload)
+            if self.progress is not None:  # for the supervisor's crash report
+                self.progress[1], self.progress[2] = message.episode, message.step
             if isinstance(message, protocol.Reset):
                 reply = self._reset(message)
             elif isinstance(message, protocol.Action):
@@ -171,8 +176,103 @@ class _Batch:
         return protocol.BatchStep(message.episode, message.step, self.status.copy(), self.signals.copy())
 
 
-def serve(config: CosimServiceConfig, ready: Callable[[], None] | None = None) -> None:
-    """Run the cosim service until SIGTERM/SIGINT or the lifetime ends."""
+CRASH_REPORT_S = 0.5
+"""How long the supervisor keeps its session open so that the crash report is delivered."""
+
+
+def supervise(config: CosimServiceConfig, log_level: int = logging.WARNING) -> int:
+    """Run :func:`serve` in a spawned child process and report how it ended; returns an exit code.
+
+    An FMU is native code: if it crashes (a segfault) it takes its process with it, and the
+    Python code in that process can say nothing. The child therefore marks, in shared memory,
+    the instance whose FMI calls it is about to make and the (episode, step) it serves; when the
+    child dies from a signal, this parent opens its own Zenoh session and publishes an ERROR for
+    that (episode, step) naming the instance, so the agent's error says which FMU crashed.
+    SIGTERM and SIGINT are forwarded to the child, which shuts down as usual.
+    """
+    import ctypes
+    import multiprocessing
+    import signal
+
+    from pomsrl.transport.session import build_config
+
+    Keys(config.run, config.worker)  # bad input is refused here, with the CLI's message, not in the child
+    load_scenario(config.scenario)
+    build_config(config.zenoh)
+    if config.envs < 1:
+        raise CosimError(f"--envs must be >= 1, got {config.envs}")
+    context = multiprocessing.get_context("spawn")  # fork would copy Zenoh's threads (DESIGN.md)
+    progress = context.RawArray(ctypes.c_int64, 3)  # instance index, episode, step
+    progress[0] = -1
+    # The supervisor's own session is opened first and stays up, so the peers learn its locator
+    # (gossip) while all is well and a crash report reaches them at once.
+    with open_session(_supervisor_settings(config.zenoh)) as session:
+        child = context.Process(target=_serve_child, args=(config, progress, log_level), name="pomsrl-cosim")
+        child.start()
+        forward = lambda number, _frame: child.is_alive() and os.kill(child.pid, number)  # noqa: E731
+        previous = {number: signal.signal(number, forward) for number in (signal.SIGTERM, signal.SIGINT)}
+        try:
+            child.join()
+        finally:
+            for number, handler in previous.items():
+                signal.signal(number, handler)
+        code = child.exitcode if child.exitcode is not None else 1
+        if code < 0 and -code not in (signal.SIGTERM, signal.SIGINT):
+            _report_crash(session, config, progress, signal.Signals(-code).name)
+            return 128 - code
+    return code
+
+
+def _supervisor_settings(settings: ZenohSettings) -> ZenohSettings:
+    """The child's settings with the listen ports left to the system (the child holds the given ones)
+    and the child's endpoints added to those the supervisor connects to."""
+    listen = tuple(endpoint.rsplit(":", 1)[0] + ":0" for endpoint in settings.listen)
+    return replace(settings, listen=listen, connect=settings.connect + settings.listen)
+
+
+def _serve_child(config: CosimServiceConfig, progress, log_level: int) -> None:
+    """The child of :func:`supervise`: the real service, dying with its parent."""
+    import ctypes
+    import signal
+
+    logging.basicConfig(level=log_level, format="%(levelname)s %(name)s: %(message)s")
+    try:  # Linux: SIGTERM when the supervisor dies, so no orphan keeps serving
+        ctypes.CDLL(None).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    ready = lambda: print(f"cosim ready: run {config.run} worker {config.worker}", flush=True)  # noqa: E731
+    try:
+        serve(config, ready=ready, progress=progress)
+    except PomsrlError as error:
+        print(f"pomsrl cosim serve: error: {error}", file=sys.stderr)
+        sys.exit(1)
+
+
+def _report_crash(session, config: CosimServiceConfig, progress, signal_name: str) -> None:
+    """Publish the ERROR that names the instance the dead child was stepping."""
+    import time
+
+    scenario = load_scenario(config.scenario)
+    names = list(scenario.instances)
+    index, episode, step = int(progress[0]), int(progress[1]), int(progress[2])
+    if 0 <= index < len(names):
+        instance = scenario.instances[names[index]]
+        where = f"in instance {instance.name!r} ({instance.fmu.name})"
+    else:
+        where = "outside any FMU call"
+    text = (f"{protocol.CRASH_REPORT_PREFIX} from {signal_name} {where} during episode {episode} step {step}; "
+            "an FMU crashed in native code (see the cosim log for its stack); restart the cosim to continue")
+    logger.error("%s", text)
+    keys = Keys(config.run, config.worker)
+    session.put(keys.error, protocol.encode(protocol.Error(episode, step, protocol.Source.COSIM, text)))
+    time.sleep(CRASH_REPORT_S)  # let it be delivered before the session closes
+
+
+def serve(config: CosimServiceConfig, ready: Callable[[], None] | None = None, progress=None) -> None:
+    """Run the cosim service until SIGTERM/SIGINT or the lifetime ends.
+
+    :param progress: optional shared int64 array [instance, episode, step] (see :func:`supervise`).
+    """
     keys = Keys(config.run, config.worker)
     if not faulthandler.is_enabled():  # an FMU that segfaults leaves the Python stack of the step in the log
         faulthandler.enable(sys.__stderr__)
@@ -181,8 +281,10 @@ def serve(config: CosimServiceConfig, ready: Callable[[], None] | None = None) -
         raise CosimError(f"--envs must be >= 1, got {config.envs}")
     with ExitStack() as stack:
         sims = [stack.enter_context(CoSimulation(scenario)) for _ in range(config.envs)]
+        for sim in sims:
+            sim.progress = progress
         loop = ServiceLoop(open_session(config.zenoh), lambda key, payload: service.handle(key, payload))
-        service = CosimService(sims, keys, loop)
+        service = CosimService(sims, keys, loop, progress)
         loop.subscribe(keys.action)
         token = loop.session.liveliness().declare_token(keys.cosim_token)  # noqa: F841 (lives with the session)
         logger.info("cosim serves %s for run %s worker %s", scenario.name, keys.run, keys.worker)

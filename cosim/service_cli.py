@@ -32,10 +32,11 @@ def add_service_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _serve(args: argparse.Namespace) -> int:
-    from cosim.service import CosimServiceConfig, serve
+    import logging
+
+    from cosim.service import CosimServiceConfig, supervise
     from pomsrl.transport.session import settings_from_args
 
     config = CosimServiceConfig(str(args.scenario), args.run, args.worker, settings_from_args(args), args.lifetime,
                                 args.envs)
-    serve(config, ready=lambda: print(f"cosim ready: run {args.run} worker {args.worker}", flush=True))
-    return 0
+    return supervise(config, logging.getLogger().level)

@@ -60,6 +60,10 @@ class Kind(enum.IntEnum):
     BATCH_ROBUSTNESS = 10
 
 
+CRASH_REPORT_PREFIX = "the cosim process died"
+"""How an ERROR from the cosim supervisor starts: the cosim process was killed, e.g. by an FMU crash."""
+
+
 class Source(enum.IntEnum):
     """Which kind of process sent an ERROR."""
 

@@ -195,19 +195,41 @@ def test_crashed_cosim_is_reported_and_the_monitor_keeps_serving_other_runs(moni
         launch.stop(doomed)
 
 
-@pytest.fixture(scope="module")
-def faulty_scenario(tmp_path_factory) -> Path:
-    """The default scenario plus a third-party FMU (pythonfmu's ForceCar) that fails at t = 0.5 s."""
-    out = tmp_path_factory.mktemp("faulty")
+def scenario_with_faulty_fmu(out: Path, fault: str) -> Path:
+    """The default scenario plus a third-party FMU (pythonfmu's ForceCar) with ``fault`` at t = 0.5 s."""
     pythonfmu = Path(sys.executable).parent / "pythonfmu"
     subprocess.run([str(pythonfmu), "build", "-f", str(THIRD_PARTY / "ForceCar.py"), "-d", str(out)],
                    check=True, capture_output=True, text=True)
     text = DEFAULT_SCENARIO.read_text().replace('fmu = "../build/fmus/', f'fmu = "{DEFAULT_SCENARIO.parent.parent}/build/fmus/')
     text += (f'\n[instances.faulty]\nfmu = "{out / "ForceCar.fmu"}"\n'
-             "parameters = { start_speed = 20.0, mass = 1500.0, fail_at_time = 0.5 }\n")
+             f"parameters = {{ start_speed = 20.0, mass = 1500.0, {fault} = 0.5 }}\n")
     path = out / "faulty.toml"
     path.write_text(text)
     return path
+
+
+@pytest.fixture(scope="module")
+def faulty_scenario(tmp_path_factory) -> Path:
+    """A scenario whose third-party FMU returns an error from doStep at t = 0.5 s."""
+    return scenario_with_faulty_fmu(tmp_path_factory.mktemp("faulty"), "fail_at_time")
+
+
+def test_segfaulting_fmu_is_named_by_the_cosim_supervisor(monitor, tmp_path):
+    scenario = scenario_with_faulty_fmu(tmp_path, "segfault_at_time")
+    run = new_run()
+    cosim = launch.start("cosim", ["cosim", "serve", str(scenario), "--run", run, "--lifetime", "120",
+                                   "--connect", monitor.endpoint], f"tcp/127.0.0.1:{launch.free_port()}")
+    env = CarFollowingEnv(scenario=str(scenario), zenoh={"run": run, "connect": [monitor.endpoint, cosim.endpoint]})
+    try:
+        env.reset(seed=6)
+        with pytest.raises(CosimUnavailable, match=r"died from SIGSEGV in instance 'faulty' \(ForceCar.fmu\) "
+                                                    r"during episode \d+ step 6"):
+            for _ in range(10):
+                env.step(ACTION)
+        assert cosim.process.wait(5) == 128 + signal.SIGSEGV
+    finally:
+        env.close()
+        launch.stop(cosim)
 
 
 def test_fmu_failure_names_the_instance_as_in_process(monitor, faulty_scenario):
