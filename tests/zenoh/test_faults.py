@@ -8,6 +8,7 @@ import subprocess
 import sys
 import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -130,7 +131,12 @@ def test_killed_monitor_is_reported_at_once_and_a_restarted_one_serves_new_episo
         launch.stop(first)
 
 
-def test_waiting_client_ends_the_episode_and_continues_when_the_monitor_returns():
+@contextmanager
+def waiting_client_after_monitor_loss(*replacement_arguments: str):
+    """A client in wait mode whose monitor is stopped mid-episode and replaced by a new one.
+
+    Yields (env, info of the step that noticed the loss); every process stops on exit.
+    """
     first = start_monitor()
     run = new_run()
     cosim = start_cosim(run, (first.endpoint,))
@@ -139,37 +145,29 @@ def test_waiting_client_ends_the_episode_and_continues_when_the_monitor_returns(
         env.reset(seed=3)
         env.step(ACTION)
         launch.stop(first)
-        _, reward, terminated, truncated, info = env.step(ACTION)
-        assert truncated and not terminated and reward == 0.0 and "no monitor is alive" in info["monitor_error"]
-        second = start_monitor(connect=(cosim.endpoint,))
+        lost = env.step(ACTION)
+        second = start_monitor(*replacement_arguments, connect=(cosim.endpoint,))
         try:
-            _, info = env.reset(seed=3)
-            _, _, _, _, info = env.step(ACTION)
-            assert np.isfinite(info["rho"])
+            yield env, lost
         finally:
             launch.stop(second)
     finally:
         env.close()
         launch.stop(cosim)
+
+
+def test_waiting_client_ends_the_episode_and_continues_when_the_monitor_returns():
+    with waiting_client_after_monitor_loss() as (env, (_, reward, terminated, truncated, info)):
+        assert truncated and not terminated and reward == 0.0 and "no monitor is alive" in info["monitor_error"]
+        env.reset(seed=3)
+        _, _, _, _, info = env.step(ACTION)
+        assert np.isfinite(info["rho"])
 
 
 def test_waiting_client_refuses_a_replacement_monitor_with_other_limits():
-    first = start_monitor()
-    run = new_run()
-    cosim = start_cosim(run, (first.endpoint,))
-    env = remote_env(run, first, cosim, monitor_wait_s=30.0)
-    try:
-        env.reset(seed=3)
-        launch.stop(first)
-        second = start_monitor("--param", "t_react=0.5", connect=(cosim.endpoint,))
-        try:
-            with pytest.raises(TransportError, match=r"computes .* but this environment is configured for"):
-                env.reset(seed=3)
-        finally:
-            launch.stop(second)
-    finally:
-        env.close()
-        launch.stop(cosim)
+    with waiting_client_after_monitor_loss("--param", "t_react=0.5") as (env, _):
+        with pytest.raises(TransportError, match=r"computes .* but this environment is configured for"):
+            env.reset(seed=3)
 
 
 def test_crashed_cosim_is_reported_and_the_monitor_keeps_serving_other_runs(monitor, cosim):
