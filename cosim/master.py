@@ -252,6 +252,11 @@ class CoSimulation:
                 self._non_finite(signals)
         return signals
 
+    @property
+    def at_stop_time(self) -> bool:
+        """Whether the episode has reached the scenario's stop time (truncation, not termination)."""
+        return self.step_index >= self.scenario.steps
+
     def signal_dict(self) -> dict[str, float]:
         """The current signals by name (convenience; the tuple is the fast path)."""
         return dict(zip(self.signal_names, self.signals))

@@ -122,7 +122,7 @@ class CosimService:
         status, text = protocol.Status.RUNNING, ""
         if self.sim.terminated_by is not None:
             status, text = protocol.Status.TERMINATED, self.sim.terminated_by
-        elif self.sim.step_index >= self.sim.scenario.steps:
+        elif self.sim.at_stop_time:
             status = protocol.Status.TRUNCATED
         self.running = status is protocol.Status.RUNNING
         return protocol.StepResult(message.episode, message.step, self.sim.time, status, signals, text)
@@ -170,7 +170,7 @@ class _Batch:
                 continue
             if sim.terminated_by is not None:
                 self.status[i] = protocol.Status.TERMINATED
-            elif sim.step_index >= sim.scenario.steps:
+            elif sim.at_stop_time:
                 self.status[i] = protocol.Status.TRUNCATED
         self.step_index = message.step
         return protocol.BatchStep(message.episode, message.step, self.status.copy(), self.signals.copy())
