@@ -13,7 +13,7 @@ OUT    ?= runs/demo
 
 run: setup
 	rm -rf $(OUT)
-	$(BIN)/pomsrl train --config configs/quickstart.toml --out $(OUT)/train
+	$(BIN)/pomsrl train --config quickstart --out $(OUT)/train
 	$(BIN)/pomsrl demo --agent $(OUT)/train --out $(OUT)/zenoh
 
 test: setup

@@ -1,12 +1,7 @@
-"""The car-following Gymnasium environment and the DDPG family of agents.
+"""The DDPG family of learners for any Gymnasium environment with a Box action space.
 
-Importing this package registers ``pomsrl/CarFollowing-v0`` with Gymnasium; the
-environment module itself (FMUs, monitor) loads only when an environment is made.
+Learners, replay buffers (uniform, PER, the paper's robustness-ranked RPER), exploration
+noise, the h-history, training with checkpoints and resume, and evaluation. Nothing here
+knows about cars or FMUs: robustness arrives as ``info["rho"]`` from whatever monitored
+environment is trained on (the case study's is :mod:`pomsrl.carfollowing`).
 """
-
-import gymnasium
-
-ENV_ID = "pomsrl/CarFollowing-v0"
-
-if ENV_ID not in gymnasium.registry:
-    gymnasium.register(ENV_ID, entry_point="agents.car_following_env:CarFollowingEnv")

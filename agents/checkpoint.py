@@ -14,7 +14,7 @@ from typing import Any
 
 import torch
 
-from agents.errors import CheckpointError
+from pomsrl.agents.errors import CheckpointError
 
 FORMAT = 1
 CHECKPOINT_NAME = "checkpoint.pt"

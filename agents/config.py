@@ -9,7 +9,7 @@ algo           reward                  replay       observation
 ``ddpg``       r                       uniform/per  s (h = 1)
 ``rrs-sddpg``  r + eta * rho, eta > 0  uniform/per  s (h = 1)
 ``rper-sddpg`` r                       rper         s (h = 1)
-``pom-sddpg``  r + eta * rho, eta > 0  rper         s^h (default h = 41)
+``pom-sddpg``  r + eta * rho, eta > 0  rper         s^h (h = hrz + 1)
 =============  ======================  ===========  ===================
 
 TOML layout: top-level ``algo``, ``seed``, ``eta`` and the tables ``[env]``, ``[agent]``,
@@ -26,9 +26,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from agents.errors import AgentConfigError
-from agents.replay.robustness_score import REWARD_NORMS
-from agents.replay.rper import PRIORITY_READINGS
+from pomsrl.agents.errors import AgentConfigError
+from pomsrl.agents.noise import NOISES
+from pomsrl.agents.replay import BUFFERS
+from pomsrl.agents.replay.robustness_score import REWARD_NORMS
+from pomsrl.agents.replay.rper import PRIORITY_READINGS
 
 
 @dataclass(frozen=True)
@@ -62,7 +64,7 @@ class AgentConfig:
     batch_size: int = 256
     """Minibatch size of one update."""
     history: int = 1
-    """h, states stacked into one observation (1 = plain MDP)."""
+    """h, states stacked into one observation: 1 = plain MDP, 0 = the spec's horizon in steps + 1."""
     noise: str = "gaussian"
     """Exploration noise: "gaussian" or "ou"."""
     noise_std: float = 0.1
@@ -128,7 +130,7 @@ class TrainConfig:
     rho_key: str = "rho"
     """The info key carrying the monitor's robustness."""
     shield: str = ""
-    """Safety shield: "" (none, the default) or "car-following" (see agents.car_following_shield)."""
+    """Safety shield: "" (none, the default) or a registered name (pomsrl.agents.shield), e.g. "car-following"."""
 
 
 @dataclass(frozen=True)
@@ -190,19 +192,19 @@ ALGORITHMS: dict[str, Algorithm] = {
         lambda c: _shaping(c, False) or _replay(c, True) or _plain_state(c),
     ),
     "pom-sddpg": Algorithm(
-        {"eta": 1.0, "replay": {"kind": "rper", "alpha": 0.7, "beta0": 0.5}, "agent": {"history": 41}},
+        {"eta": 1.0, "replay": {"kind": "rper", "alpha": 0.7, "beta0": 0.5}, "agent": {"history": 0}},
         lambda c: _shaping(c, True) or _replay(c, True),
     ),
 }
 
 _SECTIONS = {"env": EnvConfig, "agent": AgentConfig, "replay": ReplayConfig, "train": TrainConfig}
 _CHOICES = {
-    ("agent", "noise"): ("gaussian", "ou"),
-    ("replay", "kind"): ("uniform", "per", "rper"),
+    ("agent", "noise"): tuple(NOISES),
+    ("replay", "kind"): tuple(BUFFERS),
     ("replay", "reward_norm"): REWARD_NORMS,
     ("replay", "priority"): PRIORITY_READINGS,
-    ("train", "shield"): ("", "car-following"),
 }
+"""Keys whose values are names from a lookup table (shields are checked when the env exists)."""
 
 
 def _coerce(value: Any, kind: Any, where: str) -> Any:
@@ -278,7 +280,7 @@ def config_from_dict(values: Mapping[str, Any], algo: str | None = None, seed: i
 def _check_ranges(cfg: RunConfig) -> None:
     a, t, r = cfg.agent, cfg.train, cfg.replay
     rules = [
-        (a.history >= 1, f"agent.history must be >= 1, got {a.history}"),
+        (a.history >= 0, f"agent.history must be >= 1 (or 0: from the spec), got {a.history}"),
         (a.batch_size >= 1, f"agent.batch_size must be >= 1, got {a.batch_size}"),
         (0 < a.tau <= 1, f"agent.tau must be in (0, 1], got {a.tau}"),
         (0 <= a.gamma <= 1, f"agent.gamma must be in [0, 1], got {a.gamma}"),

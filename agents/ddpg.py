@@ -14,9 +14,9 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
-from agents.config import AgentConfig
-from agents.networks import Actor, Critic, soft_update
-from agents.replay import ReplaySample
+from pomsrl.agents.config import AgentConfig
+from pomsrl.agents.networks import Actor, Critic, soft_update
+from pomsrl.agents.replay import ReplaySample
 
 
 class UpdateResult(NamedTuple):

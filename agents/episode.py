@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from agents.errors import MissingRobustnessError
+from pomsrl.agents.errors import MissingRobustnessError
 
 
 def read_rho(info: Mapping[str, Any], key: str, required: bool, env_id: str) -> float | None:

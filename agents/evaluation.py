@@ -9,11 +9,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from agents.episode import EpisodeStats, read_rho
-from agents.gym_setup import ActionScaler
-from agents.history import RollingHistory
-from agents.seeding import eval_episode_seed
-from agents.shield import Shield, shielded
+from pomsrl.agents.episode import EpisodeStats, read_rho
+from pomsrl.agents.gym_setup import ActionScaler
+from pomsrl.agents.history import RollingHistory
+from pomsrl.agents.seeding import eval_episode_seed
+from pomsrl.agents.shield import Shield, shielded
 
 
 def evaluate_policy(

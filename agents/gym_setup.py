@@ -5,8 +5,8 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from agents.config import EnvConfig
-from agents.errors import AgentConfigError
+from pomsrl.agents.config import EnvConfig
+from pomsrl.agents.errors import AgentConfigError
 
 
 def make_env(cfg: EnvConfig) -> gym.Env:

@@ -14,7 +14,33 @@ the oldest transitions of a full replay buffer), the oldest state still stored i
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+
+from pomsrl.agents.errors import AgentConfigError
+
+SPEC_HISTORY = 0
+"""``agent.history = 0``: h follows from the environment's specification (see :func:`resolve_history`)."""
+
+
+def resolve_history(history: int, env: Any) -> int:
+    """h for a run: ``history`` itself, or for :data:`SPEC_HISTORY` the spec's horizon + 1.
+
+    An environment (or a wrapper) with an online monitor states the horizon of its specification
+    in steps as ``spec_horizon_steps`` (the h-MDP needs hrz(phi) steps of the past plus the present, DESIGN.md);
+    h is computed from it, never typed.
+    """
+    if history != SPEC_HISTORY:
+        return history
+    try:
+        horizon = env.get_wrapper_attr("spec_horizon_steps")
+    except AttributeError:
+        raise AgentConfigError(
+            f"agent.history = {SPEC_HISTORY} takes h from the environment's specification, but "
+            f"{env} states no spec_horizon_steps; set agent.history to a number of states"
+        ) from None
+    return int(horizon) + 1
 
 
 def history_positions(end: np.ndarray, first: np.ndarray, h: int) -> np.ndarray:

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.errors import AgentConfigError
+from pomsrl.agents.errors import AgentConfigError
 
 
 class ActionNoise(ABC):

@@ -23,25 +23,25 @@ import numpy as np
 import tomli_w
 import tomllib
 
-from agents.checkpoint import CHECKPOINT_NAME, check_compatible, load_checkpoint, save_checkpoint
-from agents.config import RunConfig, config_from_dict, config_to_dict
-from agents.ddpg import DDPG
-from agents.episode import EpisodeStats, read_rho
-from agents.errors import AgentConfigError, CheckpointError, TrainingDivergedError
-from agents.evaluation import evaluate_policy, summarise
-from agents.gym_setup import ActionScaler, make_env
-from agents.history import RollingHistory
-from agents.metrics import MetricsLog
-from agents.noise import NOISES
-from agents.replay import make_buffer
-from agents.seeding import (
+from pomsrl.agents.checkpoint import CHECKPOINT_NAME, check_compatible, load_checkpoint, save_checkpoint
+from pomsrl.agents.config import RunConfig, config_from_dict, config_to_dict
+from pomsrl.agents.ddpg import DDPG
+from pomsrl.agents.episode import EpisodeStats, read_rho
+from pomsrl.agents.errors import AgentConfigError, CheckpointError, TrainingDivergedError
+from pomsrl.agents.evaluation import evaluate_policy, summarise
+from pomsrl.agents.gym_setup import ActionScaler, make_env
+from pomsrl.agents.history import RollingHistory, resolve_history
+from pomsrl.agents.metrics import MetricsLog
+from pomsrl.agents.noise import NOISES
+from pomsrl.agents.replay import make_buffer
+from pomsrl.agents.seeding import (
     component_seed,
     global_rng_states,
     set_global_rng_states,
     set_random_seed,
     train_episode_seed,
 )
-from agents.shield import Shield, shielded
+from pomsrl.agents.shield import Shield, make_shield, shielded
 
 log = logging.getLogger(__name__)
 
@@ -65,7 +65,7 @@ class Trainer:
 
     :param cfg: the resolved configuration.
     :param run_dir: the run folder (must exist).
-    :param shield: optional safety shield, see :mod:`agents.shield`.
+    :param shield: optional safety shield, see :mod:`pomsrl.agents.shield`.
     """
 
     def __init__(self, cfg: RunConfig, run_dir: Path, shield: Shield | None = None) -> None:
@@ -73,25 +73,12 @@ class Trainer:
         self.run_dir = run_dir
         set_random_seed(cfg.seed)
         self.env = make_env(cfg.env)
-        self.shield = shield or _configured_shield(cfg.train.shield, self.env)
+        self.shield = shield or make_shield(cfg.train.shield, self.env)
         self.env_id = cfg.env.id
-        env_config = getattr(self.env.unwrapped, "config", None)
-        if cfg.eta and getattr(env_config, "eta", 0.0):
-            self.env.close()
-            raise AgentConfigError(
-                f"both the run (eta = {cfg.eta}) and env {cfg.env.id!r} (eta = {env_config.eta}) shape the reward "
-                "with the robustness; keep the run's eta and set env.kwargs.eta = 0"
-            )
-        stacked = getattr(self.env.unwrapped, "history_length", 1)
-        if cfg.agent.history > 1 and stacked > 1:
-            self.env.close()
-            raise AgentConfigError(
-                f"agent.history = {cfg.agent.history} stacks states that env {cfg.env.id!r} already stacks "
-                f"({stacked} per observation); set env.kwargs.history = 1 (the agent then stores each state once)"
-            )
+        self.history = resolve_history(cfg.agent.history, self.env)
         state_shape = self.env.observation_space.shape
         action_dim = int(np.prod(self.env.action_space.shape))
-        h = cfg.agent.history
+        h = self.history
         self.obs_dim = h * int(np.prod(state_shape))
         self.action_dim = action_dim
         self.scaler = ActionScaler(self.env.action_space)
@@ -119,7 +106,7 @@ class Trainer:
             "env_id": cfg.env.id,
             "observation_shape": list(self.env.observation_space.shape),
             "action_dim": self.action_dim,
-            "history": cfg.agent.history,
+            "history": self.history,
             "actor_hidden": list(cfg.agent.actor_hidden),
             "critic_hidden": list(cfg.agent.critic_hidden),
             "replay_kind": cfg.replay.kind,
@@ -204,7 +191,7 @@ class Trainer:
             rows = evaluate_policy(
                 env,
                 self.agent.act,
-                history=self.cfg.agent.history,
+                history=self.history,
                 episodes=episodes or self.cfg.train.eval_episodes,
                 eval_seed=self.cfg.train.eval_seed,
                 rho_key=self.cfg.train.rho_key,
@@ -294,15 +281,6 @@ class Trainer:
         metrics.write("eval", self.step, self.last_evaluation)
         log.info("evaluation after %d episodes: return %.1f ± %.1f", self.episode,
                  summary["return_mean"], summary["return_std"])
-
-
-def _configured_shield(name: str, env: Any) -> Shield | None:
-    """The shield named by ``train.shield``, built for this environment (None for "")."""
-    if not name:
-        return None
-    from agents.car_following_shield import SHIELDS
-
-    return SHIELDS[name](env.unwrapped)
 
 
 def train(cfg: RunConfig, run_dir: str | Path, shield: Shield | None = None) -> TrainResult:

@@ -19,8 +19,8 @@ import time
 from pathlib import Path
 
 from benchmarks.report import write_report
-from cosim.master import CoSimulation
-from cosim.scenario import load_scenario, referenced_variables
+from pomsrl.cosim.master import CoSimulation
+from pomsrl.cosim.scenario import load_scenario, referenced_variables
 
 SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "car_following.toml"
 C_SOURCE = Path(__file__).resolve().parent / "c" / "fmu_loop.c"

@@ -19,7 +19,7 @@ import numpy as np
 
 from benchmarks.report import write_report
 
-ENV = {"id": "pomsrl/CarFollowing-v0", "kwargs": {"history": 1}}
+ENV = {"id": "pomsrl/CarFollowing-v0"}
 STEPS, LEARNING_STARTS = 1500, 300
 
 
@@ -39,10 +39,10 @@ class TimedStep(gym.Wrapper):
 
 
 def _env_steps_per_s(steps: int = 3000) -> float:
-    from agents.config import EnvConfig
-    from agents.gym_setup import make_env
+    from pomsrl.agents.config import EnvConfig
+    from pomsrl.agents.gym_setup import make_env
 
-    env = make_env(EnvConfig(id=ENV["id"], kwargs=ENV["kwargs"]))
+    env = make_env(EnvConfig(id=ENV["id"], kwargs={}))
     rng = np.random.default_rng(0)
     env.reset(seed=0)
     started = time.perf_counter()
@@ -54,8 +54,8 @@ def _env_steps_per_s(steps: int = 3000) -> float:
 
 
 def _training(algo: str, history: int) -> dict[str, float]:
-    from agents.config import config_from_dict
-    from agents.training import Trainer
+    from pomsrl.agents.config import config_from_dict
+    from pomsrl.agents.training import Trainer
 
     cfg = config_from_dict({"algo": algo, "env": ENV, "agent": {"history": history}, "train": {
         "total_steps": STEPS, "learning_starts": LEARNING_STARTS, "progress": False}})

@@ -32,8 +32,8 @@ ROUNDS = 3
 
 
 def _ours_steps_per_s(seed: int) -> float:
-    from agents.config import config_from_dict
-    from agents.training import Trainer
+    from pomsrl.agents.config import config_from_dict
+    from pomsrl.agents.training import Trainer
 
     cfg = config_from_dict(
         {"seed": seed, "train": {"total_steps": SPEED_STEPS, "learning_starts": LEARNING_STARTS, "progress": False}}
@@ -78,8 +78,8 @@ def _env_steps_per_s(steps: int = 20_000) -> float:
 
 
 def _quality(seed: int, total_steps: int, learning_starts: int) -> dict[str, float]:
-    from agents.config import config_from_dict
-    from agents.training import train
+    from pomsrl.agents.config import config_from_dict
+    from pomsrl.agents.training import train
 
     folder = Path(tempfile.mkdtemp(prefix="ddpg-pendulum-"))
     try:

@@ -69,7 +69,7 @@ def _pomsrl_online(samples: list[dict], rounds: int = 7,
     Round-robin over specs and windows so that load from other processes on this shared
     machine hits every cell alike, which keeps the T = 10^4 / T = 10 ratio meaningful.
     """
-    from monitor import OnlineMonitor
+    from pomsrl.monitor import OnlineMonitor
 
     monitors = {(kind, T): OnlineMonitor(SPECS[kind].format(T=T), 1.0)
                 for kind in SPECS for T in WINDOWS}
@@ -90,7 +90,7 @@ def _pomsrl_online(samples: list[dict], rounds: int = 7,
 
 
 def _pomsrl_offline(spec: str, a: np.ndarray, b: np.ndarray) -> float:
-    from monitor import evaluate
+    from pomsrl.monitor import evaluate
 
     trace = {"a": a, "b": b}
     evaluate(spec, trace, 1.0)
@@ -103,7 +103,7 @@ def _pomsrl_offline(spec: str, a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _pomsrl_batch(spec: str, T: int) -> float:
-    from monitor import BatchMonitor
+    from pomsrl.monitor import BatchMonitor
 
     batch = BatchMonitor(spec, 1.0, BATCH)
     steps = 2 * T + 3000
@@ -159,8 +159,8 @@ def _reelay(kind: str, T: int, samples: list[dict]) -> float:
 
 def _derived_rows(count: int = 30_000, rounds: int = 5) -> list[dict]:
     """Cost of the default spec (dt = 0.1 s) with its safe distances computed three ways."""
-    from monitor import DEFAULT_SPEC, OnlineMonitor, expression_signal
-    from monitor.safety import safe_distance_signals
+    from pomsrl.monitor import DEFAULT_SPEC, OnlineMonitor, expression_signal
+    from pomsrl.carfollowing.safety import safe_distance_signals
 
     rng = np.random.default_rng(2)
     n = count

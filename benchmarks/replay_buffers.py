@@ -13,8 +13,8 @@ import time
 
 import numpy as np
 
-from agents.config import ReplayConfig
-from agents.replay import make_buffer
+from pomsrl.agents.config import ReplayConfig
+from pomsrl.agents.replay import make_buffer
 from benchmarks.report import write_report
 
 STATE, ACTIONS, H, BATCH = 8, 2, 41, 256

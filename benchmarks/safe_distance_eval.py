@@ -12,8 +12,8 @@ import timeit
 import numpy as np
 
 from benchmarks.report import write_report
-from monitor.safety import SafeDistanceParams, safe_distance_signals, signal_function
-from monitor.safety.closed_form import closed_form_distance
+from pomsrl.carfollowing.safety import SafeDistanceParams, safe_distance_signals, signal_function
+from pomsrl.monitor.safety.closed_form import closed_form_distance
 
 BATCH = 100_000
 
@@ -24,7 +24,7 @@ def _per_call_us(function, number: int, repeat: int = 5) -> float:
 
 
 def main() -> None:
-    params = SafeDistanceParams(eps_v=0.5, eps_d=0.5)
+    params = SafeDistanceParams.uniform(8.0, eps_v=0.5, eps_d=0.5)
     fast = {s.name: s.function for s in safe_distance_signals(params)}["d_f_safe"]
     reference = signal_function(params, "d_f_safe")
     pair = params.pair("d_f_safe")

@@ -93,16 +93,14 @@ def env_steps(env, steps: int, timer) -> list[float]:
 
 def batched(config, monitor) -> dict[str, float]:
     """Env-step latency and throughput with BATCH environments per message."""
-    from agents.remote import BatchRemote, RemoteConfig
-    from cosim.scenario import load_scenario
-    from monitor.service import describe_monitor
+    from pomsrl.carfollowing.remote import BatchRemote, RemoteConfig
+    from pomsrl.cosim.scenario import load_scenario
     from pomsrl.transport import launch
 
     cosim = launch.start("cosim", ["cosim", "serve", "--run", "batch", "--envs", str(BATCH), "--lifetime", "600",
                                    "--connect", monitor.endpoint], f"tcp/127.0.0.1:{launch.free_port()}", verbose=False)
     client = BatchRemote(RemoteConfig(run="batch", connect=(monitor.endpoint, cosim.endpoint)),
-                         load_scenario(config.scenario),
-                         describe_monitor(config.spec, config.safe_distance, config.safe_distance_params))
+                         load_scenario(config.scenario), config.monitor_description(load_scenario(config.scenario)))
     try:
         actions = np.zeros((BATCH, 2))
         samples, episode = [], 0
@@ -123,7 +121,7 @@ def batched(config, monitor) -> dict[str, float]:
 def main() -> None:
     import subprocess
 
-    from agents.car_following_env import CarFollowingConfig, CarFollowingEnv
+    from pomsrl.carfollowing.env import CarFollowingConfig, CarFollowingEnv
     from pomsrl.transport import launch, protocol
 
     rows = []
@@ -138,8 +136,7 @@ def main() -> None:
         echo_process.wait(5)
 
     config = CarFollowingConfig()
-    monitor = launch.start("monitor", launch.monitor_arguments(config.spec, config.safe_distance,
-                                                               config.safe_distance_params) + ["--lifetime", "600"],
+    monitor = launch.start("monitor", config.monitor_arguments() + ["--lifetime", "600"],
                            f"tcp/127.0.0.1:{launch.free_port()}", verbose=False)
     cosim = launch.start("cosim", ["cosim", "serve", "--run", "bench", "--lifetime", "600", "--connect", monitor.endpoint],
                          f"tcp/127.0.0.1:{launch.free_port()}", verbose=False)

@@ -7,10 +7,6 @@ class CosimError(PomsrlError):
     """Base class of co-simulation errors."""
 
 
-class FMUBuildError(CosimError):
-    """Building one of our FMUs from its C sources failed (the message names the file)."""
-
-
 class ScenarioError(CosimError):
     """The system description (scenario TOML) is malformed or refers to something that does not exist."""
 

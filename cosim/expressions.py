@@ -14,7 +14,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
-from cosim.errors import ScenarioError
+from pomsrl.cosim.errors import ScenarioError
 
 
 def _clamp(value: float, low: float, high: float) -> float:

@@ -21,15 +21,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cosim.errors import FMULoadError, FMUStepError, ScenarioError
-from cosim.scenario import StartValue
+from pomsrl.cosim.errors import FMULoadError, FMUStepError, ScenarioError
+from pomsrl.cosim.scenario import StartValue
+from pomsrl.fmi import PLATFORM_FOLDERS
+from pomsrl.paths import fmu_dir
 
 logger = logging.getLogger(__name__)
 
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
-_PLATFORM = {2: "linux64", 3: "x86_64-linux"}
 _REAL_TYPES = {"Real", "Float64"}
 _VALUE_KINDS = {"Real": "real", "Float64": "real", "Integer": "integer", "Int32": "integer",
                 "Enumeration": "integer", "Boolean": "boolean"}
@@ -40,7 +41,7 @@ def _fmu_log(instance: str, status: int, category: bytes | None, message: bytes 
     level = logging.WARNING if status in (WARNING, DISCARD) else logging.ERROR if status > DISCARD else logging.DEBUG
     text = message.decode("utf-8", "replace") if message else ""
     cat = category.decode("utf-8", "replace") if category else ""
-    logging.getLogger(f"cosim.fmu.{instance}").log(level, "[%s] %s", cat, text)
+    logging.getLogger(f"pomsrl.cosim.fmu.{instance}").log(level, "[%s] %s", cat, text)
 
 
 @dataclass(frozen=True)
@@ -267,7 +268,7 @@ def _read_description(name: str, path: Path) -> Any:
     from fmpy import read_model_description
 
     if not path.is_file():
-        hint = " (build our FMUs with `pomsrl fmus build`)" if "build" in path.parts else ""
+        hint = " (build pomsrl's own FMUs with `pomsrl fmus build`)" if fmu_dir().resolve() in path.parents else ""
         raise FMULoadError(f"instance {name!r}: FMU file {path} does not exist{hint}")
     try:
         return read_model_description(str(path))
@@ -284,13 +285,13 @@ def _extract(name: str, path: Path, unzip_root: Path, identifier: str, version: 
     target = unzip_root / name
     with zipfile.ZipFile(path) as archive:
         members = archive.namelist()
-        binary = f"binaries/{_PLATFORM[version]}/{identifier}.so"
+        binary = f"binaries/{PLATFORM_FOLDERS[version]}/{identifier}.so"
         if platform.system() != "Linux" or binary not in members:
             found = sorted({m.split("/")[1] for m in members if m.startswith("binaries/") and m.count("/") >= 2})
             raise FMULoadError(
                 f"instance {name!r}: {path} has no binary {binary} for this platform "
                 f"(platforms in the FMU: {', '.join(found) or 'none'}); rebuild or re-export it for "
-                f"{_PLATFORM[version]}"
+                f"{PLATFORM_FOLDERS[version]}"
             )
         archive.extractall(target)
     return target
@@ -326,7 +327,7 @@ class _Fmi2Api:
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(ctypes.byref(callbacks))
         try:
-            self.slave.instantiate(callbacks=callbacks, loggingOn=logging.getLogger(f"cosim.fmu.{name}").isEnabledFor(logging.DEBUG))
+            self.slave.instantiate(callbacks=callbacks, loggingOn=logging.getLogger(f"pomsrl.cosim.fmu.{name}").isEnabledFor(logging.DEBUG))
         except Exception as error:
             raise FMULoadError(f"instance {name!r}: fmi2Instantiate failed for {self.fmu.path}: {error}") from error
         self.component = self.slave.component
@@ -403,7 +404,7 @@ class _Fmi3Api:
         name = self.fmu.name
         try:
             self.slave.instantiate(
-                loggingOn=logging.getLogger(f"cosim.fmu.{name}").isEnabledFor(logging.DEBUG),
+                loggingOn=logging.getLogger(f"pomsrl.cosim.fmu.{name}").isEnabledFor(logging.DEBUG),
                 logMessage=lambda env, status, category, message: _fmu_log(name, status, category, message),
             )
         except Exception as error:

@@ -26,10 +26,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cosim.errors import FMUStepError, ScenarioError
-from cosim.expressions import VariableRef, compile_tuple
-from cosim.fmu import STATUS_NAMES, WARNING, FMUInstance, HotCalls, default_unzip_root
-from cosim.scenario import Scenario, StartValue, referenced_variables
+from pomsrl.cosim.errors import FMUStepError, ScenarioError
+from pomsrl.cosim.expressions import VariableRef, compile_tuple
+from pomsrl.cosim.fmu import STATUS_NAMES, WARNING, FMUInstance, HotCalls, default_unzip_root
+from pomsrl.cosim.scenario import Scenario, StartValue, referenced_variables
 
 logger = logging.getLogger(__name__)
 

@@ -1,55 +1,35 @@
-"""Plots of a car-following run (the paper's Fig. 6: safe distances and actual gaps)."""
+"""The plot every simulated trajectory gets: each named signal over time, one panel each."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
+MAX_PANELS = 12
+"""Beyond this many signals the plot shows the first ones and says how many it left out."""
 
-def plot_car_following(columns: Mapping[str, np.ndarray], path: Path, title: str = "") -> Path:
-    """Gaps (with safe distances where recorded), speeds and acceleration over time.
 
-    Columns that the trajectory lacks are skipped, so the plot works for any scenario that
-    defines some of ``d_f``, ``d_b``, ``d_f_true``, ``d_b_true``, ``d_f_safe``, ``d_b_safe``,
-    ``v``, ``v_f``, ``v_b``, ``a``, ``acceleration``.
-    """
+def plot_signals(columns: Mapping[str, np.ndarray], names: Sequence[str], path: Path, title: str = "") -> Path:
+    """One panel per signal in ``names`` (and per action, dashed) against ``columns["time"]``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    time = columns["time"]
-    figure, (gaps, speeds, accel) = plt.subplots(3, 1, sharex=True, figsize=(9, 8))
-    styles = {
-        "d_f_true": ("front gap d_f", "tab:blue", "-"),
-        "d_b_true": ("rear gap d_b", "tab:orange", "-"),
-        "d_f": ("measured d_f", "tab:blue", ":"),
-        "d_b": ("measured d_b", "tab:orange", ":"),
-        "d_f_safe": ("d_f_safe", "tab:blue", "--"),
-        "d_b_safe": ("d_b_safe", "tab:orange", "--"),
-    }
-    for name, (label, color, line) in styles.items():
-        if name in columns:
-            gaps.plot(time, columns[name], line, color=color, label=label)
-    gaps.axhline(0.0, color="black", linewidth=0.8)
-    gaps.set_ylabel("distance [m]")
-    for name, label in (("v", "ego v"), ("v_f", "front v_f"), ("v_b", "rear v_b")):
-        if name in columns:
-            speeds.plot(time, columns[name], label=label)
-    speeds.set_ylabel("speed [m/s]")
-    for name, label in (("acceleration", "commanded"), ("a", "actual")):
-        if name in columns:
-            accel.plot(time, columns[name], label=label)
-    accel.set_ylabel("ego acceleration [m/s²]")
-    accel.set_xlabel("time [s]")
-    for axes in (gaps, speeds, accel):
-        axes.grid(True, alpha=0.3)
-        if axes.get_legend_handles_labels()[0]:
-            axes.legend(loc="best", fontsize="small")
-    if title:
-        figure.suptitle(title)
+    shown = list(names)[:MAX_PANELS]
+    figure, axes = plt.subplots(max(1, len(shown)), 1, sharex=True, figsize=(9, 1.6 + 1.4 * len(shown)),
+                                squeeze=False)
+    for axis, name in zip(axes[:, 0], shown):
+        axis.plot(columns["time"], columns[name], linewidth=1.0)
+        axis.set_ylabel(name)
+        axis.grid(True, alpha=0.3)
+    axes[-1, 0].set_xlabel("time [s]")
+    left_out = len(names) - len(shown)
+    heading = title + (f" ({left_out} more signals in trajectory.csv)" if left_out > 0 else "")
+    if heading:
+        figure.suptitle(heading)
     figure.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=110)

@@ -1,9 +1,10 @@
 """The system description: which FMUs run, how they are wired, and what the monitor sees.
 
-A scenario is a TOML file (see ``scenarios/car_following.toml`` and ``docs/scenarios.md``)::
+A scenario is a TOML file (see ``pomsrl/carfollowing/scenarios/car_following.toml`` and
+``docs/scenarios.md``)::
 
     [simulation]      dt, stop_time
-    [instances.NAME]  fmu = "path.fmu", parameters = {...}   (start values of any variable)
+    [instances.NAME]  fmu = "path.fmu" or "pomsrl:Vehicle.fmu", parameters = {...}
     connections       ["ego.x -> rear.x_lead", {from = "...", to = "...", gain = ..., ...}]
     [actions.NAME]    range = [low, high], to = "ego.a_cmd" (or a list of adapted targets)
     [signals]         NAME = "expression over instance.variable"
@@ -27,8 +28,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from cosim.errors import ScenarioError
-from cosim.expressions import Expression, VariableRef, parse_expression
+from pomsrl.cosim.errors import ScenarioError
+from pomsrl.cosim.expressions import Expression, VariableRef, parse_expression
+from pomsrl.paths import resolve_fmu_location
 
 StartValue = float | int | bool
 
@@ -227,13 +229,14 @@ def _instances(table: Mapping[str, Any], base_dir: Path, where: str) -> dict[str
             raise ScenarioError(f"{at}: must be a table with an 'fmu' path")
         _check_keys(spec, {"fmu", "parameters"}, at)
         if not isinstance(spec.get("fmu"), str):
-            raise ScenarioError(f"{at}: missing 'fmu' (path to the .fmu file, relative to the scenario)")
+            raise ScenarioError(f"{at}: missing 'fmu' (path to the .fmu file, relative to the scenario, "
+                                "or pomsrl:NAME.fmu for one of pomsrl's own FMUs)")
         parameters = spec.get("parameters", {})
         if not isinstance(parameters, dict) or not all(
             isinstance(v, (int, float, bool)) for v in parameters.values()
         ):
             raise ScenarioError(f"{at}: 'parameters' must map variable names to numbers or booleans")
-        instances[name] = Instance(name, (base_dir / spec["fmu"]).resolve(), dict(parameters))
+        instances[name] = Instance(name, resolve_fmu_location(spec["fmu"], base_dir), dict(parameters))
     if not instances:
         raise ScenarioError(f"{where}: [instances] is empty; declare at least one FMU")
     return instances

@@ -21,9 +21,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from cosim.errors import CosimError, FMUStepError
-from cosim.master import CoSimulation
-from cosim.scenario import load_scenario
+from pomsrl.cosim.errors import CosimError, FMUStepError
+from pomsrl.cosim.master import CoSimulation
+from pomsrl.cosim.scenario import load_scenario
 from pomsrl.errors import PomsrlError
 from pomsrl.transport import protocol
 from pomsrl.transport.errors import ProtocolError

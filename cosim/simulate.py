@@ -1,9 +1,10 @@
-"""One episode of a scenario under a baseline controller, written to a run folder.
+"""One episode of a scenario under a controller, written to a run folder.
 
 This is what ``pomsrl simulate`` runs: it exercises the whole co-simulation loop (FMUs,
 connections, signals, termination, recording) before any learning exists. A run folder
 holds ``config.toml`` (the resolved scenario, seed, controller and start values: enough to
-reproduce it), ``trajectory.csv``/``.npz``, ``car_following.png`` and ``summary.json``.
+reproduce it), ``trajectory.csv``/``.npz``, a plot (every signal over time, unless the caller
+passes a plot of its own) and ``summary.json``.
 """
 
 from __future__ import annotations
@@ -11,18 +12,19 @@ from __future__ import annotations
 import json
 import logging
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numpy as np
 import tomli_w
 
-from cosim.controllers import Controller
-from cosim.errors import FMUStepError
-from cosim.master import CoSimulation
-from cosim.plots import plot_car_following
-from cosim.recording import Recorder
-from cosim.scenario import Scenario, StartValue
+from pomsrl.cosim.controller import Controller
+from pomsrl.cosim.errors import FMUStepError
+from pomsrl.cosim.master import CoSimulation
+from pomsrl.cosim.plots import plot_signals
+from pomsrl.cosim.recording import Recorder
+from pomsrl.cosim.scenario import Scenario, StartValue
 
 logger = logging.getLogger(__name__)
 
@@ -34,6 +36,7 @@ class SimulationResult:
     out_dir: str
     steps: int
     end_time: float
+    plot: str
     terminated_by: str | None
     error: str | None
     min_signals: dict[str, float]
@@ -64,10 +67,19 @@ def run_episode(sim: CoSimulation, controller: Controller, seed: int, recorder: 
     return None
 
 
+Plot = Callable[[Mapping[str, np.ndarray], Path, str], Path]
+"""Draws a recorded trajectory (columns by name) into a file and returns its path."""
+
+
 def simulate(
-    scenario: Scenario, controller: Controller, controller_name: str, *, seed: int, out_dir: Path
+    scenario: Scenario, controller: Controller, controller_name: str, *, seed: int, out_dir: Path,
+    plot: Plot | None = None,
 ) -> SimulationResult:
-    """Run one episode (until stop time, a termination condition, or an FMU failure)."""
+    """Run one episode (until stop time, a termination condition, or an FMU failure).
+
+    :param plot: draws the trajectory; default :func:`~pomsrl.cosim.plots.plot_signals` into
+        ``signals.png``.
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     with CoSimulation(scenario) as sim:
         start_values = sim.start_values(seed)
@@ -77,11 +89,16 @@ def simulate(
         terminated_by = sim.terminated_by
     recorder.save(out_dir)
     columns = recorder.as_dict()
-    plot_car_following(columns, out_dir / "car_following.png", title=f"{scenario.name}, seed {seed}, {controller_name}")
+    title = f"{scenario.name}, seed {seed}, {controller_name}"
+    if plot is None:
+        figure = plot_signals(columns, list(scenario.signals), out_dir / "signals.png", title)
+    else:
+        figure = plot(columns, out_dir, title)
     result = SimulationResult(
         out_dir=str(out_dir),
         steps=len(recorder) - 1,
         end_time=float(columns["time"][-1]) if len(recorder) else 0.0,
+        plot=figure.name,
         terminated_by=terminated_by,
         error=error,
         min_signals={name: float(min(columns[name], default=math.nan)) for name in scenario.signals},

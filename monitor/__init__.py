@@ -1,4 +1,4 @@
-"""pSTL specifications and their online robustness monitor.
+"""pSTL specifications and their online robustness monitor (knows nothing of cars).
 
 Public API (see README "The monitor API" and docs/pstl.md)::
 
@@ -9,17 +9,14 @@ Public API (see README "The monitor API" and docs/pstl.md)::
     b = monitor.BatchMonitor(formula, dt, n, derived=...)  # b.update(columns) -> (n,) array
 """
 
-from monitor.derived import DerivedSignal, ExpressionSignal, expression_signal
-from monitor.errors import KernelError, MonitorError, SignalError, SpecError
-from monitor.formula import Formula, parse
-from monitor.offline import evaluate
-from monitor.online import BatchMonitor, OnlineMonitor
-
-DEFAULT_SPEC = "historically[0, 2]((d_f > d_f_safe) and once[0, 2](d_b > d_b_safe))"
-"""The paper's formula 16 with its bounds made explicit (DESIGN.md)."""
+from pomsrl.monitor.derived import DerivedSignal, ExpressionSignal, expression_signal
+from pomsrl.monitor.errors import KernelError, MonitorError, SignalError, SpecError
+from pomsrl.monitor.formula import Formula, parse
+from pomsrl.monitor.offline import evaluate
+from pomsrl.monitor.online import BatchMonitor, OnlineMonitor
 
 __all__ = [
-    "DEFAULT_SPEC", "BatchMonitor", "DerivedSignal", "ExpressionSignal", "Formula", "KernelError",
+    "BatchMonitor", "DerivedSignal", "ExpressionSignal", "Formula", "KernelError",
     "MonitorError", "OnlineMonitor", "SignalError", "SpecError", "evaluate", "expression_signal",
     "parse",
 ]

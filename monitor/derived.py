@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from monitor.syntax import Expr
+    from pomsrl.monitor.syntax import Expr
 
 SignalFunction = Callable[..., "np.ndarray | float"]
 
@@ -54,7 +54,7 @@ class ExpressionSignal:
 
     @property
     def inputs(self) -> tuple[str, ...]:
-        from monitor.syntax import Signal, walk
+        from pomsrl.monitor.syntax import Signal, walk
 
         names = dict.fromkeys(n.name for n in walk(self.expression) if isinstance(n, Signal))
         return tuple(names)
@@ -78,7 +78,7 @@ class ExpressionSignal:
 
 def _python(node: "Expr", names: dict[str, str]) -> str:
     """Python source of ``node`` with the same operation order as the kernel's lowering."""
-    from monitor import syntax as s
+    from pomsrl.monitor import syntax as s
 
     if isinstance(node, s.Number):
         return f"_f64({node.value!r})"
@@ -103,8 +103,8 @@ def expression_signal(text: str, *, signals: "Iterable[str] | None" = None) -> E
 
     :param signals: if given, the names the expression may read.
     """
-    from monitor.errors import SpecError
-    from monitor.parser import parse_expression
+    from pomsrl.monitor.errors import SpecError
+    from pomsrl.monitor.parser import parse_expression
 
     name, equals, body = text.partition("=")
     if not equals or not name.strip().isidentifier() or body.startswith("="):

@@ -6,10 +6,10 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
-from monitor import syntax as s
-from monitor.errors import SpecError
-from monitor.parser import parse_node
-from monitor.printer import to_text
+from pomsrl.monitor import syntax as s
+from pomsrl.monitor.errors import SpecError
+from pomsrl.monitor.parser import parse_node
+from pomsrl.monitor.printer import to_text
 
 MAX_STEPS = 10**7
 """Longest bound in steps: window state takes 16 bytes per step per monitor."""

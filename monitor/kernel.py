@@ -27,7 +27,8 @@ from functools import lru_cache
 from pathlib import Path
 from types import ModuleType
 
-from monitor.errors import KernelError
+from pomsrl.monitor.errors import KernelError
+from pomsrl.paths import cache_dir
 
 log = logging.getLogger(__name__)
 
@@ -50,11 +51,6 @@ class Context(ctypes.Structure):
         ("dstate", _F64P), ("istate", _I64P), ("err", _I64P),
         ("count", ctypes.c_int64), ("last", ctypes.c_double),
     ]
-
-
-def cache_dir() -> Path:
-    """Where compiled kernels live."""
-    return Path(os.environ.get("POMSRL_CACHE", Path.home() / ".cache" / "pomsrl"))
 
 
 def _compiler() -> str:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 from typing import NamedTuple
 
-from monitor.errors import SpecError
+from pomsrl.monitor.errors import SpecError
 
 # Word operators and their canonical names; the single letters are the paper's aliases.
 KEYWORDS = {

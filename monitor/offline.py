@@ -13,13 +13,13 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
-from monitor import kernel
-from monitor import program as p
-from monitor.errors import SignalError
-from monitor.formula import Formula
-from monitor.printer import to_text
-from monitor.resolve import Derived, resolve
-from monitor.windows import delay, sliding
+from pomsrl.monitor import kernel
+from pomsrl.monitor import program as p
+from pomsrl.monitor.errors import SignalError
+from pomsrl.monitor.formula import Formula
+from pomsrl.monitor.printer import to_text
+from pomsrl.monitor.resolve import Derived, resolve
+from pomsrl.monitor.windows import delay, sliding
 
 
 def _columns(trace: Mapping[str, np.ndarray], names: Iterable[str]) -> dict[str, np.ndarray]:

@@ -21,12 +21,12 @@ from typing import NoReturn
 
 import numpy as np
 
-from monitor import kernel
-from monitor.errors import SignalError
-from monitor.formula import Formula, check_dt
-from monitor.printer import to_text
-from monitor.program import Program, lower
-from monitor.resolve import Derived, Resolved, resolve
+from pomsrl.monitor import kernel
+from pomsrl.monitor.errors import SignalError
+from pomsrl.monitor.formula import Formula, check_dt
+from pomsrl.monitor.printer import to_text
+from pomsrl.monitor.program import Program, lower
+from pomsrl.monitor.resolve import Derived, Resolved, resolve
 
 
 def _is_number(value: object) -> bool:

@@ -15,9 +15,9 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 
-from monitor import syntax as s
-from monitor.errors import SpecError
-from monitor.lexer import FUTURE_OPERATORS, KEYWORDS, SYMBOL_HINTS, Token, tokenize
+from pomsrl.monitor import syntax as s
+from pomsrl.monitor.errors import SpecError
+from pomsrl.monitor.lexer import FUTURE_OPERATORS, KEYWORDS, SYMBOL_HINTS, Token, tokenize
 
 MAX_NESTING = 50
 """Most nested parentheses / prefix operators; each level costs ~11 Python frames."""

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from monitor import syntax as s
+from pomsrl.monitor import syntax as s
 
 _FORMULA_BINARY = {s.And: "and", s.Or: "or", s.Implies: "->"}
 

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from monitor import syntax as s
-from monitor.formula import Formula, check_dt, to_steps
+from pomsrl.monitor import syntax as s
+from pomsrl.monitor.formula import Formula, check_dt, to_steps
 
 (CONST, LOAD, ADD, SUB, MUL, DIV, NEG, CHECK, MIN, MAX, DELAY, ONCE_W, HIST_W, ONCE_U, HIST_U,
  SINCE_W, SINCE_U) = range(17)

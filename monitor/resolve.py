@@ -10,10 +10,10 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 
-from monitor import syntax as s
-from monitor.derived import DerivedSignal, ExpressionSignal
-from monitor.errors import SpecError
-from monitor.formula import Formula, parse
+from pomsrl.monitor import syntax as s
+from pomsrl.monitor.derived import DerivedSignal, ExpressionSignal
+from pomsrl.monitor.errors import SpecError
+from pomsrl.monitor.formula import Formula, parse
 
 Derived = DerivedSignal | ExpressionSignal
 

@@ -1,5 +1,9 @@
 """The monitor process: ``pomsrl monitor serve --spec SPEC``.
 
+The service is generic: it monitors the formula it is given, with the derived signals it is
+given (:class:`~pomsrl.monitor.derived.DerivedSignal`), and knows nothing of cars; the command
+line builds the case study's safe distances and hands them in.
+
 One process serves every run and worker at once: it subscribes to ``pomsrl/*/*/signals`` and
 keeps one :class:`~monitor.online.OnlineMonitor` state per (run, worker, episode), created by
 the EPISODE_START of the episode (the first signal) and dropped at its last step, its failure,
@@ -30,8 +34,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from monitor import DEFAULT_SPEC, BatchMonitor, OnlineMonitor, parse
-from monitor.errors import MonitorError
+from pomsrl.monitor import BatchMonitor, DerivedSignal, OnlineMonitor, parse
+from pomsrl.monitor.errors import MonitorError
 from pomsrl.transport import protocol
 from pomsrl.transport.errors import ProtocolError, TransportError
 from pomsrl.transport.keys import Keys, ALL_SIGNALS, monitor_token
@@ -56,10 +60,10 @@ class FaultInjection:
 class MonitorServiceConfig:
     """Everything ``pomsrl monitor serve`` needs."""
 
-    spec: str = DEFAULT_SPEC
-    safe_distance: str = "derived"
-    """``derived`` or ``paper`` (monitor.safety)."""
-    safe_distance_params: Mapping[str, float] = field(default_factory=dict)
+    spec: str
+    """The pSTL formula to monitor."""
+    derived: tuple[DerivedSignal, ...] = ()
+    """Signals the spec reads that the monitor computes from the received ones."""
     zenoh: ZenohSettings = field(default_factory=ZenohSettings)
     max_workers: int = 4096
     """Bound on live episode states; the least recently used is dropped beyond it."""
@@ -68,22 +72,20 @@ class MonitorServiceConfig:
 
     def describe(self) -> dict[str, object]:
         """What the monitor computes, as its info queryable reports it."""
-        return describe_monitor(self.spec, self.safe_distance, self.safe_distance_params)
+        return describe_monitor(self.spec, self.derived)
 
 
-def describe_monitor(spec: str, safe_distance: str, params: Mapping[str, float]) -> dict[str, object]:
-    """The description a monitor reports and an agent checks: spec in canonical text, safe distances.
+def describe_monitor(spec: str, derived: tuple[DerivedSignal, ...] | list[DerivedSignal]) -> dict[str, object]:
+    """The description a monitor reports and an agent checks: the spec in canonical text and
+    each derived signal's name, inputs and description.
 
-    The parameters are described resolved (every field, defaults filled in), so two
-    configurations that mean the same limits match however they were spelled.
+    Two monitors compute the same robustness when their descriptions are equal, so a derived
+    signal's description must say everything its values depend on (the case study's safe
+    distances list their resolved limits).
     """
-    from dataclasses import asdict
-
-    from monitor.safety import SafeDistanceParams
-
-    resolved = asdict(SafeDistanceParams.from_mapping(params, "monitor --param"))
-    return {"protocol": protocol.PROTOCOL_VERSION, "spec": str(parse(spec)), "safe_distance": safe_distance,
-            "safe_distance_params": {name: float(value) for name, value in sorted(resolved.items())}}
+    return {"protocol": protocol.PROTOCOL_VERSION, "spec": str(parse(spec)),
+            "derived": [{"name": s.name, "inputs": list(s.inputs), "description": s.description}
+                        for s in sorted(derived, key=lambda s: s.name)]}
 
 
 @dataclass
@@ -109,12 +111,9 @@ class MonitorService:
     """Turns signal messages into robustness replies (see the module docstring)."""
 
     def __init__(self, config: MonitorServiceConfig, loop: ServiceLoop) -> None:
-        from monitor.safety import SafeDistanceParams, safe_distance_signals
-
         self.config, self.loop = config, loop
         self.formula = parse(config.spec)
-        self.derived = safe_distance_signals(SafeDistanceParams.from_mapping(config.safe_distance_params, "--param"),
-                                             variant=config.safe_distance)
+        self.derived = list(config.derived)
         self.episodes: OrderedDict[tuple[str, str], _Episode] = OrderedDict()
         self.batches: OrderedDict[tuple[str, str], _BatchEpisode] = OrderedDict()
         self._free_batches: dict[tuple[float, int], list[BatchMonitor]] = {}

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from monitor.errors import SignalError
+from pomsrl.monitor.errors import SignalError
 
 TIME_COLUMNS = ("time", "t")
 

@@ -1,11 +1,16 @@
 """pomsrl: safe reinforcement learning guided by past-time STL online monitoring.
 
-The distribution's shared pieces live here: the root exception and the command line.
-The work itself is done by the packages ``cosim`` (FMU co-simulation), ``monitor``
-(pSTL robustness) and ``agents`` (environment and DDPG family).
+One import root, four layers that import only downward (DESIGN.md, "Packages and layers"):
+
+1. bottom: :mod:`pomsrl.errors`, :mod:`pomsrl.paths`, :mod:`pomsrl.fmi`, :mod:`pomsrl.transport`;
+2. engines, each usable alone: :mod:`pomsrl.fmus` (our FMUs and their builder),
+   :mod:`pomsrl.cosim` (the co-simulation master), :mod:`pomsrl.monitor` (pSTL robustness),
+   :mod:`pomsrl.agents` (the DDPG family);
+3. the case study: :mod:`pomsrl.carfollowing`;
+4. the application: :mod:`pomsrl.app` (command line, demo, experiments).
 """
 
 from pomsrl.errors import PomsrlError
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 __all__ = ["PomsrlError", "__version__"]

@@ -2,6 +2,6 @@
 
 import sys
 
-from pomsrl.cli import main
+from pomsrl.app.cli import main
 
 sys.exit(main())

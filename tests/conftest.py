@@ -1,5 +1,8 @@
 """Session-wide test settings.
 
+``tests/oracles/`` (references written from the definitions, independent of the code under
+test) is put on ``sys.path`` so that tests of every package can import them.
+
 pythonfmu's FMUs (tests/cosim/third_party) embed a Python interpreter in their binary, which
 stays mapped after fmi2FreeInstance/dlclose. At interpreter shutdown its destructors race
 with Zenoh's runtime threads from other tests and, now and then, corrupt the heap after every
@@ -11,8 +14,11 @@ from __future__ import annotations
 
 import os
 import sys
+from pathlib import Path
 
 import pytest
+
+sys.path.insert(0, str(Path(__file__).parent / "oracles"))
 
 
 @pytest.hookimpl(trylast=True)

@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from agents.errors import AgentConfigError
-from agents.replay.base import ReplayBuffer, ReplaySample, UniformReplay
-from agents.replay.prioritized import PrioritizedReplay
-from agents.replay.robustness_score import RobustnessScore
-from agents.replay.rper import InverseScoreReplay, RankPrioritizedReplay
-from agents.replay.storage import TransitionStorage
+from pomsrl.agents.errors import AgentConfigError
+from pomsrl.agents.replay.base import ReplayBuffer, ReplaySample, UniformReplay
+from pomsrl.agents.replay.prioritized import PrioritizedReplay
+from pomsrl.agents.replay.robustness_score import RobustnessScore
+from pomsrl.agents.replay.rper import InverseScoreReplay, RankPrioritizedReplay
+from pomsrl.agents.replay.storage import TransitionStorage
 
 if TYPE_CHECKING:  # agents.config imports this package for its choice lists
-    from agents.config import ReplayConfig
+    from pomsrl.agents.config import ReplayConfig
 
 __all__ = [
     "ReplayBuffer",
@@ -22,8 +23,33 @@ __all__ = [
     "RankPrioritizedReplay",
     "InverseScoreReplay",
     "TransitionStorage",
+    "BUFFERS",
     "make_buffer",
 ]
+
+
+def _uniform(cfg: ReplayConfig, storage: TransitionStorage, seed: int, beta_steps: int) -> ReplayBuffer:
+    return UniformReplay(storage, seed)
+
+
+def _per(cfg: ReplayConfig, storage: TransitionStorage, seed: int, beta_steps: int) -> ReplayBuffer:
+    return PrioritizedReplay(storage, seed, cfg.alpha, cfg.beta0, beta_steps, cfg.eps)
+
+
+def _rper(cfg: ReplayConfig, storage: TransitionStorage, seed: int, beta_steps: int) -> ReplayBuffer:
+    score = RobustnessScore(cfg.k1, cfg.k2, cfg.k3, cfg.reward_norm)
+    if cfg.priority == "rank":
+        return RankPrioritizedReplay(storage, seed, score, cfg.alpha, cfg.beta0, beta_steps, cfg.resort_every)
+    return InverseScoreReplay(storage, seed, score, cfg.alpha, cfg.beta0, beta_steps, cfg.resort_every,
+                              cfg.score_floor)
+
+
+BUFFERS: dict[str, Callable[[ReplayConfig, TransitionStorage, int, int], ReplayBuffer]] = {
+    "uniform": _uniform,
+    "per": _per,
+    "rper": _rper,
+}
+"""Replay buffers by the name ``[replay] kind`` accepts."""
 
 
 def make_buffer(
@@ -35,17 +61,7 @@ def make_buffer(
     beta_steps: int,
 ) -> ReplayBuffer:
     """Build the buffer ``cfg.kind`` names; ``beta_steps`` is used where cfg.beta_steps is 0."""
+    if cfg.kind not in BUFFERS:
+        raise AgentConfigError(f"unknown replay kind {cfg.kind!r}; valid: {', '.join(BUFFERS)}")
     storage = TransitionStorage(cfg.capacity, state_shape, action_dim, history)
-    steps = cfg.beta_steps or beta_steps
-    if cfg.kind == "uniform":
-        return UniformReplay(storage, seed)
-    if cfg.kind == "per":
-        return PrioritizedReplay(storage, seed, cfg.alpha, cfg.beta0, steps, cfg.eps)
-    if cfg.kind == "rper":
-        score = RobustnessScore(cfg.k1, cfg.k2, cfg.k3, cfg.reward_norm)
-        if cfg.priority == "rank":
-            return RankPrioritizedReplay(storage, seed, score, cfg.alpha, cfg.beta0, steps, cfg.resort_every)
-        return InverseScoreReplay(
-            storage, seed, score, cfg.alpha, cfg.beta0, steps, cfg.resort_every, cfg.score_floor
-        )
-    raise AgentConfigError(f"unknown replay kind {cfg.kind!r}; valid: uniform, per, rper")
+    return BUFFERS[cfg.kind](cfg, storage, seed, cfg.beta_steps or beta_steps)

@@ -12,8 +12,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from agents.errors import ReplayError
-from agents.replay.storage import TransitionStorage
+from pomsrl.agents.errors import ReplayError
+from pomsrl.agents.replay.storage import TransitionStorage
 
 
 class ReplaySample(NamedTuple):

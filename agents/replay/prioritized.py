@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from agents.errors import ReplayError
-from agents.replay.base import ReplayBuffer
-from agents.replay.segment_tree import MinTree, SumTree
-from agents.replay.storage import TransitionStorage
+from pomsrl.agents.errors import ReplayError
+from pomsrl.agents.replay.base import ReplayBuffer
+from pomsrl.agents.replay.segment_tree import MinTree, SumTree
+from pomsrl.agents.replay.storage import TransitionStorage
 
 
 def annealed_beta(beta0: float, samples: int, beta_steps: int) -> float:

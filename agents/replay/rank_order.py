@@ -16,7 +16,7 @@ from array import array
 
 import numpy as np
 
-from agents.errors import ReplayError
+from pomsrl.agents.errors import ReplayError
 
 
 class RankOrder:

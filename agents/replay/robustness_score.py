@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.errors import ReplayError
+from pomsrl.agents.errors import ReplayError
 
 REWARD_NORMS = ("zscore", "printed")
 

@@ -23,12 +23,12 @@ from typing import Any
 
 import numpy as np
 
-from agents.errors import ReplayError
-from agents.replay.base import ReplayBuffer
-from agents.replay.prioritized import PrioritizedReplay, annealed_beta
-from agents.replay.rank_order import RankOrder
-from agents.replay.robustness_score import RobustnessScore
-from agents.replay.storage import TransitionStorage
+from pomsrl.agents.errors import ReplayError
+from pomsrl.agents.replay.base import ReplayBuffer
+from pomsrl.agents.replay.prioritized import PrioritizedReplay, annealed_beta
+from pomsrl.agents.replay.rank_order import RankOrder
+from pomsrl.agents.replay.robustness_score import RobustnessScore
+from pomsrl.agents.replay.storage import TransitionStorage
 
 PRIORITY_READINGS = ("rank", "inverse-score")
 

@@ -17,8 +17,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from agents.errors import ReplayError
-from agents.history import history_positions
+from pomsrl.agents.errors import ReplayError
+from pomsrl.agents.history import history_positions
 
 
 class Transitions(NamedTuple):

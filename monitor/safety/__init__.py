@@ -1,27 +1,16 @@
-"""Safe distances for the car-following spec: derived with CasADi, verifiable, fast.
+"""Safe distances between a braking follower and its leader, derived with CasADi.
 
-``safe_distance_signals(params, variant)`` gives the monitor ``d_f_safe`` and
-``d_b_safe`` as compiled derived signals; ``pomsrl derive --verify`` checks the derivation
-against closed forms and a worst-case simulation. See ``docs/safe_distances.md``.
+The generic half of the safe-distance work: the worst-case braking kinematics of one pair
+(:func:`pair_function`, RSS-style, with reaction time and a bounded disturbance), the
+paper's printed pair formulas, an independent worst-case simulation and the closed forms that
+check the derivation, and :class:`CompiledFunction`, which turns any scalar CasADi function
+into a derived signal fast enough for the online monitor. Which pairs a system has and their
+limits belong to the system: the car-following case study builds ``d_f_safe`` and ``d_b_safe``
+from these (:mod:`pomsrl.carfollowing.safety`). See docs/safe_distances.md.
 """
 
-from monitor.safety.errors import SafeDistanceError
-from monitor.safety.params import PairParams, SafeDistanceParams
-from monitor.safety.signals import (
-    SIGNAL_INPUTS,
-    VARIANTS,
-    jacobian_function,
-    safe_distance_signals,
-    signal_function,
-)
+from pomsrl.monitor.safety.codegen import CompiledFunction
+from pomsrl.monitor.safety.errors import SafeDistanceError
+from pomsrl.monitor.safety.kinematics import PAIR_INPUTS, PairParams, pair_function
 
-__all__ = [
-    "PairParams",
-    "SIGNAL_INPUTS",
-    "SafeDistanceError",
-    "SafeDistanceParams",
-    "VARIANTS",
-    "jacobian_function",
-    "safe_distance_signals",
-    "signal_function",
-]
+__all__ = ["PAIR_INPUTS", "CompiledFunction", "PairParams", "SafeDistanceError", "pair_function"]

@@ -4,7 +4,7 @@ A CasADi ``Function`` call from Python costs tens of microseconds, far too much 
 monitor step; ctypes still costs about a microsecond per call here. So the code CasADi
 generates (``CodeGenerator``) is wrapped in a few lines of C that take Python floats
 directly (``METH_FASTCALL``) and loop over contiguous float64 buffers for arrays. The
-source is hashed; the module is built once into ``build/safety/`` (gitignored) and
+source is hashed; the module is built once into ``$POMSRL_CACHE/safety/`` and
 reused by every later process. Input NaN gives NaN out: ``fmax`` would otherwise turn it
 into a plausible-looking distance.
 """
@@ -26,11 +26,11 @@ from types import ModuleType
 import casadi as ca
 import numpy as np
 
-from monitor.safety.errors import SafeDistanceError
+from pomsrl.monitor.safety.errors import SafeDistanceError
+from pomsrl.paths import cache_dir as pomsrl_cache_dir
 
 log = logging.getLogger(__name__)
 
-DEFAULT_CACHE_DIR = Path(__file__).resolve().parents[2] / "build" / "safety"
 
 # Python.h must come before any standard header, so it precedes CasADi's code.
 _PRELUDE = """#define PY_SSIZE_T_CLEAN
@@ -213,7 +213,7 @@ class CompiledFunction:
         self.built = False
         digest = hashlib.sha256(generate_source(function, "MODULE").encode()).hexdigest()[:20]
         module = f"pomsrl_sd_{digest}"
-        folder = cache_dir or DEFAULT_CACHE_DIR
+        folder = cache_dir or pomsrl_cache_dir() / "safety"
         self.path = folder / (module + sysconfig.get_config_var("EXT_SUFFIX"))
         if module not in _LOADED:
             if not self.path.exists():

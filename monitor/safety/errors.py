@@ -6,7 +6,7 @@ place, or tell "the safe-distance parameters or their build were refused" apart 
 spec error; the command line prints the message without a traceback.
 """
 
-from monitor.errors import MonitorError
+from pomsrl.monitor.errors import MonitorError
 
 
 class SafeDistanceError(MonitorError):

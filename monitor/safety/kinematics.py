@@ -30,6 +30,18 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+@dataclass(frozen=True)
+class PairParams:
+    """The limits of one follower/leader pair (SI units), in the order of :data:`PAIR_INPUTS`."""
+
+    t_react: float
+    a_react: float
+    b_follow: float
+    b_lead: float
+    eps_v: float
+    eps_d: float
+
+
 # Inputs of the pair function, in order; the speeds are the *measured* ones.
 PAIR_INPUTS: tuple[str, ...] = (
     "v_follow",

@@ -18,7 +18,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from pomsrl.transport.errors import TransportError
@@ -91,14 +91,6 @@ def stop(service: ServiceProcess, grace_s: float = 2.0, signal_number: int = sig
     if process.stdout is not None:
         process.stdout.close()
     return process.returncode
-
-
-def monitor_arguments(spec: str, safe_distance: str, params: Mapping[str, float]) -> list[str]:
-    """``pomsrl monitor serve`` options for a monitor that computes what an env config says."""
-    arguments = ["monitor", "serve", "--spec", spec, "--safe-distance", safe_distance]
-    for name, value in sorted(params.items()):
-        arguments += ["--param", f"{name}={float(value)!r}"]
-    return arguments
 
 
 @atexit.register

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from pomsrl.transport.errors import ZenohConfigError
 
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs" / "zenoh"
+CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 DEFAULT_CONFIG = CONFIG_DIR / "default.json5"
 LOOPBACK_ANY_PORT = "tcp/127.0.0.1:0"
 _ENDPOINT = re.compile(r"(tcp|udp|tls|quic|unixsock-stream|ws)/\S+")

@@ -4,7 +4,7 @@ import math
 
 import gymnasium as gym
 
-from agents.config import RunConfig, config_from_dict
+from pomsrl.agents.config import RunConfig, config_from_dict
 
 
 class PendulumWithRho(gym.Wrapper):
@@ -12,11 +12,16 @@ class PendulumWithRho(gym.Wrapper):
     for an attached monitor, and optionally a NaN reward from step ``nan_after`` on, or a NaN rho
     every ``nan_rho_every`` steps (as after a failed monitor update)."""
 
+    spec_horizon_steps = 2
+    """As a monitor of a spec with a 2-step horizon would state it (h = 3)."""
+
     def __init__(self, env: gym.Env, nan_after: int = -1, nan_rho_every: int = 0) -> None:
         super().__init__(env)
         self.nan_after = nan_after
         self.nan_rho_every = nan_rho_every
         self.steps = 0
+        self.log: list[tuple[float, float]] = []
+        """(reward, rho) of every step, as the environment reported them."""
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
@@ -26,6 +31,7 @@ class PendulumWithRho(gym.Wrapper):
             info["rho"] = math.nan
         if 0 <= self.nan_after <= self.steps:
             reward = math.nan
+        self.log.append((float(reward), info["rho"]))
         return obs, reward, terminated, truncated, info
 
 

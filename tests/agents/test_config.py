@@ -1,19 +1,41 @@
 """Configuration: algorithms as presets, clear errors for unknown keys and contradictions, CLI."""
 
+import numpy as np
 import pytest
+from agent_helpers import PendulumWithRho, tiny
 
-from agents.config import ALGORITHMS, config_from_dict, load_config
-from agents.errors import AgentConfigError
-from pomsrl.cli import main
+from pomsrl.agents.config import config_from_dict, load_config
+from pomsrl.agents.errors import AgentConfigError
+from pomsrl.agents.replay import RankPrioritizedReplay, UniformReplay
+from pomsrl.agents.training import Trainer
+from pomsrl.app.cli import main
 
 
-def test_the_four_algorithms_are_presets_of_one_config():
-    ddpg, rrs, rper, pom = (config_from_dict({}, algo=name) for name in ALGORITHMS)
-    assert (ddpg.eta, ddpg.replay.kind, ddpg.agent.history) == (0.0, "uniform", 1)
-    assert (rrs.eta, rrs.replay.kind, rrs.agent.history) == (1.0, "uniform", 1)
-    assert (rper.eta, rper.replay.kind, rper.agent.history) == (0.0, "rper", 1)
-    assert (pom.eta, pom.replay.kind, pom.agent.history) == (1.0, "rper", 41)
-    assert not ddpg.needs_rho and rrs.needs_rho and rper.needs_rho and pom.needs_rho
+@pytest.mark.parametrize(
+    ("algo", "shaped", "buffer", "history"),
+    [
+        ("ddpg", False, UniformReplay, 1),
+        ("rrs-sddpg", True, UniformReplay, 1),
+        ("rper-sddpg", False, RankPrioritizedReplay, 1),
+        ("pom-sddpg", True, RankPrioritizedReplay, PendulumWithRho.spec_horizon_steps + 1),
+    ],
+)
+def test_each_algorithm_learns_from_what_the_paper_says(tmp_path, algo, shaped, buffer, history):
+    """What the run does, not what the preset table says: stored rewards, replay, observation."""
+    trainer = Trainer(tiny(algo, train={"total_steps": 50, "learning_starts": 50}), tmp_path)
+    try:
+        trainer.run_episode()
+        reported = np.array(trainer.env.get_wrapper_attr("log"))
+        stored = trainer.buffer.storage.rewards[: len(reported)]
+        eta = trainer.cfg.eta
+        expected = reported[:, 0] + eta * reported[:, 1] if shaped else reported[:, 0]
+        assert (eta > 0) == shaped
+        np.testing.assert_allclose(stored, expected.astype(np.float32), rtol=1e-6)
+        assert type(trainer.buffer) is buffer
+        assert trainer.history == history
+        assert trainer.obs_dim == history * trainer.env.observation_space.shape[0]
+    finally:
+        trainer.env.close()
 
 
 @pytest.mark.parametrize(
@@ -69,8 +91,8 @@ def test_cli_reports_config_errors_without_a_traceback(tmp_path, capsys):
     ],
 )
 def test_unusable_environments_are_refused(env_id, message):
-    from agents.config import EnvConfig
-    from agents.gym_setup import make_env
+    from pomsrl.agents.config import EnvConfig
+    from pomsrl.agents.gym_setup import make_env
 
     with pytest.raises(AgentConfigError) as error:
         make_env(EnvConfig(id=env_id))

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import torch
 
-from agents.config import AgentConfig
-from agents.ddpg import DDPG
-from agents.networks import soft_update
-from agents.noise import GaussianNoise, OrnsteinUhlenbeckNoise
-from agents.replay import ReplaySample
+from pomsrl.agents.config import AgentConfig
+from pomsrl.agents.ddpg import DDPG
+from pomsrl.agents.networks import soft_update
+from pomsrl.agents.noise import GaussianNoise, OrnsteinUhlenbeckNoise
+from pomsrl.agents.replay import ReplaySample
 
 
 def test_soft_update_is_polyak_averaging():

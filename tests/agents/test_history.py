@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from agents.errors import ReplayError
-from agents.history import RollingHistory
-from agents.replay import TransitionStorage, UniformReplay
+from pomsrl.agents.errors import ReplayError
+from pomsrl.agents.history import RollingHistory
+from pomsrl.agents.replay import TransitionStorage, UniformReplay
 
 
 def _naive_stack(episode_states: list[np.ndarray], t: int, h: int) -> np.ndarray:

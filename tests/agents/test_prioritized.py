@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from agents.replay import PrioritizedReplay, TransitionStorage
-from agents.replay.prioritized import annealed_beta
+from pomsrl.agents.replay import PrioritizedReplay, TransitionStorage
+from pomsrl.agents.replay.prioritized import annealed_beta
 
 
 def _per(capacity: int = 64, **kwargs) -> PrioritizedReplay:

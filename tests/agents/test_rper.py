@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from agents.errors import ReplayError
-from agents.replay import InverseScoreReplay, RankPrioritizedReplay, TransitionStorage
-from agents.replay.rank_order import RankOrder
-from agents.replay.robustness_score import RobustnessScore
+from pomsrl.agents.errors import ReplayError
+from pomsrl.agents.replay import InverseScoreReplay, RankPrioritizedReplay, TransitionStorage
+from pomsrl.agents.replay.rank_order import RankOrder
+from pomsrl.agents.replay.robustness_score import RobustnessScore
 
 
 def _fill(buffer, n, rng):

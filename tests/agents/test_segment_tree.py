@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from agents.replay import PrioritizedReplay, TransitionStorage
-from agents.replay.segment_tree import MinTree, SumTree
+from pomsrl.agents.replay import PrioritizedReplay, TransitionStorage
+from pomsrl.agents.replay.segment_tree import MinTree, SumTree
 
 
 def test_sum_and_min_tree_match_brute_force_after_random_updates():

@@ -15,11 +15,11 @@ import tomli_w
 import torch
 
 from agent_helpers import same_rows, tiny
-from agents.checkpoint import load_checkpoint
-from agents.config import config_to_dict
-from agents.errors import CheckpointError, MissingRobustnessError, TrainingDivergedError
-from agents.seeding import eval_episode_seed, train_episode_seed
-from agents.training import Trainer, resume, train
+from pomsrl.agents.checkpoint import load_checkpoint
+from pomsrl.agents.config import config_to_dict
+from pomsrl.agents.errors import CheckpointError, MissingRobustnessError, TrainingDivergedError
+from pomsrl.agents.seeding import eval_episode_seed, train_episode_seed
+from pomsrl.agents.training import Trainer, resume, train
 
 REPO = Path(__file__).resolve().parents[2]
 HELPERS = Path(__file__).resolve().parent
@@ -171,7 +171,7 @@ def test_a_second_train_into_the_same_folder_is_refused(tmp_path):
 
 
 def test_cli_trains_and_evaluates_with_plots(tmp_path, capsys):
-    from pomsrl.cli import main
+    from pomsrl.app.cli import main
 
     values = config_to_dict(tiny("rrs-sddpg", train={"total_steps": 200}))
     config = tmp_path / "cfg.toml"
@@ -192,7 +192,7 @@ def test_shaped_training_survives_steps_without_robustness(tmp_path):
 
 
 def test_a_nan_rho_is_a_step_without_robustness():
-    from agents.episode import read_rho
+    from pomsrl.agents.episode import read_rho
 
     assert read_rho({"rho": float("nan")}, "rho", True, "env") is None
     assert read_rho({"rho": 0.25}, "rho", True, "env") == 0.25

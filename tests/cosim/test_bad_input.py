@@ -9,12 +9,12 @@ from pathlib import Path
 
 import pytest
 
-from cosim.controllers import ConstantController
-from cosim.errors import FMULoadError, ScenarioError
-from cosim.master import CoSimulation, NonFiniteSignal, StepFailed
-from cosim.recording import load_trajectory
-from cosim.scenario import load_scenario
-from cosim.simulate import simulate
+from pomsrl.carfollowing.controllers import ConstantController
+from pomsrl.cosim.errors import FMULoadError, ScenarioError
+from pomsrl.cosim.master import CoSimulation, NonFiniteSignal, StepFailed
+from pomsrl.cosim.recording import load_trajectory
+from pomsrl.cosim.scenario import load_scenario
+from pomsrl.cosim.simulate import simulate
 
 
 def open_sim(path: Path) -> CoSimulation:
@@ -172,7 +172,7 @@ def test_simulate_keeps_the_data_recorded_before_a_failure(force_car_scenario, t
     assert len(trajectory["time"]) == 11  # t = 0.0 .. 1.0 reached, the failing step is not
     assert trajectory["time"][-1] == pytest.approx(1.0)
     assert math.isnan(trajectory["acceleration"][0]) and trajectory["acceleration"][1] == -1.0
-    assert (tmp_path / "run" / "car_following.png").stat().st_size > 0
+    assert (tmp_path / "run" / "signals.png").stat().st_size > 0  # not a car: the generic plot
     assert "seed = 3" in (tmp_path / "run" / "config.toml").read_text()
 
 

@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
-from cosim.build_fmus import build_all, fmu_path
-from cosim.cli import DEFAULT_SCENARIO
-from cosim.master import CoSimulation
-from cosim.scenario import load_scenario
-from pomsrl.cli import main
+from pomsrl.fmus.build import build_all, fmu_path
+from pomsrl.carfollowing import DEFAULT_SCENARIO
+from pomsrl.cosim.master import CoSimulation
+from pomsrl.cosim.scenario import load_scenario
+from pomsrl.app.cli import main
 
 
 @pytest.fixture(scope="module", autouse=True)
 def built_fmus() -> None:
-    build_all()  # incremental: a no-op when build/fmus is up to date
+    build_all()  # incremental: a no-op when the FMUs are up to date
 
 
 def vehicle_scenario(tmp_path: Path, fmi_version: int = 2, tau_a: float = 0.0) -> Path:
@@ -126,7 +126,7 @@ def test_simulate_command_reports_a_bad_scenario(tmp_path: Path, capsys: pytest.
 
 def test_closing_a_never_started_simulation_logs_no_fmu_error(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     # fmi2Terminate is not allowed before initialisation; our framework would log it as an error.
-    with caplog.at_level("DEBUG", logger="cosim.fmu"):
+    with caplog.at_level("DEBUG", logger="pomsrl.cosim.fmu"):
         CoSimulation(load_scenario(vehicle_scenario(tmp_path))).close()
         with CoSimulation(load_scenario(vehicle_scenario(tmp_path))) as sim:
             sim.reset()
@@ -134,7 +134,7 @@ def test_closing_a_never_started_simulation_logs_no_fmu_error(tmp_path: Path, ca
 
 
 def test_episode_draws_follow_the_splitmix64_reference_sequence() -> None:
-    from cosim.master import splitmix64
+    from pomsrl.cosim.master import splitmix64
 
     # Reference outputs of SplitMix64 from state 0 (Vigna's splitmix64.c): 0xE220A8397B1DCDAF, 0x6E789E6AA1B965F4
     state, first = splitmix64(0)
@@ -151,7 +151,7 @@ def test_episode_draws_follow_the_splitmix64_reference_sequence() -> None:
 
 
 def test_refused_start_value_after_an_episode_reports_time_zero(tmp_path: Path) -> None:
-    from cosim.errors import FMUStepError
+    from pomsrl.cosim.errors import FMUStepError
 
     with CoSimulation(load_scenario(vehicle_scenario(tmp_path))) as sim:
         sim.reset()

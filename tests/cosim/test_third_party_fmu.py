@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim.master import CoSimulation
-from cosim.scenario import load_scenario
+from pomsrl.cosim.master import CoSimulation
+from pomsrl.cosim.scenario import load_scenario
 
 
 def closed_form_braking(v0: float, deceleration: float, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -11,7 +11,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 from fmpy.fmi2 import defaultCallbacks as fmi2_default_callbacks
 
-from cosim.build_fmus import BuildResult, build_all
+from pomsrl.fmus.build import BuildResult, build_all
 
 
 @pytest.fixture(scope="session")

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from cosim.build_fmus import fmi_headers_dir
+from pomsrl.fmus.build import fmi_headers_dir
 
 XVA = ("x", "v", "a")
 FRONT = dict(profile=2, seed=3, t_brake=-1.0, t_brake_min=2.0, t_brake_max=4.0, v_min=12.0, v_max=25.0,

@@ -11,20 +11,22 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from cosim.build_fmus import REPO_ROOT, build_all, build_model, default_fmu_dir, fmu_path
-from cosim.errors import CosimError, FMUBuildError
-from cosim.fmu_spec import load_model_spec
-from pomsrl.cli import main
+from pomsrl.errors import PomsrlError
+from pomsrl.fmus.build import SOURCE_DIR, build_all, build_model, fmu_path
+from pomsrl.fmus.errors import FMUBuildError
+from pomsrl.paths import fmu_dir
+from pomsrl.fmus.model_spec import load_model_spec
+from pomsrl.app.cli import main
 
 EXPECTED = {("FrontDriver", 2), ("RearDriver", 2), ("Sensor", 2), ("Vehicle", 2), ("Vehicle", 3)}
-SRC = REPO_ROOT / "fmus"
+SRC = SOURCE_DIR
 
 
 def test_build_produces_the_documented_files(built):
     assert set(built) == EXPECTED
     for (name, version), result in built.items():
         assert result.path == fmu_path(name, version)
-        assert result.path.parent == (default_fmu_dir() if version == 2 else default_fmu_dir() / "fmi3")
+        assert result.path.parent == (fmu_dir() if version == 2 else fmu_dir() / "fmi3")
         platform = "linux64" if version == 2 else "x86_64-linux"
         with zipfile.ZipFile(result.path) as archive:
             assert sorted(archive.namelist()) == sorted(["modelDescription.xml", f"binaries/{platform}/{name}.so"])
@@ -97,7 +99,7 @@ def test_c_error_names_the_failing_file(tmp_path):
     message = str(caught.value)
     assert message.startswith(str(model_c))
     assert "error" in message and "Sensor (FMI 2)" in message
-    assert isinstance(caught.value, CosimError)
+    assert isinstance(caught.value, PomsrlError)
     assert not (tmp_path / "out" / "Sensor.fmu").exists()
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from cosim.build_fmus import fmi_headers_dir
+from pomsrl.fmus.build import fmi_headers_dir
 
 HARNESS = Path(__file__).parent / "c" / "lifecycle.c"
 MODELS = ("FrontDriver", "RearDriver", "Sensor", "Vehicle")

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-import monitor
-from pomsrl.cli import main
+from pomsrl import monitor
+from pomsrl.app.cli import main
+from pomsrl.carfollowing import DEFAULT_SPEC
 
 
 def test_check_prints_ast_horizon_and_signals(capsys):
-    assert main(["spec", "check", monitor.DEFAULT_SPEC, "--dt", "0.1"]) == 0
+    assert main(["spec", "check", DEFAULT_SPEC, "--dt", "0.1"]) == 0
     out = capsys.readouterr().out
     assert "horizon:  4 s = 40 steps (h-MDP history of 41 samples)" in out
     assert "signals:  d_b, d_b_safe, d_f, d_f_safe" in out
@@ -54,7 +55,7 @@ def test_eval_reports_uneven_time_and_unknown_signal(tmp_path, capsys):
 
 
 def test_eval_with_the_casadi_safe_distances(tmp_path, capsys):
-    from monitor.safety import safe_distance_signals
+    from pomsrl.carfollowing.safety import SafeDistanceParams, safe_distance_signals
 
     t = np.arange(60) * 0.1
     columns = {"time": t, "v": 12 + np.sin(t), "v_f": 11 + np.cos(t), "v_b": 12 + 0 * t,
@@ -62,8 +63,8 @@ def test_eval_with_the_casadi_safe_distances(tmp_path, capsys):
     trace = tmp_path / "trajectory.npz"
     np.savez(trace, **columns)
     out_csv = tmp_path / "rho.csv"
-    assert main(["spec", "eval", monitor.DEFAULT_SPEC, str(trace), "--safe-distances", "derived",
+    assert main(["spec", "eval", DEFAULT_SPEC, str(trace), "--safe-distances", "derived",
                  "--out", str(out_csv)]) == 0
-    expected = monitor.evaluate(monitor.DEFAULT_SPEC, columns, 0.1,
-                                derived=safe_distance_signals(variant="derived"))
+    expected = monitor.evaluate(DEFAULT_SPEC, columns, 0.1,
+                                derived=safe_distance_signals(SafeDistanceParams.uniform(8.0)))
     assert np.array_equal(np.loadtxt(out_csv, delimiter=",", skiprows=1)[:, 1], expected)

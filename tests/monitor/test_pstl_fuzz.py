@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import random
 
-import monitor
-from monitor.lexer import tokenize
+from pomsrl import monitor
+from pomsrl.monitor.lexer import tokenize
+from pomsrl.carfollowing import DEFAULT_SPEC
 
 SEEDS = [
-    monitor.DEFAULT_SPEC,
+    DEFAULT_SPEC,
     "(a > 0) since[0.1, 0.5] (b - c <= 2 * a ^ 2)",
     "not prev (x >= -1.5e-3) -> H[1, inf] O (y < x / 3)",
     "P[0:1] (a > b) or A (c < 1) and S",

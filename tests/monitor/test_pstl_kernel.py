@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from monitor import kernel
-from monitor.errors import KernelError
+from pomsrl.monitor import kernel
+from pomsrl.monitor.errors import KernelError
 
 
 def test_build_compiles_once_into_the_cache(tmp_path, monkeypatch):

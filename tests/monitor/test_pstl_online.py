@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-import monitor
-from monitor.derived import DerivedSignal
+from pomsrl import monitor
+from pomsrl.monitor.derived import DerivedSignal
 
 SPEC = "historically[0, 0.5]((a > 0) and once[0, 0.3](b > 0))"
 

@@ -8,16 +8,17 @@ import random
 import pytest
 from pstl_random import random_formula
 
-import monitor
-from monitor import syntax as s
-from monitor.formula import Formula
-from monitor.printer import to_text
+from pomsrl import monitor
+from pomsrl.monitor import syntax as s
+from pomsrl.monitor.formula import Formula
+from pomsrl.monitor.printer import to_text
+from pomsrl.carfollowing import DEFAULT_SPEC
 
 A, B = s.Compare(">", s.Signal("a"), s.Number(0.0)), s.Compare(">", s.Signal("b"), s.Number(0.0))
 
 
 def test_default_spec_ast_and_horizon():
-    formula = monitor.parse(monitor.DEFAULT_SPEC)
+    formula = monitor.parse(DEFAULT_SPEC)
     inner = s.And(s.Compare(">", s.Signal("d_f"), s.Signal("d_f_safe")),
                   s.Once(s.Compare(">", s.Signal("d_b"), s.Signal("d_b_safe")),
                          s.Interval(0.0, 2.0)))

@@ -19,9 +19,9 @@ import pytest
 from pstl_random import SIGNALS, random_formula, random_trace, rtamt_representable, to_rtamt
 from pstl_reference import robustness, satisfied
 
-import monitor
-from monitor import syntax as s
-from monitor.formula import Formula
+from pomsrl import monitor
+from pomsrl.monitor import syntax as s
+from pomsrl.monitor.formula import Formula
 
 INF = np.inf
 

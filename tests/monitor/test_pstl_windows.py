@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from monitor.windows import delay, sliding
+from pomsrl.monitor.windows import delay, sliding
 
 
 def test_sliding_matches_a_loop_for_all_widths():

@@ -11,7 +11,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from agents.car_following_env import CarFollowingConfig, CarFollowingEnv
+from pomsrl.carfollowing.env import CarFollowingConfig, CarFollowingEnv
 from pomsrl.transport import launch
 
 LIFETIME = "170"
@@ -25,7 +25,7 @@ def loopback() -> str:
 def start_monitor(*extra: str, endpoint: str | None = None, connect: tuple[str, ...] = (),
                   prefix: tuple[str, ...] = ()) -> launch.ServiceProcess:
     config = CarFollowingConfig()
-    arguments = launch.monitor_arguments(config.spec, config.safe_distance, config.safe_distance_params)
+    arguments = config.monitor_arguments()
     for peer in connect:
         arguments += ["--connect", peer]
     return launch.start("monitor", [*arguments, "--lifetime", LIFETIME, *extra], endpoint or loopback(), prefix=prefix)

@@ -5,14 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.car_following_env import CarFollowingConfig
-from agents.remote import BatchRemote, RemoteConfig
+from pomsrl.carfollowing.env import CarFollowingConfig
+from pomsrl.carfollowing.remote import BatchRemote, RemoteConfig
 from conftest import LIFETIME, loopback, new_run
-from cosim.master import CoSimulation
-from cosim.scenario import load_scenario
-from monitor import OnlineMonitor, parse
-from monitor.safety import SafeDistanceParams, safe_distance_signals
-from monitor.service import describe_monitor
+from pomsrl.cosim.master import CoSimulation
+from pomsrl.cosim.scenario import load_scenario
+from pomsrl.monitor import OnlineMonitor, parse
 from pomsrl.transport import launch, protocol
 from pomsrl.transport.errors import ProtocolError, RemoteRefused
 
@@ -38,7 +36,8 @@ def test_every_environment_of_a_batch_matches_its_in_process_twin(monitor):
     cosim = launch.start("cosim", ["cosim", "serve", "--run", run, "--envs", str(N), "--lifetime", LIFETIME,
                                    "--connect", monitor.endpoint], loopback())
     scenario = load_scenario(config.scenario)
-    expected = describe_monitor(config.spec, config.safe_distance, config.safe_distance_params)
+    derived = config.derived_signals(scenario)
+    expected = config.monitor_description(scenario)
     client = BatchRemote(RemoteConfig(run=run, connect=(monitor.endpoint, cosim.endpoint)), scenario, expected)
     actions = np.column_stack([np.linspace(-8.0, 2.0, N), np.zeros(N)])  # hard braking ends some episodes early
     try:
@@ -56,7 +55,6 @@ def test_every_environment_of_a_batch_matches_its_in_process_twin(monitor):
     finally:
         client.close()
         launch.stop(cosim)
-    derived = safe_distance_signals(SafeDistanceParams(**config.safe_distance_params), variant=config.safe_distance)
     with CoSimulation(scenario) as sim:
         monitor_ = OnlineMonitor(parse(config.spec), scenario.dt, derived=derived)
         index = [sim.signal_names.index(name) for name in monitor_.signals]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.car_following_env import CarFollowingEnv
+from pomsrl.carfollowing.env import CarFollowingEnv
 from conftest import new_run, remote_env, start_cosim, start_monitor
 from pomsrl.transport import launch
 

@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 
-from agents.car_following_env import CarFollowingEnv
+from pomsrl.carfollowing.env import CarFollowingEnv
 
 
 def test_demo_writes_its_results_and_stops_the_services(tmp_path):
@@ -42,12 +42,12 @@ def test_demo_writes_its_results_and_stops_the_services(tmp_path):
 
 def test_demo_drives_the_ego_with_a_trained_agent(tmp_path):
     """A (tiny) trained run's deterministic policy acts over the three processes, as in-process."""
-    from agents.config import config_from_dict
-    from agents.history import RollingHistory
-    from agents.training import load_agent, train
+    from pomsrl.agents.config import config_from_dict
+    from pomsrl.agents.history import RollingHistory
+    from pomsrl.agents.training import load_agent, train
 
     cfg = config_from_dict({
-        "env": {"id": "agents:pomsrl/CarFollowing-v0", "kwargs": {"history": 1}},
+        "env": {"id": "pomsrl.carfollowing:pomsrl/CarFollowing-v0"},
         "agent": {"actor_hidden": [8], "critic_hidden": [8], "batch_size": 16, "history": 3},
         "train": {"total_steps": 300, "learning_starts": 200, "eval_episodes": 1, "progress": False},
         "replay": {"kind": "rper"}, "eta": 0.5,
@@ -78,13 +78,13 @@ def test_demo_refuses_the_agent_policy_without_a_run(tmp_path):
 
 
 def test_demo_applies_the_runs_shield(tmp_path):
-    from agents.car_following_shield import CarFollowingShield
-    from agents.config import config_from_dict
-    from agents.training import train
-    from pomsrl.demo import _load_trained
+    from pomsrl.carfollowing.shield import CarFollowingShield
+    from pomsrl.agents.config import config_from_dict
+    from pomsrl.agents.training import train
+    from pomsrl.app.demo import _load_trained
 
     cfg = config_from_dict({
-        "env": {"id": "agents:pomsrl/CarFollowing-v0", "kwargs": {"history": 1}},
+        "env": {"id": "pomsrl.carfollowing:pomsrl/CarFollowing-v0"},
         "agent": {"actor_hidden": [8], "critic_hidden": [8], "batch_size": 16},
         "train": {"total_steps": 200, "learning_starts": 200, "eval_episodes": 1, "progress": False,
                   "shield": "car-following"},

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.car_following_env import CarFollowingEnv
+from pomsrl.carfollowing.env import CarFollowingEnv
 from conftest import remote_env
 
 
@@ -41,7 +41,7 @@ def test_in_process_and_distributed_episodes_are_identical(cosim):
 def test_gymnasium_make_passes_the_zenoh_table_through(cosim):
     import gymnasium as gym
 
-    import agents  # noqa: F401  (registers pomsrl/CarFollowing-v0)
+    from pomsrl import agents  # noqa: F401  (registers pomsrl/CarFollowing-v0)
 
     run, service = cosim
     env = gym.make("pomsrl/CarFollowing-v0", zenoh={"run": run, "connect": [service.endpoint]})

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.car_following_env import DEFAULT_SCENARIO, CarFollowingEnv
+from pomsrl.carfollowing import DEFAULT_SCENARIO
+from pomsrl.carfollowing.env import CarFollowingEnv
 from conftest import new_run, remote_env, start_cosim, start_monitor
 from pomsrl.transport import launch, protocol
 from pomsrl.transport.errors import CosimUnavailable, MonitorUnavailable, RemoteRefused, TransportError
@@ -166,7 +167,7 @@ def test_waiting_client_ends_the_episode_and_continues_when_the_monitor_returns(
 
 def test_waiting_client_refuses_a_replacement_monitor_with_other_limits():
     with waiting_client_after_monitor_loss("--param", "t_react=0.5") as (env, _):
-        with pytest.raises(TransportError, match=r"computes .* but this environment is configured for"):
+        with pytest.raises(TransportError, match=r"computes something else .*limits t_react=0.5.*expected .*limits t_react=1.0"):
             env.reset(seed=3)
 
 
@@ -198,7 +199,7 @@ def scenario_with_faulty_fmu(out: Path, fault: str) -> Path:
     pythonfmu = Path(sys.executable).parent / "pythonfmu"
     subprocess.run([str(pythonfmu), "build", "-f", str(THIRD_PARTY / "ForceCar.py"), "-d", str(out)],
                    check=True, capture_output=True, text=True)
-    text = DEFAULT_SCENARIO.read_text().replace('fmu = "../build/fmus/', f'fmu = "{DEFAULT_SCENARIO.parent.parent}/build/fmus/')
+    text = DEFAULT_SCENARIO.read_text()
     text += (f'\n[instances.faulty]\nfmu = "{out / "ForceCar.fmu"}"\n'
              f"parameters = {{ start_speed = 20.0, mass = 1500.0, {fault} = 0.5 }}\n")
     path = out / "faulty.toml"
@@ -268,8 +269,9 @@ def test_a_missing_cosim_and_a_mismatched_monitor_are_refused_at_start(monitor, 
                                                r"`pomsrl cosim serve SCENARIO --run nobody --worker 0`"):
         remote_env("nobody", monitor, connect_timeout_s=1.0)
     run, service = cosim
-    with pytest.raises(TransportError, match=r"computes .*'safe_distance': 'derived'.* but this environment is "
-                                             r"configured for .*'safe_distance': 'paper'.*restart the monitor"):
+    with pytest.raises(TransportError, match=r"computes something else than this environment is configured for: "
+                                             r"its d_b_safe is 'rear->ego safe gap: min over .*CasADi-derived.*', "
+                                             r"expected 'rear->ego safe gap as printed in the paper.*Restart the monitor"):
         CarFollowingEnv(safe_distance="paper", zenoh={"run": run, "connect": [monitor.endpoint, service.endpoint]})
 
 

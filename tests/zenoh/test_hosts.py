@@ -17,14 +17,14 @@ from collections.abc import Iterator
 
 import pytest
 
-from agents.car_following_env import CarFollowingEnv
+from pomsrl.carfollowing.env import CarFollowingEnv
 from conftest import start_cosim, start_monitor
 from pomsrl.transport import launch
 
 EPISODE = textwrap.dedent("""
     import json, sys
     import numpy as np
-    from agents.car_following_env import CarFollowingEnv
+    from pomsrl.carfollowing.env import CarFollowingEnv
     env = CarFollowingEnv(zenoh={"run": "hosts", "connect": sys.argv[1:]})
     observation, info = env.reset(seed=21)
     rhos = [info["rho"]]

@@ -113,11 +113,17 @@ def test_corrupted_or_truncated_messages_decode_or_raise_protocol_error_only(dat
 
 
 def test_monitor_descriptions_match_however_the_limits_are_spelled():
-    from monitor import DEFAULT_SPEC
-    from monitor.safety import SafeDistanceError
-    from monitor.service import describe_monitor
+    from pomsrl.carfollowing import DEFAULT_SCENARIO, DEFAULT_SPEC
+    from pomsrl.carfollowing.safety import SafeDistanceError, SafeDistanceParams, safe_distance_signals
+    from pomsrl.cosim.scenario import load_scenario
+    from pomsrl.monitor.service import describe_monitor
 
-    assert describe_monitor(DEFAULT_SPEC, "derived", {}) == describe_monitor(DEFAULT_SPEC, "derived", {"b_ego_min": 8.0})
-    assert describe_monitor(DEFAULT_SPEC, "derived", {}) != describe_monitor(DEFAULT_SPEC, "derived", {"t_react": 0.5})
-    with pytest.raises(SafeDistanceError, match=r"monitor --param: unknown keys \['foo'\]"):
-        describe_monitor(DEFAULT_SPEC, "derived", {"foo": 1.0})
+    scenario = load_scenario(DEFAULT_SCENARIO)
+
+    def described(**overrides: float) -> dict:
+        return describe_monitor(DEFAULT_SPEC, safe_distance_signals(SafeDistanceParams.from_scenario(scenario, overrides)))
+
+    assert described() == described(b_ego_min=8.0)
+    assert described() != described(t_react=0.5)
+    with pytest.raises(SafeDistanceError, match=r"unknown keys \['foo'\]"):
+        described(foo=1.0)

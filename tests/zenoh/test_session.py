@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.car_following_env import CarFollowingEnv
+from pomsrl.carfollowing.env import CarFollowingEnv
 from conftest import loopback, new_run, remote_env, start_monitor
 from pomsrl.transport import launch
 from pomsrl.transport.errors import TransportError, ZenohConfigError
@@ -124,7 +124,7 @@ def test_an_episode_through_a_router_only():
 
 
 def test_service_command_lines_refuse_bad_options(capsys):
-    from pomsrl.cli import main
+    from pomsrl.app.cli import main
 
     assert main(["cosim", "serve", "--listen", "127.0.0.1:7447"]) == 1
     assert "listen endpoint '127.0.0.1:7447' is not a Zenoh locator" in capsys.readouterr().err

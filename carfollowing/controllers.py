@@ -1,0 +1,75 @@
+"""Built-in baseline ego controllers, so the whole loop runs before any learning exists.
+
+A controller maps the current named signals to the scenario's actions in physical units
+(``{"acceleration": m/s2, "steering": rad}``). They read only measured signals (``d_f``,
+``v``, ``v_f``, ``lat_offset``), as a learned policy would.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from pomsrl.cosim.controller import Controller
+from pomsrl.cosim.errors import ScenarioError
+
+
+@dataclass(frozen=True)
+class ConstantController:
+    """Constant acceleration and steering (0 by default: coast straight ahead)."""
+
+    acceleration: float = 0.0
+    steering: float = 0.0
+    required_signals: tuple[str, ...] = ()
+
+    def act(self, signals: Mapping[str, float]) -> dict[str, float]:
+        return {"acceleration": self.acceleration, "steering": self.steering}
+
+
+@dataclass(frozen=True)
+class IDMController:
+    """Intelligent Driver Model on the measured front gap, plus lane keeping.
+
+    IDM (Treiber, Hennecke & Helbing 2000):
+    ``a = a_max * (1 - (v/v0)^delta - (s*/s)^2)``,
+    ``s* = s0 + v*T + v*(v - v_f) / (2*sqrt(a_max*b))``. Steering is a proportional lane
+    keeper, ``-k_lat * lat_offset``. The result is not clipped here: the scenario's action
+    range and the vehicle's own limits do that.
+    """
+
+    desired_speed: float = 25.0
+    time_headway: float = 1.5
+    min_gap: float = 2.0
+    max_acceleration: float = 1.5
+    comfortable_deceleration: float = 2.0
+    delta: float = 4.0
+    k_lat: float = 0.1
+    required_signals: tuple[str, ...] = ("d_f", "v", "v_f", "lat_offset")
+
+    def act(self, signals: Mapping[str, float]) -> dict[str, float]:
+        v, gap = max(0.0, signals["v"]), max(1e-3, signals["d_f"])
+        interaction = v * (v - signals["v_f"]) / (2.0 * math.sqrt(self.max_acceleration * self.comfortable_deceleration))
+        desired_gap = self.min_gap + max(0.0, v * self.time_headway + interaction)
+        acceleration = self.max_acceleration * (
+            1.0 - (v / self.desired_speed) ** self.delta - (desired_gap / gap) ** 2
+        )
+        return {"acceleration": acceleration, "steering": -self.k_lat * signals["lat_offset"]}
+
+
+CONTROLLERS = {"idm": IDMController, "constant": ConstantController}
+"""Baseline controllers by the name ``pomsrl simulate --controller`` accepts."""
+
+
+def make_controller(name: str, signal_names: tuple[str, ...]) -> Controller:
+    """Build a baseline controller by name and check the scenario provides what it reads."""
+    if name not in CONTROLLERS:
+        raise ScenarioError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
+    controller: Controller = CONTROLLERS[name]()
+    missing = [s for s in controller.required_signals if s not in signal_names]
+    if missing:
+        raise ScenarioError(
+            f"controller {name!r} reads the signals {', '.join(missing)}, which the scenario does not "
+            f"define in [signals] (it defines: {', '.join(signal_names) or 'none'})"
+        )
+    return controller

@@ -1,0 +1,365 @@
+"""The agent's side of the distributed runtime: a backend that steps over Zenoh.
+
+:class:`RemoteBackend` implements :class:`agents.backends.SimulationBackend` by sending RESET
+and ACTION to ``pomsrl cosim serve`` and waiting for two replies with the same (episode, step):
+the STEP from the cosim and the ROBUSTNESS from ``pomsrl monitor serve``. Replies are matched
+by (episode, step) only; anything else that arrives (late, duplicated, forged stale replies) is
+counted in :attr:`RemoteBackend.stale` and dropped.
+
+Failures become errors within about a second (the session's lease is 1 s; a killed process's
+liveliness token disappears within milliseconds): :class:`MonitorUnavailable`,
+:class:`CosimUnavailable`, or :class:`~cosim.errors.FMUStepError` naming the instance, exactly
+as the in-process backend raises it. With ``monitor_wait_s > 0`` the environment ends the
+episode on a lost monitor instead, and the next reset waits that long for a monitor to return.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import random
+import threading
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+from pomsrl.carfollowing.backends import Outcome
+from pomsrl.cosim.errors import FMUStepError
+from pomsrl.cosim.scenario import Scenario, StartValue
+from pomsrl.transport import protocol
+from pomsrl.transport.errors import (CosimUnavailable, MonitorUnavailable, ProtocolError, RemoteRefused,
+                                     TransportError)
+from pomsrl.transport.keys import MONITOR_TOKENS, Keys
+from pomsrl.transport.session import ZenohSettings, open_session
+
+logger = logging.getLogger(__name__)
+
+SETTLE_S = 0.2
+"""A monitor seen for less than this is given the rest of it to learn our subscriptions."""
+
+CRASH_REPORT_WAIT_S = 2.0
+"""How long a client waits, once the cosim's token is gone, for its supervisor's crash report."""
+
+
+@dataclass(frozen=True)
+class RemoteConfig:
+    """How the environment reaches its cosim and monitor processes (the env's ``zenoh`` table)."""
+
+    run: str = "default"
+    worker: str = "0"
+    config: str | None = None
+    """Zenoh JSON5 config file (default configs/zenoh/default.json5)."""
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    """Endpoints of the cosim and monitor processes (or a router)."""
+    reply_timeout_s: float = 2.0
+    """Longest wait for the replies of one step before the peer counts as unavailable."""
+    connect_timeout_s: float = 20.0
+    """Longest wait at start for the cosim and a monitor to appear."""
+    monitor_wait_s: float = 0.0
+    """0: a lost monitor raises MonitorUnavailable. > 0: the episode ends, reset waits this long."""
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> RemoteConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise TransportError(f"unknown zenoh option(s) {', '.join(unknown)}; valid: {', '.join(sorted(known))}")
+        values = dict(values)
+        for name in ("listen", "connect"):
+            if isinstance(values.get(name), str):
+                values[name] = (values[name],)
+            values[name] = tuple(values.get(name, ()))
+        return cls(**values)
+
+
+def monitor_differences(described: dict[str, Any], expected: dict[str, Any]) -> list[str]:
+    """What a monitor's description has other than expected, one phrase per difference."""
+    found = [f"{key} is {described.get(key)!r}, expected {value!r}"
+             for key, value in expected.items() if key != "derived" and described.get(key) != value]
+    theirs = {signal["name"]: signal for signal in described.get("derived", [])}
+    for signal in expected.get("derived", []):
+        other = theirs.get(signal["name"])
+        if other is None:
+            found.append(f"it does not compute {signal['name']}")
+        elif other != signal:
+            found.append(f"its {signal['name']} is {other['description']!r}, expected {signal['description']!r}")
+    return found
+
+
+class RemoteBackend:
+    """Reset and step over Zenoh (see the module docstring).
+
+    :param config: run, worker and endpoints.
+    :param scenario: the scenario the cosim serves (its signal and action names are checked).
+    :param monitor_description: what the monitor must compute (``MonitorServiceConfig.describe()``);
+        a monitor that reports anything else is refused with both descriptions in the message.
+    """
+
+    def __init__(self, config: RemoteConfig, scenario: Scenario, monitor_description: Mapping[str, Any]) -> None:
+        self.config = config
+        self.keys = Keys(config.run, config.worker)
+        self.signal_names = tuple(scenario.signals)
+        self.action_names = tuple(scenario.actions)
+        self._expected_monitor = dict(monitor_description)
+        self.stale = 0
+        """Replies dropped because their (episode, step) was not the one awaited."""
+        self._lock = threading.Lock()
+        self._done = threading.Event()
+        self._expect = (-1, -1)
+        self._reply: protocol.EpisodeStart | protocol.StepResult | None = None
+        self._rho: float | None = None
+        self._error: protocol.Error | None = None
+        self._cosim_alive = False
+        self._monitors: dict[str, float] = {}
+        self._monitors_checked_at = 0.0  # when the monitors' descriptions were last checked
+        self._episode = random.SystemRandom().randrange(1, 2**31)
+        self._step = 0
+        self._signals: tuple[float, ...] = ()
+        self.session = open_session(ZenohSettings(config.config, config.listen, config.connect))
+        try:
+            self._declare()
+            self._wait_for_peers(config.connect_timeout_s)
+        except BaseException:
+            self.session.close()
+            raise
+
+    # -- set-up ----------------------------------------------------------------------------
+
+    def _declare(self) -> None:
+        import zenoh
+
+        session, keys = self.session, self.keys
+        self._entities = [
+            session.declare_subscriber(keys.signals, self._on_signals),
+            session.declare_subscriber(keys.robustness, self._on_robustness),
+            session.declare_subscriber(keys.error, self._on_error),
+            session.liveliness().declare_subscriber(keys.cosim_token, self._on_cosim_token, history=True),
+            session.liveliness().declare_subscriber(MONITOR_TOKENS, self._on_monitor_token, history=True),
+            session.liveliness().declare_token(keys.agent_token),
+        ]
+        self._actions = session.declare_publisher(keys.action, express=True,
+                                                  congestion_control=zenoh.CongestionControl.BLOCK)
+
+    def _wait_for_peers(self, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and not (self._cosim_alive and self._monitors):
+            time.sleep(0.01)
+        where = f"run {self.keys.run} worker {self.keys.worker} (connect endpoints {list(self.config.connect) or 'none'})"
+        if not self._cosim_alive:
+            raise CosimUnavailable(f"no cosim process serves {where} after {timeout:g} s: start "
+                                   f"`pomsrl cosim serve SCENARIO --run {self.keys.run} --worker {self.keys.worker}` "
+                                   "and give its endpoint with --connect")
+        if not self._monitors:
+            raise MonitorUnavailable(f"no monitor process reachable from {where} after {timeout:g} s: "
+                                     "start `pomsrl monitor serve` and give its endpoint with --connect")
+        self._check_monitors()
+
+    def _check_monitors(self) -> None:
+        self._monitors_checked_at = time.monotonic()
+        for reply in self.session.get(f"{MONITOR_TOKENS}/info", timeout=self.config.reply_timeout_s):
+            if reply.ok is None:
+                continue
+            described = json.loads(reply.ok.payload.to_bytes())
+            differences = monitor_differences(described, self._expected_monitor)
+            if differences:
+                raise TransportError(
+                    f"the monitor at {reply.ok.key_expr} computes something else than this environment is "
+                    f"configured for: {'; '.join(differences)}. Restart the monitor with the same --spec, "
+                    "--scenario, --safe-distance and --param values")
+
+    # -- Zenoh callbacks (Zenoh's threads: decode, match, store; nothing else) ----------------
+
+    def _match(self, data: bytes, topic: str) -> protocol.Message | None:
+        try:
+            message = protocol.decode(data)
+        except ProtocolError as error:
+            logger.warning("dropped an undecodable message on %s: %s", topic, error)
+            return None
+        if (message.episode, message.step) != self._expect:
+            self.stale += 1
+            logger.debug("dropped a %s for episode %d step %d (awaiting %s)", type(message).__name__,
+                         message.episode, message.step, self._expect)
+            return None
+        return message
+
+    def _on_signals(self, sample) -> None:
+        with self._lock:
+            message = self._match(sample.payload.to_bytes(), "signals")
+            if isinstance(message, (protocol.EpisodeStart, protocol.StepResult, protocol.BatchStep)) and self._reply is None:
+                self._reply = message
+                self._check_done()
+
+    def _on_robustness(self, sample) -> None:
+        with self._lock:
+            message = self._match(sample.payload.to_bytes(), "robustness")
+            if isinstance(message, (protocol.Robustness, protocol.BatchRobustness)) and self._rho is None:
+                self._rho = message.rho
+                self._check_done()
+
+    def _on_error(self, sample) -> None:
+        with self._lock:
+            message = self._match(sample.payload.to_bytes(), "error")
+            if isinstance(message, protocol.Error):
+                self._error = message
+                self._done.set()
+
+    def _on_cosim_token(self, sample) -> None:
+        import zenoh
+
+        with self._lock:
+            self._cosim_alive = sample.kind == zenoh.SampleKind.PUT
+            self._done.set()
+
+    def _on_monitor_token(self, sample) -> None:
+        import zenoh
+
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._monitors[str(sample.key_expr)] = time.monotonic()
+            else:
+                self._monitors.pop(str(sample.key_expr), None)
+            self._done.set()
+
+    def _check_done(self) -> None:
+        reply = self._reply
+        if reply is None:
+            return
+        failed = isinstance(reply, protocol.StepResult) and reply.status is protocol.Status.FAILED
+        if failed or self._rho is not None:
+            self._done.set()
+    # -- requests --------------------------------------------------------------------------
+
+    def _exchange(self, request: protocol.Message) -> tuple[protocol.EpisodeStart | protocol.StepResult, float]:
+        with self._lock:
+            self._expect = (request.episode, request.step)
+            self._reply, self._rho, self._error = None, None, None
+            self._done.clear()
+        self._actions.put(protocol.encode(request))
+        deadline = time.monotonic() + self.config.reply_timeout_s
+        while True:
+            remaining = deadline - time.monotonic()
+            signalled = remaining > 0 and self._done.wait(remaining)
+            with self._lock:
+                self._done.clear()
+                reply, rho, error = self._reply, self._rho, self._error
+                where = f"episode {request.episode} step {request.step} of run {self.keys.run} worker {self.keys.worker}"
+                if error is not None:
+                    if error.source is protocol.Source.MONITOR:
+                        raise MonitorUnavailable(f"{where}: {error.text}")
+                    if error.text.startswith(protocol.CRASH_REPORT_PREFIX):  # the cosim supervisor's report
+                        raise CosimUnavailable(f"{where}: {error.text}")
+                    raise RemoteRefused(f"{where}: {error.text}")
+                if reply is not None and (rho is not None or isinstance(reply, protocol.StepResult)
+                                          and reply.status is protocol.Status.FAILED):
+                    return reply, rho if rho is not None else float("nan")
+                cosim_gone = reply is None and not self._cosim_alive
+            if cosim_gone:
+                raise CosimUnavailable(f"{where}: {self._crash_report()}")
+            with self._lock:
+                if rho is None and not self._monitors:
+                    raise MonitorUnavailable(f"{where}: no monitor is alive (its liveliness token disappeared: "
+                                             "killed or stopped) before it answered")
+                if not signalled:
+                    missing = "the cosim's signals" if reply is None else "the monitor's robustness"
+                    error_type = CosimUnavailable if reply is None else MonitorUnavailable
+                    raise error_type(f"{where}: no reply ({missing}) within {self.config.reply_timeout_s:g} s")
+
+    def _crash_report(self) -> str:
+        """Why the cosim is gone: its supervisor's report naming the FMU, if it comes soon."""
+        deadline = time.monotonic() + CRASH_REPORT_WAIT_S
+        while time.monotonic() < deadline:
+            with self._lock:
+                error = self._error
+            if error is not None and error.text.startswith(protocol.CRASH_REPORT_PREFIX):
+                return error.text
+            self._done.wait(0.02)
+        return ("the cosim process is gone (its liveliness token disappeared: crashed or stopped) "
+                "before it answered")
+
+    def reset(self, seed: int, overrides: Mapping[str, StartValue] | None) -> Outcome:
+        self._await_monitor()
+        self._episode = self._episode % (2**32 - 1) + 1
+        self._step = 0
+        reply, rho = self._exchange(protocol.Reset(self._episode, seed, dict(overrides or {})))
+        if not isinstance(reply, protocol.EpisodeStart):
+            raise ProtocolError(f"the cosim answered a RESET with {type(reply).__name__}, expected EPISODE_START")
+        if reply.signal_names != self.signal_names:
+            raise TransportError(f"the cosim of run {self.keys.run} worker {self.keys.worker} serves the signals "
+                                 f"{', '.join(reply.signal_names)}, the local scenario has {', '.join(self.signal_names)}: "
+                                 "start both from the same scenario file")
+        self._signals = reply.signals
+        return Outcome(reply.signals, rho, reply.time, 0, None)
+
+    def step(self, action: Sequence[float]) -> Outcome:
+        self._step += 1
+        reply, rho = self._exchange(protocol.Action(self._episode, self._step, tuple(action)))
+        if not isinstance(reply, protocol.StepResult):
+            raise ProtocolError(f"the cosim answered step {self._step} with {type(reply).__name__}, expected STEP")
+        if reply.status is protocol.Status.FAILED:
+            failure = json.loads(reply.text)
+            raise FMUStepError(failure["message"], instance=failure["instance"], time=failure["time"])
+        self._signals = reply.signals
+        ended_by = reply.text if reply.status is protocol.Status.TERMINATED else None
+        return Outcome(reply.signals, rho, reply.time, reply.step, ended_by)
+
+    def _await_monitor(self) -> None:
+        """Before an episode: wait for a monitor (``monitor_wait_s``) and let a new one settle."""
+        deadline = time.monotonic() + self.config.monitor_wait_s
+        while not self._monitors and time.monotonic() < deadline:
+            time.sleep(0.02)
+        with self._lock:
+            newest = max(self._monitors.values(), default=None)
+        if newest is not None and time.monotonic() - newest < SETTLE_S:
+            time.sleep(SETTLE_S - (time.monotonic() - newest))
+        if newest is not None and newest > self._monitors_checked_at:
+            self._check_monitors()  # a replacement monitor must compute the same spec too
+
+    @property
+    def episode(self) -> int:
+        """The id of the current (or last) episode on the wire."""
+        return self._episode
+
+    @property
+    def waits_for_monitor(self) -> bool:
+        """True when a lost monitor should end the episode instead of raising."""
+        return self.config.monitor_wait_s > 0
+
+    def signal_dict(self) -> dict[str, float]:
+        return dict(zip(self.signal_names, self._signals))
+
+    def close(self) -> None:
+        if not self.session.is_closed():
+            self.session.close()
+
+
+class BatchRemote(RemoteBackend):
+    """All environments of a worker served by ``pomsrl cosim serve --envs N``, one message each way.
+
+    The episodes of a batch start together (:meth:`reset_batch`); an environment whose episode
+    ended keeps its status and last signals, with NaN robustness, until the next reset. This is
+    the throughput path (benchmarks/zenoh_step.py): one round trip carries N env-steps.
+    """
+
+    def reset_batch(self, seeds: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        """Start an episode in every environment; returns signals ``(n, m)`` and rho ``(n,)``."""
+        self._await_monitor()
+        self._episode = self._episode % (2**32 - 1) + 1
+        self._step = 0
+        reply, rho = self._exchange(protocol.BatchReset(self._episode, tuple(int(s) for s in seeds)))
+        return self._checked(reply).signals, rho
+
+    def step_batch(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Apply ``actions`` (physical units, ``(n, n_actions)``); returns status, signals, rho."""
+        self._step += 1
+        reply, rho = self._exchange(protocol.BatchAction(self._episode, self._step, np.asarray(actions, dtype=float)))
+        reply = self._checked(reply)
+        return reply.status, reply.signals, rho
+
+    def _checked(self, reply) -> protocol.BatchStep:
+        if not isinstance(reply, protocol.BatchStep):
+            raise ProtocolError(f"the cosim answered a batch request with {type(reply).__name__}, expected BATCH_STEP")
+        return reply

@@ -1,0 +1,112 @@
+"""Generate modelDescription.xml (FMI 2.0 and FMI 3.0 Co-Simulation) from a model spec.
+
+What fmpy's validation wants (DESIGN.md, measured): inputs with start values, calculated
+outputs without, parameters with initial="exact", every unit defined in UnitDefinitions,
+a complete ModelStructure; FMI 3 also needs exactly one independent variable (time, vr 0).
+Outputs list no dependencies because no model has direct feedthrough: an output changes only
+in doStep. At initialisation they may depend on anything (InitialUnknowns without a list).
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+from pomsrl import __version__
+from pomsrl.fmus.model_spec import UNITS, ModelSpec, Variable
+
+GENERATION_TOOL = f"pomsrl {__version__} FMU builder"
+LOG_CATEGORIES = {
+    "logStatusWarning": "Warnings",
+    "logStatusDiscard": "Discarded calls",
+    "logStatusError": "Errors: bad calls, bad values, refused functions",
+    "logAll": "Informational messages (only with logging on)",
+}
+
+
+def _number(value: float | int) -> str:
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def _common_header(root: ET.Element, spec: ModelSpec, extra_units: tuple[str, ...] = ()) -> None:
+    """UnitDefinitions, LogCategories and DefaultExperiment, in the order both schemas require."""
+    units = ET.SubElement(root, "UnitDefinitions")
+    for name in sorted(set(spec.units) | set(extra_units)):
+        unit = ET.SubElement(units, "Unit", name=name)
+        ET.SubElement(unit, "BaseUnit", {k: str(v) for k, v in UNITS[name].items()})
+    categories = ET.SubElement(root, "LogCategories")
+    for name, description in LOG_CATEGORIES.items():
+        ET.SubElement(categories, "Category", name=name, description=description)
+    ET.SubElement(root, "DefaultExperiment", startTime="0.0", stopTime=_number(spec.stop_time),
+                  stepSize=_number(spec.step_size))
+
+
+def _attributes(variable: Variable) -> dict[str, str]:
+    attributes = {"name": variable.name, "valueReference": str(variable.value_reference),
+                  "description": variable.description, "causality": variable.causality,
+                  "variability": variable.variability}
+    if variable.causality == "parameter":
+        attributes["initial"] = "exact"
+    elif variable.causality == "output":
+        attributes["initial"] = "calculated"
+    return attributes
+
+
+def _serialize(root: ET.Element) -> str:
+    ET.indent(root, space="  ")
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def fmi2_model_description(spec: ModelSpec, guid: str) -> str:
+    """modelDescription.xml for FMI 2.0 Co-Simulation."""
+    root = ET.Element("fmiModelDescription", fmiVersion="2.0", modelName=spec.name, guid=guid,
+                      description=spec.description, generationTool=GENERATION_TOOL,
+                      variableNamingConvention="flat", numberOfEventIndicators="0")
+    ET.SubElement(root, "CoSimulation", modelIdentifier=spec.name, canHandleVariableCommunicationStepSize="true",
+                  canGetAndSetFMUstate="true", canSerializeFMUstate="true",
+                  canNotUseMemoryManagementFunctions="true")
+    _common_header(root, spec)
+    variables = ET.SubElement(root, "ModelVariables")
+    for variable in spec.variables:
+        scalar = ET.SubElement(variables, "ScalarVariable", _attributes(variable))
+        typed: dict[str, str] = {}
+        if variable.start is not None:
+            typed["start"] = _number(variable.start)
+        if variable.unit:
+            typed["unit"] = variable.unit
+        ET.SubElement(scalar, variable.type, typed)
+    structure = ET.SubElement(root, "ModelStructure")
+    # FMI 2 refers to variables by 1-based index in ModelVariables, which equals our value reference.
+    outputs = ET.SubElement(structure, "Outputs")
+    for variable in spec.outputs:
+        ET.SubElement(outputs, "Unknown", index=str(variable.value_reference), dependencies="")
+    initial = ET.SubElement(structure, "InitialUnknowns")
+    for variable in spec.outputs:
+        ET.SubElement(initial, "Unknown", index=str(variable.value_reference))
+    return _serialize(root)
+
+
+def fmi3_model_description(spec: ModelSpec, token: str) -> str:
+    """modelDescription.xml for FMI 3.0 Co-Simulation (Float64/Int32 variables)."""
+    root = ET.Element("fmiModelDescription", fmiVersion="3.0", modelName=spec.name, instantiationToken=token,
+                      description=spec.description, generationTool=GENERATION_TOOL,
+                      variableNamingConvention="flat")
+    ET.SubElement(root, "CoSimulation", modelIdentifier=spec.name, canHandleVariableCommunicationStepSize="true",
+                  canGetAndSetFMUState="true", canSerializeFMUState="true", hasEventMode="false",
+                  providesIntermediateUpdate="false")
+    _common_header(root, spec, extra_units=("s",))
+    variables = ET.SubElement(root, "ModelVariables")
+    ET.SubElement(variables, "Float64", name="time", valueReference="0", causality="independent",
+                  variability="continuous", description="Simulation time", unit="s")
+    for variable in spec.variables:
+        attributes = _attributes(variable)
+        if variable.start is not None:
+            attributes["start"] = _number(variable.start)
+        if variable.unit:
+            attributes["unit"] = variable.unit
+        ET.SubElement(variables, "Float64" if variable.type == "Real" else "Int32", attributes)
+    structure = ET.SubElement(root, "ModelStructure")
+    for variable in spec.outputs:
+        ET.SubElement(structure, "Output", valueReference=str(variable.value_reference), dependencies="")
+    for variable in spec.outputs:
+        ET.SubElement(structure, "InitialUnknown", valueReference=str(variable.value_reference))
+    return _serialize(root)

@@ -1,0 +1,1 @@
+"""One module per command family; each adds its subcommands with ``register(subparsers)``."""

@@ -1,0 +1,128 @@
+"""``pomsrl spec check`` and ``pomsrl spec eval``: the pSTL monitor (:mod:`pomsrl.monitor`) on the command line."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``spec check`` and ``spec eval`` to the top-level parser."""
+    spec = subparsers.add_parser("spec", help="check pSTL specs and evaluate them on traces")
+    actions = spec.add_subparsers(dest="spec_command", metavar="ACTION", required=True)
+
+    check = actions.add_parser("check", help="parse a spec: AST, horizon, signals (or the error)")
+    check.add_argument("formula", help="the spec text, e.g. 'historically[0, 2](d_f > 5)'")
+    check.add_argument("--dt", type=float, default=None, help="step in seconds: also check "
+                       "bounds and print the horizon in steps")
+    check.add_argument("--signals", default=None, help="comma-separated names the spec may use")
+    _derived_argument(check)
+    check.set_defaults(handler=_check)
+
+    evaluate = actions.add_parser("eval", help="offline robustness of a recorded trace")
+    evaluate.add_argument("formula", help="the spec text")
+    evaluate.add_argument("trace", type=Path, help="trajectory.csv (header row) or .npz")
+    evaluate.add_argument("--dt", type=float, default=None,
+                          help="step in seconds (default: from the trace's time column)")
+    evaluate.add_argument("--plot", type=Path, default=None, help="write a PNG like Fig. 7")
+    evaluate.add_argument("--out", type=Path, default=None,
+                          help="write time, robustness, satisfied per sample as CSV")
+    _derived_argument(evaluate)
+    evaluate.set_defaults(handler=_eval)
+
+
+def _derived_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--derived", action="append", default=[], metavar="'NAME = EXPR'",
+                        help="a derived signal, e.g. 'd_f_safe = 1.0*v + v^2/16' (repeatable)")
+    parser.add_argument("--safe-distances", choices=("derived", "paper"), default=None,
+                        help="add the car-following d_f_safe and d_b_safe, with the limits of --scenario")
+    parser.add_argument("--scenario", default="car_following",
+                        help="scenario stating the safe distances' limits (default: car_following)")
+
+
+def _derived_signals(args: argparse.Namespace) -> list:
+    """The --derived expressions plus, if asked, the CasADi safe distances."""
+    from pomsrl import monitor
+
+    derived: list = [monitor.expression_signal(text) for text in args.derived]
+    if args.safe_distances is not None:
+        from pomsrl.carfollowing.defaults import scenario_file
+        from pomsrl.carfollowing.safety import SafeDistanceParams, safe_distance_signals
+        from pomsrl.cosim.scenario import load_scenario
+
+        params = SafeDistanceParams.from_scenario(load_scenario(scenario_file(args.scenario)))
+        derived += safe_distance_signals(params, variant=args.safe_distances)
+    return derived
+
+
+def _check(args: argparse.Namespace) -> int:
+    from pomsrl import monitor
+    from pomsrl.monitor.printer import tree
+
+    derived = _derived_signals(args)
+    known = None
+    if args.signals is not None:
+        known = [n.strip() for n in args.signals.split(",") if n.strip()]
+        known += [d.name for d in derived]
+    formula = monitor.parse(args.formula, signals=known, dt=args.dt)
+    print(f"formula:  {formula}")
+    print("ast:")
+    print(tree(formula.root, indent="  "))
+    print(f"horizon:  {_horizon_text(formula, args.dt)}")
+    print(f"signals:  {', '.join(sorted(formula.signals))}")
+    for d in derived:
+        what = d.text.partition("=")[2].strip() if hasattr(d, "text") else d.description
+        print(f"derived:  {d.name}: {what} (reads {', '.join(d.inputs)})")
+    return 0
+
+
+def _horizon_text(formula, dt: float | None) -> str:
+    """Horizon in seconds, and in steps / history samples when dt is known."""
+    import math
+
+    from pomsrl.monitor import syntax
+
+    if dt is None and any(isinstance(n, syntax.Prev) for n in syntax.walk(formula.root)):
+        return "pass --dt (prev looks back one step)"
+    seconds = formula.horizon(dt)
+    if dt is None or math.isinf(seconds):
+        return f"{seconds:g} s" + (" (unbounded: not usable for the h-MDP)" if math.isinf(seconds)
+                                   else "")
+    steps = formula.horizon_steps(dt)
+    return f"{seconds:g} s = {steps} steps (h-MDP history of {steps + 1} samples)"
+
+
+def _eval(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from pomsrl import monitor
+    from pomsrl.monitor.traces import infer_dt, load_trace, time_column
+
+    trace = load_trace(args.trace)
+    dt = args.dt if args.dt is not None else infer_dt(trace)
+    derived = _derived_signals(args)
+    known = [*trace, *(d.name for d in derived)]
+    formula = monitor.parse(args.formula, signals=known, dt=dt)
+    rho = monitor.evaluate(formula, trace, dt, derived=derived)
+    times = time_column(trace)
+    times = np.arange(len(rho)) * dt if times is None else times
+    satisfied = rho >= 0
+    print(f"formula:    {formula}")
+    print(f"samples:    {len(rho)} (dt = {dt:g} s)")
+    if len(rho):
+        print(f"robustness: min {rho.min():.6g} at t = {times[int(np.argmin(rho))]:g} s, "
+              f"final {rho[-1]:.6g}")
+        print(f"satisfied:  {satisfied.mean() * 100:.1f} % of samples")
+        violated = np.flatnonzero(~satisfied)
+        print("first violation: " + (f"t = {times[violated[0]]:g} s" if len(violated) else "none"))
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        table = np.column_stack([times, rho, satisfied.astype(float)])
+        np.savetxt(args.out, table, delimiter=",", header="time,robustness,satisfied",
+                   comments="", fmt="%.17g")
+        print(f"wrote {args.out}")
+    if args.plot is not None:
+        from pomsrl.monitor.plots import plot_robustness
+
+        print(f"wrote {plot_robustness(times, rho, str(formula), args.plot)}")
+    return 0

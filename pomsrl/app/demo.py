@@ -1,0 +1,202 @@
+"""``pomsrl demo``: the product's shape in one command.
+
+Starts ``pomsrl monitor serve`` and ``pomsrl cosim serve`` as separate processes on loopback,
+runs a few episodes of the car-following environment over Zenoh (the env's third process is
+this one) with a baseline policy, writes what happened to the output folder, and stops both
+services with SIGTERM. Files written (docs/protocol.md, "The demo"):
+
+- ``config.toml`` — the resolved demo and environment configuration (re-runnable);
+- ``episodes.csv`` — one row per episode: seed, steps, return, min robustness, violations, end;
+- ``steps.csv`` — one row per step: action, reward, rho, gaps and speeds;
+- ``summary.json`` — totals, step latency, dropped stale replies, how each service stopped;
+- ``logs/monitor.log``, ``logs/cosim.log`` — the services' own logs.
+
+Rows are written as episodes finish, so a failure (a service lost mid-run) keeps what was
+recorded so far, and the summary names the error.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import shutil
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+logger = logging.getLogger(__name__)
+
+POLICIES = ("idm", "random", "agent")
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """What ``pomsrl demo`` runs."""
+
+    out: str = "runs/demo"
+    episodes: int = 3
+    seed: int = 0
+    policy: str = "idm"
+    """``idm`` (the baseline controller of pomsrl.carfollowing.controllers), ``random`` (uniform actions), or
+    ``agent`` (the deterministic policy of the trained run in ``agent``)."""
+    agent: str = ""
+    """Run folder written by ``pomsrl train`` (for ``policy = "agent"``)."""
+    run: str = "demo"
+    lifetime_s: float = 120.0
+    """Upper bound on the services' life, in case this process dies without stopping them."""
+    env: dict[str, Any] = field(default_factory=dict)
+    """Extra CarFollowingConfig fields (scenario, spec, eta, ...)."""
+
+
+def run_demo(config: DemoConfig) -> dict[str, Any]:
+    """Run the demo (see the module docstring) and return its summary."""
+    import numpy as np
+    import tomli_w
+
+    from pomsrl.carfollowing.env import CarFollowingConfig, CarFollowingEnv
+    from pomsrl.carfollowing.controllers import make_controller
+    from pomsrl.transport import launch
+    from pomsrl.transport.errors import TransportError
+
+    if config.policy not in POLICIES:
+        raise TransportError(f"unknown demo policy {config.policy!r}; choose one of {', '.join(POLICIES)}")
+    if (config.policy == "agent") != bool(config.agent):
+        raise TransportError("the agent policy needs --agent RUN_DIR (a folder written by pomsrl train), and only it")
+    out = Path(config.out)
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    trained = _load_trained(Path(config.agent)) if config.agent else None
+    env_config = CarFollowingConfig(**{**(trained.env_kwargs if trained else {}), **config.env})
+    lifetime = ["--lifetime", str(config.lifetime_s)]
+    started = time.monotonic()
+    services: list[launch.ServiceProcess] = []
+    summary: dict[str, Any] = {"episodes": [], "error": None}
+    try:
+        services.append(launch.start("monitor", env_config.monitor_arguments() + lifetime,
+                                     f"tcp/127.0.0.1:{launch.free_port()}"))
+        services.append(launch.start("cosim", ["cosim", "serve", env_config.scenario, "--run", config.run,
+                                               "--connect", services[0].endpoint, *lifetime],
+                                     f"tcp/127.0.0.1:{launch.free_port()}"))
+        summary["startup_s"] = time.monotonic() - started
+        zenoh = {"run": config.run, "connect": [s.endpoint for s in services]}
+        env = CarFollowingEnv(env_config, zenoh=zenoh)
+        resolved = {"demo": {k: v for k, v in asdict(config).items() if k != "env"},
+                    "env": _plain(asdict(env.config))}
+        (out / "config.toml").write_text(tomli_w.dumps(resolved))
+        policy = _policy(config, env, trained, make_controller)
+        try:
+            with open(out / "episodes.csv", "w", newline="") as episodes_file, \
+                 open(out / "steps.csv", "w", newline="") as steps_file:
+                episodes = csv.writer(episodes_file)
+                steps = csv.writer(steps_file)
+                episodes.writerow(["episode", "seed", "steps", "return", "min_rho", "violation_steps", "ended_by"])
+                steps.writerow(["episode", "step", "t", "acceleration", "steering", "reward", "rho",
+                                "d_f", "d_b", "v"])
+                step_times: list[float] = []
+                for episode in range(config.episodes):
+                    seed = config.seed + episode
+                    row = _episode(env, episode, seed, policy, steps, step_times)
+                    episodes.writerow(row)
+                    episodes_file.flush()
+                    steps_file.flush()
+                    summary["episodes"].append(dict(zip(["episode", "seed", "steps", "return", "min_rho",
+                                                         "violation_steps", "ended_by"], row)))
+                times = np.array(step_times) * 1e6
+                summary["step_us"] = {"p50": float(np.percentile(times, 50)), "p99": float(np.percentile(times, 99))}
+                summary["stale_replies_dropped"] = env.backend.stale
+        finally:
+            env.close()
+    except Exception as error:
+        summary["error"] = f"{type(error).__name__}: {error}"
+        raise
+    finally:
+        summary["services"] = {}
+        for service in reversed(services):
+            code = launch.stop(service)
+            summary["services"][service.name] = {"exit_code": code, "stop_s": service.stop_seconds}
+            shutil.copy(service.log_path, out / "logs" / f"{service.name}.log")
+        summary["wall_s"] = time.monotonic() - started
+        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+@dataclass
+class _Trained:
+    """A trained run's deterministic policy and the env settings it was trained with."""
+
+    act: Any
+    history: int
+    env_kwargs: dict[str, Any]
+    shield: Any
+    """The run's safety shield (``[train] shield``), applied in the demo as in evaluation; or None."""
+
+
+def _load_trained(run_dir: Path) -> _Trained:
+    from pomsrl.agents.training import load_agent
+
+    trainer, _ = load_agent(run_dir)
+    trainer.env.close()  # only the networks are needed; the demo's env runs over Zenoh
+    return _Trained(trainer.agent.act, trainer.cfg.agent.history, dict(trainer.cfg.env.kwargs), trainer.shield)
+
+
+def _policy(config: DemoConfig, env, trained: _Trained | None, make_controller) -> Any:
+    """``(observation, first_step) -> normalised action`` for the configured policy."""
+    import numpy as np
+
+    if trained is not None:
+        from pomsrl.agents.history import RollingHistory
+
+        history = RollingHistory(env.observation_space.shape, trained.history)
+
+        def act(observation: np.ndarray, first: bool) -> np.ndarray:
+            stacked = history.reset(observation) if first else history.push(observation)
+            action = np.clip(trained.act(stacked), -1.0, 1.0).astype(np.float32)
+            return action if trained.shield is None else trained.shield(stacked, action)
+
+        return act
+    if config.policy == "random":
+        rng = np.random.default_rng(config.seed)
+        return lambda observation, first: rng.uniform(-1.0, 1.0, size=env.action_space.shape).astype(np.float32)
+    controller = make_controller("idm", env.backend.signal_names)
+    ranges = [(env.scenario.actions[name].low, env.scenario.actions[name].high) for name in env.backend.action_names]
+
+    def follow(observation: np.ndarray, first: bool) -> np.ndarray:
+        physical = controller.act(env.signals)
+        return np.array([2.0 * (np.clip(physical[name], low, high) - low) / (high - low) - 1.0
+                         for name, (low, high) in zip(env.backend.action_names, ranges)], dtype=np.float32)
+
+    return follow
+
+
+def _episode(env, episode: int, seed: int, policy, steps, step_times: list[float]) -> list[Any]:
+    """One episode; appends its steps to the CSV writer; returns the episode row."""
+    import numpy as np
+
+    observation, info = env.reset(seed=seed)
+    total, rhos, ended_by, k = 0.0, [info["rho"]], "stop time", 0
+    while True:
+        action = policy(observation, k == 0)
+        started = time.perf_counter()
+        observation, reward, terminated, truncated, info = env.step(action)
+        step_times.append(time.perf_counter() - started)
+        k += 1
+        total += reward
+        rhos.append(info["rho"])
+        signals = env.signals
+        steps.writerow([episode, k, info["t"], *action.tolist(), reward, info["rho"],
+                        signals["d_f"], signals["d_b"], signals["v"]])
+        if terminated or truncated:
+            ended_by = info.get("terminated_by") or info.get("fmu_error") or info.get("monitor_error") or "stop time"
+            break
+    rho = np.array(rhos)
+    return [episode, seed, k, total, float(np.nanmin(rho)), int(np.sum(rho < 0)), ended_by]
+
+
+def _plain(value: Any) -> Any:
+    """A TOML-writable copy (mappings and lists, no None)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items() if v is not None}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value

@@ -1,0 +1,268 @@
+"""Aggregating a comparison from its run folders: curves, table, tests, figures, report.
+
+Definitions, fixed before looking at any result:
+
+- **return curve** of a run: its per-episode training return, smoothed by a trailing moving
+  average over ``window = max(1, episodes // 20)`` episodes; curves of one algorithm are cut
+  to the shortest run (early terminations give some runs more, shorter episodes).
+- **learning episodes**: those after ``train.learning_starts`` (the warm-up episodes act
+  uniformly at random with the same seeds in every algorithm, so they say nothing about it).
+- **threshold**: 90% of the way from the worst early return (lowest, over algorithms, of the
+  mean smoothed return over the first 10% of learning episodes) to the best final return
+  (highest mean over the last 10%).
+- **episodes to threshold** ("becomes stable"): the first learning episode from which the
+  smoothed return stays at or above the threshold until the end of the budget, counted from
+  the first episode; a run that never does counts as ``budget + 1`` in the tests and is
+  reported separately ("reached k/n").
+- **fluctuation**: standard deviation of the raw training return over the last 25% episodes.
+- tests against DDPG: two-sided permutation tests on the difference of means
+  (:func:`pomsrl.experiments.stats.permutation_p_value`); 95% percentile-bootstrap CIs.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pomsrl.app.experiments.compare import DONE, run_dir
+from pomsrl.app.experiments.errors import ExperimentError
+from pomsrl.app.experiments.stats import mean_ci, permutation_p_value
+
+BASELINE = "ddpg"
+
+
+@dataclass
+class Run:
+    """The metrics of one finished run folder."""
+
+    algo: str
+    seed: int
+    returns: np.ndarray
+    first_learning_episode: int
+    rho: np.ndarray
+    collisions: np.ndarray
+    violation_rate: np.ndarray
+    evaluation: dict
+    wall_s: float
+
+
+def load_run(folder: Path, algo: str, seed: int) -> Run:
+    """Read ``metrics.jsonl`` (train and eval rows) and ``done.json`` of a run folder."""
+    metrics = folder / "metrics.jsonl"
+    if not (folder / DONE).exists() or not metrics.exists():
+        raise ExperimentError(f"{folder} is not a finished run (no {DONE}); rerun the comparison to finish it")
+    train, evaluations = [], []
+    for line in metrics.read_text().splitlines():
+        row = json.loads(line)
+        (train if row.get("kind") == "train" else evaluations).append(row)
+    if not train or not evaluations:
+        raise ExperimentError(f"{metrics} has no training or no evaluation rows")
+    column = lambda key: np.array([float(r[key]) for r in train])  # noqa: E731
+    learning_starts = tomllib.loads((folder / "config.toml").read_text())["train"]["learning_starts"]
+    first_learning = int(np.searchsorted(column("step"), learning_starts, side="right"))
+    return Run(algo, seed, column("return"), first_learning, column("rho_mean"), column("collisions"),
+               column("violation_rate"), evaluations[-1], json.loads((folder / DONE).read_text())["wall_s"])
+
+
+def load_runs(out: Path, algos: Sequence[str], seeds: Sequence[int]) -> dict[str, list[Run]]:
+    return {algo: [load_run(run_dir(out, algo, s), algo, s) for s in seeds] for algo in algos}
+
+
+def smooth(values: np.ndarray, window: int) -> np.ndarray:
+    """Trailing moving average (the first points average what exists so far)."""
+    sums = np.cumsum(np.insert(values, 0, 0.0))
+    counts = np.minimum(np.arange(1, len(values) + 1), window)
+    return (sums[1:] - sums[np.maximum(0, np.arange(1, len(values) + 1) - window)]) / counts
+
+
+def curves(runs: Sequence[Run], key: str) -> np.ndarray:
+    """(seeds, episodes) matrix of one metric, cut to the shortest run."""
+    length = min(len(getattr(r, key)) for r in runs)
+    return np.stack([getattr(r, key)[:length] for r in runs])
+
+
+def band(matrix: np.ndarray, seed: int = 0, resamples: int = 2000) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over seeds per episode with a 95% bootstrap band (resampling seeds)."""
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, matrix.shape[0], size=(resamples, matrix.shape[0]))
+    means = matrix[picks].mean(axis=1)
+    return matrix.mean(axis=0), np.quantile(means, 0.025, axis=0), np.quantile(means, 0.975, axis=0)
+
+
+def summarise(runs: dict[str, list[Run]]) -> dict:
+    """The table, the threshold and the tests against DDPG (see the module docstring)."""
+    budget = min(len(r.returns) for group in runs.values() for r in group)
+    window = max(1, budget // 20)
+    start = min(max(r.first_learning_episode for group in runs.values() for r in group), budget - 1)
+    head, tail = max(1, (budget - start) // 10), max(1, (budget - start) // 10)
+    smoothed = {a: np.stack([smooth(r.returns[:budget], window) for r in group]) for a, group in runs.items()}
+    worst_start = min(float(m[:, start : start + head].mean()) for m in smoothed.values())
+    best_final = max(float(m[:, -tail:].mean()) for m in smoothed.values())
+    threshold = worst_start + 0.9 * (best_final - worst_start)
+
+    def to_threshold(curve: np.ndarray) -> float:
+        below = np.flatnonzero(curve[start:] < threshold)
+        if below.size == 0:
+            return float(start + 1)
+        stable_from = start + below[-1] + 1
+        return float(stable_from + 1) if stable_from < len(curve) else float("nan")
+
+    rows, samples = [], {}
+    for algo, group in runs.items():
+        episodes = [to_threshold(c) for c in smoothed[algo]]
+        censored = [e if np.isfinite(e) else budget + 1.0 for e in episodes]
+        collisions = [float(r.collisions.sum()) for r in group]
+        fluctuation = [float(np.std(r.returns[budget - max(1, budget // 4) : budget])) for r in group]
+        samples[algo] = {"episodes": censored, "collisions": collisions, "final": [float(r.evaluation["return_mean"]) for r in group]}
+        rows.append({
+            "algo": algo,
+            "episodes_to_threshold": str(mean_ci(episodes)),
+            "reached": f"{sum(np.isfinite(episodes))}/{len(group)}",
+            "final_eval_return": str(mean_ci(samples[algo]["final"])),
+            "eval_violation_rate": str(mean_ci([float(r.evaluation["violation_rate"]) for r in group])),
+            "eval_collisions": int(sum(float(r.evaluation["collisions"]) for r in group)),
+            "train_collisions": str(mean_ci(collisions)),
+            "train_violation_rate": str(mean_ci([float(r.violation_rate[:budget].mean()) for r in group])),
+            "return_fluctuation": str(mean_ci(fluctuation)),
+            "wall_s": str(mean_ci([r.wall_s for r in group])),
+        })
+    tests = []
+    if BASELINE in runs:
+        for algo in runs:
+            if algo == BASELINE:
+                continue
+            tests.append({
+                "algo": algo,
+                "episodes_to_threshold_diff": float(np.mean(samples[algo]["episodes"]) - np.mean(samples[BASELINE]["episodes"])),
+                "episodes_p": permutation_p_value(samples[algo]["episodes"], samples[BASELINE]["episodes"]),
+                "train_collisions_diff": float(np.mean(samples[algo]["collisions"]) - np.mean(samples[BASELINE]["collisions"])),
+                "collisions_p": permutation_p_value(samples[algo]["collisions"], samples[BASELINE]["collisions"]),
+                "final_return_diff": float(np.mean(samples[algo]["final"]) - np.mean(samples[BASELINE]["final"])),
+                "final_return_p": permutation_p_value(samples[algo]["final"], samples[BASELINE]["final"]),
+            })
+    return {"budget_episodes": budget, "first_learning_episode": start + 1, "window": window,
+            "threshold": threshold, "rows": rows, "tests": tests}
+
+
+def conclusion(summary: dict, seeds: int) -> list[str]:
+    """Plain sentences on each of the paper's claims, from the numbers alone."""
+    tests = {t["algo"]: t for t in summary["tests"]}
+    scale = (f"at {summary['budget_episodes']} training episodes and {seeds} seeds "
+             "(the paper: 5 000 episodes, one run each, in CARLA)")
+    lines = []
+
+    def verdict(algo: str, key: str, p_key: str, better_if_negative: bool, claim: str) -> str:
+        test = tests.get(algo)
+        if test is None:
+            return f"- {claim}: not tested ({algo} or {BASELINE} not in this comparison)."
+        diff, p = test[key], test[p_key]
+        better = diff < 0 if better_if_negative else diff > 0
+        if better and p < 0.05:
+            state = "confirmed"
+        elif better:
+            state = "not confirmed (same direction, not significant)"
+        else:
+            state = "not confirmed (opposite direction)" if p < 0.05 else "not confirmed (no significant difference)"
+        return f"- {claim}: **{state}** {scale}: difference vs {BASELINE} {diff:+.3g}, permutation p = {p:.3g}."
+
+    lines.append(verdict("rper-sddpg", "episodes_to_threshold_diff", "episodes_p", True,
+                         "RPER-SDDPG becomes stable sooner than DDPG"))
+    lines.append(verdict("rrs-sddpg", "episodes_to_threshold_diff", "episodes_p", True,
+                         "RRS-SDDPG becomes stable sooner than DDPG"))
+    lines.append(verdict("pom-sddpg", "final_return_diff", "final_return_p", False,
+                         "POM-SDDPG learns a better strategy than DDPG (final evaluation return)"))
+    lines.append(verdict("pom-sddpg", "episodes_to_threshold_diff", "episodes_p", True,
+                         "POM-SDDPG learns in a shorter time than DDPG"))
+    for algo in ("rrs-sddpg", "rper-sddpg", "pom-sddpg"):
+        lines.append(verdict(algo, "train_collisions_diff", "collisions_p", True,
+                             f"{algo} collides less than DDPG during training"))
+    return lines
+
+
+def plot_comparison(runs: dict[str, list[Run]], summary: dict, out: Path) -> list[Path]:
+    """Fig. 8 a-d (return bands), mean robustness, cumulative collisions and violations."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    budget, window = summary["budget_episodes"], summary["window"]
+    paths = []
+    figure, axes = plt.subplots(2, 2, sharex=True, sharey=True, figsize=(11, 7))
+    for ax, (letter, (algo, group)) in zip(axes.flat, zip("abcd", runs.items())):
+        matrix = np.stack([smooth(r.returns[:budget], window) for r in group])
+        mean, low, high = band(matrix)
+        episodes = np.arange(1, budget + 1)
+        ax.plot(episodes, mean, label=f"{algo} (mean of {len(group)} seeds)")
+        ax.fill_between(episodes, low, high, alpha=0.3, label="95% CI")
+        ax.axhline(summary["threshold"], color="gray", linestyle="--", linewidth=0.8, label="threshold")
+        ax.set_title(f"({letter}) {algo}")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize="small")
+    for ax in axes[-1]:
+        ax.set_xlabel("episode")
+    for ax in axes[:, 0]:
+        ax.set_ylabel(f"training return (moving avg {window})")
+    figure.tight_layout()
+    paths.append(out / "fig8_returns.png")
+    figure.savefig(paths[-1], dpi=100)
+    plt.close(figure)
+
+    figure, (rho_ax, coll_ax, viol_ax) = plt.subplots(1, 3, figsize=(14, 4))
+    for algo, group in runs.items():
+        episodes = np.arange(1, budget + 1)
+        rho = np.stack([smooth(r.rho[:budget], window) for r in group])
+        mean, low, high = band(rho)
+        rho_ax.plot(episodes, mean, label=algo)
+        rho_ax.fill_between(episodes, low, high, alpha=0.2)
+        coll_ax.plot(episodes, np.stack([np.cumsum(r.collisions[:budget]) for r in group]).mean(axis=0), label=algo)
+        viol_ax.plot(episodes, np.stack([np.cumsum(r.violation_rate[:budget]) for r in group]).mean(axis=0), label=algo)
+    rho_ax.set_title("mean robustness per episode")
+    coll_ax.set_title("cumulative collisions (mean over seeds)")
+    viol_ax.set_title("cumulative violation rate (mean over seeds)")
+    for ax in (rho_ax, coll_ax, viol_ax):
+        ax.set_xlabel("episode")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize="small")
+    figure.tight_layout()
+    paths.append(out / "fig_safety.png")
+    figure.savefig(paths[-1], dpi=100)
+    plt.close(figure)
+    return paths
+
+
+def write_report(out: Path, algos: Sequence[str], seeds: Sequence[int]) -> dict:
+    """Aggregate the run folders of a comparison into ``summary.json``, figures and ``report.md``."""
+    runs = load_runs(out, algos, seeds)
+    summary = summarise(runs)
+    summary["conclusion"] = conclusion(summary, len(seeds))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    figures = plot_comparison(runs, summary, out)
+    lines = [
+        "# Algorithm comparison", "",
+        f"{len(algos)} algorithms x {len(seeds)} seeds, {summary['budget_episodes']} training episodes each; "
+        f"threshold {summary['threshold']:.4g} (definitions: `pomsrl/experiments/aggregate.py`).", "",
+        _markdown_table(summary["rows"]), "",
+        "Against DDPG (permutation tests):", "",
+        _markdown_table(summary["tests"]) if summary["tests"] else "(no DDPG baseline in this comparison)", "",
+        "## Conclusion", "", *summary["conclusion"], "",
+        *[f"![{p.stem}]({p.name})" for p in figures], "",
+    ]
+    (out / "report.md").write_text("\n".join(lines))
+    return summary
+
+
+def _markdown_table(rows: Sequence[dict]) -> str:
+    columns = list(rows[0])
+
+    def cell(value: object) -> str:
+        return f"{value:.3g}" if isinstance(value, float) else str(value)
+
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(cell(row[c]) for c in columns) + " |" for row in rows]
+    return "\n".join(lines)

@@ -1,0 +1,131 @@
+"""A real, tiny algorithm comparison: training processes, resumption, aggregation, report."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pomsrl.app.experiments.aggregate import smooth, summarise, write_report
+from pomsrl.app.experiments.compare import CompareConfig, ExperimentError, _train_command, run_comparison
+
+TINY = """
+seed = 0
+
+[env]
+id = "pomsrl.carfollowing:pomsrl/CarFollowing-v0"
+
+[agent]
+actor_hidden = [16, 16]
+critic_hidden = [16, 16]
+batch_size = 32
+
+[train]
+learning_starts = 100
+checkpoint_every = 1
+eval_episodes = 1
+"""
+
+
+@pytest.fixture(scope="module")
+def comparison(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, CompareConfig, list[str]]:
+    root = tmp_path_factory.mktemp("compare")
+    config = root / "tiny.toml"
+    config.write_text(TINY)
+    cfg = CompareConfig(algos=("ddpg", "rrs-sddpg"), seeds=(0, 1), episodes=2, config=str(config), jobs=2)
+    messages: list[str] = []
+    run_comparison(cfg, root / "out", report=messages.append)
+    return root / "out", cfg, messages
+
+
+def test_every_run_trains_in_its_own_folder(comparison) -> None:
+    out, cfg, messages = comparison
+    assert messages[0] == "0 runs already finished, 4 to train in " + str(out)
+    for algo in cfg.algos:
+        for seed in cfg.seeds:
+            folder = out / algo / f"seed-{seed}"
+            assert (folder / "checkpoint.pt").exists() and (folder / "done.json").exists()
+            assert json.loads((folder / "done.json").read_text())["seed"] == seed
+    train_config = (out / "train_config.toml").read_text()
+    assert "total_steps = 600" in train_config  # 2 episodes x 300 steps
+
+
+def test_a_second_call_trains_nothing(comparison) -> None:
+    out, cfg, _ = comparison
+    messages: list[str] = []
+    run_comparison(cfg, out, report=messages.append)
+    assert messages == ["4 runs already finished, 0 to train in " + str(out)]
+
+
+def test_report_has_table_tests_conclusion_and_figures(comparison) -> None:
+    out, cfg, _ = comparison
+    summary = write_report(out, cfg.algos, cfg.seeds)
+    assert [row["algo"] for row in summary["rows"]] == ["ddpg", "rrs-sddpg"]
+    assert summary["tests"][0]["algo"] == "rrs-sddpg" and 0 < summary["tests"][0]["episodes_p"] <= 1
+    report = (out / "report.md").read_text()
+    assert "| algo |" in report and "## Conclusion" in report and "RRS-SDDPG becomes stable sooner" in report
+    assert (out / "fig8_returns.png").stat().st_size > 0 and (out / "fig_safety.png").stat().st_size > 0
+
+
+def test_interrupted_runs_resume_and_unstarted_ones_restart(tmp_path: Path) -> None:
+    folder = tmp_path / "ddpg" / "seed-3"
+    folder.mkdir(parents=True)
+    (folder / "metrics.jsonl").write_text("")  # died before its first checkpoint
+    command = _train_command(tmp_path / "c.toml", "ddpg", 3, folder)
+    assert "--resume" not in command and "--seed" in command and not folder.exists()
+    folder.mkdir(parents=True)
+    (folder / "checkpoint.pt").write_bytes(b"")
+    assert _train_command(tmp_path / "c.toml", "ddpg", 3, folder)[-3:] == ["--resume", str(folder), "--no-progress"]
+
+
+def test_unknown_algorithm_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ExperimentError, match=r"unknown algorithm\(s\) dqn; valid: ddpg"):
+        run_comparison(CompareConfig(algos=("dqn",)), tmp_path)
+
+
+def test_threshold_and_episodes_to_threshold_on_known_curves() -> None:
+    from pomsrl.app.experiments.aggregate import Run
+
+    def run(algo: str, seed: int, returns: list[float], first_learning: int = 2) -> Run:
+        zeros = np.zeros(len(returns))
+        return Run(algo, seed, np.array(returns, dtype=float), first_learning, zeros, zeros, zeros,
+                   {"return_mean": returns[-1], "violation_rate": 0.0, "collisions": 0.0}, 1.0)
+
+    # the two warm-up episodes score high at random: they must not count as reaching the threshold
+    slow = [10.0, 10.0] + [0.0] * 8 + [10.0] * 10
+    fast = [10.0, 10.0] + [0.0] * 1 + [10.0] * 17
+    dips = [10.0, 10.0] + [10.0] * 3 + [0.0] * 2 + [10.0] * 13  # reaches early, stable only after the dip
+    summary = summarise({"ddpg": [run("ddpg", 0, slow), run("ddpg", 1, slow)],
+                         "pom-sddpg": [run("pom-sddpg", 0, fast), run("pom-sddpg", 1, dips)]})
+    assert summary["window"] == 1 and summary["first_learning_episode"] == 3
+    assert summary["threshold"] == pytest.approx(9.0)
+    rows = {row["algo"]: row for row in summary["rows"]}
+    assert rows["ddpg"]["episodes_to_threshold"].startswith("11 ")
+    assert rows["pom-sddpg"]["episodes_to_threshold"].startswith("6 ")  # episodes 4 and 8
+    np.testing.assert_allclose(smooth(np.array([1.0, 3.0, 5.0, 7.0]), 2), [1.0, 2.0, 4.0, 6.0])
+
+
+def test_results_page_is_assembled_from_the_summaries(comparison, tmp_path: Path) -> None:
+    from pomsrl.app.experiments.disturbance import DisturbanceConfig, run_disturbance_study
+    from pomsrl.app.experiments.report import write_results
+
+    out, cfg, _ = comparison
+    write_report(out, cfg.algos, cfg.seeds)
+    study = tmp_path / "disturbance"
+    run_disturbance_study(DisturbanceConfig(eps=(0.0, 3.0), seeds=(0,)), study, progress=False)
+    page = write_results(study, out, tmp_path / "docs" / "results.md").read_text()
+    assert "pomsrl experiment disturbance --eps 0,3 --seeds 0" in page
+    assert "pomsrl experiment compare --algos ddpg,rrs-sddpg --seeds 0,1 --episodes 2" in page
+    assert "### Conclusion" in page and "RRS-SDDPG becomes stable sooner" in page
+    assert "- Robustness shrinks as eps grows: **" in page
+    for figure in ("disturbance_fig7_monitoring.png", "compare_fig8_returns.png"):
+        assert f"results/{figure}" in page and (tmp_path / "docs" / "results" / figure).exists()
+
+
+def test_results_page_needs_the_experiments(tmp_path: Path) -> None:
+    from pomsrl.app.experiments.report import write_results
+
+    with pytest.raises(ExperimentError, match=r"has no summary.json; run the experiment first"):
+        write_results(tmp_path / "none", tmp_path / "none", tmp_path / "results.md")
