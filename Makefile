@@ -1,22 +1,28 @@
 # The two commands of the README:
 #   make run   set everything up, build the FMUs, train a short pom-sddpg run on the default
 #              scenario, then drive it over the three Zenoh processes (pomsrl demo)
-#   make test  set everything up, build the FMUs, run the test suite
+#   make test  set everything up, build the FMUs, lint and type-check, run the test suite,
+#              then build the wheel and smoke-test it in a fresh venv outside the checkout
 # Both are idempotent: a second call only re-runs what changed.
 PYTHON ?= python3.11
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 OUT    ?= runs/demo
+# mypy cannot follow setuptools' package-dir mapping (pomsrl.cosim lives in cosim/), so it
+# reads the package through a tree of links that has the installed layout.
+TYPECHECK := build/typecheck
 
-.PHONY: run test setup fmus bench clean
+.PHONY: run test setup fmus lint pytest wheel-smoke bench clean
 
 run: setup
 	rm -rf $(OUT)
 	$(BIN)/pomsrl train --config quickstart --out $(OUT)/train
 	$(BIN)/pomsrl demo --agent $(OUT)/train --out $(OUT)/zenoh
 
-test: setup
+test: setup lint pytest wheel-smoke
+
+pytest: setup
 	$(BIN)/python -m pytest -q
 
 setup: $(STAMP) fmus
@@ -29,6 +35,14 @@ $(STAMP): pyproject.toml
 
 fmus: $(STAMP)
 	$(BIN)/pomsrl fmus build
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	rm -rf $(TYPECHECK) && mkdir -p $(TYPECHECK)/pomsrl
+	for entry in pomsrl/*; do ln -s "$(CURDIR)/$$entry" $(TYPECHECK)/pomsrl/; done
+	for package in fmus cosim monitor agents carfollowing; do ln -s "$(CURDIR)/$$package" $(TYPECHECK)/pomsrl/$$package; done
+	cd $(TYPECHECK) && $(CURDIR)/$(BIN)/mypy --config-file $(CURDIR)/pyproject.toml -p pomsrl
 
 bench: setup
 	$(BIN)/python -m benchmarks

@@ -65,6 +65,7 @@ def check_compatible(path: Path, saved: dict[str, Any], current: dict[str, Any])
     ]
     if problems:
         raise CheckpointError(
-            f"checkpoint {path} is incompatible with this run: " + "; ".join(problems)
+            f"checkpoint {path} is incompatible with this run: "
+            + "; ".join(problems)
             + ". Resume with the config the run was started with, or start a new run folder."
         )

@@ -15,13 +15,13 @@ from __future__ import annotations
 import logging
 import math
 import time
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import tomli_w
-import tomllib
 
 from pomsrl.agents.checkpoint import CHECKPOINT_NAME, check_compatible, load_checkpoint, save_checkpoint
 from pomsrl.agents.config import RunConfig, config_from_dict, config_to_dict
@@ -174,7 +174,11 @@ class Trainer:
 
     def _diverged(self, critic_loss: float, actor_loss: float) -> None:
         checkpoint = self.run_dir / CHECKPOINT_NAME
-        kept = f"the last good checkpoint {checkpoint} is kept" if checkpoint.exists() else "no checkpoint had been written yet"
+        kept = (
+            f"the last good checkpoint {checkpoint} is kept"
+            if checkpoint.exists()
+            else "no checkpoint had been written yet"
+        )
         raise TrainingDivergedError(
             f"non-finite loss at update {self.updates} (episode {self.episode}, step {self.step}): "
             f"critic {critic_loss}, actor {actor_loss}. Training stopped; {kept}. Check rewards and "
@@ -252,15 +256,25 @@ class Trainer:
         from tqdm import tqdm
 
         train = self.cfg.train
-        bar = tqdm(total=train.total_steps, initial=min(self.step, train.total_steps), unit="step",
-                   disable=not train.progress, dynamic_ncols=True)
+        bar = tqdm(
+            total=train.total_steps,
+            initial=min(self.step, train.total_steps),
+            unit="step",
+            disable=not train.progress,
+            dynamic_ncols=True,
+        )
         try:
             while self.step < train.total_steps:
                 row = self.run_episode()
                 metrics.write("train", self.step, row)
                 bar.update(min(row["length"], train.total_steps - bar.n))
-                bar.set_postfix(ep=self.episode, ret=f"{row['return']:.1f}", rho=f"{row['rho_mean']:.3g}",
-                                coll=row["collisions"], sps=f"{row['steps_per_s']:.0f}")
+                bar.set_postfix(
+                    ep=self.episode,
+                    ret=f"{row['return']:.1f}",
+                    rho=f"{row['rho_mean']:.3g}",
+                    coll=row["collisions"],
+                    sps=f"{row['steps_per_s']:.0f}",
+                )
                 if train.eval_every and self.episode % train.eval_every == 0:
                     self._evaluate_and_log(metrics)
                 if self.episode % train.checkpoint_every == 0:
@@ -272,15 +286,20 @@ class Trainer:
             self._evaluate_and_log(metrics)
         self.checkpoint()
         metrics.flush()
-        return TrainResult(self.run_dir, self.episode, self.step, self.updates,
-                           self.shield_interventions, self.last_evaluation)
+        return TrainResult(
+            self.run_dir, self.episode, self.step, self.updates, self.shield_interventions, self.last_evaluation
+        )
 
     def _evaluate_and_log(self, metrics: MetricsLog) -> None:
         _, summary = self.evaluate()
         self.last_evaluation = {"episode": self.episode - 1, "step": self.step, **summary}
         metrics.write("eval", self.step, self.last_evaluation)
-        log.info("evaluation after %d episodes: return %.1f ± %.1f", self.episode,
-                 summary["return_mean"], summary["return_std"])
+        log.info(
+            "evaluation after %d episodes: return %.1f ± %.1f",
+            self.episode,
+            summary["return_mean"],
+            summary["return_std"],
+        )
 
 
 def train(cfg: RunConfig, run_dir: str | Path, shield: Shield | None = None) -> TrainResult:

@@ -11,9 +11,7 @@ SKIP = {"report", "__main__"}
 
 
 def main() -> int:
-    names = sorted(
-        m.name for m in pkgutil.iter_modules([str(Path(__file__).parent)]) if m.name not in SKIP
-    )
+    names = sorted(m.name for m in pkgutil.iter_modules([str(Path(__file__).parent)]) if m.name not in SKIP)
     for name in names:
         module = importlib.import_module(f"benchmarks.{name}")
         module.main()

@@ -71,8 +71,12 @@ def time_bare_fmpy(scenario) -> float:
     slaves = []
     for name, instance in scenario.instances.items():
         md = read_model_description(str(instance.fmu))
-        slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(instance.fmu)),
-                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        slave = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=extract(str(instance.fmu)),
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         slave.instantiate()
         slave.setupExperiment(startTime=0.0)
         slave.enterInitializationMode()
@@ -130,13 +134,34 @@ def main() -> None:
     n = len(scenario.instances)
     rows = [
         {"loop": "pomsrl master", "us_per_step": master_wall, "cpu_us_per_step": master_cpu, "vs_master": 1.0},
-        {"loop": "bare fmpy (setReal+doStep+getReal)", "us_per_step": bare, "cpu_us_per_step": "", "vs_master": bare / master_wall},
-        {"loop": "raw C, same .so", "us_per_step": raw if raw is not None else "n/a", "cpu_us_per_step": "",
-         "vs_master": raw / master_wall if raw else "n/a"},
-        {"loop": "master reset (fmi2Reset + start values + init)", "us_per_step": reset_us, "cpu_us_per_step": "", "vs_master": ""},
+        {
+            "loop": "bare fmpy (setReal+doStep+getReal)",
+            "us_per_step": bare,
+            "cpu_us_per_step": "",
+            "vs_master": bare / master_wall,
+        },
+        {
+            "loop": "raw C, same .so",
+            "us_per_step": raw if raw is not None else "n/a",
+            "cpu_us_per_step": "",
+            "vs_master": raw / master_wall if raw else "n/a",
+        },
+        {
+            "loop": "master reset (fmi2Reset + start values + init)",
+            "us_per_step": reset_us,
+            "cpu_us_per_step": "",
+            "vs_master": "",
+        },
     ]
-    write_report("cosim_step", rows, fmus=n, steps=STEPS, resets=RESETS, scenario=str(SCENARIO),
-                 goals={"master_cpu_us_per_step": 10.0, "reset_us": 50.0})
+    write_report(
+        "cosim_step",
+        rows,
+        fmus=n,
+        steps=STEPS,
+        resets=RESETS,
+        scenario=str(SCENARIO),
+        goals={"master_cpu_us_per_step": 10.0, "reset_us": 50.0},
+    )
 
 
 if __name__ == "__main__":

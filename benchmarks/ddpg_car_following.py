@@ -57,8 +57,14 @@ def _training(algo: str, history: int) -> dict[str, float]:
     from pomsrl.agents.config import config_from_dict
     from pomsrl.agents.training import Trainer
 
-    cfg = config_from_dict({"algo": algo, "env": ENV, "agent": {"history": history}, "train": {
-        "total_steps": STEPS, "learning_starts": LEARNING_STARTS, "progress": False}})
+    cfg = config_from_dict(
+        {
+            "algo": algo,
+            "env": ENV,
+            "agent": {"history": history},
+            "train": {"total_steps": STEPS, "learning_starts": LEARNING_STARTS, "progress": False},
+        }
+    )
     with tempfile.TemporaryDirectory() as folder:
         trainer = Trainer(cfg, Path(folder))
         trainer.env = TimedStep(trainer.env)
@@ -70,16 +76,24 @@ def _training(algo: str, history: int) -> dict[str, float]:
             trainer.run_episode()
         elapsed = time.perf_counter() - started
         steps = trainer.step - first
-        return {"train_steps_per_s": steps / elapsed, "env_share": trainer.env.seconds / elapsed,
-                "episodes": float(trainer.episode)}
+        return {
+            "train_steps_per_s": steps / elapsed,
+            "env_share": trainer.env.seconds / elapsed,
+            "episodes": float(trainer.episode),
+        }
 
 
 def main() -> None:
     rows = [{"run": "env only (random actions)", "steps_per_s": _env_steps_per_s(), "env_share": 1.0}]
     for algo, history in (("ddpg", 1), ("pom-sddpg", 41)):
         result = _training(algo, history)
-        rows.append({"run": f"train {algo} (h = {history})", "steps_per_s": result["train_steps_per_s"],
-                     "env_share": result["env_share"]})
+        rows.append(
+            {
+                "run": f"train {algo} (h = {history})",
+                "steps_per_s": result["train_steps_per_s"],
+                "env_share": result["env_share"],
+            }
+        )
     write_report("ddpg_car_following", rows, steps=STEPS, learning_starts=LEARNING_STARTS, env=ENV)
 
 

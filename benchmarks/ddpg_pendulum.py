@@ -53,10 +53,21 @@ def _sb3_steps_per_s(seed: int) -> float:
 
     env = gym.make("Pendulum-v1")
     model = DDPG(
-        "MlpPolicy", env, learning_rate=1e-3, buffer_size=200_000, learning_starts=LEARNING_STARTS,
-        batch_size=256, tau=0.005, gamma=0.98, train_freq=1, gradient_steps=1,
+        "MlpPolicy",
+        env,
+        learning_rate=1e-3,
+        buffer_size=200_000,
+        learning_starts=LEARNING_STARTS,
+        batch_size=256,
+        tau=0.005,
+        gamma=0.98,
+        train_freq=1,
+        gradient_steps=1,
         action_noise=NormalActionNoise(np.zeros(1), 0.1 * np.ones(1)),
-        policy_kwargs={"net_arch": [400, 300]}, seed=seed, device="cpu", verbose=0,
+        policy_kwargs={"net_arch": [400, 300]},
+        seed=seed,
+        device="cpu",
+        verbose=0,
     )
     started = time.perf_counter()
     model.learn(SPEED_STEPS)
@@ -83,9 +94,18 @@ def _quality(seed: int, total_steps: int, learning_starts: int) -> dict[str, flo
 
     folder = Path(tempfile.mkdtemp(prefix="ddpg-pendulum-"))
     try:
-        cfg = config_from_dict({"seed": seed, "train": {
-            "total_steps": total_steps, "learning_starts": learning_starts, "eval_episodes": 10,
-            "checkpoint_every": 100, "progress": False}})
+        cfg = config_from_dict(
+            {
+                "seed": seed,
+                "train": {
+                    "total_steps": total_steps,
+                    "learning_starts": learning_starts,
+                    "eval_episodes": 10,
+                    "checkpoint_every": 100,
+                    "progress": False,
+                },
+            }
+        )
         started = time.perf_counter()
         result = train(cfg, folder / "run")
         return {**result.evaluation, "train_s": time.perf_counter() - started}
@@ -114,9 +134,12 @@ def main(quick: bool = False, speed_only: bool = False) -> None:
         rows.append({"measure": f"eval return after {steps} steps (std)", "value": quality["return_std"]})
         rows.append({"measure": "training wall time (s)", "value": quality["train_s"]})
     write_report(
-        "ddpg_pendulum_speed" if speed_only else "ddpg_pendulum", rows,
-        rounds={"ours": ours, "sb3": theirs}, torch_threads=torch.get_num_threads(),
-        rl_zoo_reference="DDPG Pendulum-v1: -152 +/- 94 after 20k steps", quick=quick,
+        "ddpg_pendulum_speed" if speed_only else "ddpg_pendulum",
+        rows,
+        rounds={"ours": ours, "sb3": theirs},
+        torch_threads=torch.get_num_threads(),
+        rl_zoo_reference="DDPG Pendulum-v1: -152 +/- 94 after 20k steps",
+        quick=quick,
     )
 
 

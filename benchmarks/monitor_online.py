@@ -62,8 +62,7 @@ def _per_sample(run: Callable[[int, int], None], warm: int, count: int, repeats:
     return best * 1e6
 
 
-def _pomsrl_online(samples: list[dict], rounds: int = 7,
-                   count: int = 30_000) -> dict[tuple[str, int], float]:
+def _pomsrl_online(samples: list[dict], rounds: int = 7, count: int = 30_000) -> dict[tuple[str, int], float]:
     """Best us/sample of OnlineMonitor.update for every (spec, T), timed in interleaved rounds.
 
     Round-robin over specs and windows so that load from other processes on this shared
@@ -71,15 +70,14 @@ def _pomsrl_online(samples: list[dict], rounds: int = 7,
     """
     from pomsrl.monitor import OnlineMonitor
 
-    monitors = {(kind, T): OnlineMonitor(SPECS[kind].format(T=T), 1.0)
-                for kind in SPECS for T in WINDOWS}
+    monitors = {(kind, T): OnlineMonitor(SPECS[kind].format(T=T), 1.0) for kind in SPECS for T in WINDOWS}
     warm = 2 * max(WINDOWS) + 100
     for m in monitors.values():
         for sample in samples[:warm]:
             m.update(sample)
     best = {key: np.inf for key in monitors}
     for r in range(rounds):
-        chunk = samples[warm + r * count:warm + (r + 1) * count]
+        chunk = samples[warm + r * count : warm + (r + 1) * count]
         for key, m in monitors.items():
             update = m.update
             began = time.perf_counter()
@@ -139,15 +137,13 @@ def _rtamt(kind: str, T: int, a: np.ndarray, b: np.ndarray, estimate: float | No
     spec.spec = RTAMT[kind].format(T=T)
     spec.parse()
     n = len(a)
-    return _budgeted(lambda k: spec.update(k, [("a", float(a[k % n])), ("b", float(b[k % n]))]),
-                     estimate)
+    return _budgeted(lambda k: spec.update(k, [("a", float(a[k % n])), ("b", float(b[k % n]))]), estimate)
 
 
 def _reelay(kind: str, T: int, samples: list[dict]) -> float:
     import reelay
 
-    m = reelay.discrete_timed_monitor(pattern=REELAY[kind].format(T=T), semantics="robustness",
-                                      condense=False)
+    m = reelay.discrete_timed_monitor(pattern=REELAY[kind].format(T=T), semantics="robustness", condense=False)
     update = m.update
 
     def run(start: int, stop: int) -> None:
@@ -159,24 +155,32 @@ def _reelay(kind: str, T: int, samples: list[dict]) -> float:
 
 def _derived_rows(count: int = 30_000, rounds: int = 5) -> list[dict]:
     """Cost of the default spec (dt = 0.1 s) with its safe distances computed three ways."""
-    from pomsrl.monitor import DEFAULT_SPEC, OnlineMonitor, expression_signal
     from pomsrl.carfollowing.safety import safe_distance_signals
+    from pomsrl.monitor import DEFAULT_SPEC, OnlineMonitor, expression_signal
 
     rng = np.random.default_rng(2)
     n = count
-    columns = {"v": rng.uniform(5, 30, n), "v_f": rng.uniform(5, 30, n),
-               "v_b": rng.uniform(5, 30, n), "d_f": rng.uniform(5, 80, n),
-               "d_b": rng.uniform(5, 80, n)}
+    columns = {
+        "v": rng.uniform(5, 30, n),
+        "v_f": rng.uniform(5, 30, n),
+        "v_b": rng.uniform(5, 30, n),
+        "d_f": rng.uniform(5, 80, n),
+        "d_b": rng.uniform(5, 80, n),
+    }
     columns["d_f_safe"] = columns["v"] + columns["v"] ** 2 / 16
     columns["d_b_safe"] = columns["v_b"] + columns["v_b"] ** 2 / 16
     samples = [{k: float(v[i]) for k, v in columns.items()} for i in range(n)]
     variants = {
         "precomputed d_*_safe in the sample": OnlineMonitor(DEFAULT_SPEC, 0.1),
-        "ExpressionSignal (inlined in the kernel)": OnlineMonitor(DEFAULT_SPEC, 0.1, derived=[
-            expression_signal("d_f_safe = 1.0*v + v^2/16"),
-            expression_signal("d_b_safe = 1.0*v_b + v_b^2/16")]),
-        "monitor.safety compiled C (DerivedSignal)": OnlineMonitor(
-            DEFAULT_SPEC, 0.1, derived=safe_distance_signals()),
+        "ExpressionSignal (inlined in the kernel)": OnlineMonitor(
+            DEFAULT_SPEC,
+            0.1,
+            derived=[
+                expression_signal("d_f_safe = 1.0*v + v^2/16"),
+                expression_signal("d_b_safe = 1.0*v_b + v_b^2/16"),
+            ],
+        ),
+        "monitor.safety compiled C (DerivedSignal)": OnlineMonitor(DEFAULT_SPEC, 0.1, derived=safe_distance_signals()),
     }
     best = {name: np.inf for name in variants}
     for _ in range(rounds):
@@ -206,20 +210,29 @@ def main() -> None:
             estimate = None if rtamt_us is None else rtamt_us * growth
             if rtamt_us is None and estimate is None:
                 estimate = np.inf
-            rows.append({
-                "spec": kind, "T": T,
-                "pomsrl_online_us": online,
-                "vs_T10": online / online_us[kind, WINDOWS[0]],
-                "pomsrl_offline_us": _pomsrl_offline(spec, a, b),
-                f"pomsrl_batch{BATCH}_us": _pomsrl_batch(spec, T),
-                "rtamt_us": "-" if rtamt_us is None else rtamt_us,
-                "reelay_us": _reelay(kind, T, samples),
-            })
+            rows.append(
+                {
+                    "spec": kind,
+                    "T": T,
+                    "pomsrl_online_us": online,
+                    "vs_T10": online / online_us[kind, WINDOWS[0]],
+                    "pomsrl_offline_us": _pomsrl_offline(spec, a, b),
+                    f"pomsrl_batch{BATCH}_us": _pomsrl_batch(spec, T),
+                    "rtamt_us": "-" if rtamt_us is None else rtamt_us,
+                    "reelay_us": _reelay(kind, T, samples),
+                }
+            )
             logging.getLogger(__name__).info("done %s T=%d", kind, T)
-    write_report("monitor_online", rows, budget_s=BUDGET_S, batch=BATCH,
-                 note="microseconds per sample (batch: per monitor-sample); dt = 1, T in samples")
-    write_report("monitor_derived", _derived_rows(),
-                 note="default spec, dt = 0.1 s, microseconds per OnlineMonitor.update")
+    write_report(
+        "monitor_online",
+        rows,
+        budget_s=BUDGET_S,
+        batch=BATCH,
+        note="microseconds per sample (batch: per monitor-sample); dt = 1, T in samples",
+    )
+    write_report(
+        "monitor_derived", _derived_rows(), note="default spec, dt = 0.1 s, microseconds per OnlineMonitor.update"
+    )
 
 
 if __name__ == "__main__":

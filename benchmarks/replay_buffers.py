@@ -13,17 +13,18 @@ import time
 
 import numpy as np
 
+from benchmarks.report import write_report
 from pomsrl.agents.config import ReplayConfig
 from pomsrl.agents.replay import make_buffer
-from benchmarks.report import write_report
 
 STATE, ACTIONS, H, BATCH = 8, 2, 41, 256
 EPISODE = 500  # steps per synthetic episode
 
 
 def _filled(kind: str, n: int):
-    buffer = make_buffer(ReplayConfig(kind=kind, capacity=n + n // EPISODE + 2), (STATE,), ACTIONS, H,
-                         seed=0, beta_steps=10**6)
+    buffer = make_buffer(
+        ReplayConfig(kind=kind, capacity=n + n // EPISODE + 2), (STATE,), ACTIONS, H, seed=0, beta_steps=10**6
+    )
     rng = np.random.default_rng(0)
     states = rng.standard_normal((EPISODE + 1, STATE)).astype(np.float32)
     action = np.zeros(ACTIONS, dtype=np.float32)
@@ -34,7 +35,7 @@ def _filled(kind: str, n: int):
         buffer.add(states[t], action, rewards[t], states[t + 1], False, t == EPISODE - 1, rhos[t])
     add_us = (time.perf_counter() - started) / n * 1e6
     for start in range(0, n, 4096):  # give every transition a real priority
-        slots = buffer.storage.valid_slots()[start:start + 4096]
+        slots = buffer.storage.valid_slots()[start : start + 4096]
         buffer.update_priorities(slots, rng.standard_normal(len(slots)))
     return buffer, add_us
 
@@ -64,15 +65,20 @@ def main() -> None:
             sample_ms = _time(lambda: buffer.sample(BATCH), 50)
             update_ms = _time(sample_and_update, 50) - sample_ms
             row = {
-                "kind": kind, "n": n, "bytes_per_transition": buffer.nbytes() / len(buffer),
-                "MiB_total": buffer.nbytes() / 2**20, "add_us": add_us,
-                "sample_ms": sample_ms, "update_ms": max(update_ms, 0.0),
+                "kind": kind,
+                "n": n,
+                "bytes_per_transition": buffer.nbytes() / len(buffer),
+                "MiB_total": buffer.nbytes() / 2**20,
+                "add_us": add_us,
+                "sample_ms": sample_ms,
+                "update_ms": max(update_ms, 0.0),
                 "resort_ms": _time(buffer.resort, 3) if kind == "rper" else float("nan"),
             }
             rows.append(row)
             del buffer
-    write_report("replay_buffers", rows, state_floats=STATE, history=H, batch=BATCH,
-                 stacked_bytes_per_transition=stacked_bytes)
+    write_report(
+        "replay_buffers", rows, state_floats=STATE, history=H, batch=BATCH, stacked_bytes_per_transition=stacked_bytes
+    )
 
 
 if __name__ == "__main__":

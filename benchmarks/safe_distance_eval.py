@@ -36,13 +36,19 @@ def main() -> None:
     empty = _per_call_us(lambda: None, 200_000)
     rows = [
         {"evaluator": "compiled C, scalar call", "us_per_step": _per_call_us(lambda: fast(23.0, 17.0), 200_000)},
-        {"evaluator": "compiled C, per element of 1e5 batch",
-         "us_per_step": _per_call_us(lambda: fast(v, v_f), 10) / BATCH},
+        {
+            "evaluator": "compiled C, per element of 1e5 batch",
+            "us_per_step": _per_call_us(lambda: fast(v, v_f), 10) / BATCH,
+        },
         {"evaluator": "CasADi Function call", "us_per_step": _per_call_us(lambda: reference(23.0, 17.0), 5_000)},
-        {"evaluator": "numpy closed form, scalar",
-         "us_per_step": _per_call_us(lambda: closed_form_distance(23.0, 17.0, *limits), 5_000)},
-        {"evaluator": "numpy closed form, per element of 1e5 batch",
-         "us_per_step": _per_call_us(lambda: closed_form_distance(v, v_f, *limits), 10) / BATCH},
+        {
+            "evaluator": "numpy closed form, scalar",
+            "us_per_step": _per_call_us(lambda: closed_form_distance(23.0, 17.0, *limits), 5_000),
+        },
+        {
+            "evaluator": "numpy closed form, per element of 1e5 batch",
+            "us_per_step": _per_call_us(lambda: closed_form_distance(v, v_f, *limits), 10) / BATCH,
+        },
     ]
     base = rows[0]["us_per_step"]
     for row in rows:

@@ -36,8 +36,11 @@ ECHO_IN, ECHO_OUT = "pomsrl/bench/0/ping", "pomsrl/bench/0/pong"
 
 def _percentiles(samples_s: list[float]) -> dict[str, float]:
     us = np.array(samples_s) * 1e6
-    return {"p50_us": float(np.percentile(us, 50)), "p99_us": float(np.percentile(us, 99)),
-            "steps_per_s": float(len(us) / (us.sum() / 1e6))}
+    return {
+        "p50_us": float(np.percentile(us, 50)),
+        "p99_us": float(np.percentile(us, 99)),
+        "steps_per_s": float(len(us) / (us.sum() / 1e6)),
+    }
 
 
 def echo(endpoint: str) -> None:
@@ -97,10 +100,17 @@ def batched(config, monitor) -> dict[str, float]:
     from pomsrl.cosim.scenario import load_scenario
     from pomsrl.transport import launch
 
-    cosim = launch.start("cosim", ["cosim", "serve", "--run", "batch", "--envs", str(BATCH), "--lifetime", "600",
-                                   "--connect", monitor.endpoint], f"tcp/127.0.0.1:{launch.free_port()}", verbose=False)
-    client = BatchRemote(RemoteConfig(run="batch", connect=(monitor.endpoint, cosim.endpoint)),
-                         load_scenario(config.scenario), config.monitor_description(load_scenario(config.scenario)))
+    cosim = launch.start(
+        "cosim",
+        ["cosim", "serve", "--run", "batch", "--envs", str(BATCH), "--lifetime", "600", "--connect", monitor.endpoint],
+        f"tcp/127.0.0.1:{launch.free_port()}",
+        verbose=False,
+    )
+    client = BatchRemote(
+        RemoteConfig(run="batch", connect=(monitor.endpoint, cosim.endpoint)),
+        load_scenario(config.scenario),
+        config.monitor_description(load_scenario(config.scenario)),
+    )
     try:
         actions = np.zeros((BATCH, 2))
         samples, episode = [], 0
@@ -126,8 +136,12 @@ def main() -> None:
 
     rows = []
     echo_endpoint = f"tcp/127.0.0.1:{launch.free_port()}"
-    echo_process = subprocess.Popen([sys.executable, "-m", "benchmarks.zenoh_step", "echo", echo_endpoint],
-                                    stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    echo_process = subprocess.Popen(
+        [sys.executable, "-m", "benchmarks.zenoh_step", "echo", echo_endpoint],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         echo_process.stdout.readline()
         rows.append({"case": "zenoh ping-pong (2 processes)", **_percentiles(ping_pong(echo_endpoint))})
@@ -136,10 +150,18 @@ def main() -> None:
         echo_process.wait(5)
 
     config = CarFollowingConfig()
-    monitor = launch.start("monitor", config.monitor_arguments() + ["--lifetime", "600"],
-                           f"tcp/127.0.0.1:{launch.free_port()}", verbose=False)
-    cosim = launch.start("cosim", ["cosim", "serve", "--run", "bench", "--lifetime", "600", "--connect", monitor.endpoint],
-                         f"tcp/127.0.0.1:{launch.free_port()}", verbose=False)
+    monitor = launch.start(
+        "monitor",
+        config.monitor_arguments() + ["--lifetime", "600"],
+        f"tcp/127.0.0.1:{launch.free_port()}",
+        verbose=False,
+    )
+    cosim = launch.start(
+        "cosim",
+        ["cosim", "serve", "--run", "bench", "--lifetime", "600", "--connect", monitor.endpoint],
+        f"tcp/127.0.0.1:{launch.free_port()}",
+        verbose=False,
+    )
     try:
         local = CarFollowingEnv()
         remote = CarFollowingEnv(zenoh={"run": "bench", "connect": [monitor.endpoint, cosim.endpoint]})
@@ -148,6 +170,7 @@ def main() -> None:
             def run(action):
                 _, _, terminated, truncated, _ = env.step(action)
                 return terminated, truncated
+
             return run
 
         def backend_timer(action):
@@ -170,30 +193,52 @@ def main() -> None:
     binary = protocol.encode(message)
     as_json = json.dumps({"episode": 12345, "step": 67, "time": 6.7, "status": 0, "signals": list(signals)}).encode()
     codec = []
-    for name, encode, decode in (("binary", lambda: protocol.encode(message), protocol.decode),
-                                 ("json", lambda: json.dumps({"episode": 12345, "step": 67, "time": 6.7, "status": 0,
-                                                              "signals": list(signals)}).encode(),
-                                  json.loads)):
+    for name, encode, decode in (
+        ("binary", lambda: protocol.encode(message), protocol.decode),
+        (
+            "json",
+            lambda: json.dumps(
+                {"episode": 12345, "step": 67, "time": 6.7, "status": 0, "signals": list(signals)}
+            ).encode(),
+            json.loads,
+        ),
+    ):
         times = []
         for _ in range(5):
             start = time.perf_counter()
             for _ in range(10_000):
                 decode(encode())
             times.append((time.perf_counter() - start) / 10_000)
-        codec.append({"encoding": name, "bytes": len(binary if name == "binary" else as_json),
-                      "encode_decode_us": statistics.median(times) * 1e6})
-    payload = {"action": len(protocol.encode(protocol.Action(1, 1, (0.0, 0.0)))), "step": len(binary),
-               "robustness": len(protocol.encode(protocol.Robustness(1, 1, 0.0)))}
+        codec.append(
+            {
+                "encoding": name,
+                "bytes": len(binary if name == "binary" else as_json),
+                "encode_decode_us": statistics.median(times) * 1e6,
+            }
+        )
+    payload = {
+        "action": len(protocol.encode(protocol.Action(1, 1, (0.0, 0.0)))),
+        "step": len(binary),
+        "robustness": len(protocol.encode(protocol.Robustness(1, 1, 0.0))),
+    }
     ping = rows[0]["p50_us"]
     distributed = rows[2]
-    write_report("zenoh_step", rows, codec=codec, payload_bytes_per_step=payload,
-                 total_bytes_per_step=sum(payload.values()), stale_replies=stale,
-                 distributed_over_ping_pong_p50=distributed["p50_us"] / ping,
-                 backend_over_ping_pong_p50=rows[3]["p50_us"] / ping)
+    write_report(
+        "zenoh_step",
+        rows,
+        codec=codec,
+        payload_bytes_per_step=payload,
+        total_bytes_per_step=sum(payload.values()),
+        stale_replies=stale,
+        distributed_over_ping_pong_p50=distributed["p50_us"] / ping,
+        backend_over_ping_pong_p50=rows[3]["p50_us"] / ping,
+    )
     for row in codec:
         print(f"  {row['encoding']:>6}: {row['bytes']} bytes, encode+decode {row['encode_decode_us']:.2f} us")
-    print(f"  payload per step {payload} = {sum(payload.values())} bytes; "
-          f"p50 over ping-pong: env.step {distributed['p50_us'] / ping:.2f}, backend.step {rows[3]['p50_us'] / ping:.2f}")
+    print(
+        f"  payload per step {payload} = {sum(payload.values())} bytes; "
+        f"p50 over ping-pong: env.step {distributed['p50_us'] / ping:.2f}, backend.step {rows[3]['p50_us'] / ping:.2f}"
+    )
 
 
 if __name__ == "__main__":

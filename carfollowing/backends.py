@@ -79,8 +79,7 @@ class InProcessBackend:
 
     def step(self, action: Sequence[float]) -> Outcome:
         signals = self.sim.step(action)
-        return Outcome(signals, self._robustness(signals), self.sim.time, self.sim.step_index,
-                       self.sim.terminated_by)
+        return Outcome(signals, self._robustness(signals), self.sim.time, self.sim.step_index, self.sim.terminated_by)
 
     def _robustness(self, signals: tuple[float, ...]) -> float:
         return self.monitor.update({name: signals[i] for name, i in zip(self._monitor_signals, self._monitor_index)})

@@ -49,11 +49,11 @@ class IDMController:
 
     def act(self, signals: Mapping[str, float]) -> dict[str, float]:
         v, gap = max(0.0, signals["v"]), max(1e-3, signals["d_f"])
-        interaction = v * (v - signals["v_f"]) / (2.0 * math.sqrt(self.max_acceleration * self.comfortable_deceleration))
-        desired_gap = self.min_gap + max(0.0, v * self.time_headway + interaction)
-        acceleration = self.max_acceleration * (
-            1.0 - (v / self.desired_speed) ** self.delta - (desired_gap / gap) ** 2
+        interaction = (
+            v * (v - signals["v_f"]) / (2.0 * math.sqrt(self.max_acceleration * self.comfortable_deceleration))
         )
+        desired_gap = self.min_gap + max(0.0, v * self.time_headway + interaction)
+        acceleration = self.max_acceleration * (1.0 - (v / self.desired_speed) ** self.delta - (desired_gap / gap) ** 2)
         return {"acceleration": acceleration, "steering": -self.k_lat * signals["lat_offset"]}
 
 

@@ -23,7 +23,6 @@ import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
@@ -103,8 +102,16 @@ class CarFollowingConfig:
 
     def monitor_arguments(self) -> list[str]:
         """``pomsrl monitor serve`` options for a monitor that computes what this config says."""
-        arguments = ["monitor", "serve", "--spec", self.spec, "--scenario", str(self.scenario),
-                     "--safe-distance", self.safe_distance]
+        arguments = [
+            "monitor",
+            "serve",
+            "--spec",
+            self.spec,
+            "--scenario",
+            str(self.scenario),
+            "--safe-distance",
+            self.safe_distance,
+        ]
         for name, value in sorted(self.safe_distance_params.items()):
             arguments += ["--param", f"{name}={float(value)!r}"]
         return arguments
@@ -173,25 +180,45 @@ class CarFollowingEnv(gym.Env):
         except FMUStepError as failure:
             logger.error("episode %s ended by an FMU failure: %s", self.episode_seed, failure)
             observation = self._observation
-            info = {"rho": math.nan, "sat": False, "collision": False, "reward": 0.0,
-                    "fmu_error": str(failure), "t": failure.time}
+            info = {
+                "rho": math.nan,
+                "sat": False,
+                "collision": False,
+                "reward": 0.0,
+                "fmu_error": str(failure),
+                "t": failure.time,
+            }
             return observation, 0.0, True, False, info
         except MonitorUnavailable as lost:
             if not self.backend.waits_for_monitor:
                 raise
             logger.error("episode %s ended: %s", self.episode_seed, lost)
-            info = {"rho": math.nan, "sat": False, "collision": False, "reward": 0.0,
-                    "monitor_error": str(lost), "t": math.nan}
+            info = {
+                "rho": math.nan,
+                "sat": False,
+                "collision": False,
+                "reward": 0.0,
+                "monitor_error": str(lost),
+                "t": math.nan,
+            }
             return self._observation, 0.0, False, True, info
         signals, rho, ended_by = outcome.signals, outcome.rho, outcome.terminated_by
         collided = ended_by is not None and ended_by.startswith("collision")
         # R_c applies to every crash the scenario terminates on: a collision or leaving the road.
         crashed = ended_by is not None
-        reward = car_following_reward(signals[self._speed_index], signals[self._lateral_index], crashed, self.config.reward)
+        reward = car_following_reward(
+            signals[self._speed_index], signals[self._lateral_index], crashed, self.config.reward
+        )
         terminated = ended_by is not None
         truncated = not terminated and outcome.step_index >= self.scenario.steps
-        info = {"rho": rho, "sat": rho >= 0.0, "collision": collided, "reward": reward,
-                "terminated_by": ended_by, "t": outcome.time}
+        info = {
+            "rho": rho,
+            "sat": rho >= 0.0,
+            "collision": collided,
+            "reward": reward,
+            "terminated_by": ended_by,
+            "t": outcome.time,
+        }
         self._observation = self._state(signals)
         return self._observation, float(reward), terminated, truncated, info
 
@@ -223,8 +250,10 @@ class CarFollowingEnv(gym.Env):
 
     def _in_process(self) -> InProcessBackend:
         if not isinstance(self.backend, InProcessBackend):
-            raise AttributeError("this environment steps over Zenoh: the co-simulation and the monitor run in "
-                                 "other processes (use env.signals, info['rho'])")
+            raise AttributeError(
+                "this environment steps over Zenoh: the co-simulation and the monitor run in "
+                "other processes (use env.signals, info['rho'])"
+            )
         return self.backend
 
     # -- helpers ---------------------------------------------------------------------------
@@ -239,7 +268,9 @@ class CarFollowingEnv(gym.Env):
         return self.backend.signal_dict()
 
 
-def _make_config(config: CarFollowingConfig | Mapping[str, Any] | None, overrides: Mapping[str, Any]) -> CarFollowingConfig:
+def _make_config(
+    config: CarFollowingConfig | Mapping[str, Any] | None, overrides: Mapping[str, Any]
+) -> CarFollowingConfig:
     """Accept a config object, a plain mapping (from TOML or ``gymnasium.make`` kwargs), or keywords."""
     from dataclasses import fields, replace
 

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 
-
 PLOT_NAME = "car_following.png"
 CAR_FOLLOWING_SIGNALS = frozenset({"d_f", "d_b", "v"})
 """A scenario with these signals gets this plot from ``pomsrl simulate``; others get the generic one."""

@@ -30,8 +30,7 @@ from pomsrl.carfollowing.backends import Outcome
 from pomsrl.cosim.errors import FMUStepError
 from pomsrl.cosim.scenario import Scenario, StartValue
 from pomsrl.transport import protocol
-from pomsrl.transport.errors import (CosimUnavailable, MonitorUnavailable, ProtocolError, RemoteRefused,
-                                     TransportError)
+from pomsrl.transport.errors import CosimUnavailable, MonitorUnavailable, ProtocolError, RemoteRefused, TransportError
 from pomsrl.transport.keys import MONITOR_TOKENS, Keys
 from pomsrl.transport.session import ZenohSettings, open_session
 
@@ -78,8 +77,11 @@ class RemoteConfig:
 
 def monitor_differences(described: dict[str, Any], expected: dict[str, Any]) -> list[str]:
     """What a monitor's description has other than expected, one phrase per difference."""
-    found = [f"{key} is {described.get(key)!r}, expected {value!r}"
-             for key, value in expected.items() if key != "derived" and described.get(key) != value]
+    found = [
+        f"{key} is {described.get(key)!r}, expected {value!r}"
+        for key, value in expected.items()
+        if key != "derived" and described.get(key) != value
+    ]
     theirs = {signal["name"]: signal for signal in described.get("derived", [])}
     for signal in expected.get("derived", []):
         other = theirs.get(signal["name"])
@@ -141,21 +143,28 @@ class RemoteBackend:
             session.liveliness().declare_subscriber(MONITOR_TOKENS, self._on_monitor_token, history=True),
             session.liveliness().declare_token(keys.agent_token),
         ]
-        self._actions = session.declare_publisher(keys.action, express=True,
-                                                  congestion_control=zenoh.CongestionControl.BLOCK)
+        self._actions = session.declare_publisher(
+            keys.action, express=True, congestion_control=zenoh.CongestionControl.BLOCK
+        )
 
     def _wait_for_peers(self, timeout: float) -> None:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and not (self._cosim_alive and self._monitors):
             time.sleep(0.01)
-        where = f"run {self.keys.run} worker {self.keys.worker} (connect endpoints {list(self.config.connect) or 'none'})"
+        where = (
+            f"run {self.keys.run} worker {self.keys.worker} (connect endpoints {list(self.config.connect) or 'none'})"
+        )
         if not self._cosim_alive:
-            raise CosimUnavailable(f"no cosim process serves {where} after {timeout:g} s: start "
-                                   f"`pomsrl cosim serve SCENARIO --run {self.keys.run} --worker {self.keys.worker}` "
-                                   "and give its endpoint with --connect")
+            raise CosimUnavailable(
+                f"no cosim process serves {where} after {timeout:g} s: start "
+                f"`pomsrl cosim serve SCENARIO --run {self.keys.run} --worker {self.keys.worker}` "
+                "and give its endpoint with --connect"
+            )
         if not self._monitors:
-            raise MonitorUnavailable(f"no monitor process reachable from {where} after {timeout:g} s: "
-                                     "start `pomsrl monitor serve` and give its endpoint with --connect")
+            raise MonitorUnavailable(
+                f"no monitor process reachable from {where} after {timeout:g} s: "
+                "start `pomsrl monitor serve` and give its endpoint with --connect"
+            )
         self._check_monitors()
 
     def _check_monitors(self) -> None:
@@ -169,7 +178,8 @@ class RemoteBackend:
                 raise TransportError(
                     f"the monitor at {reply.ok.key_expr} computes something else than this environment is "
                     f"configured for: {'; '.join(differences)}. Restart the monitor with the same --spec, "
-                    "--scenario, --safe-distance and --param values")
+                    "--scenario, --safe-distance and --param values"
+                )
 
     # -- Zenoh callbacks (Zenoh's threads: decode, match, store; nothing else) ----------------
 
@@ -181,15 +191,23 @@ class RemoteBackend:
             return None
         if (message.episode, message.step) != self._expect:
             self.stale += 1
-            logger.debug("dropped a %s for episode %d step %d (awaiting %s)", type(message).__name__,
-                         message.episode, message.step, self._expect)
+            logger.debug(
+                "dropped a %s for episode %d step %d (awaiting %s)",
+                type(message).__name__,
+                message.episode,
+                message.step,
+                self._expect,
+            )
             return None
         return message
 
     def _on_signals(self, sample) -> None:
         with self._lock:
             message = self._match(sample.payload.to_bytes(), "signals")
-            if isinstance(message, (protocol.EpisodeStart, protocol.StepResult, protocol.BatchStep)) and self._reply is None:
+            if (
+                isinstance(message, (protocol.EpisodeStart, protocol.StepResult, protocol.BatchStep))
+                and self._reply is None
+            ):
                 self._reply = message
                 self._check_done()
 
@@ -231,6 +249,7 @@ class RemoteBackend:
         failed = isinstance(reply, protocol.StepResult) and reply.status is protocol.Status.FAILED
         if failed or self._rho is not None:
             self._done.set()
+
     # -- requests --------------------------------------------------------------------------
 
     def _exchange(self, request: protocol.Message) -> tuple[protocol.EpisodeStart | protocol.StepResult, float]:
@@ -246,23 +265,28 @@ class RemoteBackend:
             with self._lock:
                 self._done.clear()
                 reply, rho, error = self._reply, self._rho, self._error
-                where = f"episode {request.episode} step {request.step} of run {self.keys.run} worker {self.keys.worker}"
+                where = (
+                    f"episode {request.episode} step {request.step} of run {self.keys.run} worker {self.keys.worker}"
+                )
                 if error is not None:
                     if error.source is protocol.Source.MONITOR:
                         raise MonitorUnavailable(f"{where}: {error.text}")
                     if error.text.startswith(protocol.CRASH_REPORT_PREFIX):  # the cosim supervisor's report
                         raise CosimUnavailable(f"{where}: {error.text}")
                     raise RemoteRefused(f"{where}: {error.text}")
-                if reply is not None and (rho is not None or isinstance(reply, protocol.StepResult)
-                                          and reply.status is protocol.Status.FAILED):
+                if reply is not None and (
+                    rho is not None or isinstance(reply, protocol.StepResult) and reply.status is protocol.Status.FAILED
+                ):
                     return reply, rho if rho is not None else float("nan")
                 cosim_gone = reply is None and not self._cosim_alive
             if cosim_gone:
                 raise CosimUnavailable(f"{where}: {self._crash_report()}")
             with self._lock:
                 if rho is None and not self._monitors:
-                    raise MonitorUnavailable(f"{where}: no monitor is alive (its liveliness token disappeared: "
-                                             "killed or stopped) before it answered")
+                    raise MonitorUnavailable(
+                        f"{where}: no monitor is alive (its liveliness token disappeared: "
+                        "killed or stopped) before it answered"
+                    )
                 if not signalled:
                     missing = "the cosim's signals" if reply is None else "the monitor's robustness"
                     error_type = CosimUnavailable if reply is None else MonitorUnavailable
@@ -277,8 +301,7 @@ class RemoteBackend:
             if error is not None and error.text.startswith(protocol.CRASH_REPORT_PREFIX):
                 return error.text
             self._done.wait(0.02)
-        return ("the cosim process is gone (its liveliness token disappeared: crashed or stopped) "
-                "before it answered")
+        return "the cosim process is gone (its liveliness token disappeared: crashed or stopped) before it answered"
 
     def reset(self, seed: int, overrides: Mapping[str, StartValue] | None) -> Outcome:
         self._await_monitor()
@@ -288,9 +311,11 @@ class RemoteBackend:
         if not isinstance(reply, protocol.EpisodeStart):
             raise ProtocolError(f"the cosim answered a RESET with {type(reply).__name__}, expected EPISODE_START")
         if reply.signal_names != self.signal_names:
-            raise TransportError(f"the cosim of run {self.keys.run} worker {self.keys.worker} serves the signals "
-                                 f"{', '.join(reply.signal_names)}, the local scenario has {', '.join(self.signal_names)}: "
-                                 "start both from the same scenario file")
+            raise TransportError(
+                f"the cosim of run {self.keys.run} worker {self.keys.worker} serves the signals "
+                f"{', '.join(reply.signal_names)}, the local scenario has {', '.join(self.signal_names)}: "
+                "start both from the same scenario file"
+            )
         self._signals = reply.signals
         return Outcome(reply.signals, rho, reply.time, 0, None)
 

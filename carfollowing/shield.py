@@ -53,7 +53,7 @@ class CarFollowingShield:
     b_front_max: float
 
     @classmethod
-    def from_env(cls, env: CarFollowingEnv) -> "CarFollowingShield":
+    def from_env(cls, env: CarFollowingEnv) -> CarFollowingShield:
         """Build the shield from an environment's scenario and safe-distance settings."""
         actions = env.scenario.actions
         if "acceleration" not in actions:
@@ -74,7 +74,7 @@ class CarFollowingShield:
         return d_f + front_distance - ego_distance - self.d_f_safe(v_next, v_f_next)
 
     def __call__(self, observation: np.ndarray, action: np.ndarray) -> np.ndarray:
-        state = np.asarray(observation, dtype=np.float64).reshape(-1)[-len(FEATURES):]
+        state = np.asarray(observation, dtype=np.float64).reshape(-1)[-len(FEATURES) :]
         d_f, v, v_f = (state[_INDEX[n]] * _SCALE[n] for n in ("d_f", "v", "v_f"))
         proposed = float(action[self.acceleration_index])
         if self.margin(d_f, v, v_f, proposed) >= 0.0:

@@ -76,7 +76,7 @@ def compile_tuple(sources: Sequence[str], name: str) -> Callable[[Sequence[float
     """
     body = ", ".join(sources) + ("," if len(sources) == 1 else "")
     code = compile(f"lambda v: ({body})", f"<{name}>", "eval")
-    return eval(code, {"__builtins__": {}, **FUNCTIONS})  # noqa: S307 - validated sources only
+    return eval(code, {"__builtins__": {}, **FUNCTIONS})
 
 
 def parse_expression(text: str, *, where: str) -> Expression:
@@ -88,8 +88,7 @@ def parse_expression(text: str, *, where: str) -> Expression:
     except SyntaxError as error:
         column = (error.offset or 1) - 1
         raise ScenarioError(
-            f"{where}: cannot parse expression {text!r}:\n  {text.strip()}\n  {' ' * column}^ "
-            f"{error.msg}"
+            f"{where}: cannot parse expression {text!r}:\n  {text.strip()}\n  {' ' * column}^ {error.msg}"
         ) from None
     references: list[VariableRef] = []
     _check(tree, text, where, references)
@@ -113,8 +112,7 @@ def _check(node: ast.AST, text: str, where: str, references: list[VariableRef]) 
     if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and not node.keywords:
         if node.func.id not in FUNCTIONS:
             raise ScenarioError(
-                f"{where}: unknown function {node.func.id!r} in {text!r}; "
-                f"known: {', '.join(sorted(FUNCTIONS))}"
+                f"{where}: unknown function {node.func.id!r} in {text!r}; known: {', '.join(sorted(FUNCTIONS))}"
             )
         for argument in node.args:
             _check(argument, text, where, references)

@@ -32,8 +32,14 @@ OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
 _REAL_TYPES = {"Real", "Float64"}
-_VALUE_KINDS = {"Real": "real", "Float64": "real", "Integer": "integer", "Int32": "integer",
-                "Enumeration": "integer", "Boolean": "boolean"}
+_VALUE_KINDS = {
+    "Real": "real",
+    "Float64": "real",
+    "Integer": "integer",
+    "Int32": "integer",
+    "Enumeration": "integer",
+    "Boolean": "boolean",
+}
 
 
 def _fmu_log(instance: str, status: int, category: bytes | None, message: bytes | None) -> None:
@@ -116,9 +122,14 @@ class FMUInstance:
         variable = self.variables.get(name)
         if variable is None:
             close = difflib.get_close_matches(name, self.variables, n=3)
-            hint = f"did you mean {', '.join(close)}?" if close else (
-                f"its variables are: {', '.join(sorted(self.variables)[:30])}")
-            raise ScenarioError(f"{where}: FMU {self.path.name} (instance {self.name!r}) has no variable {name!r}; {hint}")
+            hint = (
+                f"did you mean {', '.join(close)}?"
+                if close
+                else (f"its variables are: {', '.join(sorted(self.variables)[:30])}")
+            )
+            raise ScenarioError(
+                f"{where}: FMU {self.path.name} (instance {self.name!r}) has no variable {name!r}; {hint}"
+            )
         return variable
 
     def input_variable(self, name: str, *, where: str) -> Any:
@@ -140,7 +151,10 @@ class FMUInstance:
             logger.warning(
                 "%s: %s.%s is not a declared output (causality %r); reading it anyway, but the FMU "
                 "may not keep it up to date at communication points",
-                where, self.name, name, variable.causality,
+                where,
+                self.name,
+                name,
+                variable.causality,
             )
         return variable
 
@@ -182,8 +196,13 @@ class FMUInstance:
     def hot_calls(self, dt: float) -> HotCalls:
         """The three FMI calls of one step, bound to this instance's pre-allocated arrays."""
         return self._api.hot_calls(
-            dt, self._input_vrs, self._n_inputs, self._input_values,
-            self._output_vrs, self._n_outputs, self._output_target,
+            dt,
+            self._input_vrs,
+            self._n_inputs,
+            self._input_values,
+            self._output_vrs,
+            self._n_outputs,
+            self._output_target,
         )
 
     # -- life cycle -------------------------------------------------------------------------
@@ -314,8 +333,13 @@ class _Fmi2Api:
         self.dll = self.slave.dll
 
     def instantiate(self) -> None:
-        from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
         from fmpy.fmi1 import calloc, free
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
         from fmpy.logging import addLoggerProxy
 
         name = self.fmu.name
@@ -327,7 +351,9 @@ class _Fmi2Api:
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(ctypes.byref(callbacks))
         try:
-            self.slave.instantiate(callbacks=callbacks, loggingOn=logging.getLogger(f"pomsrl.cosim.fmu.{name}").isEnabledFor(logging.DEBUG))
+            self.slave.instantiate(
+                callbacks=callbacks, loggingOn=logging.getLogger(f"pomsrl.cosim.fmu.{name}").isEnabledFor(logging.DEBUG)
+            )
         except Exception as error:
             raise FMULoadError(f"instance {name!r}: fmi2Instantiate failed for {self.fmu.path}: {error}") from error
         self.component = self.slave.component
@@ -337,7 +363,10 @@ class _Fmi2Api:
         dll = self.dll
         self._c = ctypes.c_void_p(self.component)
         self._reset, self._setup = _unchecked(dll.fmi2Reset), _unchecked(dll.fmi2SetupExperiment)
-        self._enter, self._exit = _unchecked(dll.fmi2EnterInitializationMode), _unchecked(dll.fmi2ExitInitializationMode)
+        self._enter, self._exit = (
+            _unchecked(dll.fmi2EnterInitializationMode),
+            _unchecked(dll.fmi2ExitInitializationMode),
+        )
 
     def reset(self) -> int:
         return self._reset(self._c)
@@ -356,7 +385,9 @@ class _Fmi2Api:
 
     def enter_initialization(self, start_time: float, stop_time: float) -> int:
         false, true = ctypes.c_int(0), ctypes.c_int(1)
-        status = self._setup(self._c, false, ctypes.c_double(0.0), ctypes.c_double(start_time), true, ctypes.c_double(stop_time))
+        status = self._setup(
+            self._c, false, ctypes.c_double(0.0), ctypes.c_double(start_time), true, ctypes.c_double(stop_time)
+        )
         if status > WARNING:
             return status
         return self._enter(self._c)
@@ -367,9 +398,12 @@ class _Fmi2Api:
     def hot_calls(self, dt, in_vrs, n_in, in_values, out_vrs, n_out, out_target) -> HotCalls:  # noqa: ANN001
         c, dll = ctypes.c_void_p(self.component), self.dll
         return HotCalls(
-            _unchecked(dll.fmi2SetReal), (c, in_vrs, ctypes.c_size_t(n_in), in_values),
-            _unchecked(dll.fmi2DoStep), [c, ctypes.c_double(0.0), ctypes.c_double(dt), ctypes.c_int(1)],
-            _unchecked(dll.fmi2GetReal), (c, out_vrs, ctypes.c_size_t(n_out), out_target),
+            _unchecked(dll.fmi2SetReal),
+            (c, in_vrs, ctypes.c_size_t(n_in), in_values),
+            _unchecked(dll.fmi2DoStep),
+            [c, ctypes.c_double(0.0), ctypes.c_double(dt), ctypes.c_int(1)],
+            _unchecked(dll.fmi2GetReal),
+            (c, out_vrs, ctypes.c_size_t(n_out), out_target),
             n_out > 0,
         )
 
@@ -408,7 +442,9 @@ class _Fmi3Api:
                 logMessage=lambda env, status, category, message: _fmu_log(name, status, category, message),
             )
         except Exception as error:
-            raise FMULoadError(f"instance {name!r}: fmi3InstantiateCoSimulation failed for {self.fmu.path}: {error}") from error
+            raise FMULoadError(
+                f"instance {name!r}: fmi3InstantiateCoSimulation failed for {self.fmu.path}: {error}"
+            ) from error
         self.component = self.slave.component
 
     def bind_life_cycle(self) -> None:
@@ -416,7 +452,10 @@ class _Fmi3Api:
         dll = self.dll
         self._c = ctypes.c_void_p(self.component)
         self._reset = _unchecked(dll.fmi3Reset)
-        self._enter, self._exit = _unchecked(dll.fmi3EnterInitializationMode), _unchecked(dll.fmi3ExitInitializationMode)
+        self._enter, self._exit = (
+            _unchecked(dll.fmi3EnterInitializationMode),
+            _unchecked(dll.fmi3ExitInitializationMode),
+        )
 
     def reset(self) -> int:
         return self._reset(self._c)
@@ -435,7 +474,9 @@ class _Fmi3Api:
 
     def enter_initialization(self, start_time: float, stop_time: float) -> int:
         false, true = ctypes.c_bool(False), ctypes.c_bool(True)
-        return self._enter(self._c, false, ctypes.c_double(0.0), ctypes.c_double(start_time), true, ctypes.c_double(stop_time))
+        return self._enter(
+            self._c, false, ctypes.c_double(0.0), ctypes.c_double(start_time), true, ctypes.c_double(stop_time)
+        )
 
     def exit_initialization(self) -> int:
         return self._exit(self._c)
@@ -444,10 +485,12 @@ class _Fmi3Api:
         c, dll = ctypes.c_void_p(self.component), self.dll
         flags = [ctypes.byref(f) for f in self._flags]
         return HotCalls(
-            _unchecked(dll.fmi3SetFloat64), (c, in_vrs, ctypes.c_size_t(n_in), in_values, ctypes.c_size_t(n_in)),
+            _unchecked(dll.fmi3SetFloat64),
+            (c, in_vrs, ctypes.c_size_t(n_in), in_values, ctypes.c_size_t(n_in)),
             _unchecked(dll.fmi3DoStep),
             [c, ctypes.c_double(0.0), ctypes.c_double(dt), ctypes.c_bool(True), *flags, ctypes.byref(self._last_time)],
-            _unchecked(dll.fmi3GetFloat64), (c, out_vrs, ctypes.c_size_t(n_out), out_target, ctypes.c_size_t(n_out)),
+            _unchecked(dll.fmi3GetFloat64),
+            (c, out_vrs, ctypes.c_size_t(n_out), out_target, ctypes.c_size_t(n_out)),
             n_out > 0,
         )
 

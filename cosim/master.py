@@ -131,8 +131,16 @@ class CoSimulation:
             inputs = [variable for variable, _ in feeds[name]]
             input_values = instance.bind_io(inputs, read[name], self._values, offsets[name])
             feed = compile_tuple([source for _, source in feeds[name]], f"inputs of {name}") if inputs else None
-            self._plans.append(_StepPlan(name, list(scenario.instances).index(name), feed, input_values,
-                                         len(inputs), instance.hot_calls(self.dt)))
+            self._plans.append(
+                _StepPlan(
+                    name,
+                    list(scenario.instances).index(name),
+                    feed,
+                    input_values,
+                    len(inputs),
+                    instance.hot_calls(self.dt),
+                )
+            )
         self._signal_function = compile_tuple(
             [e.source(slots) for e in scenario.signals.values()] or ["0.0"], "signals"
         )
@@ -143,7 +151,9 @@ class CoSimulation:
 
     # -- episode ---------------------------------------------------------------------------
 
-    def start_values(self, seed: int | None, overrides: Mapping[str, StartValue] | None = None) -> dict[str, dict[str, StartValue]]:
+    def start_values(
+        self, seed: int | None, overrides: Mapping[str, StartValue] | None = None
+    ) -> dict[str, dict[str, StartValue]]:
         """Start values of every instance for an episode: scenario, then randomised, then overrides.
 
         The randomised values are drawn in the order of the ``[randomize]`` table from the
@@ -155,13 +165,17 @@ class CoSimulation:
             state = seed
             for item in self.scenario.randomize:
                 state, unit = splitmix64(state)
-                drawn: StartValue = int(unit * (2**31 - 1)) if item.is_seed else item.low + unit * (item.high - item.low)
+                drawn: StartValue = (
+                    int(unit * (2**31 - 1)) if item.is_seed else item.low + unit * (item.high - item.low)
+                )
                 values[item.target.instance][item.target.variable] = drawn
         for key, value in (overrides or {}).items():
             instance, _, variable = key.partition(".")
             if instance not in values or not variable:
-                raise ScenarioError(f"start value override {key!r}: write it as instance.variable "
-                                    f"with an instance of {', '.join(values)}")
+                raise ScenarioError(
+                    f"start value override {key!r}: write it as instance.variable "
+                    f"with an instance of {', '.join(values)}"
+                )
             values[instance][variable] = value
         return values
 
@@ -278,8 +292,10 @@ class CoSimulation:
     def _fail(self, instance: str, what: str, time: float, status: int | None = None) -> None:
         hint = ""
         if self.step_index == 0 and "doStep" in what:
-            hint = (f"; the FMU may refuse the communication step dt={self.dt:g} s: check its "
-                    "documentation and set [simulation] dt to a step it accepts")
+            hint = (
+                f"; the FMU may refuse the communication step dt={self.dt:g} s: check its "
+                "documentation and set [simulation] dt to a step it accepts"
+            )
         label = f" ({STATUS_NAMES[status]})" if status is not None else ""
         raise StepFailed(
             f"instance {instance!r} ({self.instances[instance].path.name}): {what} failed{label} "
@@ -297,7 +313,13 @@ class CoSimulation:
             for ref in expression.references
             if not math.isfinite(self._values[self._slots[ref]])
         ]
-        instance = culprits[0].split(".")[0] if culprits else expression.references[0].instance if expression.references else "?"
+        instance = (
+            culprits[0].split(".")[0]
+            if culprits
+            else expression.references[0].instance
+            if expression.references
+            else "?"
+        )
         raise NonFiniteSignal(
             f"signal {name!r} = {expression.text} is {signals[self.signal_names.index(name)]!r} at "
             f"t={self.time:g} s (non-finite inputs: {', '.join(culprits) or 'none: the expression itself overflowed'}); "
@@ -381,7 +403,7 @@ def _check_algebraic_loops(scenario: Scenario, instances: Mapping[str, FMUInstan
         if node in done:
             return
         if node in visiting:
-            cycle = visiting[visiting.index(node):] + [node]
+            cycle = visiting[visiting.index(node) :] + [node]
             raise ScenarioError(
                 f"scenario {scenario.name}: algebraic loop {' -> '.join(cycle)}: every link passes "
                 "a value within the same step (direct feedthrough), which a fixed-step master cannot "

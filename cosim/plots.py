@@ -19,8 +19,7 @@ def plot_signals(columns: Mapping[str, np.ndarray], names: Sequence[str], path: 
     import matplotlib.pyplot as plt
 
     shown = list(names)[:MAX_PANELS]
-    figure, axes = plt.subplots(max(1, len(shown)), 1, sharex=True, figsize=(9, 1.6 + 1.4 * len(shown)),
-                                squeeze=False)
+    figure, axes = plt.subplots(max(1, len(shown)), 1, sharex=True, figsize=(9, 1.6 + 1.4 * len(shown)), squeeze=False)
     for axis, name in zip(axes[:, 0], shown):
         axis.plot(columns["time"], columns[name], linewidth=1.0)
         axis.set_ylabel(name)

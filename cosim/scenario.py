@@ -166,8 +166,9 @@ def scenario_from_dict(
 ) -> Scenario:
     """Validate a parsed scenario; relative FMU paths resolve against ``base_dir``."""
     where = str(path) if path else name
-    _check_keys(raw, {"simulation", "instances", "connections", "actions", "signals",
-                      "termination", "randomize"}, where)
+    _check_keys(
+        raw, {"simulation", "instances", "connections", "actions", "signals", "termination", "randomize"}, where
+    )
     simulation = _table(raw, "simulation", where, required=True)
     _check_keys(simulation, {"dt", "stop_time"}, f"{where} [simulation]")
     dt = _positive(simulation, "dt", f"{where} [simulation]", default=0.1)
@@ -196,9 +197,7 @@ def _check_keys(table: Mapping[str, Any], allowed: set[str], where: str) -> None
         if key not in allowed:
             close = difflib.get_close_matches(key, allowed, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ScenarioError(
-                f"{where}: unknown key {key!r}{hint} (allowed: {', '.join(sorted(allowed))})"
-            )
+            raise ScenarioError(f"{where}: unknown key {key!r}{hint} (allowed: {', '.join(sorted(allowed))})")
 
 
 def _table(raw: Mapping[str, Any], key: str, where: str, *, required: bool = False) -> dict:
@@ -229,12 +228,12 @@ def _instances(table: Mapping[str, Any], base_dir: Path, where: str) -> dict[str
             raise ScenarioError(f"{at}: must be a table with an 'fmu' path")
         _check_keys(spec, {"fmu", "parameters"}, at)
         if not isinstance(spec.get("fmu"), str):
-            raise ScenarioError(f"{at}: missing 'fmu' (path to the .fmu file, relative to the scenario, "
-                                "or pomsrl:NAME.fmu for one of pomsrl's own FMUs)")
+            raise ScenarioError(
+                f"{at}: missing 'fmu' (path to the .fmu file, relative to the scenario, "
+                "or pomsrl:NAME.fmu for one of pomsrl's own FMUs)"
+            )
         parameters = spec.get("parameters", {})
-        if not isinstance(parameters, dict) or not all(
-            isinstance(v, (int, float, bool)) for v in parameters.values()
-        ):
+        if not isinstance(parameters, dict) or not all(isinstance(v, (int, float, bool)) for v in parameters.values()):
             raise ScenarioError(f"{at}: 'parameters' must map variable names to numbers or booleans")
         instances[name] = Instance(name, resolve_fmu_location(spec["fmu"], base_dir), dict(parameters))
     if not instances:
@@ -247,8 +246,7 @@ def _adapter(spec: Mapping[str, Any], where: str) -> Adapter:
     if "convert" in spec:
         if spec["convert"] not in UNIT_CONVERSIONS:
             raise ScenarioError(
-                f"{where}: unknown unit conversion {spec['convert']!r}; "
-                f"known: {', '.join(UNIT_CONVERSIONS)}"
+                f"{where}: unknown unit conversion {spec['convert']!r}; known: {', '.join(UNIT_CONVERSIONS)}"
             )
         gain, offset = UNIT_CONVERSIONS[spec["convert"]]
     gain *= float(spec.get("gain", 1.0))
@@ -352,7 +350,7 @@ def _randomizations(table: Mapping[str, Any], where: str) -> list[Randomization]
         elif isinstance(spec, list) and len(spec) == 2 and float(spec[0]) <= float(spec[1]):
             result.append(Randomization(target, float(spec[0]), float(spec[1])))
         else:
-            raise ScenarioError(f"{at}: expected [low, high] or \"seed\", got {spec!r}")
+            raise ScenarioError(f'{at}: expected [low, high] or "seed", got {spec!r}')
     return result
 
 

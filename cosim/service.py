@@ -75,8 +75,10 @@ class CosimService:
             elif isinstance(message, protocol.BatchAction):
                 reply = self.batch.step(message)
             else:
-                raise ProtocolError(f"{type(message).__name__} is not a request the cosim takes "
-                                    "(it takes RESET, ACTION, BATCH_RESET and BATCH_ACTION)")
+                raise ProtocolError(
+                    f"{type(message).__name__} is not a request the cosim takes "
+                    "(it takes RESET, ACTION, BATCH_RESET and BATCH_ACTION)"
+                )
         except (ProtocolError, CosimError) as error:
             self._refuse(key, payload, str(error))
             return
@@ -97,21 +99,26 @@ class CosimService:
         signals = self.sim.reset(message.seed, message.overrides)
         self.episode, self.running = message.episode, True
         logger.info("episode %d (seed %s) started", message.episode, message.seed)
-        return protocol.EpisodeStart(message.episode, self.sim.time, signals, self.sim.signal_names,
-                                     self.sim.dt, self.sim.scenario.steps)
+        return protocol.EpisodeStart(
+            message.episode, self.sim.time, signals, self.sim.signal_names, self.sim.dt, self.sim.scenario.steps
+        )
 
     def _step(self, message: protocol.Action) -> protocol.StepResult:
         expected = self.sim.step_index + 1
         if not self.running or message.episode != self.episode:
             state = f"episode {self.episode} is running" if self.running else "no episode is running"
-            raise ProtocolError(f"action for episode {message.episode} step {message.step}, but {state}: "
-                                "send RESET first")
+            raise ProtocolError(
+                f"action for episode {message.episode} step {message.step}, but {state}: send RESET first"
+            )
         if message.step != expected:
-            raise ProtocolError(f"action for step {message.step} out of order: episode {self.episode} "
-                                f"expects step {expected}")
+            raise ProtocolError(
+                f"action for step {message.step} out of order: episode {self.episode} expects step {expected}"
+            )
         if len(message.values) != len(self.sim.action_names):
-            raise ProtocolError(f"{len(message.values)} action values, the scenario has "
-                                f"{len(self.sim.action_names)} ({', '.join(self.sim.action_names)})")
+            raise ProtocolError(
+                f"{len(message.values)} action values, the scenario has "
+                f"{len(self.sim.action_names)} ({', '.join(self.sim.action_names)})"
+            )
         try:
             signals = self.sim.step(message.values)
         except FMUStepError as failure:
@@ -140,8 +147,10 @@ class _Batch:
 
     def reset(self, message: protocol.BatchReset) -> protocol.BatchStep:
         if len(message.seeds) != len(self.sims):
-            raise ProtocolError(f"BATCH_RESET with {len(message.seeds)} seeds, this worker has {len(self.sims)} "
-                                "environments (pomsrl cosim serve --envs)")
+            raise ProtocolError(
+                f"BATCH_RESET with {len(message.seeds)} seeds, this worker has {len(self.sims)} "
+                "environments (pomsrl cosim serve --envs)"
+            )
         self.episode = None
         for i, (sim, seed) in enumerate(zip(self.sims, message.seeds)):
             self.signals[i] = sim.reset(seed)
@@ -153,10 +162,14 @@ class _Batch:
 
     def step(self, message: protocol.BatchAction) -> protocol.BatchStep:
         if message.episode != self.episode:
-            raise ProtocolError(f"batch action for episode {message.episode}, but the batch runs episode "
-                                f"{self.episode}: send BATCH_RESET first")
+            raise ProtocolError(
+                f"batch action for episode {message.episode}, but the batch runs episode "
+                f"{self.episode}: send BATCH_RESET first"
+            )
         if message.step != self.step_index + 1:
-            raise ProtocolError(f"batch action for step {message.step} out of order: expected step {self.step_index + 1}")
+            raise ProtocolError(
+                f"batch action for step {message.step} out of order: expected step {self.step_index + 1}"
+            )
         expected = (len(self.sims), len(self.sims[0].action_names))
         if message.actions.shape != expected:
             raise ProtocolError(f"batch actions of shape {message.actions.shape}, this worker takes {expected}")
@@ -209,7 +222,7 @@ def supervise(config: CosimServiceConfig, log_level: int = logging.WARNING) -> i
     with open_session(_supervisor_settings(config.zenoh)) as session:
         child = context.Process(target=_serve_child, args=(config, progress, log_level), name="pomsrl-cosim")
         child.start()
-        forward = lambda number, _frame: child.is_alive() and os.kill(child.pid, number)  # noqa: E731
+        forward = lambda number, _frame: child.is_alive() and os.kill(child.pid, number)
         previous = {number: signal.signal(number, forward) for number in (signal.SIGTERM, signal.SIGINT)}
         try:
             child.join()
@@ -240,7 +253,7 @@ def _serve_child(config: CosimServiceConfig, progress, log_level: int) -> None:
         ctypes.CDLL(None).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         pass
-    ready = lambda: print(f"cosim ready: run {config.run} worker {config.worker}", flush=True)  # noqa: E731
+    ready = lambda: print(f"cosim ready: run {config.run} worker {config.worker}", flush=True)
     try:
         serve(config, ready=ready, progress=progress)
     except PomsrlError as error:
@@ -260,8 +273,10 @@ def _report_crash(session, config: CosimServiceConfig, progress, signal_name: st
         where = f"in instance {instance.name!r} ({instance.fmu.name})"
     else:
         where = "outside any FMU call"
-    text = (f"{protocol.CRASH_REPORT_PREFIX} from {signal_name} {where} during episode {episode} step {step}; "
-            "an FMU crashed in native code (see the cosim log for its stack); restart the cosim to continue")
+    text = (
+        f"{protocol.CRASH_REPORT_PREFIX} from {signal_name} {where} during episode {episode} step {step}; "
+        "an FMU crashed in native code (see the cosim log for its stack); restart the cosim to continue"
+    )
     logger.error("%s", text)
     keys = Keys(config.run, config.worker)
     session.put(keys.error, protocol.encode(protocol.Error(episode, step, protocol.Source.COSIM, text)))

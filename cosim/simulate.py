@@ -42,8 +42,13 @@ class SimulationResult:
     min_signals: dict[str, float]
 
 
-def run_episode(sim: CoSimulation, controller: Controller, seed: int, recorder: Recorder,
-                overrides: Mapping[str, StartValue] | None = None) -> str | None:
+def run_episode(
+    sim: CoSimulation,
+    controller: Controller,
+    seed: int,
+    recorder: Recorder,
+    overrides: Mapping[str, StartValue] | None = None,
+) -> str | None:
     """Drive one episode with ``controller`` into ``recorder``; returns the FMU error, if any.
 
     The episode ends at the stop time, at a termination condition, or when an FMU fails; the
@@ -72,7 +77,12 @@ Plot = Callable[[Mapping[str, np.ndarray], Path, str], Path]
 
 
 def simulate(
-    scenario: Scenario, controller: Controller, controller_name: str, *, seed: int, out_dir: Path,
+    scenario: Scenario,
+    controller: Controller,
+    controller_name: str,
+    *,
+    seed: int,
+    out_dir: Path,
     plot: Plot | None = None,
 ) -> SimulationResult:
     """Run one episode (until stop time, a termination condition, or an FMU failure).

@@ -117,10 +117,23 @@ def _compile(spec: ModelSpec, framework_dir: Path, fmi_version: int, token: str,
     (work / "model_vars.h").write_text(codegen.model_header(spec, token))
     (work / "model_vars.c").write_text(codegen.model_table(spec))
     binary = work / f"{spec.name}.so"
-    command = [*shlex.split(_compiler()), *CFLAGS,
-               "-I", str(work), "-I", str(framework_dir), "-I", str(fmi_headers_dir()),
-               str(framework_dir / "fw_core.c"), str(framework_dir / f"fmi{fmi_version}.c"),
-               str(work / "model_vars.c"), str(model_c), "-o", str(binary), "-lm"]
+    command = [
+        *shlex.split(_compiler()),
+        *CFLAGS,
+        "-I",
+        str(work),
+        "-I",
+        str(framework_dir),
+        "-I",
+        str(fmi_headers_dir()),
+        str(framework_dir / "fw_core.c"),
+        str(framework_dir / f"fmi{fmi_version}.c"),
+        str(work / "model_vars.c"),
+        str(model_c),
+        "-o",
+        str(binary),
+        "-lm",
+    ]
     try:
         result = subprocess.run(command, capture_output=True, text=True, check=False)
     except FileNotFoundError as error:
@@ -128,14 +141,19 @@ def _compile(spec: ModelSpec, framework_dir: Path, fmi_version: int, token: str,
     if result.returncode != 0:
         located = _COMPILER_LOCATION.search(result.stderr)
         culprit = located.group(1) if located else str(model_c)
-        raise FMUBuildError(f"{culprit}: compiling {spec.name} (FMI {fmi_version}) failed "
-                            f"({_compiler()} exit status {result.returncode}):\n{result.stderr.strip()}")
+        raise FMUBuildError(
+            f"{culprit}: compiling {spec.name} (FMI {fmi_version}) failed "
+            f"({_compiler()} exit status {result.returncode}):\n{result.stderr.strip()}"
+        )
     return binary
 
 
 def _zip(spec: ModelSpec, fmi_version: int, token: str, binary: Path, target: Path) -> None:
-    xml = (description.fmi2_model_description(spec, token) if fmi_version == 2
-           else description.fmi3_model_description(spec, token))
+    xml = (
+        description.fmi2_model_description(spec, token)
+        if fmi_version == 2
+        else description.fmi3_model_description(spec, token)
+    )
     target.parent.mkdir(parents=True, exist_ok=True)
     partial = target.with_name(f".{target.name}.{os.getpid()}.partial")
     with zipfile.ZipFile(partial, "w", compression=zipfile.ZIP_DEFLATED) as archive:
@@ -144,8 +162,9 @@ def _zip(spec: ModelSpec, fmi_version: int, token: str, binary: Path, target: Pa
     os.replace(partial, target)  # atomic: a concurrent reader never sees half an FMU
 
 
-def build_model(spec: ModelSpec, framework_dir: Path, fmi_version: int, target: Path,
-                force: bool = False) -> BuildResult:
+def build_model(
+    spec: ModelSpec, framework_dir: Path, fmi_version: int, target: Path, force: bool = False
+) -> BuildResult:
     """Build one FMU unless an up-to-date one (same token) is already at ``target``."""
     token = instantiation_token(spec, framework_dir, fmi_version)
     if not force and _token_in(target) == token:
@@ -177,8 +196,9 @@ def build_all(src_dir: Path | None = None, out_dir: Path | None = None, force: b
     jobs = [(spec, 2, out_dir / f"{spec.name}.fmu") for spec in specs]
     jobs += [(spec, 3, out_dir / "fmi3" / f"{spec.name}.fmu") for spec in specs if spec.fmi3]
     with ThreadPoolExecutor(max_workers=2) as pool:  # compilers run as processes; 2 cores here
-        futures = [pool.submit(build_model, spec, framework_dir, version, target, force)
-                   for spec, version, target in jobs]
+        futures = [
+            pool.submit(build_model, spec, framework_dir, version, target, force) for spec, version, target in jobs
+        ]
         return [future.result() for future in futures]
 
 

@@ -36,14 +36,19 @@ def _common_header(root: ET.Element, spec: ModelSpec, extra_units: tuple[str, ..
     categories = ET.SubElement(root, "LogCategories")
     for name, description in LOG_CATEGORIES.items():
         ET.SubElement(categories, "Category", name=name, description=description)
-    ET.SubElement(root, "DefaultExperiment", startTime="0.0", stopTime=_number(spec.stop_time),
-                  stepSize=_number(spec.step_size))
+    ET.SubElement(
+        root, "DefaultExperiment", startTime="0.0", stopTime=_number(spec.stop_time), stepSize=_number(spec.step_size)
+    )
 
 
 def _attributes(variable: Variable) -> dict[str, str]:
-    attributes = {"name": variable.name, "valueReference": str(variable.value_reference),
-                  "description": variable.description, "causality": variable.causality,
-                  "variability": variable.variability}
+    attributes = {
+        "name": variable.name,
+        "valueReference": str(variable.value_reference),
+        "description": variable.description,
+        "causality": variable.causality,
+        "variability": variable.variability,
+    }
     if variable.causality == "parameter":
         attributes["initial"] = "exact"
     elif variable.causality == "output":
@@ -58,12 +63,25 @@ def _serialize(root: ET.Element) -> str:
 
 def fmi2_model_description(spec: ModelSpec, guid: str) -> str:
     """modelDescription.xml for FMI 2.0 Co-Simulation."""
-    root = ET.Element("fmiModelDescription", fmiVersion="2.0", modelName=spec.name, guid=guid,
-                      description=spec.description, generationTool=GENERATION_TOOL,
-                      variableNamingConvention="flat", numberOfEventIndicators="0")
-    ET.SubElement(root, "CoSimulation", modelIdentifier=spec.name, canHandleVariableCommunicationStepSize="true",
-                  canGetAndSetFMUstate="true", canSerializeFMUstate="true",
-                  canNotUseMemoryManagementFunctions="true")
+    root = ET.Element(
+        "fmiModelDescription",
+        fmiVersion="2.0",
+        modelName=spec.name,
+        guid=guid,
+        description=spec.description,
+        generationTool=GENERATION_TOOL,
+        variableNamingConvention="flat",
+        numberOfEventIndicators="0",
+    )
+    ET.SubElement(
+        root,
+        "CoSimulation",
+        modelIdentifier=spec.name,
+        canHandleVariableCommunicationStepSize="true",
+        canGetAndSetFMUstate="true",
+        canSerializeFMUstate="true",
+        canNotUseMemoryManagementFunctions="true",
+    )
     _common_header(root, spec)
     variables = ET.SubElement(root, "ModelVariables")
     for variable in spec.variables:
@@ -87,16 +105,37 @@ def fmi2_model_description(spec: ModelSpec, guid: str) -> str:
 
 def fmi3_model_description(spec: ModelSpec, token: str) -> str:
     """modelDescription.xml for FMI 3.0 Co-Simulation (Float64/Int32 variables)."""
-    root = ET.Element("fmiModelDescription", fmiVersion="3.0", modelName=spec.name, instantiationToken=token,
-                      description=spec.description, generationTool=GENERATION_TOOL,
-                      variableNamingConvention="flat")
-    ET.SubElement(root, "CoSimulation", modelIdentifier=spec.name, canHandleVariableCommunicationStepSize="true",
-                  canGetAndSetFMUState="true", canSerializeFMUState="true", hasEventMode="false",
-                  providesIntermediateUpdate="false")
+    root = ET.Element(
+        "fmiModelDescription",
+        fmiVersion="3.0",
+        modelName=spec.name,
+        instantiationToken=token,
+        description=spec.description,
+        generationTool=GENERATION_TOOL,
+        variableNamingConvention="flat",
+    )
+    ET.SubElement(
+        root,
+        "CoSimulation",
+        modelIdentifier=spec.name,
+        canHandleVariableCommunicationStepSize="true",
+        canGetAndSetFMUState="true",
+        canSerializeFMUState="true",
+        hasEventMode="false",
+        providesIntermediateUpdate="false",
+    )
     _common_header(root, spec, extra_units=("s",))
     variables = ET.SubElement(root, "ModelVariables")
-    ET.SubElement(variables, "Float64", name="time", valueReference="0", causality="independent",
-                  variability="continuous", description="Simulation time", unit="s")
+    ET.SubElement(
+        variables,
+        "Float64",
+        name="time",
+        valueReference="0",
+        causality="independent",
+        variability="continuous",
+        description="Simulation time",
+        unit="s",
+    )
     for variable in spec.variables:
         attributes = _attributes(variable)
         if variable.start is not None:

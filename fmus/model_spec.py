@@ -112,12 +112,15 @@ def _parse_variable(entry: object, where: str, vr: int) -> Variable:
         allowed = ("discrete",)
     variability = entry.get("variability", allowed[0])
     if variability not in allowed:
-        raise FMUBuildError(f"{where}: variability {variability!r} is not allowed for a {type_} {causality}; "
-                            f"use one of {allowed}")
+        raise FMUBuildError(
+            f"{where}: variability {variability!r} is not allowed for a {type_} {causality}; use one of {allowed}"
+        )
     unit = entry.get("unit")
     if unit is not None and unit not in UNITS:
-        raise FMUBuildError(f"{where}: unit {unit!r} is not defined; known units: {sorted(UNITS)} "
-                            "(add it to pomsrl/fmus/model_spec.py UNITS with its SI exponents)")
+        raise FMUBuildError(
+            f"{where}: unit {unit!r} is not defined; known units: {sorted(UNITS)} "
+            "(add it to pomsrl/fmus/model_spec.py UNITS with its SI exponents)"
+        )
     if type_ == "Integer" and unit is not None:
         raise FMUBuildError(f"{where}: Integer variables take no unit")
     start = entry.get("start")
@@ -128,13 +131,22 @@ def _parse_variable(entry: object, where: str, vr: int) -> Variable:
         raise FMUBuildError(f"{where}: a {causality} needs a start value")
     elif type_ == "Integer" and (isinstance(start, bool) or not isinstance(start, int)):
         raise FMUBuildError(f"{where}: start {start!r} of an Integer must be an integer")
-    elif type_ == "Real" and (isinstance(start, bool) or not isinstance(start, int | float)
-                              or not math.isfinite(start)):
+    elif type_ == "Real" and (
+        isinstance(start, bool) or not isinstance(start, int | float) or not math.isfinite(start)
+    ):
         raise FMUBuildError(f"{where}: start {start!r} of a Real must be a finite number")
     if type_ == "Real" and start is not None:
         start = float(start)
-    return Variable(name=name, causality=causality, variability=variability, type=type_, value_reference=vr,
-                    unit=unit, start=start, description=str(entry.get("description", "")))
+    return Variable(
+        name=name,
+        causality=causality,
+        variability=variability,
+        type=type_,
+        value_reference=vr,
+        unit=unit,
+        start=start,
+        description=str(entry.get("description", "")),
+    )
 
 
 def _parse_internal(entry: object, where: str) -> InternalField:
@@ -142,8 +154,9 @@ def _parse_internal(entry: object, where: str) -> InternalField:
         raise FMUBuildError(f"{where}: each internal field needs a C identifier 'name', got {entry!r}")
     unknown = set(entry) - INTERNAL_KEYS
     if unknown:
-        raise FMUBuildError(f"{where} ({entry['name']}): unknown key(s) {sorted(unknown)}; "
-                            f"allowed: {sorted(INTERNAL_KEYS)}")
+        raise FMUBuildError(
+            f"{where} ({entry['name']}): unknown key(s) {sorted(unknown)}; allowed: {sorted(INTERNAL_KEYS)}"
+        )
     ctype = entry.get("ctype")
     if ctype not in C_TYPES:
         raise FMUBuildError(f"{where} ({entry['name']}): ctype {ctype!r} is not one of {C_TYPES}")
@@ -165,16 +178,25 @@ def load_model_spec(path: Path) -> ModelSpec:
     unknown = set(model) - MODEL_KEYS
     if unknown:
         raise FMUBuildError(f"{path}: unknown key(s) {sorted(unknown)} in [model]; allowed: {sorted(MODEL_KEYS)}")
-    variables = tuple(_parse_variable(entry, f"{path}: variables[{i}]", i + 1)
-                      for i, entry in enumerate(model.get("variables", [])))
-    internal = tuple(_parse_internal(entry, f"{path}: internal[{i}]")
-                     for i, entry in enumerate(model.get("internal", [])))
+    variables = tuple(
+        _parse_variable(entry, f"{path}: variables[{i}]", i + 1) for i, entry in enumerate(model.get("variables", []))
+    )
+    internal = tuple(
+        _parse_internal(entry, f"{path}: internal[{i}]") for i, entry in enumerate(model.get("internal", []))
+    )
     names = [v.name for v in variables] + [f.name for f in internal] + ["time"]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
         raise FMUBuildError(f"{path}: names declared twice (or reserved 'time'): {duplicates}")
     if not any(v.causality == "output" for v in variables):
         raise FMUBuildError(f"{path}: the model declares no outputs")
-    return ModelSpec(name=folder.name, folder=folder, description=str(model.get("description", "")),
-                     variables=variables, internal=internal, fmi3=bool(model.get("fmi3", False)),
-                     stop_time=float(model.get("stop_time", 10.0)), step_size=float(model.get("step_size", 0.1)))
+    return ModelSpec(
+        name=folder.name,
+        folder=folder,
+        description=str(model.get("description", "")),
+        variables=variables,
+        internal=internal,
+        fmi3=bool(model.get("fmi3", False)),
+        stop_time=float(model.get("stop_time", 10.0)),
+        step_size=float(model.get("step_size", 0.1)),
+    )

@@ -16,7 +16,16 @@ from pomsrl.monitor.offline import evaluate
 from pomsrl.monitor.online import BatchMonitor, OnlineMonitor
 
 __all__ = [
-    "BatchMonitor", "DerivedSignal", "ExpressionSignal", "Formula", "KernelError",
-    "MonitorError", "OnlineMonitor", "SignalError", "SpecError", "evaluate", "expression_signal",
+    "BatchMonitor",
+    "DerivedSignal",
+    "ExpressionSignal",
+    "Formula",
+    "KernelError",
+    "MonitorError",
+    "OnlineMonitor",
+    "SignalError",
+    "SpecError",
+    "evaluate",
+    "expression_signal",
     "parse",
 ]

@@ -49,7 +49,7 @@ class ExpressionSignal:
     """
 
     name: str
-    expression: "Expr"
+    expression: Expr
     text: str = ""
 
     @property
@@ -68,15 +68,17 @@ class ExpressionSignal:
         """
         arguments = [f"_{i}" for i in range(len(self.inputs))]
         names = dict(zip(self.inputs, arguments))
-        source = (f"def _derived({', '.join(arguments)}):\n"
-                  + "".join(f"    {a} = _f64({a})\n" for a in arguments)
-                  + f"    return {_python(self.expression, names)}\n")
+        source = (
+            f"def _derived({', '.join(arguments)}):\n"
+            + "".join(f"    {a} = _f64({a})\n" for a in arguments)
+            + f"    return {_python(self.expression, names)}\n"
+        )
         namespace: dict = {"_f64": np.float64}
         exec(compile(source, f"<derived {self.name}>", "exec"), namespace)  # noqa: S102
         return DerivedSignal(self.name, self.inputs, namespace["_derived"], self.text)
 
 
-def _python(node: "Expr", names: dict[str, str]) -> str:
+def _python(node: Expr, names: dict[str, str]) -> str:
     """Python source of ``node`` with the same operation order as the kernel's lowering."""
     from pomsrl.monitor import syntax as s
 
@@ -94,11 +96,13 @@ def _python(node: "Expr", names: dict[str, str]) -> str:
         for _ in range(abs(node.exponent) - 1):
             product = f"({product} * {base})"
         return f"(_f64(1.0) / {product})" if node.exponent < 0 else product
-    return (f"({_python(node.left, names)} {node.op} "  # type: ignore[attr-defined]
-            f"{_python(node.right, names)})")  # type: ignore[attr-defined]
+    return (
+        f"({_python(node.left, names)} {node.op} "  # type: ignore[attr-defined]
+        f"{_python(node.right, names)})"
+    )  # type: ignore[attr-defined]
 
 
-def expression_signal(text: str, *, signals: "Iterable[str] | None" = None) -> ExpressionSignal:
+def expression_signal(text: str, *, signals: Iterable[str] | None = None) -> ExpressionSignal:
     """Parse ``"name = expression"`` (one definition) into an :class:`ExpressionSignal`.
 
     :param signals: if given, the names the expression may read.
@@ -108,12 +112,16 @@ def expression_signal(text: str, *, signals: "Iterable[str] | None" = None) -> E
 
     name, equals, body = text.partition("=")
     if not equals or not name.strip().isidentifier() or body.startswith("="):
-        raise SpecError("a derived signal is written 'name = expression'", text, 0, len(text),
-                        hint="e.g. 'd_f_safe = 1.0*v + v^2/16'")
+        raise SpecError(
+            "a derived signal is written 'name = expression'",
+            text,
+            0,
+            len(text),
+            hint="e.g. 'd_f_safe = 1.0*v + v^2/16'",
+        )
     offset = len(name) + 1
     try:
         expression = parse_expression(" " * offset + body, signals)
     except SpecError as error:  # re-anchor the caret in the full definition
         raise SpecError(error.message, text, error.start, error.end, error.hint) from None
     return ExpressionSignal(name.strip(), expression, text)
-

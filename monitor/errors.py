@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from pomsrl.errors import PomsrlError
 
-
 _CONTEXT = 60
 """Characters of context shown on each side of the caret."""
 
@@ -28,8 +27,7 @@ class SpecError(MonitorError):
     :param hint: how to fix it; empty when the message says it all.
     """
 
-    def __init__(self, message: str, text: str = "", start: int = 0, end: int | None = None,
-                 hint: str = "") -> None:
+    def __init__(self, message: str, text: str = "", start: int = 0, end: int | None = None, hint: str = "") -> None:
         self.message = message
         self.text = text
         self.start = max(0, min(start, len(text)))
@@ -42,13 +40,12 @@ class SpecError(MonitorError):
         self.column = self.start - line_start + 1
         # Long lines are clipped to a window around the caret so the message stays readable.
         clip = max(line_start, self.start - _CONTEXT)
-        source_line = text[clip:min(line_end, self.start + _CONTEXT)]
+        source_line = text[clip : min(line_end, self.start + _CONTEXT)]
         prefix = "..." if clip > line_start else ""
         width = max(1, min(self.end, line_end + 1, self.start + _CONTEXT) - self.start)
         parts = [f"{self.line}:{self.column}: {message}" if text else message]
         if text:
-            parts += [f"  {prefix}{source_line}",
-                      "  " + " " * (len(prefix) + self.start - clip) + "^" * width]
+            parts += [f"  {prefix}{source_line}", "  " + " " * (len(prefix) + self.start - clip) + "^" * width]
         if hint:
             parts.append(f"hint: {hint}")
         super().__init__("\n".join(parts))

@@ -22,20 +22,29 @@ def to_steps(seconds: float, dt: float, text: str = "", span: s.Span = (0, 0)) -
     """``seconds / dt`` as an int; SpecError (caret at ``span``) when it is not a whole number."""
     ratio = seconds / dt
     if not math.isfinite(ratio) or ratio > MAX_STEPS:
-        raise SpecError(f"bound {seconds:g} s is {ratio:g} steps of dt = {dt:g} s (most "
-                        f"{MAX_STEPS:g})", text, *span, hint="use a shorter interval or a larger dt")
+        raise SpecError(
+            f"bound {seconds:g} s is {ratio:g} steps of dt = {dt:g} s (most {MAX_STEPS:g})",
+            text,
+            *span,
+            hint="use a shorter interval or a larger dt",
+        )
     steps = round(ratio)
     if abs(steps * dt - seconds) > STEP_TOLERANCE * max(1.0, abs(seconds)):
-        raise SpecError(f"bound {seconds:g} s is not a multiple of dt = {dt:g} s", text, *span,
-                        hint=f"use a multiple of {dt:g}, e.g. {steps * dt:g}")
+        raise SpecError(
+            f"bound {seconds:g} s is not a multiple of dt = {dt:g} s",
+            text,
+            *span,
+            hint=f"use a multiple of {dt:g}, e.g. {steps * dt:g}",
+        )
     return steps
 
 
 def check_dt(dt: float) -> float:
     """Reject a step size that is not a positive finite number."""
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
-        raise SpecError(f"dt must be a positive number of seconds, got {dt!r}",
-                        hint="pass the co-simulation step, e.g. dt=0.1")
+        raise SpecError(
+            f"dt must be a positive number of seconds, got {dt!r}", hint="pass the co-simulation step, e.g. dt=0.1"
+        )
     return float(dt)
 
 
@@ -81,8 +90,9 @@ class Formula:
                 values[node] = 0.0
             elif isinstance(node, s.Prev):
                 if dt is None:
-                    raise SpecError("the horizon of 'prev' is one step: pass dt", self.text,
-                                    *node.span, hint="call horizon(dt=...)")
+                    raise SpecError(
+                        "the horizon of 'prev' is one step: pass dt", self.text, *node.span, hint="call horizon(dt=...)"
+                    )
                 values[node] = check_dt(dt) + sub[0]
             elif isinstance(node, s.TEMPORAL):
                 interval = node.interval  # type: ignore[attr-defined]
@@ -125,10 +135,13 @@ class Formula:
                 interval = node.interval  # type: ignore[attr-defined]
                 if interval is None or not interval.bounded:
                     start, _ = node.span  # type: ignore[attr-defined]
-                    raise SpecError("unbounded operator where a bounded horizon is required",
-                                    self.text, start, start + _keyword_length(self.text, start),
-                                    hint="give it a finite interval in seconds, e.g. "
-                                         "historically[0, 2](...)")
+                    raise SpecError(
+                        "unbounded operator where a bounded horizon is required",
+                        self.text,
+                        start,
+                        start + _keyword_length(self.text, start),
+                        hint="give it a finite interval in seconds, e.g. historically[0, 2](...)",
+                    )
 
 
 def _keyword_length(text: str, start: int) -> int:

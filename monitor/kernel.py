@@ -44,12 +44,19 @@ _F64P = ctypes.POINTER(ctypes.c_double)
 class Context(ctypes.Structure):
     """Mirror of ``pstl_ctx`` in kernel.c (field order and types must match)."""
 
-    _fields_ = [(name, ctypes.c_int64) for name in
-                ("n_code", "n_pre", "n_mon", "n_slots", "n_inputs", "n_dstate", "n_istate",
-                 "root")] + [
-        ("code", _I64P), ("consts", _F64P), ("inputs", _F64P), ("slots", _F64P),
-        ("dstate", _F64P), ("istate", _I64P), ("err", _I64P),
-        ("count", ctypes.c_int64), ("last", ctypes.c_double),
+    _fields_ = [
+        (name, ctypes.c_int64)
+        for name in ("n_code", "n_pre", "n_mon", "n_slots", "n_inputs", "n_dstate", "n_istate", "root")
+    ] + [
+        ("code", _I64P),
+        ("consts", _F64P),
+        ("inputs", _F64P),
+        ("slots", _F64P),
+        ("dstate", _F64P),
+        ("istate", _I64P),
+        ("err", _I64P),
+        ("count", ctypes.c_int64),
+        ("last", ctypes.c_double),
     ]
 
 
@@ -66,9 +73,11 @@ def build(destination: Path | None = None) -> Path:
     compiler = _compiler()
     include = sysconfig.get_paths()["include"]
     if not (Path(include) / "Python.h").exists():
-        raise KernelError(f"Python headers not found (no {include}/Python.h), needed to build "
-                          "the monitor kernel; install the Python development package "
-                          "(e.g. python3.11-dev)")
+        raise KernelError(
+            f"Python headers not found (no {include}/Python.h), needed to build "
+            "the monitor kernel; install the Python development package "
+            "(e.g. python3.11-dev)"
+        )
     flags = (*CFLAGS, f"-I{include}")
     key = hashlib.sha256(source + " ".join((compiler, *flags)).encode()).hexdigest()[:16]
     suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
@@ -97,6 +106,5 @@ def library() -> ModuleType:
         module = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
         loader.exec_module(module)
     except (ImportError, OSError) as error:
-        raise KernelError(f"cannot load the monitor kernel {path}: {error}; delete it to "
-                          "rebuild") from error
+        raise KernelError(f"cannot load the monitor kernel {path}: {error}; delete it to rebuild") from error
     return module

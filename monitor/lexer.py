@@ -9,10 +9,17 @@ from pomsrl.monitor.errors import SpecError
 
 # Word operators and their canonical names; the single letters are the paper's aliases.
 KEYWORDS = {
-    "not": "not", "and": "and", "or": "or",
-    "historically": "historically", "H": "historically", "A": "historically",
-    "once": "once", "O": "once", "P": "once",
-    "since": "since", "S": "since",
+    "not": "not",
+    "and": "and",
+    "or": "or",
+    "historically": "historically",
+    "H": "historically",
+    "A": "historically",
+    "once": "once",
+    "O": "once",
+    "P": "once",
+    "since": "since",
+    "S": "since",
     "prev": "prev",
     "inf": "inf",
 }
@@ -66,9 +73,13 @@ def tokenize(text: str) -> list[Token]:
         elif operator:
             word, kind = operator, operator
         else:
-            raise SpecError(f"unexpected character {stray!r}", text, position,
-                            hint="a spec uses signal names, numbers, + - * / ^, comparisons "
-                                 "> < >= <=, parentheses, [a, b] intervals and word operators")
+            raise SpecError(
+                f"unexpected character {stray!r}",
+                text,
+                position,
+                hint="a spec uses signal names, numbers, + - * / ^, comparisons "
+                "> < >= <=, parentheses, [a, b] intervals and word operators",
+            )
         append(Token(kind, word, position, position + len(word)))
         position += len(word)
     append(Token("end", "", len(text), len(text)))

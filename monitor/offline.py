@@ -26,8 +26,10 @@ def _columns(trace: Mapping[str, np.ndarray], names: Iterable[str]) -> dict[str,
     columns: dict[str, np.ndarray] = {}
     missing = [n for n in names if n not in trace]
     if missing:
-        raise SignalError(f"trace lacks signal(s) {', '.join(map(repr, missing))}; it has "
-                          f"{', '.join(map(repr, sorted(trace))) or 'none'}")
+        raise SignalError(
+            f"trace lacks signal(s) {', '.join(map(repr, missing))}; it has "
+            f"{', '.join(map(repr, sorted(trace))) or 'none'}"
+        )
     lengths = set()
     for name in names:
         try:
@@ -46,12 +48,13 @@ def _columns(trace: Mapping[str, np.ndarray], names: Iterable[str]) -> dict[str,
 
 def _nan_error(what: str, column: np.ndarray, dt: float) -> SignalError:
     k = int(np.flatnonzero(np.isnan(column))[0])
-    return SignalError(f"{what} is NaN at sample {k} (t = {k * dt:g} s); NaN is refused by "
-                       "policy: fix the trace or cut it before that sample")
+    return SignalError(
+        f"{what} is NaN at sample {k} (t = {k * dt:g} s); NaN is refused by "
+        "policy: fix the trace or cut it before that sample"
+    )
 
 
-def evaluate_program(program: p.Program, columns: Mapping[str, np.ndarray], dt: float,
-                     n: int) -> list[np.ndarray]:
+def evaluate_program(program: p.Program, columns: Mapping[str, np.ndarray], dt: float, n: int) -> list[np.ndarray]:
     """Every slot of ``program`` as an array over the ``n`` samples."""
     slots: list[np.ndarray] = [np.empty(0)] * program.n_slots
     with np.errstate(all="ignore"):
@@ -81,20 +84,26 @@ def evaluate_program(program: p.Program, columns: Mapping[str, np.ndarray], dt: 
     return slots
 
 
-_ELEMENTWISE = {p.ADD: np.add, p.SUB: np.subtract, p.MUL: np.multiply, p.DIV: np.divide,
-                p.MIN: np.minimum, p.MAX: np.maximum}
+_ELEMENTWISE = {
+    p.ADD: np.add,
+    p.SUB: np.subtract,
+    p.MUL: np.multiply,
+    p.DIV: np.divide,
+    p.MIN: np.minimum,
+    p.MAX: np.maximum,
+}
 
 
 def _since(phi: np.ndarray, psi: np.ndarray, width: int) -> np.ndarray:
     phi, psi = np.ascontiguousarray(phi), np.ascontiguousarray(psi)
     out = np.empty(len(phi))
-    kernel.library().since_trace(phi.ctypes.data, psi.ctypes.data, len(phi), width,
-                                 out.ctypes.data)
+    kernel.library().since_trace(phi.ctypes.data, psi.ctypes.data, len(phi), width, out.ctypes.data)
     return out
 
 
-def evaluate(formula: Formula | str, trace: Mapping[str, np.ndarray], dt: float,
-             derived: Iterable[Derived] = ()) -> np.ndarray:
+def evaluate(
+    formula: Formula | str, trace: Mapping[str, np.ndarray], dt: float, derived: Iterable[Derived] = ()
+) -> np.ndarray:
     """Robustness of ``formula`` at every sample of ``trace`` (name -> 1-D array).
 
     Equal, float for float, to feeding the samples one by one to an :class:`OnlineMonitor`.
@@ -115,6 +124,7 @@ def _length(trace: Mapping[str, np.ndarray]) -> int:
     """Sample count of a trace whose spec reads no signal (constant atoms only)."""
     lengths = {len(np.asarray(v)) for v in trace.values()}
     if len(lengths) != 1:
-        raise SignalError("cannot tell the trace length: the spec reads no signal and the trace "
-                          "has no columns of one length")
+        raise SignalError(
+            "cannot tell the trace length: the spec reads no signal and the trace has no columns of one length"
+        )
     return lengths.pop()

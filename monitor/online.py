@@ -55,14 +55,22 @@ class _Kernel:
         self.istate = np.tile(program.istate_init, (n, 1))
         self.err = np.zeros(3, dtype=np.int64)
         self.context = kernel.Context(
-            n_code=len(self.code), n_pre=program.n_pre, n_mon=n, n_slots=program.n_slots,
-            n_inputs=self.inputs.shape[1], n_dstate=self.dstate.shape[1],
-            n_istate=self.istate.shape[1], root=program.root,
-            code=_pointer(self.code, ctypes.c_int64), consts=_pointer(self.consts, ctypes.c_double),
+            n_code=len(self.code),
+            n_pre=program.n_pre,
+            n_mon=n,
+            n_slots=program.n_slots,
+            n_inputs=self.inputs.shape[1],
+            n_dstate=self.dstate.shape[1],
+            n_istate=self.istate.shape[1],
+            root=program.root,
+            code=_pointer(self.code, ctypes.c_int64),
+            consts=_pointer(self.consts, ctypes.c_double),
             inputs=_pointer(self.inputs, ctypes.c_double),
             slots=_pointer(self.slots, ctypes.c_double),
             dstate=_pointer(self.dstate, ctypes.c_double),
-            istate=_pointer(self.istate, ctypes.c_int64), err=_pointer(self.err, ctypes.c_int64))
+            istate=_pointer(self.istate, ctypes.c_int64),
+            err=_pointer(self.err, ctypes.c_int64),
+        )
         self.library = kernel.library()
         self.address = ctypes.addressof(self.context)
 
@@ -77,12 +85,15 @@ class _Kernel:
         kind, m, index = (int(v) for v in self.err)
         where = f"monitor {m}, " if batched else ""
         if kind == 1:
-            return SignalError(f"signal {names[index]!r} is NaN at {where}step {int(steps[m])}; "
-                               "nothing was updated. NaN is refused by policy: fix the source, "
-                               "or drop or fill the sample before monitoring")
+            return SignalError(
+                f"signal {names[index]!r} is NaN at {where}step {int(steps[m])}; "
+                "nothing was updated. NaN is refused by policy: fix the source, "
+                "or drop or fill the sample before monitoring"
+            )
         atom = to_text(self.program.atoms[index])
-        return SignalError(f"atom {atom} evaluates to NaN at {where}step {int(steps[m])} "
-                           f"(e.g. inf - inf or 0/0); nothing was updated")
+        return SignalError(
+            f"atom {atom} evaluates to NaN at {where}step {int(steps[m])} (e.g. inf - inf or 0/0); nothing was updated"
+        )
 
 
 class _MonitorBase:
@@ -108,12 +119,12 @@ class _MonitorBase:
 
     def _missing(self, sample: Mapping[str, object]) -> SignalError:
         missing = [n for n in self.signals if n not in sample]
-        return SignalError(f"sample lacks signal(s) {', '.join(map(repr, missing))}; the spec "
-                           f"needs {', '.join(self.signals)}")
+        return SignalError(
+            f"sample lacks signal(s) {', '.join(map(repr, missing))}; the spec needs {', '.join(self.signals)}"
+        )
 
     def _subformula_slots(self) -> dict[str, int]:
-        return {to_text(node): self.program.slots[self.resolved.nodes[node]]
-                for node in self.formula.subformulas()}
+        return {to_text(node): self.program.slots[self.resolved.nodes[node]] for node in self.formula.subformulas()}
 
 
 class OnlineMonitor(_MonitorBase):
@@ -128,17 +139,16 @@ class OnlineMonitor(_MonitorBase):
     :param derived: :class:`DerivedSignal`/:class:`ExpressionSignal` definitions the spec uses.
     """
 
-    def __init__(self, formula: Formula | str, dt: float,
-                 derived: Iterable[Derived] = ()) -> None:
+    def __init__(self, formula: Formula | str, dt: float, derived: Iterable[Derived] = ()) -> None:
         super().__init__(formula, dt, derived, 1)
         self._context = self._kernel.context
         self._context.last = math.nan
-        self._step_kernel = functools.partial(self._kernel.library.update, self._kernel.address,
-                                              self.program.inputs, self._refuse)
+        self._step_kernel = functools.partial(
+            self._kernel.library.update, self._kernel.address, self.program.inputs, self._refuse
+        )
         # (name, function, getter of its inputs, one input?): itemgetter instead of a
         # generator of lookups, which costs ~1 us per call here.
-        self._plan = [(f.name, f.function, operator.itemgetter(*f.inputs), len(f.inputs) == 1)
-                      for f in self._functions]
+        self._plan = [(f.name, f.function, operator.itemgetter(*f.inputs), len(f.inputs) == 1) for f in self._functions]
         if not self._functions:
             # Fast path: the C function itself reads the sample dict, steps and counts, so a
             # call costs one C call instead of a Python frame around it (~40 % of the step).
@@ -202,8 +212,7 @@ class BatchMonitor(_MonitorBase):
     :meth:`reset` takes the indices of the environments that start a new episode.
     """
 
-    def __init__(self, formula: Formula | str, dt: float, n: int,
-                 derived: Iterable[Derived] = ()) -> None:
+    def __init__(self, formula: Formula | str, dt: float, n: int, derived: Iterable[Derived] = ()) -> None:
         if not (isinstance(n, int) and n >= 1):
             raise SignalError(f"a batch needs n >= 1 monitors, got {n!r}")
         super().__init__(formula, dt, derived, n)
@@ -239,8 +248,9 @@ class BatchMonitor(_MonitorBase):
             try:
                 inputs[:, column] = values[name]
             except (ValueError, TypeError) as error:
-                raise SignalError(f"signal {name!r} must be a number or an array of shape "
-                                  f"({self.n},): {error}") from None
+                raise SignalError(
+                    f"signal {name!r} must be a number or an array of shape ({self.n},): {error}"
+                ) from None
         return self._run()
 
     def update_array(self, values: np.ndarray) -> np.ndarray:
@@ -249,11 +259,12 @@ class BatchMonitor(_MonitorBase):
         Only for specs without opaque derived functions (the columns are the kernel's).
         """
         if self._functions:
-            raise SignalError("update_array needs a spec without DerivedSignal functions; "
-                              "use update(samples)")
+            raise SignalError("update_array needs a spec without DerivedSignal functions; use update(samples)")
         if np.shape(values) != (self.n, len(self.signals)):
-            raise SignalError(f"update_array takes shape ({self.n}, {len(self.signals)}) for "
-                              f"signals {', '.join(self.signals)}; got {np.shape(values)}")
+            raise SignalError(
+                f"update_array takes shape ({self.n}, {len(self.signals)}) for "
+                f"signals {', '.join(self.signals)}; got {np.shape(values)}"
+            )
         if self._identity:
             self._kernel.inputs[:] = values
         else:

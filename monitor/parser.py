@@ -70,34 +70,47 @@ class _Parser:
         node = node_type(*args, span=(start, max(end, start + 1)))
         height = 1 + max((self.heights.get(id(c), 1) for c in s.children(node)), default=0)
         if height > MAX_HEIGHT:
-            raise SpecError(f"spec is too deep (more than {MAX_HEIGHT} nested operators)",
-                            self.text, start, end,
-                            hint="split the spec, or declare parts as derived signals")
+            raise SpecError(
+                f"spec is too deep (more than {MAX_HEIGHT} nested operators)",
+                self.text,
+                start,
+                end,
+                hint="split the spec, or declare parts as derived signals",
+            )
         self.heights[id(node)] = height
         return node
 
     def enter(self) -> None:
         self.nesting += 1
         if self.nesting > MAX_NESTING:
-            raise self.error(f"spec is nested too deeply (more than {MAX_NESTING} levels)",
-                             hint="remove redundant parentheses or split the spec")
+            raise self.error(
+                f"spec is nested too deeply (more than {MAX_NESTING} levels)",
+                hint="remove redundant parentheses or split the spec",
+            )
 
     def as_formula(self, node: s.Node) -> s.FormulaNode:
         if isinstance(node, s.FormulaNode):
             return node
         start, end = node.span  # type: ignore[attr-defined]
-        raise SpecError("a number-valued expression is used where a formula is expected",
-                        self.text, start, end,
-                        hint="compare it with something, e.g. 'x > 0'")
+        raise SpecError(
+            "a number-valued expression is used where a formula is expected",
+            self.text,
+            start,
+            end,
+            hint="compare it with something, e.g. 'x > 0'",
+        )
 
     def as_expr(self, node: s.Node) -> s.Expr:
         if isinstance(node, s.Expr):
             return node
         start, end = node.span  # type: ignore[attr-defined]
-        raise SpecError("a formula is used where a number-valued expression is expected",
-                        self.text, start, end,
-                        hint="arithmetic and comparisons apply to signals and numbers, "
-                             "not to formulas")
+        raise SpecError(
+            "a formula is used where a number-valued expression is expected",
+            self.text,
+            start,
+            end,
+            hint="arithmetic and comparisons apply to signals and numbers, not to formulas",
+        )
 
     # --- grammar ---------------------------------------------------------------------
     def parse(self) -> s.FormulaNode:
@@ -105,10 +118,10 @@ class _Parser:
             raise self.error("empty spec", hint="write a formula, e.g. 'historically[0, 2](x > 0)'")
         node = self.implies()
         if self.token.kind != "end":
-            hint = SYMBOL_HINTS.get(self.token.kind, "join formulas with 'and', 'or', '->' or "
-                                                     "'since'; check for a missing operator")
-            raise self.error(f"unexpected {self.describe(self.token)} after a complete formula",
-                             hint=hint)
+            hint = SYMBOL_HINTS.get(
+                self.token.kind, "join formulas with 'and', 'or', '->' or 'since'; check for a missing operator"
+            )
+            raise self.error(f"unexpected {self.describe(self.token)} after a complete formula", hint=hint)
         return self.as_formula(node)
 
     def implies(self) -> s.Node:
@@ -147,8 +160,7 @@ class _Parser:
             self.advance()
             interval = self.interval()
             right = self.prefix()
-            node = self.make(s.Since, self.as_formula(node), self.as_formula(right), interval,
-                             start=start)
+            node = self.make(s.Since, self.as_formula(node), self.as_formula(right), interval, start=start)
         return node
 
     def prefix(self) -> s.Node:
@@ -160,8 +172,7 @@ class _Parser:
         self.enter()
         interval = self.interval() if word in _TEMPORAL_PREFIX else None
         if word == "prev" and self.token.kind == "[":
-            raise self.error("'prev' takes no interval", hint="for a delay of k steps use "
-                             "'once[k*dt, k*dt] f'")
+            raise self.error("'prev' takes no interval", hint="for a delay of k steps use 'once[k*dt, k*dt] f'")
         operand = self.as_formula(self.prefix())
         self.nesting -= 1
         if word == "not":
@@ -176,36 +187,41 @@ class _Parser:
         open_bracket = self.advance()
         low = self.bound("the lower bound (seconds)", allow_inf=False)
         if self.token.kind not in (",", ":"):
-            raise self.error(f"expected ',' in the interval but found {self.describe(self.token)}",
-                             hint="write intervals as [a, b] in seconds, e.g. [0, 2]")
+            raise self.error(
+                f"expected ',' in the interval but found {self.describe(self.token)}",
+                hint="write intervals as [a, b] in seconds, e.g. [0, 2]",
+            )
         self.advance()
         high = self.bound("the upper bound (seconds) or 'inf'", allow_inf=True)
         close = self.expect("]", "']' closing the interval", hint="write intervals as [a, b]")
         if low > high:
-            raise SpecError(f"empty interval: lower bound {low:g} > upper bound {high:g}",
-                            self.text, open_bracket.start, close.end,
-                            hint="write [a, b] with a <= b")
+            raise SpecError(
+                f"empty interval: lower bound {low:g} > upper bound {high:g}",
+                self.text,
+                open_bracket.start,
+                close.end,
+                hint="write [a, b] with a <= b",
+            )
         return s.Interval(low, high, span=(open_bracket.start, close.end))
 
     def bound(self, what: str, allow_inf: bool) -> float:
         token = self.token
         if token.kind == "keyword" and token.text == "inf":
             if not allow_inf:
-                raise self.error("the lower bound of an interval cannot be inf",
-                                 hint="write [a, inf] with a finite a")
+                raise self.error("the lower bound of an interval cannot be inf", hint="write [a, inf] with a finite a")
             self.advance()
             return math.inf
         if token.kind == "-":
-            raise self.error("interval bounds must be >= 0",
-                             hint="past-time intervals count seconds back from now: [0, 2]")
+            raise self.error(
+                "interval bounds must be >= 0", hint="past-time intervals count seconds back from now: [0, 2]"
+            )
         self.expect("number", what)
         return self.number_value(token)
 
     def number_value(self, token: Token) -> float:
         value = float(token.text)
         if math.isinf(value):
-            raise self.error(f"number {token.text} is out of range", token,
-                             hint="use a float below 1.8e308")
+            raise self.error(f"number {token.text} is out of range", token, hint="use a float below 1.8e308")
         return value
 
     def comparison(self) -> s.Node:
@@ -215,8 +231,7 @@ class _Parser:
             op = self.advance().kind
             right = self.additive()
             if self.token.kind in s.COMPARISON_OPERATORS:
-                raise self.error("chained comparisons are not supported",
-                                 hint="write 'a < x and x < b'")
+                raise self.error("chained comparisons are not supported", hint="write 'a < x and x < b'")
             return self.make(s.Compare, op, self.as_expr(left), self.as_expr(right), start=start)
         return left
 
@@ -259,9 +274,12 @@ class _Parser:
         token = self.expect("number", "an integer exponent after '^'")
         value = self.number_value(token)
         if value != int(value) or value > MAX_EXPONENT:
-            raise self.error(f"exponent {token.text} is not an integer in 0..{MAX_EXPONENT}", token,
-                             hint="only integer powers are supported (they expand into exact "
-                                  "multiplications); for other powers declare a derived signal")
+            raise self.error(
+                f"exponent {token.text} is not an integer in 0..{MAX_EXPONENT}",
+                token,
+                hint="only integer powers are supported (they expand into exact "
+                "multiplications); for other powers declare a derived signal",
+            )
         exponent = -int(value) if negative else int(value)
         return self.make(s.Power, self.as_expr(base), exponent, start=start)
 
@@ -278,9 +296,13 @@ class _Parser:
             inner = self.implies()
             self.nesting -= 1
             if self.token.kind != ")":
-                raise SpecError(f"unbalanced parenthesis: expected ')' but found "
-                                f"{self.describe(self.token)}", self.text, token.start,
-                                token.end, hint=f"close the '(' at column {token.start + 1}")
+                raise SpecError(
+                    f"unbalanced parenthesis: expected ')' but found {self.describe(self.token)}",
+                    self.text,
+                    token.start,
+                    token.end,
+                    hint=f"close the '(' at column {token.start + 1}",
+                )
             self.advance()
             return inner
         if token.kind == ")":
@@ -293,10 +315,11 @@ class _Parser:
         token = self.advance()
         name = token.text
         if self.token.kind in ("[", "("):
-            hint = ("pSTL is past-time: use historically/once/since/prev"
-                    if name in FUTURE_OPERATORS else
-                    "operators are not, and, or, ->, historically (H, A), once (O, P), "
-                    "since (S), prev")
+            hint = (
+                "pSTL is past-time: use historically/once/since/prev"
+                if name in FUTURE_OPERATORS
+                else "operators are not, and, or, ->, historically (H, A), once (O, P), since (S), prev"
+            )
             raise self.error(f"unknown operator {name!r}", token, hint=hint)
         if self.signals is not None and name not in self.signals:
             known = ", ".join(sorted(self.signals)) or "(none)"
@@ -324,6 +347,8 @@ def parse_expression(text: str, signals: Iterable[str] | None = None) -> s.Expr:
         raise parser.error("empty expression", hint="write e.g. '1.0*v + v^2/16'")
     node = parser.additive()
     if parser.token.kind != "end":
-        raise parser.error(f"unexpected {parser.describe(parser.token)} after the expression",
-                           hint="an expression uses signals, numbers, + - * / ^ and parentheses")
+        raise parser.error(
+            f"unexpected {parser.describe(parser.token)} after the expression",
+            hint="an expression uses signals, numbers, + - * / ^ and parentheses",
+        )
     return parser.as_expr(node)

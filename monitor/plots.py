@@ -14,16 +14,14 @@ def plot_robustness(times: np.ndarray, robustness: np.ndarray, title: str, path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    figure, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(8, 4.5),
-                                         gridspec_kw={"height_ratios": [1, 2]})
+    figure, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(8, 4.5), gridspec_kw={"height_ratios": [1, 2]})
     top.step(times, (robustness >= 0).astype(int), where="post", color="tab:green")
     top.set_yticks([0, 1], ["violated", "satisfied"])
     top.set_ylim(-0.2, 1.2)
     finite = np.where(np.isfinite(robustness), robustness, np.nan)
     bottom.plot(times, finite, color="tab:blue", label="robustness")
     bottom.axhline(0.0, color="black", linewidth=0.8)
-    bottom.fill_between(times, finite, 0, where=finite < 0, color="tab:red", alpha=0.3,
-                        label="violation")
+    bottom.fill_between(times, finite, 0, where=finite < 0, color="tab:red", alpha=0.3, label="violation")
     bottom.set_xlabel("time [s]")
     bottom.set_ylabel("robustness")
     bottom.legend(loc="best")

@@ -24,8 +24,9 @@ import numpy as np
 from pomsrl.monitor import syntax as s
 from pomsrl.monitor.formula import Formula, check_dt, to_steps
 
-(CONST, LOAD, ADD, SUB, MUL, DIV, NEG, CHECK, MIN, MAX, DELAY, ONCE_W, HIST_W, ONCE_U, HIST_U,
- SINCE_W, SINCE_U) = range(17)
+(CONST, LOAD, ADD, SUB, MUL, DIV, NEG, CHECK, MIN, MAX, DELAY, ONCE_W, HIST_W, ONCE_U, HIST_U, SINCE_W, SINCE_U) = (
+    range(17)
+)
 _ARITHMETIC = {"+": ADD, "-": SUB, "*": MUL, "/": DIV}
 
 
@@ -70,8 +71,9 @@ class _Lowering:
         self.istate: list[int] = []
         self.n_slots = 0
 
-    def emit(self, op: int, x: int = 0, y: int = 0, p: int = 0, doff: int = 0,
-             ioff: int = 0, key: object = None) -> int:
+    def emit(
+        self, op: int, x: int = 0, y: int = 0, p: int = 0, doff: int = 0, ioff: int = 0, key: object = None
+    ) -> int:
         if key is not None and key in self.memo:
             return self.memo[key]
         dst = self.n_slots
@@ -101,8 +103,7 @@ class _Lowering:
         if isinstance(node, s.Negate):
             return self.emit(NEG, self.expr(node.operand), key=node)
         if isinstance(node, s.Arithmetic):
-            return self.emit(_ARITHMETIC[node.op], self.expr(node.left), self.expr(node.right),
-                             key=node)
+            return self.emit(_ARITHMETIC[node.op], self.expr(node.left), self.expr(node.right), key=node)
         if isinstance(node, s.Power):
             return self.power(node)
         raise TypeError(f"not an expression: {node!r}")
@@ -138,8 +139,7 @@ class _Lowering:
         if interval is None:
             return 0, None
         low = to_steps(interval.low, self.dt, self.formula.text, interval.span)
-        high = (to_steps(interval.high, self.dt, self.formula.text, interval.span)
-                if interval.bounded else None)
+        high = to_steps(interval.high, self.dt, self.formula.text, interval.span) if interval.bounded else None
         return low, high
 
     def delay(self, x: int, steps: int, fill: float) -> int:
@@ -151,13 +151,13 @@ class _Lowering:
     def window(self, x: int, width: int | None, maximum: bool) -> int:
         if width is None:
             doff, ioff = self.state([-math.inf if maximum else math.inf], [])
-            return self.emit(ONCE_U if maximum else HIST_U, x, doff=doff, ioff=ioff,
-                             key=("window", x, None, maximum))
+            return self.emit(ONCE_U if maximum else HIST_U, x, doff=doff, ioff=ioff, key=("window", x, None, maximum))
         if width == 1:
             return x
         doff, ioff = self.state([0.0] * width, [0, 0, 0] + [0] * width)
-        return self.emit(ONCE_W if maximum else HIST_W, x, p=width, doff=doff, ioff=ioff,
-                         key=("window", x, width, maximum))
+        return self.emit(
+            ONCE_W if maximum else HIST_W, x, p=width, doff=doff, ioff=ioff, key=("window", x, width, maximum)
+        )
 
     def formula_node(self, node: s.FormulaNode) -> int:
         if node in self.memo:
@@ -167,16 +167,19 @@ class _Lowering:
         if isinstance(node, s.Not):
             slot = self.emit(NEG, self.formula_node(node.operand), key=node)
         elif isinstance(node, (s.And, s.Or)):
-            slot = self.emit(MIN if isinstance(node, s.And) else MAX,
-                             self.formula_node(node.left), self.formula_node(node.right), key=node)
+            slot = self.emit(
+                MIN if isinstance(node, s.And) else MAX,
+                self.formula_node(node.left),
+                self.formula_node(node.right),
+                key=node,
+            )
         elif isinstance(node, s.Implies):
             negated = self.emit(NEG, self.formula_node(node.left), key=s.Not(node.left))
             slot = self.emit(MAX, negated, self.formula_node(node.right), key=node)
         elif isinstance(node, (s.Once, s.Historically)):
             maximum = isinstance(node, s.Once)
             low, high = self.steps(node.interval)
-            delayed = self.delay(self.formula_node(node.operand), low,
-                                 -math.inf if maximum else math.inf)
+            delayed = self.delay(self.formula_node(node.operand), low, -math.inf if maximum else math.inf)
             slot = self.window(delayed, None if high is None else high - low + 1, maximum)
         elif isinstance(node, s.Since):
             slot = self.since(node)
@@ -196,8 +199,7 @@ class _Lowering:
         else:
             width = high - low + 1
             doff, ioff = self.state([0.0] * width, [0, 0, 0] + [0] * width)
-            core = self.emit(SINCE_W, phi, psi, p=width, doff=doff, ioff=ioff,
-                             key=("since", phi, psi, width))
+            core = self.emit(SINCE_W, phi, psi, p=width, doff=doff, ioff=ioff, key=("since", phi, psi, width))
         if low == 0:
             return core
         held = self.window(phi, low, maximum=False)

@@ -36,17 +36,19 @@ class Resolved:
     nodes: dict[s.FormulaNode, s.FormulaNode]
 
 
-def _substitute(node: s.Node, expressions: dict[str, ExpressionSignal],
-                done: dict[s.Node, s.Node], active: tuple[str, ...]) -> s.Node:
+def _substitute(
+    node: s.Node, expressions: dict[str, ExpressionSignal], done: dict[s.Node, s.Node], active: tuple[str, ...]
+) -> s.Node:
     if node in done:
         return done[node]
     if isinstance(node, s.Signal) and node.name in expressions:
         if node.name in active:
             cycle = " -> ".join((*active, node.name))
-            raise SpecError(f"derived signals depend on each other in a cycle: {cycle}",
-                            hint="define each derived signal from measured signals or earlier ones")
-        result = _substitute(expressions[node.name].expression, expressions, {},
-                             (*active, node.name))
+            raise SpecError(
+                f"derived signals depend on each other in a cycle: {cycle}",
+                hint="define each derived signal from measured signals or earlier ones",
+            )
+        result = _substitute(expressions[node.name].expression, expressions, {}, (*active, node.name))
     elif isinstance(node, (s.Number, s.Signal)):
         result = node
     else:
@@ -65,16 +67,18 @@ def resolve(formula: Formula | str, derived: Iterable[Derived] = ()) -> Resolved
     if isinstance(formula, str):
         formula = parse(formula)
     if not isinstance(formula, Formula):
-        raise SpecError(f"expected a Formula or spec text, got {type(formula).__name__}",
-                        hint="call monitor.parse(text) first")
+        raise SpecError(
+            f"expected a Formula or spec text, got {type(formula).__name__}", hint="call monitor.parse(text) first"
+        )
     by_name: dict[str, Derived] = {}
     for item in derived:
         if not isinstance(item, (DerivedSignal, ExpressionSignal)):
-            raise SpecError(f"derived signals must be DerivedSignal or ExpressionSignal, got "
-                            f"{type(item).__name__}", hint="see monitor.derived")
+            raise SpecError(
+                f"derived signals must be DerivedSignal or ExpressionSignal, got {type(item).__name__}",
+                hint="see monitor.derived",
+            )
         if item.name in by_name:
-            raise SpecError(f"derived signal {item.name!r} is defined twice",
-                            hint="keep one definition per name")
+            raise SpecError(f"derived signal {item.name!r} is defined twice", hint="keep one definition per name")
         by_name[item.name] = item
     expressions = {n: d for n, d in by_name.items() if isinstance(d, ExpressionSignal)}
     done: dict[s.Node, s.Node] = {}
@@ -105,9 +109,10 @@ def _order_functions(used: Iterable[str], by_name: dict[str, Derived]) -> list[D
         if state.get(key) == "done":
             return
         if state.get(key) == "active":
-            raise SpecError("derived signals depend on each other in a cycle: "
-                            + " -> ".join((*path, name)),
-                            hint="define each derived signal from measured signals or earlier ones")
+            raise SpecError(
+                "derived signals depend on each other in a cycle: " + " -> ".join((*path, name)),
+                hint="define each derived signal from measured signals or earlier ones",
+            )
         state[key] = "active"
         if isinstance(item, DerivedSignal) or path:
             for dependency in item.inputs:

@@ -29,7 +29,7 @@ import random
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -38,7 +38,7 @@ from pomsrl.monitor import BatchMonitor, DerivedSignal, OnlineMonitor, parse
 from pomsrl.monitor.errors import MonitorError
 from pomsrl.transport import protocol
 from pomsrl.transport.errors import ProtocolError, TransportError
-from pomsrl.transport.keys import Keys, ALL_SIGNALS, monitor_token
+from pomsrl.transport.keys import ALL_SIGNALS, Keys, monitor_token
 from pomsrl.transport.service import ServiceLoop, error_reply
 from pomsrl.transport.session import ZenohSettings, open_session
 
@@ -83,9 +83,14 @@ def describe_monitor(spec: str, derived: tuple[DerivedSignal, ...] | list[Derive
     signal's description must say everything its values depend on (the case study's safe
     distances list their resolved limits).
     """
-    return {"protocol": protocol.PROTOCOL_VERSION, "spec": str(parse(spec)),
-            "derived": [{"name": s.name, "inputs": list(s.inputs), "description": s.description}
-                        for s in sorted(derived, key=lambda s: s.name)]}
+    return {
+        "protocol": protocol.PROTOCOL_VERSION,
+        "spec": str(parse(spec)),
+        "derived": [
+            {"name": s.name, "inputs": list(s.inputs), "description": s.description}
+            for s in sorted(derived, key=lambda s: s.name)
+        ],
+    }
 
 
 @dataclass
@@ -135,7 +140,9 @@ class MonitorService:
             return
         except Exception as error:  # a bug must not take down the monitor of every other run
             logger.exception("message on %s failed unexpectedly", key)
-            self._refuse(keys, key, payload, f"internal error {type(error).__name__}: {error} (a bug: please report it)")
+            self._refuse(
+                keys, key, payload, f"internal error {type(error).__name__}: {error} (a bug: please report it)"
+            )
             return
         if reply is None:
             return
@@ -159,16 +166,21 @@ class MonitorService:
         if isinstance(message, protocol.BatchStep):
             return self._batch(worker, message)
         if not isinstance(message, protocol.StepResult):
-            raise ProtocolError(f"{type(message).__name__} is not a message the monitor takes on "
-                                "signals (it takes EPISODE_START, STEP and BATCH_STEP)")
+            raise ProtocolError(
+                f"{type(message).__name__} is not a message the monitor takes on "
+                "signals (it takes EPISODE_START, STEP and BATCH_STEP)"
+            )
         state = self.episodes.get(worker)
         if state is None or state.episode != message.episode:
-            raise ProtocolError(f"step {message.step} of episode {message.episode}, whose EPISODE_START this "
-                                "monitor never saw (was it started mid-episode?): the episode cannot be "
-                                "monitored; start a new one")
+            raise ProtocolError(
+                f"step {message.step} of episode {message.episode}, whose EPISODE_START this "
+                "monitor never saw (was it started mid-episode?): the episode cannot be "
+                "monitored; start a new one"
+            )
         if message.step != state.next_step:
-            raise ProtocolError(f"step {message.step} out of order: episode {message.episode} expects "
-                                f"step {state.next_step}")
+            raise ProtocolError(
+                f"step {message.step} out of order: episode {message.episode} expects step {state.next_step}"
+            )
         if message.status is protocol.Status.FAILED:
             self._drop(worker)
             return None
@@ -181,21 +193,29 @@ class MonitorService:
         missing = [name for name in names if name not in message.signal_names]
         if missing:
             pool.append(monitor)
-            raise ProtocolError(f"episode start lacks the signal(s) {', '.join(missing)} the spec needs "
-                                f"(it has {', '.join(message.signal_names)})")
+            raise ProtocolError(
+                f"episode start lacks the signal(s) {', '.join(missing)} the spec needs "
+                f"(it has {', '.join(message.signal_names)})"
+            )
         monitor.reset()
         index = tuple(message.signal_names.index(name) for name in names)
         state = _Episode(message.episode, 0, monitor, index, names)
         self.episodes[worker] = state
         if len(self.episodes) > self.config.max_workers:
             oldest = next(iter(self.episodes))
-            logger.warning("more than %d live episodes: dropping the state of %s/%s",
-                           self.config.max_workers, *oldest)
+            logger.warning("more than %d live episodes: dropping the state of %s/%s", self.config.max_workers, *oldest)
             self._drop(oldest)
         return state
 
-    def _update(self, worker: tuple[str, str], state: _Episode, episode: int, step: int,
-                signals: tuple[float, ...], status: protocol.Status) -> protocol.Robustness:
+    def _update(
+        self,
+        worker: tuple[str, str],
+        state: _Episode,
+        episode: int,
+        step: int,
+        signals: tuple[float, ...],
+        status: protocol.Status,
+    ) -> protocol.Robustness:
         if len(signals) <= max(state.index):
             raise ProtocolError(f"step {step} carries {len(signals)} signals, the episode start named more")
         rho = state.monitor.update({name: signals[i] for name, i in zip(state.names, state.index)})
@@ -212,7 +232,11 @@ class MonitorService:
             self._drop_batch(worker)
             names = message.metadata.get("signals")
             dt = message.metadata.get("dt")
-            if not isinstance(names, list) or len(names) != message.signals.shape[1] or not isinstance(dt, (int, float)):
+            if (
+                not isinstance(names, list)
+                or len(names) != message.signals.shape[1]
+                or not isinstance(dt, (int, float))
+            ):
                 raise ProtocolError("BATCH_STEP 0 needs metadata with one name per signal column and dt")
             pool = self._free_batches.setdefault((float(dt), n), [])
             monitor = pool.pop() if pool else BatchMonitor(self.formula, float(dt), n, derived=self.derived)
@@ -221,20 +245,30 @@ class MonitorService:
                 pool.append(monitor)
                 raise ProtocolError(f"batch start lacks the signal(s) {', '.join(missing)} the spec needs")
             monitor.reset()
-            state = _BatchEpisode(message.episode, 0, monitor, {name: names.index(name) for name in monitor.signals},
-                                  np.zeros(n, dtype=bool), len(names))
+            state = _BatchEpisode(
+                message.episode,
+                0,
+                monitor,
+                {name: names.index(name) for name in monitor.signals},
+                np.zeros(n, dtype=bool),
+                len(names),
+            )
             self.batches[worker] = state
             if len(self.batches) > self.config.max_workers:
                 self._drop_batch(next(iter(self.batches)))
         else:
             state = self.batches.get(worker)
             if state is None or state.episode != message.episode:
-                raise ProtocolError(f"batch step {message.step} of episode {message.episode}, whose start this "
-                                    "monitor never saw: start a new batch episode")
+                raise ProtocolError(
+                    f"batch step {message.step} of episode {message.episode}, whose start this "
+                    "monitor never saw: start a new batch episode"
+                )
             if message.step != state.next_step or message.signals.shape != (state.monitor.n, state.width):
-                raise ProtocolError(f"batch step {message.step} with signals {message.signals.shape} out of order "
-                                    f"or misshapen: expected step {state.next_step}, signals "
-                                    f"({state.monitor.n}, {state.width})")
+                raise ProtocolError(
+                    f"batch step {message.step} with signals {message.signals.shape} out of order "
+                    f"or misshapen: expected step {state.next_step}, signals "
+                    f"({state.monitor.n}, {state.width})"
+                )
         rho = state.monitor.update({name: message.signals[:, column] for name, column in state.columns.items()}).copy()
         rho[state.ended] = np.nan
         state.ended |= message.status != protocol.Status.RUNNING
@@ -316,8 +350,10 @@ def serve(config: MonitorServiceConfig, ready: Callable[[], None] | None = None)
     zid = str(loop.session.zid())
     info = json.dumps(service.config.describe()).encode()
     info_key = f"{monitor_token(zid)}/info"
-    queryable = loop.session.declare_queryable(info_key,  # noqa: F841 (lives with the session)
-                                               lambda query: query.reply(info_key, info))
+    queryable = loop.session.declare_queryable(
+        info_key,
+        lambda query: query.reply(info_key, info),
+    )
     loop.subscribe(ALL_SIGNALS)
     token = loop.session.liveliness().declare_token(monitor_token(zid))  # noqa: F841
     logger.info("monitor %s serves %s", zid, service.formula)

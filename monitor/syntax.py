@@ -196,4 +196,3 @@ def walk(node: Node) -> list[Node]:
         stack.append((current, True))
         stack.extend((child, False) for child in reversed(children(current)))
     return order
-

@@ -48,11 +48,12 @@ def infer_dt(trace: dict[str, np.ndarray]) -> float:
     """The constant sampling step of the time column (SignalError if absent or uneven)."""
     times = time_column(trace)
     if times is None or len(times) < 2:
-        raise SignalError("cannot infer dt: the trace has no 'time' column with two samples; "
-                          "pass --dt")
+        raise SignalError("cannot infer dt: the trace has no 'time' column with two samples; pass --dt")
     steps = np.diff(times)
     dt = float(np.median(steps))
     if dt <= 0 or np.max(np.abs(steps - dt)) > 1e-9 * max(1.0, abs(dt)) + 1e-12:
-        raise SignalError(f"time column is not evenly sampled (steps {steps.min():g} .. "
-                          f"{steps.max():g} s); pass --dt or resample the trace")
+        raise SignalError(
+            f"time column is not evenly sampled (steps {steps.min():g} .. "
+            f"{steps.max():g} s); pass --dt or resample the trace"
+        )
     return dt

@@ -24,13 +24,13 @@ def sliding(x: np.ndarray, width: int, reduce: np.ufunc) -> np.ndarray:
     total = n + width - 1
     blocks = -(-total // width)
     padded = np.full(blocks * width, empty)
-    padded[width - 1:width - 1 + n] = x
+    padded[width - 1 : width - 1 + n] = x
     grid = padded.reshape(blocks, width)
     forward = reduce.accumulate(grid, axis=1).ravel()
     backward = reduce.accumulate(grid[:, ::-1], axis=1)[:, ::-1].ravel()
     # Window ending at padded index j = t + width - 1 starts at t: backward[t] covers t..end of
     # its block, forward[j] covers the start of j's block..j.
-    return reduce(backward[:n], forward[width - 1:width - 1 + n])
+    return reduce(backward[:n], forward[width - 1 : width - 1 + n])
 
 
 def delay(x: np.ndarray, steps: int, fill: float) -> np.ndarray:
@@ -38,5 +38,5 @@ def delay(x: np.ndarray, steps: int, fill: float) -> np.ndarray:
     if steps == 0:
         return x
     out = np.full(len(x), fill)
-    out[steps:] = x[:len(x) - steps] if steps < len(x) else x[:0]
+    out[steps:] = x[: len(x) - steps] if steps < len(x) else x[:0]
     return out

@@ -43,5 +43,5 @@ def resolve_fmu_location(location: str, base_dir: Path) -> Path:
     to ``base_dir`` (the scenario file's folder) unless absolute.
     """
     if location.startswith(BUILTIN_FMU_PREFIX):
-        return (fmu_dir() / location[len(BUILTIN_FMU_PREFIX):]).resolve()
+        return (fmu_dir() / location[len(BUILTIN_FMU_PREFIX) :]).resolve()
     return (base_dir / Path(location).expanduser()).resolve()

@@ -162,8 +162,9 @@ def test_no_import_cycles() -> None:
 @pytest.mark.parametrize("layer", [1, 2, 3])
 def test_each_layer_imports_without_the_layers_above(layer: int) -> None:
     """A fresh interpreter that refuses every module above ``layer`` imports all of the layer."""
-    below = sorted(name for name in package_modules() if COMPONENTS[component(name)] <= layer
-                   and not name.endswith("__main__"))
+    below = sorted(
+        name for name in package_modules() if COMPONENTS[component(name)] <= layer and not name.endswith("__main__")
+    )
     above = sorted(name for name, level in COMPONENTS.items() if level > layer)
     program = f"""
 import importlib, importlib.abc, sys

@@ -40,8 +40,7 @@ def _rper(cfg: ReplayConfig, storage: TransitionStorage, seed: int, beta_steps: 
     score = RobustnessScore(cfg.k1, cfg.k2, cfg.k3, cfg.reward_norm)
     if cfg.priority == "rank":
         return RankPrioritizedReplay(storage, seed, score, cfg.alpha, cfg.beta0, beta_steps, cfg.resort_every)
-    return InverseScoreReplay(storage, seed, score, cfg.alpha, cfg.beta0, beta_steps, cfg.resort_every,
-                              cfg.score_floor)
+    return InverseScoreReplay(storage, seed, score, cfg.alpha, cfg.beta0, beta_steps, cfg.resort_every, cfg.score_floor)
 
 
 BUFFERS: dict[str, Callable[[ReplayConfig, TransitionStorage, int, int], ReplayBuffer]] = {

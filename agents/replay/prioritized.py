@@ -48,8 +48,7 @@ class PrioritizedReplay(ReplayBuffer):
         super().__init__(storage, seed)
         if alpha < 0 or not 0 <= beta0 <= 1 or eps <= 0:
             raise ReplayError(
-                f"PER needs alpha >= 0, 0 <= beta0 <= 1 and eps > 0; got alpha={alpha}, "
-                f"beta0={beta0}, eps={eps}"
+                f"PER needs alpha >= 0, 0 <= beta0 <= 1 and eps > 0; got alpha={alpha}, beta0={beta0}, eps={eps}"
             )
         self.alpha, self.beta0, self.beta_steps, self.eps = alpha, beta0, beta_steps, eps
         self.sums = SumTree(storage.capacity)

@@ -37,9 +37,7 @@ class RobustnessScore:
 
     def __post_init__(self) -> None:
         if self.reward_norm not in REWARD_NORMS:
-            raise ReplayError(
-                f"unknown reward normalisation {self.reward_norm!r}; valid: {', '.join(REWARD_NORMS)}"
-            )
+            raise ReplayError(f"unknown reward normalisation {self.reward_norm!r}; valid: {', '.join(REWARD_NORMS)}")
 
     def refresh(self, rewards: np.ndarray) -> None:
         """Recompute mean and std from the stored rewards (std floored to avoid 0)."""

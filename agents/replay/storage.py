@@ -167,9 +167,7 @@ class TransitionStorage:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore what :meth:`state_dict` returned (same capacity and shapes)."""
         if state["capacity"] != self.capacity:
-            raise ReplayError(
-                f"replay state has capacity {state['capacity']}, this buffer {self.capacity}"
-            )
+            raise ReplayError(f"replay state has capacity {state['capacity']}, this buffer {self.capacity}")
         n = len(state["states"])
         for name in self._ARRAYS:
             getattr(self, name)[:n] = state[name]

@@ -55,8 +55,10 @@ class VehiclePair:
         self._cars = []
         for name in ("follower", "leader"):
             car = FMU2Slave(
-                guid=description.guid, unzipDirectory=self._unzip,
-                modelIdentifier=description.coSimulation.modelIdentifier, instanceName=name,
+                guid=description.guid,
+                unzipDirectory=self._unzip,
+                modelIdentifier=description.coSimulation.modelIdentifier,
+                instanceName=name,
             )
             car.instantiate()
             self._cars.append(car)
@@ -80,8 +82,7 @@ class VehiclePair:
             if not self._fresh:
                 car.reset()
             car.setupExperiment(startTime=0.0)
-            car.setReal([vr["v0"], vr["tau_a"], vr["a_max"], vr["a_accel_max"]],
-                        [v0, tau, b, max(m.a_react, 1e-9)])
+            car.setReal([vr["v0"], vr["tau_a"], vr["a_max"], vr["a_accel_max"]], [v0, tau, b, max(m.a_react, 1e-9)])
             car.enterInitializationMode()
             car.exitInitializationMode()
         self._fresh = False

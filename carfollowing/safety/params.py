@@ -78,12 +78,12 @@ class SafeDistanceParams:
             raise SafeDistanceError("invalid SafeDistanceParams: " + "; ".join(problems))
 
     @classmethod
-    def uniform(cls, a_max: float, **others: float) -> "SafeDistanceParams":
+    def uniform(cls, a_max: float, **others: float) -> SafeDistanceParams:
         """Every car brakes with the same ``a_max``, as the paper assumes (``others`` may override one)."""
         return cls(**{**dict.fromkeys(BRAKING_LIMITS, a_max), **others})
 
     @classmethod
-    def from_mapping(cls, table: Mapping[str, Any], where: str = "safe-distance parameters") -> "SafeDistanceParams":
+    def from_mapping(cls, table: Mapping[str, Any], where: str = "safe-distance parameters") -> SafeDistanceParams:
         """Build from a TOML-like table; unknown or missing keys are refused by name."""
         known = [f.name for f in fields(cls)]
         unknown = sorted(set(table) - set(known))
@@ -91,13 +91,16 @@ class SafeDistanceParams:
             raise SafeDistanceError(f"{where}: unknown keys {unknown}; known: {known}")
         missing = [name for name in BRAKING_LIMITS if name not in table]
         if missing:
-            raise SafeDistanceError(f"{where}: missing the braking limit(s) {', '.join(missing)} (m/s2); "
-                                    "they have no defaults (read them from a scenario with from_scenario)")
+            raise SafeDistanceError(
+                f"{where}: missing the braking limit(s) {', '.join(missing)} (m/s2); "
+                "they have no defaults (read them from a scenario with from_scenario)"
+            )
         return cls(**table)
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario, overrides: Mapping[str, Any] | None = None,
-                      where: str = "safe-distance parameters") -> "SafeDistanceParams":
+    def from_scenario(
+        cls, scenario: Scenario, overrides: Mapping[str, Any] | None = None, where: str = "safe-distance parameters"
+    ) -> SafeDistanceParams:
         """The limits a scenario's start values state (:data:`SCENARIO_LIMITS`), then ``overrides``.
 
         A limit the scenario does not state must be in ``overrides``; a limit the scenario
@@ -117,7 +120,8 @@ class SafeDistanceParams:
             if reference in randomised:
                 raise SafeDistanceError(
                     f"scenario {scenario.name}: {reference} is randomised per episode, so the safe distance's "
-                    f"{name} has no single value; give {name} in the safe-distance parameters")
+                    f"{name} has no single value; give {name} in the safe-distance parameters"
+                )
             instance, _, variable = reference.partition(".")
             value = scenario.instances[instance].parameters.get(variable) if instance in scenario.instances else None
             if value is not None:
@@ -129,7 +133,8 @@ class SafeDistanceParams:
             raise SafeDistanceError(
                 f"scenario {scenario.name} does not state the braking limit(s) the safe distances need "
                 f"({stated}); set those start values in the scenario or give {', '.join(missing)} in the "
-                "safe-distance parameters")
+                "safe-distance parameters"
+            )
         return cls.from_mapping(table, f"scenario {scenario.name}")
 
     def problems(self) -> list[str]:
@@ -144,8 +149,7 @@ class SafeDistanceParams:
         if found:
             return found
         positive = {
-            "t_react": "a zero reaction time would let the ego follow at zero gap; "
-            "use at least the control step dt",
+            "t_react": "a zero reaction time would let the ego follow at zero gap; use at least the control step dt",
             "b_ego_min": "a car that cannot brake has no safe distance",
             "b_ego_max": "give the strongest braking as a positive deceleration",
             "b_front_max": "give the strongest braking as a positive deceleration",
@@ -174,9 +178,7 @@ class SafeDistanceParams:
         elif signal == "d_b_safe":
             b_follow, b_lead = self.b_rear_min, self.b_ego_max
         else:
-            raise SafeDistanceError(
-                f"unknown safe-distance signal {signal!r}; known: 'd_f_safe', 'd_b_safe'"
-            )
+            raise SafeDistanceError(f"unknown safe-distance signal {signal!r}; known: 'd_f_safe', 'd_b_safe'")
         return PairParams(self.t_react, self.a_react, b_follow, b_lead, self.eps_v, self.eps_d)
 
     def paper_a_max(self) -> float:

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 
 from pomsrl.carfollowing.safety.params import SafeDistanceParams
-from pomsrl.monitor.safety.simulate import Manoeuvres, simulate_min_gap
-from pomsrl.monitor.safety.closed_form import closed_form_distance, rss_distance
 from pomsrl.carfollowing.safety.verify import GridOutcome
+from pomsrl.monitor.safety.closed_form import closed_form_distance, rss_distance
+from pomsrl.monitor.safety.simulate import Manoeuvres, simulate_min_gap
 
 
 def plot_grids(outcomes: dict[str, GridOutcome], speeds: np.ndarray, out: Path, set_name: str = "default") -> Path:
@@ -63,7 +63,10 @@ def plot_closest_approach(out: Path, params: SafeDistanceParams, v_follow: float
     derived = float(closed_form_distance(*arguments))
     at_rest = float(rss_distance(*arguments))
     fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
-    for gap, label in ((derived, f"start at derived d_safe = {derived:.2f} m"), (at_rest, f"start at RSS at-rest value = {at_rest:.2f} m")):
+    for gap, label in (
+        (derived, f"start at derived d_safe = {derived:.2f} m"),
+        (at_rest, f"start at RSS at-rest value = {at_rest:.2f} m"),
+    ):
         _, times, gaps = simulate_min_gap(Manoeuvres(np.array([gap]), v_follow, v_lead, *limits), dt=0.05, record=True)
         ax.plot(times[:, 0], gaps[:, 0], label=label)
     ax.axhline(0, color="k", lw=0.8)
@@ -71,7 +74,8 @@ def plot_closest_approach(out: Path, params: SafeDistanceParams, v_follow: float
     ax.set_ylabel("gap (m)")
     ax.set_title(
         f"follower {v_follow:g} m/s brakes {pair.b_follow:g} m/s^2 after {pair.t_react:g} s; "
-        f"leader {v_lead:g} m/s brakes {pair.b_lead:g} m/s^2", fontsize=9
+        f"leader {v_lead:g} m/s brakes {pair.b_lead:g} m/s^2",
+        fontsize=9,
     )
     ax.legend()
     path = out / "closest_approach.png"

@@ -14,12 +14,12 @@ from pathlib import Path
 
 import casadi as ca
 
+from pomsrl.carfollowing.safety.params import SafeDistanceParams
 from pomsrl.monitor.derived import DerivedSignal
 from pomsrl.monitor.safety.codegen import CompiledFunction
 from pomsrl.monitor.safety.errors import SafeDistanceError
 from pomsrl.monitor.safety.kinematics import pair_function
 from pomsrl.monitor.safety.paper import paper_front, paper_rear
-from pomsrl.carfollowing.safety.params import SafeDistanceParams
 
 SIGNAL_INPUTS: dict[str, tuple[str, str]] = {"d_f_safe": ("v", "v_f"), "d_b_safe": ("v_b", "v")}
 VARIANTS: tuple[str, ...] = ("derived", "paper")

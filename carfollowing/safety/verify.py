@@ -30,17 +30,17 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from pomsrl.carfollowing.safety.params import SafeDistanceParams
+from pomsrl.carfollowing.safety.signals import SIGNAL_INPUTS, signal_function
 from pomsrl.monitor.safety.closed_form import closed_form_distance, rss_distance
 from pomsrl.monitor.safety.codegen import CompiledFunction
 from pomsrl.monitor.safety.errors import SafeDistanceError
-from pomsrl.monitor.safety.kinematics import PAIR_INPUTS, pair_function
-from pomsrl.carfollowing.safety.params import SafeDistanceParams
-from pomsrl.monitor.safety.kinematics import PairParams
+from pomsrl.monitor.safety.kinematics import PAIR_INPUTS, PairParams, pair_function
 from pomsrl.monitor.safety.samples import boundary_samples, random_samples
-from pomsrl.carfollowing.safety.signals import SIGNAL_INPUTS, signal_function
 from pomsrl.monitor.safety.simulate import Manoeuvres, simulate_min_gap, simulate_min_gap_euler
 
 log = logging.getLogger(__name__)
+
 
 def default_param_sets() -> dict[str, SafeDistanceParams]:
     """Parameter sets the simulation covers; each exercises a different branch of the physics.
@@ -58,8 +58,14 @@ def default_param_sets() -> dict[str, SafeDistanceParams]:
             t_react=0.5, a_react=3.0, b_ego_min=4.0, b_ego_max=8.0, b_front_max=8.0, b_rear_min=4.0
         ),
         "hard_follower": SafeDistanceParams(
-            t_react=0.75, a_react=1.0, b_ego_min=8.0, b_ego_max=8.0, b_front_max=4.0,
-            b_rear_min=9.5, eps_v=0.5, eps_d=0.25,
+            t_react=0.75,
+            a_react=1.0,
+            b_ego_min=8.0,
+            b_ego_max=8.0,
+            b_front_max=4.0,
+            b_rear_min=9.5,
+            eps_v=0.5,
+            eps_d=0.25,
         ),
     }
 
@@ -157,35 +163,47 @@ def check_closed_form(config: VerifyConfig, rng: np.random.Generator) -> list[Ch
     derived = _pair_values(random)
     closed = closed_form_distance(*(random[k] for k in PAIR_INPUTS))
     error = _relative_error(derived, closed)
-    checks.append(Check(
-        "closed form, random points", error <= REL_TOL,
-        f"max relative error {error:.3g} over {config.samples} random points (tolerance {REL_TOL:g})",
-        {"max_relative_error": error, "points": config.samples},
-    ))
+    checks.append(
+        Check(
+            "closed form, random points",
+            error <= REL_TOL,
+            f"max relative error {error:.3g} over {config.samples} random points (tolerance {REL_TOL:g})",
+            {"max_relative_error": error, "points": config.samples},
+        )
+    )
     errors, counts = {}, {}
     for name, s in boundary_samples(max(config.samples // 20, 50), rng).items():
         if len(s["v_follow"]):
             errors[name] = _relative_error(_pair_values(s), closed_form_distance(*(s[k] for k in PAIR_INPUTS)))
             counts[name] = len(s["v_follow"])
     worst = max(errors.values())
-    checks.append(Check(
-        "closed form, switching surfaces", worst <= REL_TOL,
-        f"max relative error {worst:.3g} over {len(errors) // 3} surfaces, each also nudged by "
-        f"+-1e-9 m/s ({sum(counts.values())} points)",
-        {"max_relative_error_by_surface": errors, "points_by_surface": counts},
-    ))
+    checks.append(
+        Check(
+            "closed form, switching surfaces",
+            worst <= REL_TOL,
+            f"max relative error {worst:.3g} over {len(errors) // 3} surfaces, each also nudged by "
+            f"+-1e-9 m/s ({sum(counts.values())} points)",
+            {"max_relative_error_by_surface": errors, "points_by_surface": counts},
+        )
+    )
     rss = rss_distance(*(random[k] for k in PAIR_INPUTS))
     regime = random["b_follow"] <= random["b_lead"]
     error = _relative_error(derived[regime], rss[regime])
     shortfall = derived[~regime] - rss[~regime]
-    checks.append(Check(
-        "RSS closed form where b_follow <= b_lead", error <= REL_TOL,
-        f"max relative error {error:.3g} over {int(regime.sum())} points; where the follower "
-        f"brakes harder RSS's at-rest value is short by up to {shortfall.max():.3g} m "
-        f"({np.mean(shortfall > 0.01):.1%} of those points by more than 1 cm)",
-        {"max_relative_error": error, "rss_max_shortfall_m": float(shortfall.max()),
-         "rss_short_fraction": float(np.mean(shortfall > 0.01))},
-    ))
+    checks.append(
+        Check(
+            "RSS closed form where b_follow <= b_lead",
+            error <= REL_TOL,
+            f"max relative error {error:.3g} over {int(regime.sum())} points; where the follower "
+            f"brakes harder RSS's at-rest value is short by up to {shortfall.max():.3g} m "
+            f"({np.mean(shortfall > 0.01):.1%} of those points by more than 1 cm)",
+            {
+                "max_relative_error": error,
+                "rss_max_shortfall_m": float(shortfall.max()),
+                "rss_short_fraction": float(np.mean(shortfall > 0.01)),
+            },
+        )
+    )
     return checks
 
 
@@ -196,11 +214,14 @@ def check_physics(config: VerifyConfig, rng: np.random.Generator) -> list[Check]
     grad = dict(zip(PAIR_INPUTS, _pair_gradients(s).T))
     checks = []
     excess = value - s["eps_d"]
-    checks.append(Check(
-        "non-negative (d_safe >= eps_d >= 0)", bool(excess.min() >= -GAP_TOL),
-        f"min of d_safe - eps_d is {excess.min():.3g} m over {config.samples} points",
-        {"min_excess_m": float(excess.min())},
-    ))
+    checks.append(
+        Check(
+            "non-negative (d_safe >= eps_d >= 0)",
+            bool(excess.min() >= -GAP_TOL),
+            f"min of d_safe - eps_d is {excess.min():.3g} m over {config.samples} points",
+            {"min_excess_m": float(excess.min())},
+        )
+    )
     signs = {
         "v_follow": grad["v_follow"].min() >= 0,
         "v_lead": grad["v_lead"].max() <= 0,
@@ -213,29 +234,42 @@ def check_physics(config: VerifyConfig, rng: np.random.Generator) -> list[Check]
     on_grid = _pair_values({"v_follow": follow.ravel(), "v_lead": lead.ravel(), **grid}).reshape(follow.shape)
     rising = np.diff(on_grid, axis=0).min() >= -GAP_TOL
     falling = np.diff(on_grid, axis=1).max() <= GAP_TOL
-    checks.append(Check(
-        "monotone: up in follower speed and eps_v, down in leader speed", bool(all(signs.values()) and rising and falling),
-        f"gradient signs hold at {config.samples} random points: "
-        f"{ {k: bool(v) for k, v in signs.items()} }; along the grid lines: "
-        f"follower {'rising' if rising else 'NOT rising'}, leader {'falling' if falling else 'NOT falling'}",
-        {"min_d_dv_follow": float(grad["v_follow"].min()), "max_d_dv_lead": float(grad["v_lead"].max()),
-         "min_d_deps_v": float(grad["eps_v"].min())},
-    ))
+    checks.append(
+        Check(
+            "monotone: up in follower speed and eps_v, down in leader speed",
+            bool(all(signs.values()) and rising and falling),
+            f"gradient signs hold at {config.samples} random points: "
+            f"{ {k: bool(v) for k, v in signs.items()} }; along the grid lines: "
+            f"follower {'rising' if rising else 'NOT rising'}, leader {'falling' if falling else 'NOT falling'}",
+            {
+                "min_d_dv_follow": float(grad["v_follow"].min()),
+                "max_d_dv_lead": float(grad["v_lead"].max()),
+                "min_d_deps_v": float(grad["eps_v"].min()),
+            },
+        )
+    )
     core = closed_form_distance(*(s[k] for k in PAIR_INPUTS)) - s["eps_d"]
     u = np.maximum(s["v_follow"] + s["eps_v"], 0)
     w = np.maximum(s["v_lead"] - s["eps_v"], 0)
-    rss_core = u * s["t_react"] + s["a_react"] * s["t_react"] ** 2 / 2 + (u + s["a_react"] * s["t_react"]) ** 2 / (
-        2 * s["b_follow"]) - w**2 / (2 * s["b_lead"])
+    rss_core = (
+        u * s["t_react"]
+        + s["a_react"] * s["t_react"] ** 2 / 2
+        + (u + s["a_react"] * s["t_react"]) ** 2 / (2 * s["b_follow"])
+        - w**2 / (2 * s["b_lead"])
+    )
     clipped = (core == 0) & (rss_core < -0.1) & (s["v_lead"] - s["eps_v"] > 0.1)
     speed_grads = np.abs(np.stack([grad[k][clipped] for k in ("v_follow", "v_lead", "eps_v", "t_react")]))
     eps_d_grad = grad["eps_d"][clipped]
     zero = bool(clipped.any() and speed_grads.max(initial=0) == 0 and np.all(eps_d_grad == 1))
-    checks.append(Check(
-        "zero Jacobian in the clipped region", zero,
-        f"at {int(clipped.sum())} clearly clipped points max |d/d(speeds, eps_v, t_react)| = "
-        f"{speed_grads.max(initial=0):.3g} and d/d(eps_d) = 1 everywhere: {bool(np.all(eps_d_grad == 1))}",
-        {"points": int(clipped.sum()), "max_abs_gradient": float(speed_grads.max(initial=0))},
-    ))
+    checks.append(
+        Check(
+            "zero Jacobian in the clipped region",
+            zero,
+            f"at {int(clipped.sum())} clearly clipped points max |d/d(speeds, eps_v, t_react)| = "
+            f"{speed_grads.max(initial=0):.3g} and d/d(eps_d) = 1 everywhere: {bool(np.all(eps_d_grad == 1))}",
+            {"points": int(clipped.sum()), "max_abs_gradient": float(speed_grads.max(initial=0))},
+        )
+    )
     checks.append(_check_worst_case(rng, max(config.samples // 20, 50)))
     return checks
 
@@ -257,7 +291,8 @@ def _check_worst_case(rng: np.random.Generator, n: int, inside: int = 64) -> Che
     above = float(np.max(worst - with_eps))
     corner_error = _relative_error(corner, with_eps)
     return Check(
-        "disturbance worst case at the corner of the box", above <= GAP_TOL and corner_error <= REL_TOL,
+        "disturbance worst case at the corner of the box",
+        above <= GAP_TOL and corner_error <= REL_TOL,
         f"over {n} points x {inside} true speed pairs inside |eps| <= eps_v, no requirement exceeds "
         f"the formula (max excess {above:.3g} m); the corner (+eps follower, -eps leader) reproduces "
         f"it (relative error {corner_error:.3g})",
@@ -275,9 +310,7 @@ class GridOutcome:
     loose: dict[float, np.ndarray]
 
 
-def simulate_grid(
-    function, pair: PairParams, speeds: np.ndarray, deltas: Sequence[float], dt: float
-) -> GridOutcome:
+def simulate_grid(function, pair: PairParams, speeds: np.ndarray, deltas: Sequence[float], dt: float) -> GridOutcome:
     """Run the worst-case manoeuvre from ``d_safe +- delta`` at every grid point of measured speeds.
 
     The truth behind a measurement is taken at its worst: follower ``+eps_v``, leader
@@ -338,15 +371,18 @@ def check_simulation(config: VerifyConfig) -> tuple[list[Check], dict[str, Any],
                     findings[f"paper {label}"] = metrics
                     continue
                 bad = sum(metrics["unsafe_points"].values()) + sum(metrics["loose_points"].values())
-                checks.append(Check(
-                    f"simulation: {label} sound and tight", bad == 0,
-                    f"{metrics['points']} grid points 0..{config.v_top:g} m/s, deltas "
-                    f"{', '.join(f'{d:g}' for d in config.deltas)} m: collisions from d_safe+delta "
-                    f"{metrics['unsafe_points']}, none from d_safe-delta {metrics['loose_points']}; "
-                    f"formula minus simulated requirement in [{-metrics['max_underestimate_m']:.2g}, "
-                    f"{metrics['max_overestimate_m']:.2g}] m",
-                    metrics,
-                ))
+                checks.append(
+                    Check(
+                        f"simulation: {label} sound and tight",
+                        bad == 0,
+                        f"{metrics['points']} grid points 0..{config.v_top:g} m/s, deltas "
+                        f"{', '.join(f'{d:g}' for d in config.deltas)} m: collisions from d_safe+delta "
+                        f"{metrics['unsafe_points']}, none from d_safe-delta {metrics['loose_points']}; "
+                        f"formula minus simulated requirement in [{-metrics['max_underestimate_m']:.2g}, "
+                        f"{metrics['max_overestimate_m']:.2g}] m",
+                        metrics,
+                    )
+                )
                 checks.append(_check_fast_path(reference, compiled, speeds, label))
     return checks, findings, outcomes
 
@@ -359,7 +395,8 @@ def _check_fast_path(reference: ca.Function, compiled: CompiledFunction, speeds:
     scalar = np.array([compiled(float(a), float(b)) for a, b in zip(follow[::37], lead[::37])])
     error = max(_relative_error(batch, expected), _relative_error(scalar, expected[::37]))
     return Check(
-        f"fast path: {label} compiled C equals CasADi", error <= 1e-12,
+        f"fast path: {label} compiled C equals CasADi",
+        error <= 1e-12,
         f"max relative difference {error:.3g} over {follow.size} grid points (scalar entry on every 37th)",
         {"max_relative_error": error, "module": str(compiled.path)},
     )
@@ -382,12 +419,16 @@ def check_simulator(config: VerifyConfig, rng: np.random.Generator) -> tuple[Che
         gaps = np.stack([required + delta, required - delta])
         naive = simulate_min_gap_euler(Manoeuvres(gaps, u[None], w[None], *limits), config.dt)
         pitfall[set_name] = {
-            "points": n, "delta_m": delta, "dt_s": config.dt, "t_react_s": pair.t_react,
+            "points": n,
+            "delta_m": delta,
+            "dt_s": config.dt,
+            "t_react_s": pair.t_react,
             "missed_collisions": int(np.sum(naive[1] >= 0)),
             "false_collisions": int(np.sum(naive[0] < 0)),
         }
     check = Check(
-        "simulator exact at any step (events located)", spread <= GAP_TOL,
+        "simulator exact at any step (events located)",
+        spread <= GAP_TOL,
         f"required gap from the simulation at dt = {config.dt:g}, 0.037 and 1 s matches the closed "
         f"form within {spread:.3g} m at {n} random speed pairs, for the 'default' and "
         "'hard_follower' limits (reaction time 0.75 s is not a multiple of those steps)",
@@ -407,24 +448,30 @@ def check_fmu(path: Path, dt: float = 0.02, step: float = 5.0, v_top: float = 40
     required = fmu_requirements(path, speeds, exact, dt)
     derived = closed_form_distance(follow, lead, 0.8, 1.0, 8.0, 4.0, 0.0, 0.0)
     error = float(np.max(np.abs(derived - required)))
-    checks.append(Check(
-        "Vehicle FMU: derived formula equals the real model's requirement", error <= 1e-3,
-        f"two {path.name} instances, no actuator lag, t_react 0.8 s, a_react 1, b_follow 8 > b_lead 4, "
-        f"{follow.size} speed pairs 0..{v_top:g} m/s, gap sampled every {dt:g} s: max difference {error:.3g} m",
-        {"max_error_m": error, "points": int(follow.size)},
-    ))
+    checks.append(
+        Check(
+            "Vehicle FMU: derived formula equals the real model's requirement",
+            error <= 1e-3,
+            f"two {path.name} instances, no actuator lag, t_react 0.8 s, a_react 1, b_follow 8 > b_lead 4, "
+            f"{follow.size} speed pairs 0..{v_top:g} m/s, gap sampled every {dt:g} s: max difference {error:.3g} m",
+            {"max_error_m": error, "points": int(follow.size)},
+        )
+    )
     tau = 0.2
     lagged = FmuManoeuvre(t_command=0.6, a_react=0.0, b_follow=8.0, b_lead=8.0, tau_a=tau)
     required = fmu_requirements(path, speeds, lagged, dt)
     derived = closed_form_distance(follow, lead, 0.6 + tau, 0.0, 8.0, 8.0, 0.0, 0.0)
     margin = derived - required
-    checks.append(Check(
-        "Vehicle FMU: actuator lag covered by t_react = latency + tau_a", bool(margin.min() >= -1e-3),
-        f"follower with tau_a = {tau:g} s commanded to brake at 0.6 s; the formula with t_react = "
-        f"{0.6 + tau:g} s exceeds the real requirement by {margin.min():.3g}..{margin.max():.3g} m "
-        f"(theory: b*tau_a^2/2 = {8.0 * tau**2 / 2:g} m while the follower moves)",
-        {"min_margin_m": float(margin.min()), "max_margin_m": float(margin.max())},
-    ))
+    checks.append(
+        Check(
+            "Vehicle FMU: actuator lag covered by t_react = latency + tau_a",
+            bool(margin.min() >= -1e-3),
+            f"follower with tau_a = {tau:g} s commanded to brake at 0.6 s; the formula with t_react = "
+            f"{0.6 + tau:g} s exceeds the real requirement by {margin.min():.3g}..{margin.max():.3g} m "
+            f"(theory: b*tau_a^2/2 = {8.0 * tau**2 / 2:g} m while the follower moves)",
+            {"min_margin_m": float(margin.min()), "max_margin_m": float(margin.max())},
+        )
+    )
     return checks
 
 
@@ -451,8 +498,12 @@ def verify(config: VerifyConfig | None = None) -> dict[str, Any]:
         "method": METHOD,
         "config": {
             "param_sets": {k: asdict(v) for k, v in config.param_sets.items()},
-            "v_top": config.v_top, "grid_step": config.grid_step, "deltas": list(config.deltas),
-            "samples": config.samples, "dt": config.dt, "seed": config.seed,
+            "v_top": config.v_top,
+            "grid_step": config.grid_step,
+            "deltas": list(config.deltas),
+            "samples": config.samples,
+            "dt": config.dt,
+            "seed": config.seed,
             "fmu": str(config.fmu) if config.fmu else None,
         },
         "checks": [asdict(c) for c in checks],

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+
 @dataclass(frozen=True)
 class PairParams:
     """The limits of one follower/leader pair (SI units), in the order of :data:`PAIR_INPUTS`."""
@@ -149,6 +150,4 @@ def derive_pair_distance(
 def pair_function() -> ca.Function:
     """The derived pair distance as a CasADi Function of :data:`PAIR_INPUTS` (all symbolic)."""
     symbols = [ca.SX.sym(name) for name in PAIR_INPUTS]
-    return ca.Function(
-        "safe_pair_distance", symbols, [derive_pair_distance(*symbols)], list(PAIR_INPUTS), ["d_safe"]
-    )
+    return ca.Function("safe_pair_distance", symbols, [derive_pair_distance(*symbols)], list(PAIR_INPUTS), ["d_safe"])

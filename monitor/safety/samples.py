@@ -50,9 +50,7 @@ def boundary_samples(n: int, rng: np.random.Generator) -> dict[str, dict[str, np
     surfaces["leader stops at end of reaction"] = place(b, w=b["b_lead"] * b["t_react"])
     b = base()
     w1 = np.maximum(b["v_lead"] - b["eps_v"] - b["b_lead"] * b["t_react"], 0)
-    surfaces["equal speeds at end of reaction"] = place(
-        b, u=np.maximum(w1 - b["a_react"] * b["t_react"], 0.0)
-    )
+    surfaces["equal speeds at end of reaction"] = place(b, u=np.maximum(w1 - b["a_react"] * b["t_react"], 0.0))
     b = base()
     b["b_follow"] = b["b_lead"] * rng.uniform(1.05, 2.5, n)
     w = b["v_lead"] - b["eps_v"]
@@ -61,9 +59,7 @@ def boundary_samples(n: int, rng: np.random.Generator) -> dict[str, dict[str, np
     u1 = w * b["b_follow"] / b["b_lead"] - b["b_follow"] * b["t_react"]
     u = u1 - b["a_react"] * b["t_react"]
     ok = u >= 0
-    surfaces["closest approach when the leader stops"] = {
-        k: v[ok] for k, v in place(b, u=u, w=w).items()
-    }
+    surfaces["closest approach when the leader stops"] = {k: v[ok] for k, v in place(b, u=u, w=w).items()}
     b = base()
     b["b_follow"] = b["b_lead"].copy()
     surfaces["equal braking (b_follow = b_lead)"] = b
@@ -73,9 +69,11 @@ def boundary_samples(n: int, rng: np.random.Generator) -> dict[str, dict[str, np
     b = base()
     b["b_follow"] = np.minimum(b["b_follow"], b["b_lead"])
     u = b["v_follow"] + b["eps_v"]
-    at_rest = u * b["t_react"] + b["a_react"] * b["t_react"] ** 2 / 2 + (
-        u + b["a_react"] * b["t_react"]
-    ) ** 2 / (2 * b["b_follow"])
+    at_rest = (
+        u * b["t_react"]
+        + b["a_react"] * b["t_react"] ** 2 / 2
+        + (u + b["a_react"] * b["t_react"]) ** 2 / (2 * b["b_follow"])
+    )
     surfaces["RSS value exactly zero"] = place(b, w=np.sqrt(2 * b["b_lead"] * at_rest))
     b = base()
     surfaces["zero true speeds (eps clips)"] = place(b, u=np.zeros(n), w=np.zeros(n))

@@ -32,9 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Co-simulation toolchain for safe RL guided by pSTL online monitoring.",
     )
     parser.add_argument("--version", action="version", version=f"pomsrl {__version__}")
-    parser.add_argument(
-        "-v", "--verbose", action="count", default=0, help="more log output (-v info, -vv debug)"
-    )
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-v info, -vv debug)")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(subparsers)

@@ -55,8 +55,8 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
     import numpy as np
     import tomli_w
 
-    from pomsrl.carfollowing.env import CarFollowingConfig, CarFollowingEnv
     from pomsrl.carfollowing.controllers import make_controller
+    from pomsrl.carfollowing.env import CarFollowingConfig, CarFollowingEnv
     from pomsrl.transport import launch
     from pomsrl.transport.errors import TransportError
 
@@ -73,26 +73,40 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
     services: list[launch.ServiceProcess] = []
     summary: dict[str, Any] = {"episodes": [], "error": None}
     try:
-        services.append(launch.start("monitor", env_config.monitor_arguments() + lifetime,
-                                     f"tcp/127.0.0.1:{launch.free_port()}"))
-        services.append(launch.start("cosim", ["cosim", "serve", env_config.scenario, "--run", config.run,
-                                               "--connect", services[0].endpoint, *lifetime],
-                                     f"tcp/127.0.0.1:{launch.free_port()}"))
+        services.append(
+            launch.start("monitor", env_config.monitor_arguments() + lifetime, f"tcp/127.0.0.1:{launch.free_port()}")
+        )
+        services.append(
+            launch.start(
+                "cosim",
+                [
+                    "cosim",
+                    "serve",
+                    env_config.scenario,
+                    "--run",
+                    config.run,
+                    "--connect",
+                    services[0].endpoint,
+                    *lifetime,
+                ],
+                f"tcp/127.0.0.1:{launch.free_port()}",
+            )
+        )
         summary["startup_s"] = time.monotonic() - started
         zenoh = {"run": config.run, "connect": [s.endpoint for s in services]}
         env = CarFollowingEnv(env_config, zenoh=zenoh)
-        resolved = {"demo": {k: v for k, v in asdict(config).items() if k != "env"},
-                    "env": _plain(asdict(env.config))}
+        resolved = {"demo": {k: v for k, v in asdict(config).items() if k != "env"}, "env": _plain(asdict(env.config))}
         (out / "config.toml").write_text(tomli_w.dumps(resolved))
         policy = _policy(config, env, trained, make_controller)
         try:
-            with open(out / "episodes.csv", "w", newline="") as episodes_file, \
-                 open(out / "steps.csv", "w", newline="") as steps_file:
+            with (
+                open(out / "episodes.csv", "w", newline="") as episodes_file,
+                open(out / "steps.csv", "w", newline="") as steps_file,
+            ):
                 episodes = csv.writer(episodes_file)
                 steps = csv.writer(steps_file)
                 episodes.writerow(["episode", "seed", "steps", "return", "min_rho", "violation_steps", "ended_by"])
-                steps.writerow(["episode", "step", "t", "acceleration", "steering", "reward", "rho",
-                                "d_f", "d_b", "v"])
+                steps.writerow(["episode", "step", "t", "acceleration", "steering", "reward", "rho", "d_f", "d_b", "v"])
                 step_times: list[float] = []
                 for episode in range(config.episodes):
                     seed = config.seed + episode
@@ -100,8 +114,9 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
                     episodes.writerow(row)
                     episodes_file.flush()
                     steps_file.flush()
-                    summary["episodes"].append(dict(zip(["episode", "seed", "steps", "return", "min_rho",
-                                                         "violation_steps", "ended_by"], row)))
+                    summary["episodes"].append(
+                        dict(zip(["episode", "seed", "steps", "return", "min_rho", "violation_steps", "ended_by"], row))
+                    )
                 times = np.array(step_times) * 1e6
                 summary["step_us"] = {"p50": float(np.percentile(times, 50)), "p99": float(np.percentile(times, 99))}
                 summary["stale_replies_dropped"] = env.backend.stale
@@ -163,8 +178,13 @@ def _policy(config: DemoConfig, env, trained: _Trained | None, make_controller) 
 
     def follow(observation: np.ndarray, first: bool) -> np.ndarray:
         physical = controller.act(env.signals)
-        return np.array([2.0 * (np.clip(physical[name], low, high) - low) / (high - low) - 1.0
-                         for name, (low, high) in zip(env.backend.action_names, ranges)], dtype=np.float32)
+        return np.array(
+            [
+                2.0 * (np.clip(physical[name], low, high) - low) / (high - low) - 1.0
+                for name, (low, high) in zip(env.backend.action_names, ranges)
+            ],
+            dtype=np.float32,
+        )
 
     return follow
 
@@ -184,8 +204,9 @@ def _episode(env, episode: int, seed: int, policy, steps, step_times: list[float
         total += reward
         rhos.append(info["rho"])
         signals = env.signals
-        steps.writerow([episode, k, info["t"], *action.tolist(), reward, info["rho"],
-                        signals["d_f"], signals["d_b"], signals["v"]])
+        steps.writerow(
+            [episode, k, info["t"], *action.tolist(), reward, info["rho"], signals["d_f"], signals["d_b"], signals["v"]]
+        )
         if terminated or truncated:
             ended_by = info.get("terminated_by") or info.get("fmu_error") or info.get("monitor_error") or "stop time"
             break

@@ -51,13 +51,26 @@ class ServiceProcess:
             return log.read()
 
 
-def start(name: str, arguments: Sequence[str], endpoint: str, *, ready_timeout_s: float = 60.0,
-          prefix: Sequence[str] = (), verbose: bool = True) -> ServiceProcess:
+def start(
+    name: str,
+    arguments: Sequence[str],
+    endpoint: str,
+    *,
+    ready_timeout_s: float = 60.0,
+    prefix: Sequence[str] = (),
+    verbose: bool = True,
+) -> ServiceProcess:
     """Start ``python -m pomsrl ARGUMENTS --listen ENDPOINT`` and wait for its ready line."""
     log = tempfile.NamedTemporaryFile("w", prefix=f"pomsrl-{name}-", suffix=".log", delete=False)
     command = [*prefix, sys.executable, "-m", "pomsrl", *(["-v"] if verbose else []), *arguments, "--listen", endpoint]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=log, stdin=subprocess.DEVNULL, text=True,
-                               env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    process = subprocess.Popen(
+        command,
+        stdout=subprocess.PIPE,
+        stderr=log,
+        stdin=subprocess.DEVNULL,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     _RUNNING.add(process)
     service = ServiceProcess(name, process, endpoint, log.name)
     lines: list[str] = []
@@ -66,8 +79,10 @@ def start(name: str, arguments: Sequence[str], endpoint: str, *, ready_timeout_s
     reader.join(ready_timeout_s)
     if not lines or "ready" not in lines[0]:
         stop(service)
-        raise TransportError(f"{name} ({' '.join(command)}) did not become ready within {ready_timeout_s:g} s; "
-                             f"its log:\n{service.log()[-3000:]}")
+        raise TransportError(
+            f"{name} ({' '.join(command)}) did not become ready within {ready_timeout_s:g} s; "
+            f"its log:\n{service.log()[-3000:]}"
+        )
     return service
 
 
@@ -84,7 +99,9 @@ def stop(service: ServiceProcess, grace_s: float = 2.0, signal_number: int = sig
             process.wait(grace_s)
             service.stop_seconds = time.monotonic() - started
         except subprocess.TimeoutExpired:
-            logger.warning("%s did not stop within %.1f s of signal %d: killing it", service.name, grace_s, signal_number)
+            logger.warning(
+                "%s did not stop within %.1f s of signal %d: killing it", service.name, grace_s, signal_number
+            )
             process.kill()
             process.wait()
     _RUNNING.discard(process)

@@ -189,8 +189,9 @@ class BatchRobustness:
     rho: np.ndarray
 
 
-Message = Union[Reset, Action, EpisodeStart, StepResult, Robustness, Error, BatchReset, BatchAction,
-                BatchStep, BatchRobustness]
+Message = Union[
+    Reset, Action, EpisodeStart, StepResult, Robustness, Error, BatchReset, BatchAction, BatchStep, BatchRobustness
+]
 BATCH_MAX = 4096
 """Upper bound of environments per batch message."""
 _SHAPE = struct.Struct("<HH")
@@ -210,9 +211,12 @@ def encode(message: Message) -> bytes:
         return _header(Kind.ACTION, message.episode, message.step) + _values(message.values)
     if isinstance(message, StepResult):
         n = len(message.signals)
-        return (_header(Kind.STEP, message.episode, message.step)
-                + _STEP.pack(message.time, message.status, n)
-                + struct.pack(f"<{n}d", *message.signals) + message.text.encode())
+        return (
+            _header(Kind.STEP, message.episode, message.step)
+            + _STEP.pack(message.time, message.status, n)
+            + struct.pack(f"<{n}d", *message.signals)
+            + message.text.encode()
+        )
     if isinstance(message, Robustness):
         return _header(Kind.ROBUSTNESS, message.episode, message.step) + _DOUBLE.pack(message.rho)
     if isinstance(message, Reset):
@@ -222,29 +226,46 @@ def encode(message: Message) -> bytes:
         return _header(Kind.RESET, message.episode, 0) + body + text.encode()
     if isinstance(message, EpisodeStart):
         n = len(message.signals)
-        meta = json.dumps({"signals": list(message.signal_names), "dt": message.dt, "steps": message.steps},
-                          separators=(",", ":"))
-        return (_header(Kind.EPISODE_START, message.episode, 0) + _START.pack(message.time, n)
-                + struct.pack(f"<{n}d", *message.signals) + meta.encode())
+        meta = json.dumps(
+            {"signals": list(message.signal_names), "dt": message.dt, "steps": message.steps}, separators=(",", ":")
+        )
+        return (
+            _header(Kind.EPISODE_START, message.episode, 0)
+            + _START.pack(message.time, n)
+            + struct.pack(f"<{n}d", *message.signals)
+            + meta.encode()
+        )
     if isinstance(message, Error):
-        return (_header(Kind.ERROR, message.episode, message.step) + _SOURCE.pack(message.source)
-                + message.text.encode())
+        return _header(Kind.ERROR, message.episode, message.step) + _SOURCE.pack(message.source) + message.text.encode()
     if isinstance(message, BatchAction):
         n, m = message.actions.shape
-        return (_header(Kind.BATCH_ACTION, message.episode, message.step) + _SHAPE.pack(n, m)
-                + np.ascontiguousarray(message.actions, dtype="<f8").tobytes())
+        return (
+            _header(Kind.BATCH_ACTION, message.episode, message.step)
+            + _SHAPE.pack(n, m)
+            + np.ascontiguousarray(message.actions, dtype="<f8").tobytes()
+        )
     if isinstance(message, BatchStep):
         n, m = message.signals.shape
         meta = json.dumps(dict(message.metadata), separators=(",", ":")).encode() if message.metadata else b""
-        return (_header(Kind.BATCH_STEP, message.episode, message.step) + _SHAPE.pack(n, m)
-                + np.ascontiguousarray(message.status, dtype="u1").tobytes()
-                + np.ascontiguousarray(message.signals, dtype="<f8").tobytes() + meta)
+        return (
+            _header(Kind.BATCH_STEP, message.episode, message.step)
+            + _SHAPE.pack(n, m)
+            + np.ascontiguousarray(message.status, dtype="u1").tobytes()
+            + np.ascontiguousarray(message.signals, dtype="<f8").tobytes()
+            + meta
+        )
     if isinstance(message, BatchRobustness):
-        return (_header(Kind.BATCH_ROBUSTNESS, message.episode, message.step) + _COUNT.pack(len(message.rho))
-                + np.ascontiguousarray(message.rho, dtype="<f8").tobytes())
+        return (
+            _header(Kind.BATCH_ROBUSTNESS, message.episode, message.step)
+            + _COUNT.pack(len(message.rho))
+            + np.ascontiguousarray(message.rho, dtype="<f8").tobytes()
+        )
     if isinstance(message, BatchReset):
-        return (_header(Kind.BATCH_RESET, message.episode, 0) + _COUNT.pack(len(message.seeds))
-                + struct.pack(f"<{len(message.seeds)}q", *message.seeds))
+        return (
+            _header(Kind.BATCH_RESET, message.episode, 0)
+            + _COUNT.pack(len(message.seeds))
+            + struct.pack(f"<{len(message.seeds)}q", *message.seeds)
+        )
     raise TypeError(f"not a protocol message: {message!r}")
 
 
@@ -256,13 +277,16 @@ def peek(data: bytes) -> tuple[Kind, int, int]:
     if magic != MAGIC:
         raise ProtocolError(f"byte 0: magic is {magic!r}, expected {MAGIC!r} (not a pomsrl message)")
     if version != PROTOCOL_VERSION:
-        raise ProtocolError(f"byte 2: protocol version {version}, this process speaks {PROTOCOL_VERSION}; "
-                            "run the same pomsrl version on every process")
+        raise ProtocolError(
+            f"byte 2: protocol version {version}, this process speaks {PROTOCOL_VERSION}; "
+            "run the same pomsrl version on every process"
+        )
     try:
         return Kind(kind), episode, step
     except ValueError:
-        raise ProtocolError(f"byte 3: unknown message kind {kind}; known: "
-                            + ", ".join(f"{k.value} {k.name}" for k in Kind)) from None
+        raise ProtocolError(
+            f"byte 3: unknown message kind {kind}; known: " + ", ".join(f"{k.value} {k.name}" for k in Kind)
+        ) from None
 
 
 def decode(data: bytes) -> Message:
@@ -344,8 +368,9 @@ class _Reader:
 
     def unpack(self, layout: struct.Struct, name: str) -> tuple[Any, ...]:
         if len(self.data) - self.offset < layout.size:
-            raise self.error(f"truncated: field(s) {name} need {layout.size} bytes, "
-                             f"{len(self.data) - self.offset} left")
+            raise self.error(
+                f"truncated: field(s) {name} need {layout.size} bytes, {len(self.data) - self.offset} left"
+            )
         values = layout.unpack_from(self.data, self.offset)
         self.offset += layout.size
         return values
@@ -360,8 +385,9 @@ class _Reader:
             raise self.error(f"{name}: shape ({n}, {m}) exceeds ({BATCH_MAX}, {MAX_VALUES})")
         size = n * m * np.dtype(dtype).itemsize
         if len(self.data) - self.offset < size:
-            raise self.error(f"truncated: {name} ({n} x {m} {dtype}) need {size} bytes, "
-                             f"{len(self.data) - self.offset} left")
+            raise self.error(
+                f"truncated: {name} ({n} x {m} {dtype}) need {size} bytes, {len(self.data) - self.offset} left"
+            )
         array = np.frombuffer(self.data, dtype=dtype, count=n * m, offset=self.offset).reshape(n, m)
         self.offset += size
         return array
@@ -371,7 +397,7 @@ class _Reader:
         return self.array(n, name)
 
     def text(self, name: str) -> str:
-        raw = self.data[self.offset:]
+        raw = self.data[self.offset :]
         try:
             text = raw.decode()
         except UnicodeDecodeError as error:

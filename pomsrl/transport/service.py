@@ -46,6 +46,7 @@ class ServiceLoop:
 
     def subscribe(self, key_expr: str) -> None:
         """Handle every sample on ``key_expr`` (the subscriber lives as long as the loop)."""
+
         def on_sample(sample) -> None:
             with self._lock:
                 if not self._stop.is_set():

@@ -40,8 +40,10 @@ def check_endpoints(what: str, endpoints: Sequence[str]) -> tuple[str, ...]:
     """Return the endpoints if each looks like ``proto/address``, else a specific error."""
     for endpoint in endpoints:
         if not _ENDPOINT.fullmatch(endpoint):
-            raise ZenohConfigError(f"{what} endpoint {endpoint!r} is not a Zenoh locator: write it as "
-                                   "tcp/HOST:PORT (or tls/HOST:PORT with a TLS config)")
+            raise ZenohConfigError(
+                f"{what} endpoint {endpoint!r} is not a Zenoh locator: write it as "
+                "tcp/HOST:PORT (or tls/HOST:PORT with a TLS config)"
+            )
     return tuple(endpoints)
 
 
@@ -80,12 +82,26 @@ def open_session(settings: ZenohSettings):  # -> zenoh.Session
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``--zenoh``, ``--listen`` and ``--connect`` options every service shares."""
-    parser.add_argument("--zenoh", metavar="CONFIG", default=None,
-                        help=f"Zenoh JSON5 config (default: {DEFAULT_CONFIG.name}: peer, loopback, no multicast)")
-    parser.add_argument("--listen", metavar="ENDPOINT", action="append", default=[],
-                        help="listen endpoint, e.g. tcp/127.0.0.1:7447 (repeatable; default: loopback, free port)")
-    parser.add_argument("--connect", metavar="ENDPOINT", action="append", default=[],
-                        help="endpoint of another pomsrl process or router (repeatable)")
+    parser.add_argument(
+        "--zenoh",
+        metavar="CONFIG",
+        default=None,
+        help=f"Zenoh JSON5 config (default: {DEFAULT_CONFIG.name}: peer, loopback, no multicast)",
+    )
+    parser.add_argument(
+        "--listen",
+        metavar="ENDPOINT",
+        action="append",
+        default=[],
+        help="listen endpoint, e.g. tcp/127.0.0.1:7447 (repeatable; default: loopback, free port)",
+    )
+    parser.add_argument(
+        "--connect",
+        metavar="ENDPOINT",
+        action="append",
+        default=[],
+        help="endpoint of another pomsrl process or router (repeatable)",
+    )
 
 
 def settings_from_args(args: argparse.Namespace) -> ZenohSettings:

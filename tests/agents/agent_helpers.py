@@ -45,8 +45,13 @@ def tiny(algo: str = "ddpg", **sections) -> RunConfig:
         "env": {"id": "tests/PendulumRho-v0"},
         "agent": {"actor_hidden": [16, 16], "critic_hidden": [16, 16], "batch_size": 16},
         "replay": {"capacity": 5000, "resort_every": 50},
-        "train": {"total_steps": 600, "learning_starts": 100, "checkpoint_every": 1, "eval_episodes": 1,
-                  "progress": False},
+        "train": {
+            "total_steps": 600,
+            "learning_starts": 100,
+            "checkpoint_every": 1,
+            "eval_episodes": 1,
+            "progress": False,
+        },
     }
     for name, value in sections.items():
         if isinstance(value, dict):
@@ -69,4 +74,3 @@ def same_rows(a, b):
         for key in x:
             both_nan = isinstance(x[key], float) and math.isnan(x[key]) and math.isnan(y[key])
             assert both_nan or x[key] == y[key], (key, x[key], y[key])
-

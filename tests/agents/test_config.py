@@ -42,7 +42,10 @@ def test_each_algorithm_learns_from_what_the_paper_says(tmp_path, algo, shaped, 
     ("values", "message"),
     [
         ({"algo": "td3"}, "unknown algorithm 'td3'; valid: ddpg, rrs-sddpg, rper-sddpg, pom-sddpg"),
-        ({"sead": 1}, "unknown config key(s) sead in the top level; valid keys: algo, seed, eta, env, agent, replay, train"),
+        (
+            {"sead": 1},
+            "unknown config key(s) sead in the top level; valid keys: algo, seed, eta, env, agent, replay, train",
+        ),
         ({"agent": {"hiden": [3]}}, "unknown config key(s) hiden in [agent]; valid keys: actor_hidden,"),
         ({"eta": 0.5}, "algorithm 'ddpg': no reward shaping means eta = 0, the config sets eta = 0.5"),
         ({"algo": "rrs-sddpg", "eta": 0}, "algorithm 'rrs-sddpg': reward shaping needs eta > 0"),

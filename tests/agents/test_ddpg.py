@@ -26,9 +26,17 @@ def test_soft_update_is_polyak_averaging():
 
 
 def _batch(rng, n, obs_dim, action_dim):
-    f = lambda *shape: rng.standard_normal(shape).astype(np.float32)  # noqa: E731
-    return ReplaySample(f(n, obs_dim), np.tanh(f(n, action_dim)), f(n), f(n, obs_dim),
-                        (rng.random(n) < 0.3).astype(np.float32), f(n), np.arange(n), rng.random(n).astype(np.float32))
+    f = lambda *shape: rng.standard_normal(shape).astype(np.float32)
+    return ReplaySample(
+        f(n, obs_dim),
+        np.tanh(f(n, action_dim)),
+        f(n),
+        f(n, obs_dim),
+        (rng.random(n) < 0.3).astype(np.float32),
+        f(n),
+        np.arange(n),
+        rng.random(n).astype(np.float32),
+    )
 
 
 def test_one_update_matches_a_hand_written_ddpg_step():
@@ -40,8 +48,12 @@ def test_one_update_matches_a_hand_written_ddpg_step():
     result = agent.update(batch)
 
     t = {k: torch.from_numpy(v) for k, v in batch._asdict().items() if k != "indices"}
-    y = t["rewards"] + 0.9 * (1 - t["terminated"]) * reference.critic_target(
-        t["next_observations"], reference.actor_target(t["next_observations"])).detach()
+    y = (
+        t["rewards"]
+        + 0.9
+        * (1 - t["terminated"])
+        * reference.critic_target(t["next_observations"], reference.actor_target(t["next_observations"])).detach()
+    )
     q = reference.critic(t["observations"], t["actions"])
     critic_loss = (t["weights"] * (q - y) ** 2).mean()
     np.testing.assert_allclose(result.td_errors, (q - y).detach().numpy(), rtol=1e-5, atol=1e-6)
@@ -53,8 +65,9 @@ def test_one_update_matches_a_hand_written_ddpg_step():
         expected = p_old - 1e-2 * torch.sign(p_old.grad)
         torch.testing.assert_close(p_new, expected, atol=1e-6, rtol=1e-4)
     # Targets moved towards the updated networks by tau.
-    for target, old, new in zip(agent.critic_target.parameters(), reference.critic_target.parameters(),
-                                agent.critic.parameters()):
+    for target, old, new in zip(
+        agent.critic_target.parameters(), reference.critic_target.parameters(), agent.critic.parameters()
+    ):
         torch.testing.assert_close(target, 0.05 * new + 0.95 * old)
 
 

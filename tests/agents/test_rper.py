@@ -20,8 +20,9 @@ def _fill(buffer, n, rng):
 
 def _rper(n=200, resort_every=1000, **score):
     storage = TransitionStorage(n + 1, (1,), 1, history=1)
-    return RankPrioritizedReplay(storage, seed=1, score=RobustnessScore(**score), alpha=0.7, beta0=0.5,
-                                 beta_steps=100, resort_every=resort_every)
+    return RankPrioritizedReplay(
+        storage, seed=1, score=RobustnessScore(**score), alpha=0.7, beta0=0.5, beta_steps=100, resort_every=resort_every
+    )
 
 
 def test_normalisation_readings():

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 import tomli_w
 import torch
-
 from agent_helpers import same_rows, tiny
+
 from pomsrl.agents.checkpoint import load_checkpoint
 from pomsrl.agents.config import config_to_dict
 from pomsrl.agents.errors import CheckpointError, MissingRobustnessError, TrainingDivergedError
@@ -94,7 +94,9 @@ def test_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HELPERS), str(REPO)])}
     child = subprocess.Popen(
         [sys.executable, "-m", "pomsrl", "train", "--config", str(config), "--out", str(killed)],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
     )
     try:
         deadline = time.monotonic() + 60
@@ -118,7 +120,9 @@ def test_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path):
 
 def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path):
     cfg = tiny(env={"id": "tests/PendulumRho-v0", "kwargs": {"nan_after": 300}})
-    with pytest.raises(TrainingDivergedError, match=r"non-finite loss at update \d+ \(episode 1, step 300\).*last good checkpoint"):
+    with pytest.raises(
+        TrainingDivergedError, match=r"non-finite loss at update \d+ \(episode 1, step 300\).*last good checkpoint"
+    ):
         train(cfg, tmp_path / "run")
     kept = load_checkpoint(tmp_path / "run")
     assert kept["counters"]["episode"] == 1
@@ -138,8 +142,9 @@ def test_incompatible_checkpoint_is_refused(tmp_path):
 def test_missing_robustness_is_refused_when_needed(tmp_path):
     with pytest.raises(MissingRobustnessError, match=r"reports no info\['rho'\]"):
         train(tiny("rrs-sddpg", env={"id": "Pendulum-v1"}), tmp_path / "run")
-    result = train(tiny("rper-sddpg", env={"id": "Pendulum-v1"}, replay={"k3": 0.0}, train={"total_steps": 200}),
-                   tmp_path / "ok")
+    result = train(
+        tiny("rper-sddpg", env={"id": "Pendulum-v1"}, replay={"k3": 0.0}, train={"total_steps": 200}), tmp_path / "ok"
+    )
     assert result.steps == 200
 
 

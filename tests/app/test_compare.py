@@ -90,15 +90,28 @@ def test_threshold_and_episodes_to_threshold_on_known_curves() -> None:
 
     def run(algo: str, seed: int, returns: list[float], first_learning: int = 2) -> Run:
         zeros = np.zeros(len(returns))
-        return Run(algo, seed, np.array(returns, dtype=float), first_learning, zeros, zeros, zeros,
-                   {"return_mean": returns[-1], "violation_rate": 0.0, "collisions": 0.0}, 1.0)
+        return Run(
+            algo,
+            seed,
+            np.array(returns, dtype=float),
+            first_learning,
+            zeros,
+            zeros,
+            zeros,
+            {"return_mean": returns[-1], "violation_rate": 0.0, "collisions": 0.0},
+            1.0,
+        )
 
     # the two warm-up episodes score high at random: they must not count as reaching the threshold
     slow = [10.0, 10.0] + [0.0] * 8 + [10.0] * 10
     fast = [10.0, 10.0] + [0.0] * 1 + [10.0] * 17
     dips = [10.0, 10.0] + [10.0] * 3 + [0.0] * 2 + [10.0] * 13  # reaches early, stable only after the dip
-    summary = summarise({"ddpg": [run("ddpg", 0, slow), run("ddpg", 1, slow)],
-                         "pom-sddpg": [run("pom-sddpg", 0, fast), run("pom-sddpg", 1, dips)]})
+    summary = summarise(
+        {
+            "ddpg": [run("ddpg", 0, slow), run("ddpg", 1, slow)],
+            "pom-sddpg": [run("pom-sddpg", 0, fast), run("pom-sddpg", 1, dips)],
+        }
+    )
     assert summary["window"] == 1 and summary["first_learning_episode"] == 3
     assert summary["threshold"] == pytest.approx(9.0)
     rows = {row["algo"]: row for row in summary["rows"]}

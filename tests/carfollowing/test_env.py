@@ -93,8 +93,9 @@ def test_robustness_equals_the_brute_force_definition(env) -> None:
     trace, online = _recorded_episode(env, 22, 120)
     columns = dict(trace)
     for signal in env.derived_signals:  # the safe distances, from the CasADi functions themselves
-        columns[signal.name] = np.array([float(signal.function(*values))
-                                         for values in zip(*(trace[name] for name in signal.inputs))])
+        columns[signal.name] = np.array(
+            [float(signal.function(*values)) for values in zip(*(trace[name] for name in signal.inputs))]
+        )
     expected = robustness(env.formula.root, columns, env.scenario.dt)
     np.testing.assert_allclose(np.array(online), np.array(expected), rtol=0, atol=1e-9)
 
@@ -103,7 +104,9 @@ def test_reward_is_the_paper_reward_and_rho_is_reported(env) -> None:
     env.reset(seed=4)
     _, reward, _, _, info = env.step(np.array([0.6, 0.0], dtype=np.float32))
     signals = env.signals
-    assert reward == pytest.approx(car_following_reward(signals["v_true"], signals["lat_offset"], False, RewardConfig()))
+    assert reward == pytest.approx(
+        car_following_reward(signals["v_true"], signals["lat_offset"], False, RewardConfig())
+    )
     assert info["reward"] == reward
     assert math.isfinite(info["rho"]) and info["sat"] == (info["rho"] >= 0)
 
@@ -138,7 +141,7 @@ def test_truncates_at_the_stop_time_without_collision(env) -> None:
 
 @pytest.mark.parametrize("vector", ["sync", "async"])
 def test_vector_environments_reproduce_the_single_environment(vector: str) -> None:
-    make = lambda: CarFollowingEnv()  # noqa: E731
+    make = lambda: CarFollowingEnv()
     kind = gym.vector.SyncVectorEnv if vector == "sync" else gym.vector.AsyncVectorEnv
     envs = kind([make, make])
     try:

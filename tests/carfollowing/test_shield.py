@@ -73,11 +73,15 @@ def test_training_config_attaches_the_shield(tmp_path) -> None:
     from pomsrl.agents.config import config_from_dict
     from pomsrl.agents.training import Trainer
 
-    cfg = config_from_dict({
-        "env": {"id": "pomsrl.carfollowing:pomsrl/CarFollowing-v0"},
-        "agent": {"actor_hidden": [8], "critic_hidden": [8], "batch_size": 16},
-        "train": {"total_steps": 100, "learning_starts": 100, "progress": False, "shield": "car-following"},
-    }, "ddpg", 0)
+    cfg = config_from_dict(
+        {
+            "env": {"id": "pomsrl.carfollowing:pomsrl/CarFollowing-v0"},
+            "agent": {"actor_hidden": [8], "critic_hidden": [8], "batch_size": 16},
+            "train": {"total_steps": 100, "learning_starts": 100, "progress": False, "shield": "car-following"},
+        },
+        "ddpg",
+        0,
+    )
     trainer = Trainer(cfg, tmp_path)
     try:
         assert isinstance(trainer.shield, CarFollowingShield)
@@ -91,8 +95,8 @@ def test_unknown_shield_name_is_refused(tmp_path) -> None:
     from pomsrl.agents.errors import AgentConfigError
     from pomsrl.agents.training import Trainer
 
-    cfg = config_from_dict({"env": {"id": "pomsrl.carfollowing:pomsrl/CarFollowing-v0"}, "train": {"shield": "rss"}},
-                           "ddpg", 0)
+    cfg = config_from_dict(
+        {"env": {"id": "pomsrl.carfollowing:pomsrl/CarFollowing-v0"}, "train": {"shield": "rss"}}, "ddpg", 0
+    )
     with pytest.raises(AgentConfigError, match=r"unknown shield 'rss'; registered: car-following"):
         Trainer(cfg, tmp_path)
-

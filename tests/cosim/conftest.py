@@ -18,7 +18,9 @@ def force_car_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
     pythonfmu = Path(sys.executable).parent / "pythonfmu"
     subprocess.run(
         [str(pythonfmu), "build", "-f", str(THIRD_PARTY / "ForceCar.py"), "-d", str(out)],
-        check=True, capture_output=True, text=True,
+        check=True,
+        capture_output=True,
+        text=True,
     )
     return out / "ForceCar.fmu"
 

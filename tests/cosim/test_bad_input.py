@@ -29,7 +29,7 @@ def test_malformed_toml_reports_line(tmp_path: Path) -> None:
 
 
 def test_unknown_key_suggests_the_close_one(force_car_scenario) -> None:
-    path = force_car_scenario(append="\n[termnation]\nx = \"car.position\"\n")
+    path = force_car_scenario(append='\n[termnation]\nx = "car.position"\n')
     with pytest.raises(ScenarioError, match=r"unknown key 'termnation'; did you mean 'termination'"):
         load_scenario(path)
 
@@ -63,8 +63,10 @@ def test_type_mismatch(force_car_scenario) -> None:
 def test_algebraic_loop_is_refused(force_car_scenario) -> None:
     # pythonfmu declares outputs without 'dependencies': by the standard they depend on every input.
     path = force_car_scenario()
-    path.write_text('connections = ["car.position -> car.F_drive"]\n' + path.read_text().replace(
-        '{ var = "car.F_drive", gain = 1500.0, clamp = [0.0, 1e9] },', ""))
+    path.write_text(
+        'connections = ["car.position -> car.F_drive"]\n'
+        + path.read_text().replace('{ var = "car.F_drive", gain = 1500.0, clamp = [0.0, 1e9] },', "")
+    )
     with pytest.raises(ScenarioError, match=r"algebraic loop car.position -> car.F_drive -> car.position"):
         open_sim(path)
 
@@ -121,9 +123,11 @@ def _rewrite_fmu(source: Path, target: Path, *, drop_prefix: str = "", xml_edit=
 
 
 def test_model_exchange_only_fmu(force_car_scenario, force_car_fmu: Path, tmp_path: Path) -> None:
-    me_only = _rewrite_fmu(force_car_fmu, tmp_path / "me.fmu",
-                           xml_edit=lambda xml: re.sub(r"<CoSimulation [^>]*/>",
-                                                       '<ModelExchange modelIdentifier="ForceCar"/>', xml))
+    me_only = _rewrite_fmu(
+        force_car_fmu,
+        tmp_path / "me.fmu",
+        xml_edit=lambda xml: re.sub(r"<CoSimulation [^>]*/>", '<ModelExchange modelIdentifier="ForceCar"/>', xml),
+    )
     path = force_car_scenario()
     path.write_text(path.read_text().replace(str(force_car_fmu), str(me_only)))
     with pytest.raises(FMULoadError, match=r"Model Exchange FMU without Co-Simulation"):
@@ -184,10 +188,8 @@ def test_huge_but_finite_signals_are_not_reported_as_non_finite(force_car_scenar
         assert signals[0] == 1e308 and signals[-1] == 1e308
 
 
-
 def test_wrong_number_of_action_values(force_car_scenario) -> None:
     with open_sim(force_car_scenario()) as sim:
         sim.reset()
         with pytest.raises(ScenarioError, match=r"expected 1 action values \(acceleration\), got 2"):
             sim.step([0.0, 1.0])
-

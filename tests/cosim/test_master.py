@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
-from pomsrl.fmus.build import build_all, fmu_path
+from pomsrl.app.cli import main
 from pomsrl.carfollowing import DEFAULT_SCENARIO
 from pomsrl.cosim.master import CoSimulation
 from pomsrl.cosim.scenario import load_scenario
-from pomsrl.app.cli import main
+from pomsrl.fmus.build import build_all, fmu_path
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -28,7 +28,7 @@ dt = 0.1
 stop_time = 10.0
 
 [instances.ego]
-fmu = "{fmu_path('Vehicle', fmi_version)}"
+fmu = "{fmu_path("Vehicle", fmi_version)}"
 parameters = {{ v0 = 20.0, tau_a = {tau_a}, a_max = 8.0 }}
 
 [actions.acceleration]
@@ -77,8 +77,12 @@ def test_master_agrees_with_fmpy_simulate_fmu(tmp_path: Path) -> None:
         dtype=[("time", np.float64), ("a_cmd", np.float64), ("steer_cmd", np.float64)],
     )
     reference = simulate_fmu(
-        str(fmu_path("Vehicle")), stop_time=5.0, step_size=0.1, output_interval=0.1,
-        start_values={"v0": 20.0, "tau_a": 0.3, "a_max": 8.0}, input=signal,
+        str(fmu_path("Vehicle")),
+        stop_time=5.0,
+        step_size=0.1,
+        output_interval=0.1,
+        start_values={"v0": 20.0, "tau_a": 0.3, "a_max": 8.0},
+        input=signal,
         output=["x", "v", "y", "psi"],
     )
     # simulate_fmu's input is piecewise linear between samples; steps at the sample times
@@ -99,6 +103,7 @@ def test_fmi3_vehicle_gives_the_same_trajectory_as_fmi2(tmp_path: Path) -> None:
 
 def test_seeded_resets_reproduce_and_differ() -> None:
     with CoSimulation(load_scenario(DEFAULT_SCENARIO)) as sim:
+
         def episode(seed: int) -> list[tuple[float, ...]]:
             sim.reset(seed)
             return [sim.step([0.5, 0.0]) for _ in range(200)]

@@ -46,15 +46,21 @@ def test_unit_conversion_adapter_on_a_connection(force_car_scenario, tmp_path) -
     # Two cars: the second one's brake force is driven by the first one's speed in km/h,
     # converted to m/s and scaled: an arbitrary but checkable chain of adapters.
     base = force_car_scenario().read_text()
-    text = base.replace("[signals]", """
+    text = base.replace(
+        "[signals]",
+        """
 [instances.other]
 fmu = "{fmu}"
 parameters = {{ start_speed = 10.0 }}
 
 [signals]
 v_other = "other.speed_kmh / 3.6"
-""".format(fmu=load_scenario(force_car_scenario()).instances["car"].fmu))
-    text = 'connections = [{ from = "car.speed_kmh", to = "other.F_brake", convert = "km/h -> m/s", gain = 100.0 }]\n' + text
+""".format(fmu=load_scenario(force_car_scenario()).instances["car"].fmu),
+    )
+    text = (
+        'connections = [{ from = "car.speed_kmh", to = "other.F_brake", convert = "km/h -> m/s", gain = 100.0 }]\n'
+        + text
+    )
     path = tmp_path / "two_cars.toml"
     path.write_text(text)
     with CoSimulation(load_scenario(path)) as sim:

@@ -31,13 +31,18 @@ class Fmu:
         self.version = md.fmiMajorVersion
         self.variables = {v.name: v for v in md.modelVariables}
         self.messages: list[tuple[int, str]] = []
-        kwargs = dict(guid=guid or md.guid or md.instantiationToken, unzipDirectory=unzip_dir,
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        kwargs = dict(
+            guid=guid or md.guid or md.instantiationToken,
+            unzipDirectory=unzip_dir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         if self.version == 2:
             self.fmu = FMU2Slave(**kwargs)
             self._callbacks = fmi2CallbackFunctions()
             self._callbacks.logger = fmi2CallbackLoggerTYPE(
-                lambda env, inst, status, cat, msg: self.messages.append((status, msg.decode())))
+                lambda env, inst, status, cat, msg: self.messages.append((status, msg.decode()))
+            )
             self._callbacks.allocateMemory = fmi2_default_callbacks.allocateMemory
             self._callbacks.freeMemory = fmi2_default_callbacks.freeMemory
             self.fmu.instantiate(callbacks=self._callbacks)
@@ -45,8 +50,7 @@ class Fmu:
             from fmpy.fmi3 import FMU3Slave
 
             self.fmu = FMU3Slave(**kwargs)
-            self.fmu.instantiate(
-                logMessage=lambda env, status, cat, msg: self.messages.append((status, msg.decode())))
+            self.fmu.instantiate(logMessage=lambda env, status, cat, msg: self.messages.append((status, msg.decode())))
         self.time = 0.0
 
     def _vr(self, name: str) -> int:
@@ -96,16 +100,17 @@ class Fmu:
 
 
 @pytest.fixture(scope="session")
-def _unzipped(built: dict[tuple[str, int], BuildResult], tmp_path_factory: pytest.TempPathFactory
-              ) -> dict[tuple[str, int], str]:
+def _unzipped(
+    built: dict[tuple[str, int], BuildResult], tmp_path_factory: pytest.TempPathFactory
+) -> dict[tuple[str, int], str]:
     root = tmp_path_factory.mktemp("unzipped")
-    return {key: extract(str(r.path), unzipdir=str(root / f"{key[0]}-fmi{key[1]}"))
-            for key, r in built.items()}
+    return {key: extract(str(r.path), unzipdir=str(root / f"{key[0]}-fmi{key[1]}")) for key, r in built.items()}
 
 
 @pytest.fixture
-def open_fmu(built: dict[tuple[str, int], BuildResult], _unzipped: dict[tuple[str, int], str]
-             ) -> Iterator[Callable[..., Fmu]]:
+def open_fmu(
+    built: dict[tuple[str, int], BuildResult], _unzipped: dict[tuple[str, int], str]
+) -> Iterator[Callable[..., Fmu]]:
     """Factory ``open_fmu(name, fmi_version=2, guid=None) -> Fmu``; instances are freed afterwards."""
     opened: list[Fmu] = []
 

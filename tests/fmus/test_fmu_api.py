@@ -14,8 +14,7 @@ from fmpy.fmi1 import FMICallException
 from pomsrl.fmus.build import fmi_headers_dir
 
 XVA = ("x", "v", "a")
-FRONT = dict(profile=2, seed=3, t_brake=-1.0, t_brake_min=2.0, t_brake_max=4.0, v_min=12.0, v_max=25.0,
-             t_change=1.0)
+FRONT = dict(profile=2, seed=3, t_brake=-1.0, t_brake_min=2.0, t_brake_max=4.0, v_min=12.0, v_max=25.0, t_change=1.0)
 
 
 def header_functions(version: int) -> set[str]:
@@ -43,12 +42,15 @@ def test_unsupported_function_logs_and_returns_error(open_fmu):
     assert any("fmi2GetDirectionalDerivative is not supported" in m for _, m in ego.messages)
 
 
-@pytest.mark.parametrize("name, version, params", [
-    ("Vehicle", 2, dict(v0=15.0, tau_a=0.3, a_cmd=-3.0, steer_cmd=0.1)),
-    ("Vehicle", 3, dict(v0=15.0, tau_a=0.3, a_cmd=-3.0, steer_cmd=0.1)),
-    ("FrontDriver", 2, FRONT),
-    ("Sensor", 2, dict(eps_d=1.0, eps_v=0.5, seed=9, d_f_true=20.0)),
-])
+@pytest.mark.parametrize(
+    "name, version, params",
+    [
+        ("Vehicle", 2, dict(v0=15.0, tau_a=0.3, a_cmd=-3.0, steer_cmd=0.1)),
+        ("Vehicle", 3, dict(v0=15.0, tau_a=0.3, a_cmd=-3.0, steer_cmd=0.1)),
+        ("FrontDriver", 2, FRONT),
+        ("Sensor", 2, dict(eps_d=1.0, eps_v=0.5, seed=9, d_f_true=20.0)),
+    ],
+)
 def test_reset_then_new_start_values_reproduce_a_fresh_instance(open_fmu, name, version, params):
     outputs = tuple(v for v, var in open_fmu(name, version).variables.items() if var.causality == "output")
     fresh = open_fmu(name, version)
@@ -71,11 +73,14 @@ def test_reset_restores_start_values_of_unset_parameters(open_fmu):
     assert ego.get("x", "v") == [0.0, 20.0]  # model.toml start values
 
 
-@pytest.mark.parametrize("name, version, params", [
-    ("Vehicle", 2, dict(v0=15.0, a_cmd=-2.0, steer_cmd=0.05)),
-    ("Vehicle", 3, dict(v0=15.0, a_cmd=-2.0, steer_cmd=0.05)),
-    ("FrontDriver", 2, FRONT),
-])
+@pytest.mark.parametrize(
+    "name, version, params",
+    [
+        ("Vehicle", 2, dict(v0=15.0, a_cmd=-2.0, steer_cmd=0.05)),
+        ("Vehicle", 3, dict(v0=15.0, a_cmd=-2.0, steer_cmd=0.05)),
+        ("FrontDriver", 2, FRONT),
+    ],
+)
 def test_fmu_state_get_set_and_serialize_round_trip(open_fmu, name, version, params):
     fmu = open_fmu(name, version)
     fmu.initialize(**params)

@@ -11,12 +11,12 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
+from pomsrl.app.cli import main
 from pomsrl.errors import PomsrlError
 from pomsrl.fmus.build import SOURCE_DIR, build_all, build_model, fmu_path
 from pomsrl.fmus.errors import FMUBuildError
-from pomsrl.paths import fmu_dir
 from pomsrl.fmus.model_spec import load_model_spec
-from pomsrl.app.cli import main
+from pomsrl.paths import fmu_dir
 
 EXPECTED = {("FrontDriver", 2), ("RearDriver", 2), ("Sensor", 2), ("Vehicle", 2), ("Vehicle", 3)}
 SRC = SOURCE_DIR
@@ -57,8 +57,9 @@ def test_model_description_declares_the_capabilities(built):
     for md in (md2, md3):
         assert md.coSimulation.canHandleVariableCommunicationStepSize
         assert md.coSimulation.canGetAndSetFMUstate
-    assert [(v.name, v.valueReference) for v in md2.modelVariables] == \
-        [(v.name, v.valueReference) for v in md3.modelVariables if v.name != "time"]
+    assert [(v.name, v.valueReference) for v in md2.modelVariables] == [
+        (v.name, v.valueReference) for v in md3.modelVariables if v.name != "time"
+    ]
     assert {v.type for v in md3.modelVariables} == {"Float64"}
     front = read_model_description(str(built[("FrontDriver", 2)].path))
     assert {v.name: v.type for v in front.modelVariables}["seed"] == "Integer"
@@ -92,8 +93,12 @@ def test_force_and_source_change_rebuild(tmp_path):
 def test_c_error_names_the_failing_file(tmp_path):
     src = _copy_sources(tmp_path, ("Sensor",))
     model_c = src / "Sensor" / "model.c"
-    model_c.write_text(model_c.read_text().replace("measure(m);\n    return FW_OK;\n}\n\nFwStatus model_do_step",
-                                                   "measure(m)\n    return FW_OK;\n}\n\nFwStatus model_do_step"))
+    model_c.write_text(
+        model_c.read_text().replace(
+            "measure(m);\n    return FW_OK;\n}\n\nFwStatus model_do_step",
+            "measure(m)\n    return FW_OK;\n}\n\nFwStatus model_do_step",
+        )
+    )
     with pytest.raises(FMUBuildError) as caught:
         build_all(src, tmp_path / "out")
     message = str(caught.value)
@@ -103,13 +108,19 @@ def test_c_error_names_the_failing_file(tmp_path):
     assert not (tmp_path / "out" / "Sensor.fmu").exists()
 
 
-@pytest.mark.parametrize("line, expected", [
-    ('{ name = "q", causality = "state", type = "Real", start = 0.0 }', "causality 'state' is not one of"),
-    ('{ name = "q", causality = "input", type = "Real", unit = "km/h", start = 0.0 }', "unit 'km/h' is not defined"),
-    ('{ name = "q", causality = "output", type = "Real", start = 1.0 }', "outputs are calculated"),
-    ('{ name = "q", causality = "parameter", type = "Real" }', "a parameter needs a start value"),
-    ('{ name = "seed", causality = "parameter", type = "Integer", start = 1 }', "names declared twice"),
-])
+@pytest.mark.parametrize(
+    "line, expected",
+    [
+        ('{ name = "q", causality = "state", type = "Real", start = 0.0 }', "causality 'state' is not one of"),
+        (
+            '{ name = "q", causality = "input", type = "Real", unit = "km/h", start = 0.0 }',
+            "unit 'km/h' is not defined",
+        ),
+        ('{ name = "q", causality = "output", type = "Real", start = 1.0 }', "outputs are calculated"),
+        ('{ name = "q", causality = "parameter", type = "Real" }', "a parameter needs a start value"),
+        ('{ name = "seed", causality = "parameter", type = "Integer", start = 1 }', "names declared twice"),
+    ],
+)
 def test_bad_model_toml_is_reported_with_file_and_variable(tmp_path, line, expected):
     src = _copy_sources(tmp_path, ("Sensor",))
     toml = src / "Sensor" / "model.toml"
@@ -138,7 +149,7 @@ def test_cli_prints_each_result(built, capsys):
 def test_descriptions_cannot_break_the_generated_code(tmp_path):
     src = _copy_sources(tmp_path, ("Sensor",))
     toml = src / "Sensor" / "model.toml"
-    nasty = r'ends a comment */ has \"quotes\", a \\ and a\nnewline'
+    nasty = r"ends a comment */ has \"quotes\", a \\ and a\nnewline"
     toml.write_text(toml.read_text().replace('description = "Seed of the disturbance"', f'description = "{nasty}"'))
     [result] = build_all(src, tmp_path / "out")
     seed = {v.name: v for v in read_model_description(str(result.path)).modelVariables}["seed"]

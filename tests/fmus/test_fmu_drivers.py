@@ -31,8 +31,12 @@ def test_front_same_seed_same_trajectory_other_seed_differs(open_fmu):
 
 
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(seed=st.integers(-2**31, 2**31 - 1), t_change=st.floats(0.3, 6.0), a_comf=st.floats(0.5, 4.0),
-       t_brake=st.floats(-1.0, 20.0))
+@given(
+    seed=st.integers(-(2**31), 2**31 - 1),
+    t_change=st.floats(0.3, 6.0),
+    a_comf=st.floats(0.5, 4.0),
+    t_brake=st.floats(-1.0, 20.0),
+)
 def test_front_profile_independent_of_step_size(open_fmu, seed, t_change, a_comf, t_brake):
     params = {**RANDOM, "profile": 2, "seed": seed, "t_change": t_change, "a_comf": a_comf, "t_brake": t_brake}
     coarse = front_run(open_fmu, 0.2, 24.0, **params)
@@ -67,8 +71,19 @@ def test_front_hard_brake_stops_at_closed_form_time_and_distance(open_fmu, dt):
 
 def test_front_random_brake_time_is_seeded_and_in_range(open_fmu):
     def brake_time(seed: int) -> float:
-        run = front_run(open_fmu, 0.1, 20.0, seed=seed, profile=2, t_brake=-1.0, t_brake_min=5.0,
-                        t_brake_max=15.0, v0=20.0, v_min=20.0, v_max=20.0)
+        run = front_run(
+            open_fmu,
+            0.1,
+            20.0,
+            seed=seed,
+            profile=2,
+            t_brake=-1.0,
+            t_brake_min=5.0,
+            t_brake_max=15.0,
+            v0=20.0,
+            v_min=20.0,
+            v_max=20.0,
+        )
         return float(run[np.argmax(run[:, 3] == -8.0), 0])
 
     times = [brake_time(seed) for seed in range(6)]
@@ -82,8 +97,9 @@ IDM = dict(v_desired=30.0, time_headway=1.5, min_gap=2.0, a_accel=1.5, b_comf=2.
 
 def idm_acceleration(v: float, gap: float, v_lead: float) -> float:
     """Treiber, Hennecke & Helbing (2000), written out independently of the C code."""
-    s_star = IDM["min_gap"] + max(0.0, v * IDM["time_headway"]
-                                  + v * (v - v_lead) / (2 * math.sqrt(IDM["a_accel"] * IDM["b_comf"])))
+    s_star = IDM["min_gap"] + max(
+        0.0, v * IDM["time_headway"] + v * (v - v_lead) / (2 * math.sqrt(IDM["a_accel"] * IDM["b_comf"]))
+    )
     return IDM["a_accel"] * (1 - (v / IDM["v_desired"]) ** IDM["delta"] - (s_star / gap) ** 2)
 
 

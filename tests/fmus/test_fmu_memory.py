@@ -19,8 +19,24 @@ MODELS = ("FrontDriver", "RearDriver", "Sensor", "Vehicle")
 @pytest.fixture(scope="module")
 def harness(tmp_path_factory: pytest.TempPathFactory) -> Path:
     exe = tmp_path_factory.mktemp("harness") / "lifecycle"
-    subprocess.run(["cc", "-std=c99", "-Wall", "-Werror", "-O1", "-I", str(fmi_headers_dir()), str(HARNESS),
-                    "-o", str(exe), "-ldl"], check=True, capture_output=True, text=True)
+    subprocess.run(
+        [
+            "cc",
+            "-std=c99",
+            "-Wall",
+            "-Werror",
+            "-O1",
+            "-I",
+            str(fmi_headers_dir()),
+            str(HARNESS),
+            "-o",
+            str(exe),
+            "-ldl",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     return exe
 
 
@@ -32,8 +48,14 @@ def test_life_cycle_in_c_is_clean(harness, built, _unzipped, name):
     command = [str(harness), str(library), md.guid, *outputs]
     valgrind = shutil.which("valgrind")
     if valgrind:
-        command = [valgrind, "-q", "--error-exitcode=99", "--leak-check=full",
-                   "--errors-for-leak-kinds=definite,indirect", *command]
+        command = [
+            valgrind,
+            "-q",
+            "--error-exitcode=99",
+            "--leak-check=full",
+            "--errors-for-leak-kinds=definite,indirect",
+            *command,
+        ]
     result = subprocess.run(command, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith("ok: 7 refused calls logged")

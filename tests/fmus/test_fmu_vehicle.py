@@ -120,9 +120,11 @@ def test_fmi2_and_fmi3_builds_give_identical_results(open_fmu):
     for version in (2, 3):
         ego = open_fmu("Vehicle", fmi_version=version)
         ego.initialize(v0=12.0, psi0=0.05, x0=3.0, y0=-1.0)
-        parts = [ego.run(0.1, 15, OUT, a_cmd=1.5, steer_cmd=0.2),
-                 ego.run(0.05, 40, OUT, a_cmd=-8.0, steer_cmd=-0.1),
-                 ego.run(0.2, 10, OUT, a_cmd=2.0, steer_cmd=0.0)]
+        parts = [
+            ego.run(0.1, 15, OUT, a_cmd=1.5, steer_cmd=0.2),
+            ego.run(0.05, 40, OUT, a_cmd=-8.0, steer_cmd=-0.1),
+            ego.run(0.2, 10, OUT, a_cmd=2.0, steer_cmd=0.0),
+        ]
         runs.append(np.vstack(parts))
     assert np.array_equal(runs[0], runs[1])
     assert np.all(runs[0][:, 4] >= 0.0)

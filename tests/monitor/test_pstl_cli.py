@@ -34,11 +34,11 @@ def test_eval_writes_robustness_csv_and_plot(tmp_path, capsys):
     out_csv, png = tmp_path / "rho.csv", tmp_path / "rho.png"
     spec = "historically[0, 1](d_f > d_f_safe)"
     derived = "d_f_safe = 1.0*v + v^2/16"
-    assert main(["spec", "eval", spec, str(trace), "--derived", derived, "--out", str(out_csv),
-                 "--plot", str(png)]) == 0
+    assert (
+        main(["spec", "eval", spec, str(trace), "--derived", derived, "--out", str(out_csv), "--plot", str(png)]) == 0
+    )
     table = np.loadtxt(out_csv, delimiter=",", skiprows=1)
-    expected = monitor.evaluate(spec, {"v": v, "d_f": d_f}, 0.1,
-                                derived=[monitor.expression_signal(derived)])
+    expected = monitor.evaluate(spec, {"v": v, "d_f": d_f}, 0.1, derived=[monitor.expression_signal(derived)])
     assert np.array_equal(table[:, 1], expected)
     assert np.array_equal(table[:, 2], (expected >= 0).astype(float))
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -58,13 +58,19 @@ def test_eval_with_the_casadi_safe_distances(tmp_path, capsys):
     from pomsrl.carfollowing.safety import SafeDistanceParams, safe_distance_signals
 
     t = np.arange(60) * 0.1
-    columns = {"time": t, "v": 12 + np.sin(t), "v_f": 11 + np.cos(t), "v_b": 12 + 0 * t,
-               "d_f": 30 - 2 * t, "d_b": 25 + t}
+    columns = {
+        "time": t,
+        "v": 12 + np.sin(t),
+        "v_f": 11 + np.cos(t),
+        "v_b": 12 + 0 * t,
+        "d_f": 30 - 2 * t,
+        "d_b": 25 + t,
+    }
     trace = tmp_path / "trajectory.npz"
     np.savez(trace, **columns)
     out_csv = tmp_path / "rho.csv"
-    assert main(["spec", "eval", DEFAULT_SPEC, str(trace), "--safe-distances", "derived",
-                 "--out", str(out_csv)]) == 0
-    expected = monitor.evaluate(DEFAULT_SPEC, columns, 0.1,
-                                derived=safe_distance_signals(SafeDistanceParams.uniform(8.0)))
+    assert main(["spec", "eval", DEFAULT_SPEC, str(trace), "--safe-distances", "derived", "--out", str(out_csv)]) == 0
+    expected = monitor.evaluate(
+        DEFAULT_SPEC, columns, 0.1, derived=safe_distance_signals(SafeDistanceParams.uniform(8.0))
+    )
     assert np.array_equal(np.loadtxt(out_csv, delimiter=",", skiprows=1)[:, 1], expected)

@@ -10,8 +10,8 @@ from __future__ import annotations
 import random
 
 from pomsrl import monitor
-from pomsrl.monitor.lexer import tokenize
 from pomsrl.carfollowing import DEFAULT_SPEC
+from pomsrl.monitor.lexer import tokenize
 
 SEEDS = [
     DEFAULT_SPEC,
@@ -21,9 +21,40 @@ SEEDS = [
     "once[0, 2]((v - 15 <= 0) and historically(d_f > 1.0*v + v^2/16))",
 ]
 ALPHABET = list("ab_xyz019.eE+-*/^()[],:<>=!&|~ \n\t$#\"'\\") + ["\u00e9", "\u2264", "\x00"]
-WORDS = ["and", "or", "not", "->", "since", "once", "historically", "prev", "H", "A", "O", "P",
-         "S", "inf", "[0, 2]", "[2, 1]", "(", ")", "[", "]", ">", "<", ">=", "1e999", "^", "-",
-         "always", "x", "0.1", ",", "(((", ")))"]
+WORDS = [
+    "and",
+    "or",
+    "not",
+    "->",
+    "since",
+    "once",
+    "historically",
+    "prev",
+    "H",
+    "A",
+    "O",
+    "P",
+    "S",
+    "inf",
+    "[0, 2]",
+    "[2, 1]",
+    "(",
+    ")",
+    "[",
+    "]",
+    ">",
+    "<",
+    ">=",
+    "1e999",
+    "^",
+    "-",
+    "always",
+    "x",
+    "0.1",
+    ",",
+    "(((",
+    ")))",
+]
 
 
 def _random_string(rng: random.Random) -> str:
@@ -45,7 +76,7 @@ def _mutate(rng: random.Random, text: str) -> str:
             chars[min(position, len(chars) - 1)] = rng.choice(ALPHABET)
         else:  # duplicate or nest a slice
             start = rng.randint(0, len(chars))
-            piece = chars[start:start + rng.randint(1, 12)]
+            piece = chars[start : start + rng.randint(1, 12)]
             chars[position:position] = piece * rng.randint(1, 3)
     return "".join(chars)
 
@@ -73,8 +104,15 @@ def test_parser_survives_1e5_random_and_mutated_strings():
 
 
 def test_pathological_nesting_and_lengths():
-    for text in ["(" * 200_000, "not " * 50_000, "-" * 100_000 + "a > 0",
-                 "a > 0 and " * 20_000 + "a > 0", "once[0,1]" * 10_000 + "(a > 0)",
-                 "a" * 1_000_000 + " > 0", "1" * 400 + " > a", "(a > 0" + ")" * 1000]:
+    for text in [
+        "(" * 200_000,
+        "not " * 50_000,
+        "-" * 100_000 + "a > 0",
+        "a > 0 and " * 20_000 + "a > 0",
+        "once[0,1]" * 10_000 + "(a > 0)",
+        "a" * 1_000_000 + " > 0",
+        "1" * 400 + " > a",
+        "(a > 0" + ")" * 1000,
+    ]:
         _check(text)
     assert len(tokenize("a " * 10_000)) == 10_001

@@ -94,8 +94,7 @@ def test_expression_and_function_derived_signals_agree():
     text = monitor.expression_signal("d_f_safe = 1.0*v + v^2/16", signals=["v"])
     python = text.as_derived()
     # an opaque function as the safety package would supply it (numpy broadcasting)
-    opaque = DerivedSignal("d_f_safe", ("v",), lambda v: 1.0 * np.asarray(v) + np.asarray(v)
-                           * np.asarray(v) / 16.0)
+    opaque = DerivedSignal("d_f_safe", ("v",), lambda v: 1.0 * np.asarray(v) + np.asarray(v) * np.asarray(v) / 16.0)
     rng = np.random.default_rng(3)
     trace = {"d_f": rng.uniform(0, 60, 80), "v": rng.uniform(0, 30, 80)}
     by_hand = {"d_f": trace["d_f"], "d_f_safe": 1.0 * trace["v"] + trace["v"] * trace["v"] / 16}
@@ -117,8 +116,9 @@ def test_derived_signal_chains_and_errors():
     m = monitor.OnlineMonitor("t > 5", 0.1, derived=[base, chained])
     assert m.signals == ("v",) and m.update({"v": 3.0}) == 2.0
     with pytest.raises(monitor.SpecError, match="cycle"):
-        monitor.OnlineMonitor("x > 0", 0.1, derived=[monitor.expression_signal("x = y + 1"),
-                                                      monitor.expression_signal("y = x")])
+        monitor.OnlineMonitor(
+            "x > 0", 0.1, derived=[monitor.expression_signal("x = y + 1"), monitor.expression_signal("y = x")]
+        )
     with pytest.raises(monitor.SpecError, match="defined twice"):
         monitor.OnlineMonitor("x > 0", 0.1, derived=[base, base])
     with pytest.raises(monitor.SpecError) as info:

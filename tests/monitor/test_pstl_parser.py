@@ -9,19 +9,20 @@ import pytest
 from pstl_random import random_formula
 
 from pomsrl import monitor
+from pomsrl.carfollowing import DEFAULT_SPEC
 from pomsrl.monitor import syntax as s
 from pomsrl.monitor.formula import Formula
 from pomsrl.monitor.printer import to_text
-from pomsrl.carfollowing import DEFAULT_SPEC
 
 A, B = s.Compare(">", s.Signal("a"), s.Number(0.0)), s.Compare(">", s.Signal("b"), s.Number(0.0))
 
 
 def test_default_spec_ast_and_horizon():
     formula = monitor.parse(DEFAULT_SPEC)
-    inner = s.And(s.Compare(">", s.Signal("d_f"), s.Signal("d_f_safe")),
-                  s.Once(s.Compare(">", s.Signal("d_b"), s.Signal("d_b_safe")),
-                         s.Interval(0.0, 2.0)))
+    inner = s.And(
+        s.Compare(">", s.Signal("d_f"), s.Signal("d_f_safe")),
+        s.Once(s.Compare(">", s.Signal("d_b"), s.Signal("d_b_safe")), s.Interval(0.0, 2.0)),
+    )
     assert formula.root == s.Historically(inner, s.Interval(0.0, 2.0))
     assert formula.horizon() == 4.0
     assert formula.horizon_steps(0.1) == 40  # the h-MDP history is 41 samples (DESIGN.md)
@@ -36,23 +37,33 @@ def test_horizon_uses_max_for_and_not_the_papers_min():
     assert monitor.parse("once (a > 0)").horizon() == math.inf
 
 
-@pytest.mark.parametrize("text, expected", [
-    ("a > 0 and b > 0 or a > 0", s.Or(s.And(A, B), A)),
-    ("a > 0 -> b > 0 -> a > 0", s.Implies(A, s.Implies(B, A))),
-    ("not a > 0 and b > 0", s.And(s.Not(A), B)),
-    ("H a > 0 since b > 0", s.Since(s.Historically(A), B)),
-    ("A[0,1] a > 0", s.Historically(A, s.Interval(0.0, 1.0))),
-    ("O[0:1] a > 0", s.Once(A, s.Interval(0.0, 1.0))),
-    ("P a > 0 S[1, inf] b > 0", s.Since(s.Once(A), B, s.Interval(1.0, math.inf))),
-    ("prev(a > 0)", s.Prev(A)),
-    ("(a + 1) * 2 > -b ^ 2", s.Compare(">", s.Arithmetic("*", s.Arithmetic("+", s.Signal("a"),
-                                                                             s.Number(1.0)),
-                                                        s.Number(2.0)),
-                                       s.Negate(s.Power(s.Signal("b"), 2)))),
-    ("a - b - 1 < 0", s.Compare("<", s.Arithmetic("-", s.Arithmetic("-", s.Signal("a"),
-                                                                   s.Signal("b")),
-                                                  s.Number(1.0)), s.Number(0.0))),
-])
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ("a > 0 and b > 0 or a > 0", s.Or(s.And(A, B), A)),
+        ("a > 0 -> b > 0 -> a > 0", s.Implies(A, s.Implies(B, A))),
+        ("not a > 0 and b > 0", s.And(s.Not(A), B)),
+        ("H a > 0 since b > 0", s.Since(s.Historically(A), B)),
+        ("A[0,1] a > 0", s.Historically(A, s.Interval(0.0, 1.0))),
+        ("O[0:1] a > 0", s.Once(A, s.Interval(0.0, 1.0))),
+        ("P a > 0 S[1, inf] b > 0", s.Since(s.Once(A), B, s.Interval(1.0, math.inf))),
+        ("prev(a > 0)", s.Prev(A)),
+        (
+            "(a + 1) * 2 > -b ^ 2",
+            s.Compare(
+                ">",
+                s.Arithmetic("*", s.Arithmetic("+", s.Signal("a"), s.Number(1.0)), s.Number(2.0)),
+                s.Negate(s.Power(s.Signal("b"), 2)),
+            ),
+        ),
+        (
+            "a - b - 1 < 0",
+            s.Compare(
+                "<", s.Arithmetic("-", s.Arithmetic("-", s.Signal("a"), s.Signal("b")), s.Number(1.0)), s.Number(0.0)
+            ),
+        ),
+    ],
+)
 def test_precedence_and_aliases(text, expected):
     assert monitor.parse(text).root == expected
 
@@ -72,20 +83,23 @@ def _error(text: str, **kwargs) -> monitor.SpecError:
     return info.value
 
 
-@pytest.mark.parametrize("text, column, width, message, hint", [
-    ("always[0,1](a > 0)", 1, 6, "unknown operator 'always'", "past-time"),
-    ("(a > 0", 1, 1, "unbalanced parenthesis", "close the '('"),
-    ("a > 0)", 6, 1, "unexpected ')'", ""),
-    ("once[2, 1](a > 0)", 5, 6, "lower bound 2 > upper bound 1", "a <= b"),
-    ("a > 0 && b > 0", 7, 2, "unexpected '&&'", "'and'"),
-    ("a > 0 and", 10, 1, "found the end of the spec", ""),
-    ("x ^ 0.5 > 1", 5, 3, "exponent 0.5", "integer"),
-    ("once[-1, 1](a > 0)", 6, 1, "bounds must be >= 0", ""),
-    ("a $ 1", 3, 1, "unexpected character '$'", ""),
-    ("a", 1, 1, "number-valued expression is used where a formula", "compare"),
-    ("(a > 0) + 1 > 0", 2, 5, "formula is used where a number-valued", ""),
-    ("1 < a < 2", 7, 1, "chained comparisons", "a < x and x < b"),
-])
+@pytest.mark.parametrize(
+    "text, column, width, message, hint",
+    [
+        ("always[0,1](a > 0)", 1, 6, "unknown operator 'always'", "past-time"),
+        ("(a > 0", 1, 1, "unbalanced parenthesis", "close the '('"),
+        ("a > 0)", 6, 1, "unexpected ')'", ""),
+        ("once[2, 1](a > 0)", 5, 6, "lower bound 2 > upper bound 1", "a <= b"),
+        ("a > 0 && b > 0", 7, 2, "unexpected '&&'", "'and'"),
+        ("a > 0 and", 10, 1, "found the end of the spec", ""),
+        ("x ^ 0.5 > 1", 5, 3, "exponent 0.5", "integer"),
+        ("once[-1, 1](a > 0)", 6, 1, "bounds must be >= 0", ""),
+        ("a $ 1", 3, 1, "unexpected character '$'", ""),
+        ("a", 1, 1, "number-valued expression is used where a formula", "compare"),
+        ("(a > 0) + 1 > 0", 2, 5, "formula is used where a number-valued", ""),
+        ("1 < a < 2", 7, 1, "chained comparisons", "a < x and x < b"),
+    ],
+)
 def test_errors_have_position_caret_and_hint(text, column, width, message, hint):
     error = _error(text)
     assert error.line == 1 and error.column == column, str(error)

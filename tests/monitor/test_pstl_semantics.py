@@ -66,8 +66,7 @@ def test_against_rtamt():
         spec.spec = "out = " + to_rtamt(root)
         spec.parse()
         n = len(trace["a"])
-        theirs = np.array([spec.update(i, [(k, float(trace[k][i])) for k in SIGNALS])
-                           for i in range(n)])
+        theirs = np.array([spec.update(i, [(k, float(trace[k][i])) for k in SIGNALS]) for i in range(n)])
         assert np.array_equal(theirs, offline), (to_rtamt(root), theirs, offline)
         compared += 1
     assert compared > 100
@@ -100,17 +99,20 @@ def test_monotone_under_signal_shifts():
         assert np.all(monitor.evaluate(Formula(root), raised, 1.0) >= offline)
 
 
-@pytest.mark.parametrize("spec, a, b, expected", [
-    # once[0,2]: max over the last three samples; historically[1,2]: empty for t < 1
-    ("once[0, 0.2](a > 0)", [1, -2, -3, -4, 5], None, [1, 1, 1, -2, 5]),
-    ("historically[0.1, 0.2](a > 0)", [1, -2, 3, 4, 5], None, [INF, 1, -2, -2, 3]),
-    ("prev (a > 0)", [1, 2, 3], None, [-INF, 1, 2]),
-    # a since b: b held at t' and a ever since: max_t' min(b(t'), a on (t', t])
-    ("(a > 0) since (b > 0)", [5, 4, 3, -1, 2], [1, -9, -9, -9, -9], [1, 1, 1, -1, -1]),
-    ("(a > 0) since[0.1, 0.2] (b > 0)", [5, 4, 3, 2, 1], [7, -9, -9, -9, -9], [-INF, 4, 3, -9, -9]),
-    # not binds tighter than ->: max(-(-a), 1 - b)
-    ("not (a > 0) -> (b < 1)", [2, -2], [0, 3], [2, -2]),
-])
+@pytest.mark.parametrize(
+    "spec, a, b, expected",
+    [
+        # once[0,2]: max over the last three samples; historically[1,2]: empty for t < 1
+        ("once[0, 0.2](a > 0)", [1, -2, -3, -4, 5], None, [1, 1, 1, -2, 5]),
+        ("historically[0.1, 0.2](a > 0)", [1, -2, 3, 4, 5], None, [INF, 1, -2, -2, 3]),
+        ("prev (a > 0)", [1, 2, 3], None, [-INF, 1, 2]),
+        # a since b: b held at t' and a ever since: max_t' min(b(t'), a on (t', t])
+        ("(a > 0) since (b > 0)", [5, 4, 3, -1, 2], [1, -9, -9, -9, -9], [1, 1, 1, -1, -1]),
+        ("(a > 0) since[0.1, 0.2] (b > 0)", [5, 4, 3, 2, 1], [7, -9, -9, -9, -9], [-INF, 4, 3, -9, -9]),
+        # not binds tighter than ->: max(-(-a), 1 - b)
+        ("not (a > 0) -> (b < 1)", [2, -2], [0, 3], [2, -2]),
+    ],
+)
 def test_hand_computed_sequences(spec, a, b, expected):
     trace = {"a": np.array(a, float)}
     if b is not None:
@@ -140,8 +142,7 @@ def test_window_of_ten_thousand_steps():
     b = np.concatenate([np.full(10_000, -np.inf), trace["b"] - 3])
     once = np.lib.stride_tricks.sliding_window_view(b, 10_001).max(axis=1)
     inner = np.concatenate([np.full(10_000, np.inf), np.minimum(trace["a"] + 3.5, once)])
-    assert np.array_equal(np.lib.stride_tricks.sliding_window_view(inner, 10_001).min(axis=1),
-                          offline)
+    assert np.array_equal(np.lib.stride_tricks.sliding_window_view(inner, 10_001).min(axis=1), offline)
 
 
 def test_batched_monitors_equal_offline_on_random_formulas():
@@ -153,6 +154,5 @@ def test_batched_monitors_equal_offline_on_random_formulas():
         except monitor.SignalError:
             continue
         batch = monitor.BatchMonitor(Formula(root), 1.0, len(traces))
-        rows = [batch.update({k: np.array([tr[k][t] for tr in traces]) for k in SIGNALS})
-                for t in range(20)]
+        rows = [batch.update({k: np.array([tr[k][t] for tr in traces]) for k in SIGNALS}) for t in range(20)]
         assert np.array_equal(np.array(rows).T, np.array(expected)), str(Formula(root))

@@ -11,7 +11,7 @@ def test_sliding_matches_a_loop_for_all_widths():
         x = np.round(rng.normal(size=n), 1)
         for width in range(1, n + 3):
             for reduce, python in ((np.maximum, max), (np.minimum, min)):
-                expected = [python(x[max(0, t - width + 1):t + 1]) for t in range(n)]
+                expected = [python(x[max(0, t - width + 1) : t + 1]) for t in range(n)]
                 assert sliding(x, width, reduce).tolist() == expected, (n, width)
 
 

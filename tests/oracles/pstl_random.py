@@ -16,8 +16,7 @@ def random_expr(rng: random.Random, depth: int) -> s.Expr:
     roll = rng.random()
     if depth <= 0 or roll < 0.45:
         # Non-negative literals: the parser reads "-1" as Negate(Number(1)).
-        return s.Signal(rng.choice(SIGNALS)) if rng.random() < 0.7 else s.Number(
-            round(rng.uniform(0, 2), 1))
+        return s.Signal(rng.choice(SIGNALS)) if rng.random() < 0.7 else s.Number(round(rng.uniform(0, 2), 1))
     if roll < 0.55:
         return s.Negate(random_expr(rng, depth - 1))
     if roll < 0.65:
@@ -35,18 +34,23 @@ def random_interval(rng: random.Random, max_steps: int) -> s.Interval | None:
     return s.Interval(float(low), float(low + rng.randint(0, max_steps)))
 
 
-def random_formula(rng: random.Random, depth: int, *, negation: bool = True,
-                   max_steps: int = 5, arithmetic: bool = True) -> s.FormulaNode:
+def random_formula(
+    rng: random.Random, depth: int, *, negation: bool = True, max_steps: int = 5, arithmetic: bool = True
+) -> s.FormulaNode:
     """A random formula; ``negation=False`` keeps it monotone in every signal."""
     if depth <= 0 or rng.random() < 0.2:
         if arithmetic:
-            return s.Compare(rng.choice(s.COMPARISON_OPERATORS), random_expr(rng, 2),
-                             random_expr(rng, 1))
+            return s.Compare(rng.choice(s.COMPARISON_OPERATORS), random_expr(rng, 2), random_expr(rng, 1))
         return s.Compare(">", s.Signal(rng.choice(SIGNALS)), s.Number(round(rng.uniform(0, 1), 1)))
     kinds = ["and", "or", "once", "hist", "since", "prev"] + (["not", "implies"] if negation else [])
     kind = rng.choice(kinds)
-    sub = lambda: random_formula(rng, depth - 1, negation=negation, max_steps=max_steps,  # noqa: E731
-                                 arithmetic=arithmetic)
+    sub = lambda: random_formula(
+        rng,
+        depth - 1,
+        negation=negation,
+        max_steps=max_steps,
+        arithmetic=arithmetic,
+    )
     if kind == "and":
         return s.And(sub(), sub())
     if kind == "or":
@@ -99,8 +103,12 @@ def to_rtamt(node: s.Node) -> str:
     if isinstance(node, s.Prev):
         return f"(once[1:1] {to_rtamt(node.operand)})"
     name = {s.Once: "once", s.Historically: "historically", s.Since: "since"}[type(node)]
-    interval = "" if node.interval is None or not node.interval.bounded else (  # type: ignore[attr-defined]
-        f"[{int(node.interval.low)}:{int(node.interval.high)}]")  # type: ignore[attr-defined]
+    interval = (
+        ""
+        if node.interval is None or not node.interval.bounded
+        # type: ignore[attr-defined]
+        else (f"[{int(node.interval.low)}:{int(node.interval.high)}]")
+    )  # type: ignore[attr-defined]
     if isinstance(node, s.Since):
         return f"({to_rtamt(node.left)} since{interval} {to_rtamt(node.right)})"
     return f"({name}{interval} {to_rtamt(node.operand)})"  # type: ignore[attr-defined]

@@ -23,8 +23,7 @@ def _window(t: int, low: int, high: float) -> range:
 def _steps(interval: s.Interval | None, dt: float) -> tuple[int, float]:
     if interval is None:
         return 0, math.inf
-    return round(interval.low / dt), interval.high if math.isinf(interval.high) else round(
-        interval.high / dt)
+    return round(interval.low / dt), interval.high if math.isinf(interval.high) else round(interval.high / dt)
 
 
 def expression(node: s.Expr, trace: dict[str, np.ndarray], t: int) -> np.float64:
@@ -64,7 +63,7 @@ def _rho(node: s.FormulaNode, trace: dict, dt: float, t: int, memo: dict) -> flo
     key = (id(node), t)
     if key in memo:
         return memo[key]
-    rho = lambda f, u: _rho(f, trace, dt, u, memo)  # noqa: E731
+    rho = lambda f, u: _rho(f, trace, dt, u, memo)
     if isinstance(node, s.Compare):
         left, right = expression(node.left, trace, t), expression(node.right, trace, t)
         value = float(left - right if node.op in (">", ">=") else right - left)
@@ -79,14 +78,17 @@ def _rho(node: s.FormulaNode, trace: dict, dt: float, t: int, memo: dict) -> flo
     elif isinstance(node, s.Prev):
         value = rho(node.operand, t - 1) if t >= 1 else -math.inf
     elif isinstance(node, s.Once):
-        value = max((rho(node.operand, u) for u in _window(t, *_steps(node.interval, dt))),
-                    default=-math.inf)
+        value = max((rho(node.operand, u) for u in _window(t, *_steps(node.interval, dt))), default=-math.inf)
     elif isinstance(node, s.Historically):
-        value = min((rho(node.operand, u) for u in _window(t, *_steps(node.interval, dt))),
-                    default=math.inf)
+        value = min((rho(node.operand, u) for u in _window(t, *_steps(node.interval, dt))), default=math.inf)
     elif isinstance(node, s.Since):
-        value = max((min([rho(node.right, u)] + [rho(node.left, v) for v in range(u + 1, t + 1)])
-                     for u in _window(t, *_steps(node.interval, dt))), default=-math.inf)
+        value = max(
+            (
+                min([rho(node.right, u)] + [rho(node.left, v) for v in range(u + 1, t + 1)])
+                for u in _window(t, *_steps(node.interval, dt))
+            ),
+            default=-math.inf,
+        )
     else:
         raise TypeError(node)
     memo[key] = value
@@ -95,11 +97,10 @@ def _rho(node: s.FormulaNode, trace: dict, dt: float, t: int, memo: dict) -> flo
 
 def satisfied(node: s.FormulaNode, trace: dict, dt: float, t: int) -> bool:
     """Boolean semantics of DESIGN.md at sample t (``>`` strict, ``>=`` not)."""
-    sat = lambda f, u: satisfied(f, trace, dt, u)  # noqa: E731
+    sat = lambda f, u: satisfied(f, trace, dt, u)
     if isinstance(node, s.Compare):
         left, right = expression(node.left, trace, t), expression(node.right, trace, t)
-        return bool({">": left > right, ">=": left >= right, "<": left < right,
-                     "<=": left <= right}[node.op])
+        return bool({">": left > right, ">=": left >= right, "<": left < right, "<=": left <= right}[node.op])
     if isinstance(node, s.Not):
         return not sat(node.operand, t)
     if isinstance(node, s.And):
@@ -115,5 +116,4 @@ def satisfied(node: s.FormulaNode, trace: dict, dt: float, t: int) -> bool:
         return any(sat(node.operand, u) for u in window)
     if isinstance(node, s.Historically):
         return all(sat(node.operand, u) for u in window)
-    return any(sat(node.right, u) and all(sat(node.left, v) for v in range(u + 1, t + 1))
-               for u in window)
+    return any(sat(node.right, u) and all(sat(node.left, v) for v in range(u + 1, t + 1)) for u in window)

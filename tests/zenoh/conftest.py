@@ -22,8 +22,9 @@ def loopback() -> str:
     return f"tcp/127.0.0.1:{launch.free_port()}"
 
 
-def start_monitor(*extra: str, endpoint: str | None = None, connect: tuple[str, ...] = (),
-                  prefix: tuple[str, ...] = ()) -> launch.ServiceProcess:
+def start_monitor(
+    *extra: str, endpoint: str | None = None, connect: tuple[str, ...] = (), prefix: tuple[str, ...] = ()
+) -> launch.ServiceProcess:
     config = CarFollowingConfig()
     arguments = config.monitor_arguments()
     for peer in connect:
@@ -31,8 +32,9 @@ def start_monitor(*extra: str, endpoint: str | None = None, connect: tuple[str, 
     return launch.start("monitor", [*arguments, "--lifetime", LIFETIME, *extra], endpoint or loopback(), prefix=prefix)
 
 
-def start_cosim(run: str, connect: tuple[str, ...], endpoint: str | None = None,
-                prefix: tuple[str, ...] = ()) -> launch.ServiceProcess:
+def start_cosim(
+    run: str, connect: tuple[str, ...], endpoint: str | None = None, prefix: tuple[str, ...] = ()
+) -> launch.ServiceProcess:
     arguments = ["cosim", "serve", "--run", run, "--lifetime", LIFETIME]
     for peer in connect:
         arguments += ["--connect", peer]

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import LIFETIME, loopback, new_run
 
 from pomsrl.carfollowing.env import CarFollowingConfig
 from pomsrl.carfollowing.remote import BatchRemote, RemoteConfig
-from conftest import LIFETIME, loopback, new_run
 from pomsrl.cosim.master import CoSimulation
 from pomsrl.cosim.scenario import load_scenario
 from pomsrl.monitor import OnlineMonitor, parse
@@ -33,8 +33,11 @@ def test_batch_messages_round_trip():
 def test_every_environment_of_a_batch_matches_its_in_process_twin(monitor):
     config = CarFollowingConfig()
     run = new_run()
-    cosim = launch.start("cosim", ["cosim", "serve", "--run", run, "--envs", str(N), "--lifetime", LIFETIME,
-                                   "--connect", monitor.endpoint], loopback())
+    cosim = launch.start(
+        "cosim",
+        ["cosim", "serve", "--run", run, "--envs", str(N), "--lifetime", LIFETIME, "--connect", monitor.endpoint],
+        loopback(),
+    )
     scenario = load_scenario(config.scenario)
     derived = config.derived_signals(scenario)
     expected = config.monitor_description(scenario)
@@ -68,10 +71,12 @@ def test_every_environment_of_a_batch_matches_its_in_process_twin(monitor):
                 reference.append(monitor_.update({n: values[j] for n, j in zip(monitor_.signals, index)}))
                 assert np.array_equal(signals[k][i], values)
                 if sim.terminated_by is not None or sim.step_index >= scenario.steps:
-                    assert statuses[k][i] == (protocol.Status.TERMINATED if sim.terminated_by else protocol.Status.TRUNCATED)
+                    assert statuses[k][i] == (
+                        protocol.Status.TERMINATED if sim.terminated_by else protocol.Status.TRUNCATED
+                    )
                     ended_early += sim.step_index < scenario.steps
                     break
-            got = [row[i] for row in rows[:len(reference)]]
+            got = [row[i] for row in rows[: len(reference)]]
             assert got == reference, f"environment {i}"
-            assert all(np.isnan(row[i]) for row in rows[len(reference):])  # after its end: NaN
+            assert all(np.isnan(row[i]) for row in rows[len(reference) :])  # after its end: NaN
     assert ended_early >= 1

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+from conftest import new_run, remote_env, start_cosim, start_monitor
 
 from pomsrl.carfollowing.env import CarFollowingEnv
-from conftest import new_run, remote_env, start_cosim, start_monitor
 from pomsrl.transport import launch
 
 STEPS = 10_000

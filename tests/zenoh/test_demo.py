@@ -14,8 +14,25 @@ from pomsrl.carfollowing.env import CarFollowingEnv
 
 def test_demo_writes_its_results_and_stops_the_services(tmp_path):
     out = tmp_path / "demo"
-    done = subprocess.run([sys.executable, "-m", "pomsrl", "demo", "--out", str(out), "--episodes", "2",
-                           "--policy", "random", "--seed", "5"], capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pomsrl",
+            "demo",
+            "--out",
+            str(out),
+            "--episodes",
+            "2",
+            "--policy",
+            "random",
+            "--seed",
+            "5",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     assert "services stopped: cosim exit 0, monitor exit 0" in done.stdout
     summary = json.loads((out / "summary.json").read_text())
@@ -46,19 +63,41 @@ def test_demo_drives_the_ego_with_a_trained_agent(tmp_path):
     from pomsrl.agents.history import RollingHistory
     from pomsrl.agents.training import load_agent, train
 
-    cfg = config_from_dict({
-        "env": {"id": "pomsrl.carfollowing:pomsrl/CarFollowing-v0"},
-        "agent": {"actor_hidden": [8], "critic_hidden": [8], "batch_size": 16, "history": 3},
-        "train": {"total_steps": 300, "learning_starts": 200, "eval_episodes": 1, "progress": False},
-        "replay": {"kind": "rper"}, "eta": 0.5,
-    }, "pom-sddpg", 0)
+    cfg = config_from_dict(
+        {
+            "env": {"id": "pomsrl.carfollowing:pomsrl/CarFollowing-v0"},
+            "agent": {"actor_hidden": [8], "critic_hidden": [8], "batch_size": 16, "history": 3},
+            "train": {"total_steps": 300, "learning_starts": 200, "eval_episodes": 1, "progress": False},
+            "replay": {"kind": "rper"},
+            "eta": 0.5,
+        },
+        "pom-sddpg",
+        0,
+    )
     train(cfg, tmp_path / "run")
     out = tmp_path / "demo"
-    done = subprocess.run([sys.executable, "-m", "pomsrl", "demo", "--out", str(out), "--episodes", "1",
-                           "--agent", str(tmp_path / "run")], capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pomsrl",
+            "demo",
+            "--out",
+            str(out),
+            "--episodes",
+            "1",
+            "--agent",
+            str(tmp_path / "run"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     with open(out / "steps.csv") as f:
-        recorded = [np.array([float(r["acceleration"]), float(r["steering"])], dtype=np.float32) for r in csv.DictReader(f)]
+        recorded = [
+            np.array([float(r["acceleration"]), float(r["steering"])], dtype=np.float32) for r in csv.DictReader(f)
+        ]
     trainer, _ = load_agent(tmp_path / "run")
     env = trainer.env.unwrapped
     history = RollingHistory(env.observation_space.shape, 3)
@@ -72,22 +111,35 @@ def test_demo_drives_the_ego_with_a_trained_agent(tmp_path):
 
 
 def test_demo_refuses_the_agent_policy_without_a_run(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "pomsrl", "demo", "--out", str(tmp_path), "--policy", "agent"],
-                          capture_output=True, text=True, timeout=60)
+    done = subprocess.run(
+        [sys.executable, "-m", "pomsrl", "demo", "--out", str(tmp_path), "--policy", "agent"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert done.returncode == 1 and "needs --agent RUN_DIR" in done.stderr
 
 
 def test_demo_applies_the_runs_shield(tmp_path):
-    from pomsrl.carfollowing.shield import CarFollowingShield
     from pomsrl.agents.config import config_from_dict
     from pomsrl.agents.training import train
     from pomsrl.app.demo import _load_trained
+    from pomsrl.carfollowing.shield import CarFollowingShield
 
-    cfg = config_from_dict({
-        "env": {"id": "pomsrl.carfollowing:pomsrl/CarFollowing-v0"},
-        "agent": {"actor_hidden": [8], "critic_hidden": [8], "batch_size": 16},
-        "train": {"total_steps": 200, "learning_starts": 200, "eval_episodes": 1, "progress": False,
-                  "shield": "car-following"},
-    }, "ddpg", 0)
+    cfg = config_from_dict(
+        {
+            "env": {"id": "pomsrl.carfollowing:pomsrl/CarFollowing-v0"},
+            "agent": {"actor_hidden": [8], "critic_hidden": [8], "batch_size": 16},
+            "train": {
+                "total_steps": 200,
+                "learning_starts": 200,
+                "eval_episodes": 1,
+                "progress": False,
+                "shield": "car-following",
+            },
+        },
+        "ddpg",
+        0,
+    )
     train(cfg, tmp_path / "run")
     assert isinstance(_load_trained(tmp_path / "run").shield, CarFollowingShield)

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+from conftest import remote_env
 
 from pomsrl.carfollowing.env import CarFollowingEnv
-from conftest import remote_env
 
 
 def rollout(env: CarFollowingEnv, seed: int, steps: int) -> list[tuple]:

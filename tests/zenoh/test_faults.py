@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import new_run, remote_env, start_cosim, start_monitor
 
 from pomsrl.carfollowing import DEFAULT_SCENARIO
 from pomsrl.carfollowing.env import CarFollowingEnv
-from conftest import new_run, remote_env, start_cosim, start_monitor
 from pomsrl.transport import launch, protocol
 from pomsrl.transport.errors import CosimUnavailable, MonitorUnavailable, RemoteRefused, TransportError
 from pomsrl.transport.keys import Keys
@@ -60,13 +60,25 @@ def test_bad_messages_are_dropped_answered_and_the_services_keep_serving(monitor
         cases = [
             (keys.action, b"PS\x01", protocol.Source.COSIM, "truncated message: 3 bytes"),
             (keys.action, b"PS\x07\x02" + bytes(8), protocol.Source.COSIM, "protocol version 7, this process speaks 1"),
-            (keys.action, protocol.encode(protocol.Action(5, 1, (0.0, 0.0))), protocol.Source.COSIM,
-             "no episode is running: send RESET first"),
-            (keys.action, protocol.encode(protocol.Robustness(5, 1, 0.0)), protocol.Source.COSIM,
-             "Robustness is not a request the cosim takes"),
+            (
+                keys.action,
+                protocol.encode(protocol.Action(5, 1, (0.0, 0.0))),
+                protocol.Source.COSIM,
+                "no episode is running: send RESET first",
+            ),
+            (
+                keys.action,
+                protocol.encode(protocol.Robustness(5, 1, 0.0)),
+                protocol.Source.COSIM,
+                "Robustness is not a request the cosim takes",
+            ),
             (keys.signals, b"garbage!" * 3, protocol.Source.MONITOR, "magic is b'ga'"),
-            (keys.signals, protocol.encode(protocol.StepResult(77, 3, 0.3, protocol.Status.RUNNING, (1.0,))),
-             protocol.Source.MONITOR, "step 3 of episode 77, whose EPISODE_START this monitor never saw"),
+            (
+                keys.signals,
+                protocol.encode(protocol.StepResult(77, 3, 0.3, protocol.Status.RUNNING, (1.0,))),
+                protocol.Source.MONITOR,
+                "step 3 of episode 77, whose EPISODE_START this monitor never saw",
+            ),
         ]
         for key, data, source, text in cases:
             error = listener.provoke(key, data)
@@ -166,9 +178,10 @@ def test_waiting_client_ends_the_episode_and_continues_when_the_monitor_returns(
 
 
 def test_waiting_client_refuses_a_replacement_monitor_with_other_limits():
-    with waiting_client_after_monitor_loss("--param", "t_react=0.5") as (env, _):
-        with pytest.raises(TransportError, match=r"computes something else .*limits t_react=0.5.*expected .*limits t_react=1.0"):
-            env.reset(seed=3)
+    with waiting_client_after_monitor_loss("--param", "t_react=0.5") as (env, _), pytest.raises(
+        TransportError, match=r"computes something else .*limits t_react=0.5.*expected .*limits t_react=1.0"
+    ):
+        env.reset(seed=3)
 
 
 def test_crashed_cosim_is_reported_and_the_monitor_keeps_serving_other_runs(monitor, cosim):
@@ -197,11 +210,17 @@ def test_crashed_cosim_is_reported_and_the_monitor_keeps_serving_other_runs(moni
 def scenario_with_faulty_fmu(out: Path, fault: str) -> Path:
     """The default scenario plus a third-party FMU (pythonfmu's ForceCar) with ``fault`` at t = 0.5 s."""
     pythonfmu = Path(sys.executable).parent / "pythonfmu"
-    subprocess.run([str(pythonfmu), "build", "-f", str(THIRD_PARTY / "ForceCar.py"), "-d", str(out)],
-                   check=True, capture_output=True, text=True)
+    subprocess.run(
+        [str(pythonfmu), "build", "-f", str(THIRD_PARTY / "ForceCar.py"), "-d", str(out)],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     text = DEFAULT_SCENARIO.read_text()
-    text += (f'\n[instances.faulty]\nfmu = "{out / "ForceCar.fmu"}"\n'
-             f"parameters = {{ start_speed = 20.0, mass = 1500.0, {fault} = 0.5 }}\n")
+    text += (
+        f'\n[instances.faulty]\nfmu = "{out / "ForceCar.fmu"}"\n'
+        f"parameters = {{ start_speed = 20.0, mass = 1500.0, {fault} = 0.5 }}\n"
+    )
     path = out / "faulty.toml"
     path.write_text(text)
     return path
@@ -216,13 +235,19 @@ def faulty_scenario(tmp_path_factory) -> Path:
 def test_segfaulting_fmu_is_named_by_the_cosim_supervisor(monitor, tmp_path):
     scenario = scenario_with_faulty_fmu(tmp_path, "segfault_at_time")
     run = new_run()
-    cosim = launch.start("cosim", ["cosim", "serve", str(scenario), "--run", run, "--lifetime", "120",
-                                   "--connect", monitor.endpoint], f"tcp/127.0.0.1:{launch.free_port()}")
+    cosim = launch.start(
+        "cosim",
+        ["cosim", "serve", str(scenario), "--run", run, "--lifetime", "120", "--connect", monitor.endpoint],
+        f"tcp/127.0.0.1:{launch.free_port()}",
+    )
     env = CarFollowingEnv(scenario=str(scenario), zenoh={"run": run, "connect": [monitor.endpoint, cosim.endpoint]})
     try:
         env.reset(seed=6)
-        with pytest.raises(CosimUnavailable, match=r"died from SIGSEGV in instance 'faulty' \(ForceCar.fmu\) "
-                                                    r"during episode \d+ step 6"):
+        with pytest.raises(
+            CosimUnavailable,
+            match=r"died from SIGSEGV in instance 'faulty' \(ForceCar.fmu\) "
+            r"during episode \d+ step 6",
+        ):
             for _ in range(10):
                 env.step(ACTION)
         assert cosim.process.wait(5) == 128 + signal.SIGSEGV
@@ -233,8 +258,11 @@ def test_segfaulting_fmu_is_named_by_the_cosim_supervisor(monitor, tmp_path):
 
 def test_fmu_failure_names_the_instance_as_in_process(monitor, faulty_scenario):
     run = new_run()
-    cosim = launch.start("cosim", ["cosim", "serve", str(faulty_scenario), "--run", run, "--lifetime", "120",
-                                   "--connect", monitor.endpoint], f"tcp/127.0.0.1:{launch.free_port()}")
+    cosim = launch.start(
+        "cosim",
+        ["cosim", "serve", str(faulty_scenario), "--run", run, "--lifetime", "120", "--connect", monitor.endpoint],
+        f"tcp/127.0.0.1:{launch.free_port()}",
+    )
     results = []
     zenoh = {"run": run, "connect": [monitor.endpoint, cosim.endpoint]}
     try:
@@ -265,13 +293,19 @@ def test_a_signal_stops_every_service_cleanly_within_a_second(signal_number):
 
 
 def test_a_missing_cosim_and_a_mismatched_monitor_are_refused_at_start(monitor, cosim):
-    with pytest.raises(CosimUnavailable, match=r"no cosim process serves run nobody worker 0 .* after 1 s: start "
-                                               r"`pomsrl cosim serve SCENARIO --run nobody --worker 0`"):
+    with pytest.raises(
+        CosimUnavailable,
+        match=r"no cosim process serves run nobody worker 0 .* after 1 s: start "
+        r"`pomsrl cosim serve SCENARIO --run nobody --worker 0`",
+    ):
         remote_env("nobody", monitor, connect_timeout_s=1.0)
     run, service = cosim
-    with pytest.raises(TransportError, match=r"computes something else than this environment is configured for: "
-                                             r"its d_b_safe is 'rear->ego safe gap: min over .*CasADi-derived.*', "
-                                             r"expected 'rear->ego safe gap as printed in the paper.*Restart the monitor"):
+    with pytest.raises(
+        TransportError,
+        match=r"computes something else than this environment is configured for: "
+        r"its d_b_safe is 'rear->ego safe gap: min over .*CasADi-derived.*', "
+        r"expected 'rear->ego safe gap as printed in the paper.*Restart the monitor",
+    ):
         CarFollowingEnv(safe_distance="paper", zenoh={"run": run, "connect": [monitor.endpoint, service.endpoint]})
 
 

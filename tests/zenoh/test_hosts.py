@@ -16,9 +16,9 @@ import textwrap
 from collections.abc import Iterator
 
 import pytest
+from conftest import start_cosim, start_monitor
 
 from pomsrl.carfollowing.env import CarFollowingEnv
-from conftest import start_cosim, start_monitor
 from pomsrl.transport import launch
 
 EPISODE = textwrap.dedent("""
@@ -71,10 +71,15 @@ def test_one_episode_across_two_hosts(hosts):
     monitor = start_monitor(endpoint=f"tcp/{address_a}:7447", prefix=("ip", "netns", "exec", a))
     cosim = None
     try:
-        cosim = start_cosim("hosts", (monitor.endpoint,), endpoint=f"tcp/{address_b}:7447",
-                            prefix=("ip", "netns", "exec", b))
-        agent = subprocess.run(["ip", "netns", "exec", b, sys.executable, "-c", EPISODE, monitor.endpoint,
-                                cosim.endpoint], capture_output=True, text=True, timeout=120)
+        cosim = start_cosim(
+            "hosts", (monitor.endpoint,), endpoint=f"tcp/{address_b}:7447", prefix=("ip", "netns", "exec", b)
+        )
+        agent = subprocess.run(
+            ["ip", "netns", "exec", b, sys.executable, "-c", EPISODE, monitor.endpoint, cosim.endpoint],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert agent.returncode == 0, agent.stderr[-3000:]
         distributed = json.loads(agent.stdout.strip().splitlines()[-1])
     finally:

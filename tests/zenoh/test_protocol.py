@@ -19,7 +19,9 @@ ids = st.integers(0, 2**32 - 1)
 
 @given(ids, ids, st.lists(st.floats(allow_nan=False), max_size=40))
 def test_step_results_round_trip_bit_for_bit(episode, step, values):
-    message = protocol.StepResult(episode, step, 0.1 * step, protocol.Status.TERMINATED, tuple(values), "collision_front")
+    message = protocol.StepResult(
+        episode, step, 0.1 * step, protocol.Status.TERMINATED, tuple(values), "collision_front"
+    )
     assert protocol.decode(protocol.encode(message)) == message
 
 
@@ -54,18 +56,30 @@ def test_sizes_match_the_documented_layout():
     assert header == b"PS\x01\x05" + struct.pack("<II", 0x01020304, 0x0A0B0C0D)
 
 
-@pytest.mark.parametrize(("data", "message"), [
-    (b"PS\x01", "truncated message: 3 bytes, the header alone has 12"),
-    (b"XX\x01\x05" + bytes(8) + bytes(8), "byte 0: magic is b'XX', expected b'PS' (not a pomsrl message)"),
-    (b"PS\x02\x05" + bytes(8) + bytes(8), "byte 2: protocol version 2, this process speaks 1"),
-    (b"PS\x01\x63" + bytes(8), "byte 3: unknown message kind 99; known: 1 RESET"),
-    (b"PS\x01\x05" + bytes(8) + bytes(4), "ROBUSTNESS message, byte 12: truncated: field(s) rho need 8 bytes, 4 left"),
-    (b"PS\x01\x02" + bytes(8) + b"\x03\x00" + bytes(16), "ACTION message, byte 14: truncated: field(s) actions (3 doubles)"),
-    (b"PS\x01\x05" + bytes(8) + bytes(9), "ROBUSTNESS message, byte 20: 1 unexpected trailing byte(s)"),
-    (b"PS\x01\x04" + bytes(8) + struct.pack("<dBH", 0.0, 9, 0), "STEP message, byte 20: unknown status 9"),
-    (b"PS\x01\x01" + bytes(8) + struct.pack("<Bq", 1, 3) + b"[1]", "RESET message, byte 24: overrides must be a JSON object"),
-    (b"PS\x01\x06" + bytes(8) + b"\x02\xff", "ERROR message, byte 13: text is not UTF-8"),
-])
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        (b"PS\x01", "truncated message: 3 bytes, the header alone has 12"),
+        (b"XX\x01\x05" + bytes(8) + bytes(8), "byte 0: magic is b'XX', expected b'PS' (not a pomsrl message)"),
+        (b"PS\x02\x05" + bytes(8) + bytes(8), "byte 2: protocol version 2, this process speaks 1"),
+        (b"PS\x01\x63" + bytes(8), "byte 3: unknown message kind 99; known: 1 RESET"),
+        (
+            b"PS\x01\x05" + bytes(8) + bytes(4),
+            "ROBUSTNESS message, byte 12: truncated: field(s) rho need 8 bytes, 4 left",
+        ),
+        (
+            b"PS\x01\x02" + bytes(8) + b"\x03\x00" + bytes(16),
+            "ACTION message, byte 14: truncated: field(s) actions (3 doubles)",
+        ),
+        (b"PS\x01\x05" + bytes(8) + bytes(9), "ROBUSTNESS message, byte 20: 1 unexpected trailing byte(s)"),
+        (b"PS\x01\x04" + bytes(8) + struct.pack("<dBH", 0.0, 9, 0), "STEP message, byte 20: unknown status 9"),
+        (
+            b"PS\x01\x01" + bytes(8) + struct.pack("<Bq", 1, 3) + b"[1]",
+            "RESET message, byte 24: overrides must be a JSON object",
+        ),
+        (b"PS\x01\x06" + bytes(8) + b"\x02\xff", "ERROR message, byte 13: text is not UTF-8"),
+    ],
+)
 def test_bad_bytes_are_refused_with_field_and_offset(data, message):
     with pytest.raises(ProtocolError) as error:
         protocol.decode(data)
@@ -88,7 +102,9 @@ VALID = [
     protocol.encode(protocol.Error(1, 2, protocol.Source.COSIM, "x")),
     protocol.encode(protocol.BatchReset(3, (1, 2))),
     protocol.encode(protocol.BatchAction(3, 1, np.zeros((2, 2)))),
-    protocol.encode(protocol.BatchStep(3, 0, np.zeros(2, dtype=np.uint8), np.ones((2, 3)), {"signals": ["a", "b", "c"]})),
+    protocol.encode(
+        protocol.BatchStep(3, 0, np.zeros(2, dtype=np.uint8), np.ones((2, 3)), {"signals": ["a", "b", "c"]})
+    ),
     protocol.encode(protocol.BatchRobustness(3, 1, np.ones(2))),
 ]
 
@@ -121,7 +137,9 @@ def test_monitor_descriptions_match_however_the_limits_are_spelled():
     scenario = load_scenario(DEFAULT_SCENARIO)
 
     def described(**overrides: float) -> dict:
-        return describe_monitor(DEFAULT_SPEC, safe_distance_signals(SafeDistanceParams.from_scenario(scenario, overrides)))
+        return describe_monitor(
+            DEFAULT_SPEC, safe_distance_signals(SafeDistanceParams.from_scenario(scenario, overrides))
+        )
 
     assert described() == described(b_ego_min=8.0)
     assert described() != described(t_react=0.5)

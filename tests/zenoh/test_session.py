@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import loopback, new_run, remote_env, start_monitor
 
 from pomsrl.carfollowing.env import CarFollowingEnv
-from conftest import loopback, new_run, remote_env, start_monitor
 from pomsrl.transport import launch
 from pomsrl.transport.errors import TransportError, ZenohConfigError
 from pomsrl.transport.keys import Keys
@@ -36,10 +36,16 @@ def test_command_line_endpoints_replace_the_files():
     assert setting(config, "connect/endpoints") == ["tcp/192.168.1.10:7447"]
 
 
-@pytest.mark.parametrize(("settings", "message"), [
-    (ZenohSettings(listen=("127.0.0.1:7447",)), "listen endpoint '127.0.0.1:7447' is not a Zenoh locator: write it as tcp/HOST:PORT"),
-    (ZenohSettings(config="/nonexistent/z.json5"), "Zenoh config /nonexistent/z.json5 does not exist"),
-])
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        (
+            ZenohSettings(listen=("127.0.0.1:7447",)),
+            "listen endpoint '127.0.0.1:7447' is not a Zenoh locator: write it as tcp/HOST:PORT",
+        ),
+        (ZenohSettings(config="/nonexistent/z.json5"), "Zenoh config /nonexistent/z.json5 does not exist"),
+    ],
+)
 def test_bad_settings_are_refused_clearly(settings, message):
     with pytest.raises(ZenohConfigError, match=re.escape(message)):
         build_config(settings)
@@ -54,15 +60,44 @@ def test_bad_run_names_are_refused():
 
 def _certificates(folder: Path) -> None:
     """A CA and one peer certificate for 127.0.0.1, made with openssl."""
+
     def run(*arguments: str) -> None:
         subprocess.run(["openssl", *arguments], check=True, capture_output=True, cwd=folder, timeout=60)
 
-    run("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca-key.pem", "-out", "ca.pem", "-days", "2",
-        "-subj", "/CN=pomsrl test CA")
+    run(
+        "req",
+        "-x509",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-keyout",
+        "ca-key.pem",
+        "-out",
+        "ca.pem",
+        "-days",
+        "2",
+        "-subj",
+        "/CN=pomsrl test CA",
+    )
     run("req", "-newkey", "rsa:2048", "-nodes", "-keyout", "peer-key.pem", "-out", "peer.csr", "-subj", "/CN=127.0.0.1")
     (folder / "san.ext").write_text("subjectAltName=IP:127.0.0.1,DNS:localhost\n")
-    run("x509", "-req", "-in", "peer.csr", "-CA", "ca.pem", "-CAkey", "ca-key.pem", "-CAcreateserial",
-        "-out", "peer.pem", "-days", "2", "-extfile", "san.ext")
+    run(
+        "x509",
+        "-req",
+        "-in",
+        "peer.csr",
+        "-CA",
+        "ca.pem",
+        "-CAkey",
+        "ca-key.pem",
+        "-CAcreateserial",
+        "-out",
+        "peer.pem",
+        "-days",
+        "2",
+        "-extfile",
+        "san.ext",
+    )
 
 
 def test_an_episode_over_tls_matches_in_process(tmp_path):
@@ -72,13 +107,27 @@ def test_an_episode_over_tls_matches_in_process(tmp_path):
     text = (CONFIG_DIR / "tls.json5").read_text().replace('"certs/', f'"{certs}/')
     config = tmp_path / "tls.json5"
     config.write_text(text)
-    tls = lambda: f"tls/127.0.0.1:{launch.free_port()}"  # noqa: E731
+    tls = lambda: f"tls/127.0.0.1:{launch.free_port()}"
     monitor = start_monitor("--zenoh", str(config), endpoint=tls())
     run = new_run()
     cosim = None
     try:
-        cosim = launch.start("cosim", ["cosim", "serve", "--run", run, "--lifetime", "120", "--zenoh", str(config),
-                                       "--connect", monitor.endpoint], tls())
+        cosim = launch.start(
+            "cosim",
+            [
+                "cosim",
+                "serve",
+                "--run",
+                run,
+                "--lifetime",
+                "120",
+                "--zenoh",
+                str(config),
+                "--connect",
+                monitor.endpoint,
+            ],
+            tls(),
+        )
         remote = remote_env(run, monitor, cosim, config=str(config), listen=[tls()])
         local = CarFollowingEnv()
         try:
@@ -105,8 +154,13 @@ def test_an_episode_through_a_router_only():
     services = [router]
     try:
         services.append(start_monitor("--zenoh", client, connect=(router.endpoint,)))
-        services.append(launch.start("cosim", ["cosim", "serve", "--run", run, "--lifetime", "120", "--zenoh",
-                                               client, "--connect", router.endpoint], loopback()))
+        services.append(
+            launch.start(
+                "cosim",
+                ["cosim", "serve", "--run", run, "--lifetime", "120", "--zenoh", client, "--connect", router.endpoint],
+                loopback(),
+            )
+        )
         remote = remote_env(run, router, config=client)
         local = CarFollowingEnv()
         try:

@@ -13,8 +13,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     demo.add_argument("--out", default="runs/demo", help="output folder (default: runs/demo)")
     demo.add_argument("--episodes", type=int, default=3, help="episodes to run (default: 3)")
     demo.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
-    demo.add_argument("--policy", default=None, choices=POLICIES,
-                      help="idm or random baseline, or agent (default: agent with --agent, else idm)")
+    demo.add_argument(
+        "--policy",
+        default=None,
+        choices=POLICIES,
+        help="idm or random baseline, or agent (default: agent with --agent, else idm)",
+    )
     demo.add_argument("--agent", default="", metavar="RUN_DIR", help="drive the ego with this trained run's policy")
     demo.set_defaults(handler=_demo)
 
@@ -23,11 +27,17 @@ def _demo(args: argparse.Namespace) -> int:
     from pomsrl.app.demo import DemoConfig, run_demo
 
     policy = args.policy or ("agent" if args.agent else "idm")
-    summary = run_demo(DemoConfig(out=args.out, episodes=args.episodes, seed=args.seed, policy=policy, agent=args.agent))
+    summary = run_demo(
+        DemoConfig(out=args.out, episodes=args.episodes, seed=args.seed, policy=policy, agent=args.agent)
+    )
     for row in summary["episodes"]:
-        print(f"episode {row['episode']} (seed {row['seed']}): {row['steps']} steps, return {row['return']:.1f}, "
-              f"min rho {row['min_rho']:.2f}, {row['violation_steps']} violating steps, ended by {row['ended_by']}")
-    print(f"step over Zenoh: p50 {summary['step_us']['p50']:.0f} us, p99 {summary['step_us']['p99']:.0f} us; "
-          f"services stopped: " + ", ".join(f"{name} exit {s['exit_code']}" for name, s in summary["services"].items()))
+        print(
+            f"episode {row['episode']} (seed {row['seed']}): {row['steps']} steps, return {row['return']:.1f}, "
+            f"min rho {row['min_rho']:.2f}, {row['violation_steps']} violating steps, ended by {row['ended_by']}"
+        )
+    print(
+        f"step over Zenoh: p50 {summary['step_us']['p50']:.0f} us, p99 {summary['step_us']['p99']:.0f} us; "
+        f"services stopped: " + ", ".join(f"{name} exit {s['exit_code']}" for name, s in summary["services"].items())
+    )
     print(f"wrote {args.out}/ (config.toml, episodes.csv, steps.csv, summary.json, logs/) in {summary['wall_s']:.1f} s")
     return 0

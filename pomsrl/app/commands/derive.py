@@ -21,15 +21,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--verify", action="store_true", help="run the verification report")
     parser.add_argument("--out", type=Path, default=Path("runs/derive"), help="folder for JSON and plots")
-    parser.add_argument("--params", type=Path,
-                        help="TOML table of SafeDistanceParams fields over the default scenario's limits, to use/verify too")
+    parser.add_argument(
+        "--params",
+        type=Path,
+        help="TOML table of SafeDistanceParams fields over the default scenario's limits, to use/verify too",
+    )
     parser.add_argument("--variant", choices=("derived", "paper"), default="derived", help="formulas to build")
     parser.add_argument("--grid-step", type=float, default=0.5, help="speed grid spacing for --verify (m/s)")
     parser.add_argument("--samples", type=int, default=20000, help="random points for --verify")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
-    parser.add_argument("--fmu", type=Path,
-                        help="Vehicle FMU for the cross-check on the real model (default: pomsrl's own, "
-                        "built if needed)")
+    parser.add_argument(
+        "--fmu",
+        type=Path,
+        help="Vehicle FMU for the cross-check on the real model (default: pomsrl's own, built if needed)",
+    )
     parser.add_argument("--no-fmu", action="store_true", help="skip the Vehicle FMU cross-check")
     parser.set_defaults(handler=run_derive)
 
@@ -38,10 +43,10 @@ def load_params(path: Path | None):
     """The default scenario's limits, overridden by a flat TOML table if given."""
     import tomllib
 
-    from pomsrl.monitor.safety.errors import SafeDistanceError
     from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO
     from pomsrl.carfollowing.safety.params import SafeDistanceParams
     from pomsrl.cosim.scenario import load_scenario
+    from pomsrl.monitor.safety.errors import SafeDistanceError
 
     table = {}
     if path is not None:
@@ -70,8 +75,15 @@ def run_derive(args: argparse.Namespace) -> int:
             value, gradient = jacobian(follow, lead, params.eps_v, params.eps_d)
             grad = [float(g) for g in gradient.full().ravel()]
             wrt = [*SIGNAL_INPUTS[signal.name], "eps_v", "eps_d"]
-            rows.append({"signal": signal.name, signal.inputs[0]: follow, signal.inputs[1]: lead,
-                         "value_m": float(value), **{f"d/d{k}": g for k, g in zip(wrt, grad)}})
+            rows.append(
+                {
+                    "signal": signal.name,
+                    signal.inputs[0]: follow,
+                    signal.inputs[1]: lead,
+                    "value_m": float(value),
+                    **{f"d/d{k}": g for k, g in zip(wrt, grad)},
+                }
+            )
             shown = "  ".join(f"d/d{k}={g:+.3f}" for k, g in zip(wrt, grad))
             print(f"    at {signal.inputs[0]}={follow:g}, {signal.inputs[1]}={lead:g}: {float(value):8.3f} m   {shown}")
     derivation = {"variant": args.variant, "params": asdict(params), "sensitivities": rows}

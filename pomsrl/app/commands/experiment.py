@@ -29,23 +29,32 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     kinds = experiment.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
 
     disturbance = kinds.add_parser("disturbance", help="the same scenario under each sensor disturbance bound")
-    disturbance.add_argument("--eps", type=_floats, default=(0.0, 1.0, 5.0, 10.0, 15.0),
-                             help="disturbance bounds, comma-separated (default 0,1,5,10,15)")
-    disturbance.add_argument("--seeds", type=_seeds, default=tuple(range(5)),
-                             help="seed count or comma-separated seeds (default 5)")
+    disturbance.add_argument(
+        "--eps",
+        type=_floats,
+        default=(0.0, 1.0, 5.0, 10.0, 15.0),
+        help="disturbance bounds, comma-separated (default 0,1,5,10,15)",
+    )
+    disturbance.add_argument(
+        "--seeds", type=_seeds, default=tuple(range(5)), help="seed count or comma-separated seeds (default 5)"
+    )
     disturbance.add_argument("--disturb", default="distance", help="sensors disturbed: distance, speed or both")
-    disturbance.add_argument("--monitor-ignores-eps", action="store_true",
-                             help="safe distances without the worst case of the disturbance")
+    disturbance.add_argument(
+        "--monitor-ignores-eps", action="store_true", help="safe distances without the worst case of the disturbance"
+    )
     disturbance.add_argument("--controller", default="idm", help="baseline ego controller (idm or constant)")
     disturbance.add_argument("--out", type=Path, default=Path("runs/disturbance"), help="study folder")
     disturbance.set_defaults(handler=_disturbance)
 
     compare = kinds.add_parser("compare", help="train every algorithm over the same seeds and compare them")
-    compare.add_argument("--algos", default="ddpg,rrs-sddpg,rper-sddpg,pom-sddpg",
-                         help="comma-separated algorithms (default: all four)")
+    compare.add_argument(
+        "--algos", default="ddpg,rrs-sddpg,rper-sddpg,pom-sddpg", help="comma-separated algorithms (default: all four)"
+    )
     compare.add_argument("--seeds", type=_seeds, default=tuple(range(5)), help="seed count or list (default 5)")
     compare.add_argument("--episodes", type=int, default=60, help="training episodes per run (default 60)")
-    compare.add_argument("--config", type=Path, default=None, help="shared training config (default configs/car_following.toml)")
+    compare.add_argument(
+        "--config", type=Path, default=None, help="shared training config (default configs/car_following.toml)"
+    )
     compare.add_argument("--jobs", type=int, default=0, help="parallel runs (default: CPU cores)")
     compare.add_argument("--aggregate-only", action="store_true", help="only rebuild the report from the run folders")
     compare.add_argument("--out", type=Path, default=Path("runs/compare"), help="comparison folder")
@@ -61,13 +70,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _disturbance(args: argparse.Namespace) -> int:
     from pomsrl.app.experiments.disturbance import DisturbanceConfig, run_disturbance_study
 
-    config = DisturbanceConfig(eps=args.eps, seeds=args.seeds, disturb=args.disturb,
-                               monitor_knows_eps=not args.monitor_ignores_eps, controller=args.controller)
+    config = DisturbanceConfig(
+        eps=args.eps,
+        seeds=args.seeds,
+        disturb=args.disturb,
+        monitor_knows_eps=not args.monitor_ignores_eps,
+        controller=args.controller,
+    )
     rows = run_disturbance_study(config, args.out)
-    print(f"{'eps':>6}  {'violating':>9}  {'first violation [s] (95% CI)':>30}  {'min rho [m] (95% CI)':>28}  collisions")
+    print(
+        f"{'eps':>6}  {'violating':>9}  {'first violation [s] (95% CI)':>30}  {'min rho [m] (95% CI)':>28}  collisions"
+    )
     for row in rows:
-        print(f"{row['eps']:6g}  {row['violating_episodes']:4d}/{row['episodes']:<4d}  {row['first_violation_s']:>30}  "
-              f"{row['min_rho']:>28}  {row['collisions']}")
+        print(
+            f"{row['eps']:6g}  {row['violating_episodes']:4d}/{row['episodes']:<4d}  {row['first_violation_s']:>30}  "
+            f"{row['min_rho']:>28}  {row['collisions']}"
+        )
     print(f"wrote {args.out}/ (fig6_gaps.png, fig7_monitoring.png, table.csv, summary.json, traces.npz)")
     return 0
 
@@ -77,14 +95,17 @@ def _compare(args: argparse.Namespace) -> int:
     from pomsrl.app.experiments.compare import DEFAULT_CONFIG, CompareConfig, run_comparison
 
     algos = tuple(a.strip() for a in args.algos.split(",") if a.strip())
-    config = CompareConfig(algos=algos, seeds=args.seeds, episodes=args.episodes,
-                           config=str(args.config or DEFAULT_CONFIG), jobs=args.jobs)
+    config = CompareConfig(
+        algos=algos, seeds=args.seeds, episodes=args.episodes, config=str(args.config or DEFAULT_CONFIG), jobs=args.jobs
+    )
     if not args.aggregate_only:
         run_comparison(config, args.out)
     summary = write_report(args.out, algos, args.seeds)
     for row in summary["rows"]:
-        print(f"{row['algo']:>11}: episodes to threshold {row['episodes_to_threshold']} (reached {row['reached']}), "
-              f"final eval return {row['final_eval_return']}, training collisions {row['train_collisions']}")
+        print(
+            f"{row['algo']:>11}: episodes to threshold {row['episodes_to_threshold']} (reached {row['reached']}), "
+            f"final eval return {row['final_eval_return']}, training collisions {row['train_collisions']}"
+        )
     print("\n".join(summary["conclusion"]))
     print(f"wrote {args.out}/report.md, summary.json, fig8_returns.png, fig_safety.png")
     return 0

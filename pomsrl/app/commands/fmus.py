@@ -12,8 +12,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     actions = fmus.add_subparsers(dest="fmus_command", metavar="ACTION", required=True)
     build = actions.add_parser("build", help="compile and zip every model (incremental)")
     build.add_argument("--src", type=Path, default=None, help="model sources (default: the installed pomsrl.fmus)")
-    build.add_argument("--out", type=Path, default=None,
-                       help="output folder (default: $POMSRL_FMU_DIR, else ~/.cache/pomsrl/fmus)")
+    build.add_argument(
+        "--out", type=Path, default=None, help="output folder (default: $POMSRL_FMU_DIR, else ~/.cache/pomsrl/fmus)"
+    )
     build.add_argument("--force", action="store_true", help="rebuild even if up to date")
     build.set_defaults(handler=_build)
 

@@ -10,8 +10,9 @@ from pomsrl.transport.session import add_arguments
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``pomsrl router`` to the top-level parser."""
     router = subparsers.add_parser("router", help="a Zenoh router (no zenohd needed) for processes on several hosts")
-    router.add_argument("--lifetime", type=float, default=None, metavar="S",
-                        help="stop after S seconds (default: until SIGTERM/SIGINT)")
+    router.add_argument(
+        "--lifetime", type=float, default=None, metavar="S", help="stop after S seconds (default: until SIGTERM/SIGINT)"
+    )
     add_arguments(router)
     router.set_defaults(handler=_router)
 

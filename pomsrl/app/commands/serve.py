@@ -19,10 +19,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     cosim = subparsers.add_parser("cosim", help="the co-simulation as a process over Zenoh")
     actions = cosim.add_subparsers(dest="cosim_command", metavar="ACTION", required=True)
     serve = actions.add_parser("serve", help="step the FMUs of one worker on request (docs/protocol.md)")
-    serve.add_argument("scenario", nargs="?", default="car_following",
-                       help="scenario TOML, or the name of a shipped one (default: car_following)")
-    serve.add_argument("--envs", type=int, default=1,
-                       help="environments of this worker, stepped together by batch messages (default: 1)")
+    serve.add_argument(
+        "scenario",
+        nargs="?",
+        default="car_following",
+        help="scenario TOML, or the name of a shipped one (default: car_following)",
+    )
+    serve.add_argument(
+        "--envs",
+        type=int,
+        default=1,
+        help="environments of this worker, stepped together by batch messages (default: 1)",
+    )
     serve.add_argument("--run", default="default", help="run name: the key prefix pomsrl/<run>/ (default: default)")
     serve.add_argument("--worker", default="0", help="worker name within the run (default: 0)")
     _add_lifetime(serve)
@@ -32,26 +40,54 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     actions = monitor.add_subparsers(dest="monitor_command", metavar="ACTION", required=True)
     serve = actions.add_parser("serve", help="answer the signals of every run and worker with robustness")
     serve.add_argument("--spec", default=DEFAULT_SPEC, help="pSTL spec (default: the paper's formula 16)")
-    serve.add_argument("--derived", action="append", default=[], metavar="'NAME = EXPR'",
-                       help="a derived signal as an expression of received signals (repeatable)")
-    serve.add_argument("--scenario", default="car_following",
-                       help="scenario whose start values state the safe distances' limits (default: car_following)")
-    serve.add_argument("--safe-distance", default="derived", choices=("derived", "paper", "none"),
-                       help="formulas behind d_f_safe/d_b_safe, or none (default: derived)")
-    serve.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                       help="override a SafeDistanceParams field, e.g. t_react=1.2 (repeatable)")
+    serve.add_argument(
+        "--derived",
+        action="append",
+        default=[],
+        metavar="'NAME = EXPR'",
+        help="a derived signal as an expression of received signals (repeatable)",
+    )
+    serve.add_argument(
+        "--scenario",
+        default="car_following",
+        help="scenario whose start values state the safe distances' limits (default: car_following)",
+    )
+    serve.add_argument(
+        "--safe-distance",
+        default="derived",
+        choices=("derived", "paper", "none"),
+        help="formulas behind d_f_safe/d_b_safe, or none (default: derived)",
+    )
+    serve.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a SafeDistanceParams field, e.g. t_react=1.2 (repeatable)",
+    )
     serve.add_argument("--max-workers", type=int, default=4096, help="bound on live episode states")
-    serve.add_argument("--inject-delay", type=float, default=0.0, metavar="S",
-                       help="fault injection: delay each reply by a random time up to S seconds")
-    serve.add_argument("--inject-stale", type=float, default=0.0, metavar="P",
-                       help="fault injection: with probability P send a forged stale reply first")
+    serve.add_argument(
+        "--inject-delay",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="fault injection: delay each reply by a random time up to S seconds",
+    )
+    serve.add_argument(
+        "--inject-stale",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="fault injection: with probability P send a forged stale reply first",
+    )
     _add_lifetime(serve)
     serve.set_defaults(handler=_serve_monitor)
 
 
 def _add_lifetime(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--lifetime", type=float, default=None, metavar="S",
-                        help="stop after S seconds (default: until SIGTERM/SIGINT)")
+    parser.add_argument(
+        "--lifetime", type=float, default=None, metavar="S", help="stop after S seconds (default: until SIGTERM/SIGINT)"
+    )
     add_zenoh_arguments(parser)
 
 
@@ -66,8 +102,9 @@ def _serve_cosim(args: argparse.Namespace) -> int:
 
     scenario = scenario_file(args.scenario)
     ensure_built(instance.fmu for instance in load_scenario(scenario).instances.values())
-    config = CosimServiceConfig(str(scenario), args.run, args.worker, settings_from_args(args), args.lifetime,
-                                args.envs)
+    config = CosimServiceConfig(
+        str(scenario), args.run, args.worker, settings_from_args(args), args.lifetime, args.envs
+    )
     return supervise(config, logging.getLogger().level)
 
 
@@ -88,8 +125,8 @@ def parse_params(items: list[str]) -> dict[str, float]:
 
 
 def _serve_monitor(args: argparse.Namespace) -> int:
-    from pomsrl.carfollowing.safety import SafeDistanceParams, safe_distance_signals
     from pomsrl.carfollowing.defaults import scenario_file
+    from pomsrl.carfollowing.safety import SafeDistanceParams, safe_distance_signals
     from pomsrl.cosim.scenario import load_scenario
     from pomsrl.monitor import expression_signal
     from pomsrl.monitor.service import FaultInjection, MonitorServiceConfig, serve
@@ -97,12 +134,17 @@ def _serve_monitor(args: argparse.Namespace) -> int:
 
     derived = [expression_signal(text).as_derived() for text in args.derived]
     if args.safe_distance != "none":
-        params = SafeDistanceParams.from_scenario(load_scenario(scenario_file(args.scenario)), parse_params(args.param),
-                                                  "--param")
+        params = SafeDistanceParams.from_scenario(
+            load_scenario(scenario_file(args.scenario)), parse_params(args.param), "--param"
+        )
         derived += safe_distance_signals(params, args.safe_distance)
     config = MonitorServiceConfig(
-        spec=args.spec, derived=tuple(derived), zenoh=settings_from_args(args), max_workers=args.max_workers,
-        lifetime_s=args.lifetime, faults=FaultInjection(args.inject_delay, args.inject_stale),
+        spec=args.spec,
+        derived=tuple(derived),
+        zenoh=settings_from_args(args),
+        max_workers=args.max_workers,
+        lifetime_s=args.lifetime,
+        faults=FaultInjection(args.inject_delay, args.inject_stale),
     )
     serve(config, ready=lambda: print("monitor ready", flush=True))
     return 0

@@ -12,10 +12,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from pomsrl.carfollowing.controllers import CONTROLLERS
 
     simulate = subparsers.add_parser("simulate", help="run one episode of a scenario with a baseline controller")
-    simulate.add_argument("scenario", nargs="?", default="car_following",
-                          help="scenario TOML, or the name of a shipped one (default: car_following)")
-    simulate.add_argument("--controller", default="idm", choices=tuple(CONTROLLERS),
-                          help="baseline ego controller (default: idm)")
+    simulate.add_argument(
+        "scenario",
+        nargs="?",
+        default="car_following",
+        help="scenario TOML, or the name of a shipped one (default: car_following)",
+    )
+    simulate.add_argument(
+        "--controller", default="idm", choices=tuple(CONTROLLERS), help="baseline ego controller (default: idm)"
+    )
     simulate.add_argument("--seed", type=int, default=0, help="episode seed (randomised start values)")
     simulate.add_argument("--out", type=Path, default=None, help="run folder (default: runs/simulate-<time>)")
     simulate.set_defaults(handler=_simulate)
@@ -33,11 +38,22 @@ def _simulate(args: argparse.Namespace) -> int:
     ensure_built(instance.fmu for instance in scenario.instances.values())
     controller = make_controller(args.controller, tuple(scenario.signals))
     out_dir = args.out or Path("runs") / f"simulate-{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    car_following = CAR_FOLLOWING_SIGNALS <= set(scenario.signals)
-    result = simulate(scenario, controller, args.controller, seed=args.seed, out_dir=out_dir,
-                      plot=plot_car_following if car_following else None)
-    ending = (f"terminated by {result.terminated_by}" if result.terminated_by
-              else "failed" if result.error else "reached the stop time")
+    car_following = set(scenario.signals) >= CAR_FOLLOWING_SIGNALS
+    result = simulate(
+        scenario,
+        controller,
+        args.controller,
+        seed=args.seed,
+        out_dir=out_dir,
+        plot=plot_car_following if car_following else None,
+    )
+    ending = (
+        f"terminated by {result.terminated_by}"
+        if result.terminated_by
+        else "failed"
+        if result.error
+        else "reached the stop time"
+    )
     print(f"{scenario.name}: {result.steps} steps, t = {result.end_time:g} s, {ending}")
     for name, value in result.min_signals.items():
         print(f"  min {name:<12} {value:10.3f}")

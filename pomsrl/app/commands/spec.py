@@ -13,8 +13,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     check = actions.add_parser("check", help="parse a spec: AST, horizon, signals (or the error)")
     check.add_argument("formula", help="the spec text, e.g. 'historically[0, 2](d_f > 5)'")
-    check.add_argument("--dt", type=float, default=None, help="step in seconds: also check "
-                       "bounds and print the horizon in steps")
+    check.add_argument(
+        "--dt", type=float, default=None, help="step in seconds: also check bounds and print the horizon in steps"
+    )
     check.add_argument("--signals", default=None, help="comma-separated names the spec may use")
     _derived_argument(check)
     check.set_defaults(handler=_check)
@@ -22,22 +23,34 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evaluate = actions.add_parser("eval", help="offline robustness of a recorded trace")
     evaluate.add_argument("formula", help="the spec text")
     evaluate.add_argument("trace", type=Path, help="trajectory.csv (header row) or .npz")
-    evaluate.add_argument("--dt", type=float, default=None,
-                          help="step in seconds (default: from the trace's time column)")
+    evaluate.add_argument(
+        "--dt", type=float, default=None, help="step in seconds (default: from the trace's time column)"
+    )
     evaluate.add_argument("--plot", type=Path, default=None, help="write a PNG like Fig. 7")
-    evaluate.add_argument("--out", type=Path, default=None,
-                          help="write time, robustness, satisfied per sample as CSV")
+    evaluate.add_argument("--out", type=Path, default=None, help="write time, robustness, satisfied per sample as CSV")
     _derived_argument(evaluate)
     evaluate.set_defaults(handler=_eval)
 
 
 def _derived_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--derived", action="append", default=[], metavar="'NAME = EXPR'",
-                        help="a derived signal, e.g. 'd_f_safe = 1.0*v + v^2/16' (repeatable)")
-    parser.add_argument("--safe-distances", choices=("derived", "paper"), default=None,
-                        help="add the car-following d_f_safe and d_b_safe, with the limits of --scenario")
-    parser.add_argument("--scenario", default="car_following",
-                        help="scenario stating the safe distances' limits (default: car_following)")
+    parser.add_argument(
+        "--derived",
+        action="append",
+        default=[],
+        metavar="'NAME = EXPR'",
+        help="a derived signal, e.g. 'd_f_safe = 1.0*v + v^2/16' (repeatable)",
+    )
+    parser.add_argument(
+        "--safe-distances",
+        choices=("derived", "paper"),
+        default=None,
+        help="add the car-following d_f_safe and d_b_safe, with the limits of --scenario",
+    )
+    parser.add_argument(
+        "--scenario",
+        default="car_following",
+        help="scenario stating the safe distances' limits (default: car_following)",
+    )
 
 
 def _derived_signals(args: argparse.Namespace) -> list:
@@ -86,8 +99,7 @@ def _horizon_text(formula, dt: float | None) -> str:
         return "pass --dt (prev looks back one step)"
     seconds = formula.horizon(dt)
     if dt is None or math.isinf(seconds):
-        return f"{seconds:g} s" + (" (unbounded: not usable for the h-MDP)" if math.isinf(seconds)
-                                   else "")
+        return f"{seconds:g} s" + (" (unbounded: not usable for the h-MDP)" if math.isinf(seconds) else "")
     steps = formula.horizon_steps(dt)
     return f"{seconds:g} s = {steps} steps (h-MDP history of {steps + 1} samples)"
 
@@ -110,16 +122,14 @@ def _eval(args: argparse.Namespace) -> int:
     print(f"formula:    {formula}")
     print(f"samples:    {len(rho)} (dt = {dt:g} s)")
     if len(rho):
-        print(f"robustness: min {rho.min():.6g} at t = {times[int(np.argmin(rho))]:g} s, "
-              f"final {rho[-1]:.6g}")
+        print(f"robustness: min {rho.min():.6g} at t = {times[int(np.argmin(rho))]:g} s, final {rho[-1]:.6g}")
         print(f"satisfied:  {satisfied.mean() * 100:.1f} % of samples")
         violated = np.flatnonzero(~satisfied)
         print("first violation: " + (f"t = {times[violated[0]]:g} s" if len(violated) else "none"))
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         table = np.column_stack([times, rho, satisfied.astype(float)])
-        np.savetxt(args.out, table, delimiter=",", header="time,robustness,satisfied",
-                   comments="", fmt="%.17g")
+        np.savetxt(args.out, table, delimiter=",", header="time,robustness,satisfied", comments="", fmt="%.17g")
         print(f"wrote {args.out}")
     if args.plot is not None:
         from pomsrl.monitor.plots import plot_robustness

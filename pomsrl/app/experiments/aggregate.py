@@ -62,11 +62,20 @@ def load_run(folder: Path, algo: str, seed: int) -> Run:
         (train if row.get("kind") == "train" else evaluations).append(row)
     if not train or not evaluations:
         raise ExperimentError(f"{metrics} has no training or no evaluation rows")
-    column = lambda key: np.array([float(r[key]) for r in train])  # noqa: E731
+    column = lambda key: np.array([float(r[key]) for r in train])
     learning_starts = tomllib.loads((folder / "config.toml").read_text())["train"]["learning_starts"]
     first_learning = int(np.searchsorted(column("step"), learning_starts, side="right"))
-    return Run(algo, seed, column("return"), first_learning, column("rho_mean"), column("collisions"),
-               column("violation_rate"), evaluations[-1], json.loads((folder / DONE).read_text())["wall_s"])
+    return Run(
+        algo,
+        seed,
+        column("return"),
+        first_learning,
+        column("rho_mean"),
+        column("collisions"),
+        column("violation_rate"),
+        evaluations[-1],
+        json.loads((folder / DONE).read_text())["wall_s"],
+    )
 
 
 def load_runs(out: Path, algos: Sequence[str], seeds: Sequence[int]) -> dict[str, list[Run]]:
@@ -118,42 +127,62 @@ def summarise(runs: dict[str, list[Run]]) -> dict:
         censored = [e if np.isfinite(e) else budget + 1.0 for e in episodes]
         collisions = [float(r.collisions.sum()) for r in group]
         fluctuation = [float(np.std(r.returns[budget - max(1, budget // 4) : budget])) for r in group]
-        samples[algo] = {"episodes": censored, "collisions": collisions, "final": [float(r.evaluation["return_mean"]) for r in group]}
-        rows.append({
-            "algo": algo,
-            "episodes_to_threshold": str(mean_ci(episodes)),
-            "reached": f"{sum(np.isfinite(episodes))}/{len(group)}",
-            "final_eval_return": str(mean_ci(samples[algo]["final"])),
-            "eval_violation_rate": str(mean_ci([float(r.evaluation["violation_rate"]) for r in group])),
-            "eval_collisions": int(sum(float(r.evaluation["collisions"]) for r in group)),
-            "train_collisions": str(mean_ci(collisions)),
-            "train_violation_rate": str(mean_ci([float(r.violation_rate[:budget].mean()) for r in group])),
-            "return_fluctuation": str(mean_ci(fluctuation)),
-            "wall_s": str(mean_ci([r.wall_s for r in group])),
-        })
+        samples[algo] = {
+            "episodes": censored,
+            "collisions": collisions,
+            "final": [float(r.evaluation["return_mean"]) for r in group],
+        }
+        rows.append(
+            {
+                "algo": algo,
+                "episodes_to_threshold": str(mean_ci(episodes)),
+                "reached": f"{sum(np.isfinite(episodes))}/{len(group)}",
+                "final_eval_return": str(mean_ci(samples[algo]["final"])),
+                "eval_violation_rate": str(mean_ci([float(r.evaluation["violation_rate"]) for r in group])),
+                "eval_collisions": int(sum(float(r.evaluation["collisions"]) for r in group)),
+                "train_collisions": str(mean_ci(collisions)),
+                "train_violation_rate": str(mean_ci([float(r.violation_rate[:budget].mean()) for r in group])),
+                "return_fluctuation": str(mean_ci(fluctuation)),
+                "wall_s": str(mean_ci([r.wall_s for r in group])),
+            }
+        )
     tests = []
     if BASELINE in runs:
         for algo in runs:
             if algo == BASELINE:
                 continue
-            tests.append({
-                "algo": algo,
-                "episodes_to_threshold_diff": float(np.mean(samples[algo]["episodes"]) - np.mean(samples[BASELINE]["episodes"])),
-                "episodes_p": permutation_p_value(samples[algo]["episodes"], samples[BASELINE]["episodes"]),
-                "train_collisions_diff": float(np.mean(samples[algo]["collisions"]) - np.mean(samples[BASELINE]["collisions"])),
-                "collisions_p": permutation_p_value(samples[algo]["collisions"], samples[BASELINE]["collisions"]),
-                "final_return_diff": float(np.mean(samples[algo]["final"]) - np.mean(samples[BASELINE]["final"])),
-                "final_return_p": permutation_p_value(samples[algo]["final"], samples[BASELINE]["final"]),
-            })
-    return {"budget_episodes": budget, "first_learning_episode": start + 1, "window": window,
-            "threshold": threshold, "rows": rows, "tests": tests}
+            tests.append(
+                {
+                    "algo": algo,
+                    "episodes_to_threshold_diff": float(
+                        np.mean(samples[algo]["episodes"]) - np.mean(samples[BASELINE]["episodes"])
+                    ),
+                    "episodes_p": permutation_p_value(samples[algo]["episodes"], samples[BASELINE]["episodes"]),
+                    "train_collisions_diff": float(
+                        np.mean(samples[algo]["collisions"]) - np.mean(samples[BASELINE]["collisions"])
+                    ),
+                    "collisions_p": permutation_p_value(samples[algo]["collisions"], samples[BASELINE]["collisions"]),
+                    "final_return_diff": float(np.mean(samples[algo]["final"]) - np.mean(samples[BASELINE]["final"])),
+                    "final_return_p": permutation_p_value(samples[algo]["final"], samples[BASELINE]["final"]),
+                }
+            )
+    return {
+        "budget_episodes": budget,
+        "first_learning_episode": start + 1,
+        "window": window,
+        "threshold": threshold,
+        "rows": rows,
+        "tests": tests,
+    }
 
 
 def conclusion(summary: dict, seeds: int) -> list[str]:
     """Plain sentences on each of the paper's claims, from the numbers alone."""
     tests = {t["algo"]: t for t in summary["tests"]}
-    scale = (f"at {summary['budget_episodes']} training episodes and {seeds} seeds "
-             "(the paper: 5 000 episodes, one run each, in CARLA)")
+    scale = (
+        f"at {summary['budget_episodes']} training episodes and {seeds} seeds "
+        "(the paper: 5 000 episodes, one run each, in CARLA)"
+    )
     lines = []
 
     def verdict(algo: str, key: str, p_key: str, better_if_negative: bool, claim: str) -> str:
@@ -170,17 +199,40 @@ def conclusion(summary: dict, seeds: int) -> list[str]:
             state = "not confirmed (opposite direction)" if p < 0.05 else "not confirmed (no significant difference)"
         return f"- {claim}: **{state}** {scale}: difference vs {BASELINE} {diff:+.3g}, permutation p = {p:.3g}."
 
-    lines.append(verdict("rper-sddpg", "episodes_to_threshold_diff", "episodes_p", True,
-                         "RPER-SDDPG becomes stable sooner than DDPG"))
-    lines.append(verdict("rrs-sddpg", "episodes_to_threshold_diff", "episodes_p", True,
-                         "RRS-SDDPG becomes stable sooner than DDPG"))
-    lines.append(verdict("pom-sddpg", "final_return_diff", "final_return_p", False,
-                         "POM-SDDPG learns a better strategy than DDPG (final evaluation return)"))
-    lines.append(verdict("pom-sddpg", "episodes_to_threshold_diff", "episodes_p", True,
-                         "POM-SDDPG learns in a shorter time than DDPG"))
+    lines.append(
+        verdict(
+            "rper-sddpg", "episodes_to_threshold_diff", "episodes_p", True, "RPER-SDDPG becomes stable sooner than DDPG"
+        )
+    )
+    lines.append(
+        verdict(
+            "rrs-sddpg", "episodes_to_threshold_diff", "episodes_p", True, "RRS-SDDPG becomes stable sooner than DDPG"
+        )
+    )
+    lines.append(
+        verdict(
+            "pom-sddpg",
+            "final_return_diff",
+            "final_return_p",
+            False,
+            "POM-SDDPG learns a better strategy than DDPG (final evaluation return)",
+        )
+    )
+    lines.append(
+        verdict(
+            "pom-sddpg",
+            "episodes_to_threshold_diff",
+            "episodes_p",
+            True,
+            "POM-SDDPG learns in a shorter time than DDPG",
+        )
+    )
     for algo in ("rrs-sddpg", "rper-sddpg", "pom-sddpg"):
-        lines.append(verdict(algo, "train_collisions_diff", "collisions_p", True,
-                             f"{algo} collides less than DDPG during training"))
+        lines.append(
+            verdict(
+                algo, "train_collisions_diff", "collisions_p", True, f"{algo} collides less than DDPG during training"
+            )
+        )
     return lines
 
 
@@ -244,14 +296,23 @@ def write_report(out: Path, algos: Sequence[str], seeds: Sequence[int]) -> dict:
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     figures = plot_comparison(runs, summary, out)
     lines = [
-        "# Algorithm comparison", "",
+        "# Algorithm comparison",
+        "",
         f"{len(algos)} algorithms x {len(seeds)} seeds, {summary['budget_episodes']} training episodes each; "
-        f"threshold {summary['threshold']:.4g} (definitions: `pomsrl/experiments/aggregate.py`).", "",
-        _markdown_table(summary["rows"]), "",
-        "Against DDPG (permutation tests):", "",
-        _markdown_table(summary["tests"]) if summary["tests"] else "(no DDPG baseline in this comparison)", "",
-        "## Conclusion", "", *summary["conclusion"], "",
-        *[f"![{p.stem}]({p.name})" for p in figures], "",
+        f"threshold {summary['threshold']:.4g} (definitions: `pomsrl/experiments/aggregate.py`).",
+        "",
+        _markdown_table(summary["rows"]),
+        "",
+        "Against DDPG (permutation tests):",
+        "",
+        _markdown_table(summary["tests"]) if summary["tests"] else "(no DDPG baseline in this comparison)",
+        "",
+        "## Conclusion",
+        "",
+        *summary["conclusion"],
+        "",
+        *[f"![{p.stem}]({p.name})" for p in figures],
+        "",
     ]
     (out / "report.md").write_text("\n".join(lines))
     return summary

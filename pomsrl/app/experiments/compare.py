@@ -80,8 +80,21 @@ def _train_command(config: Path, algo: str, seed: int, folder: Path) -> list[str
         return [sys.executable, "-m", "pomsrl", "train", "--resume", str(folder), "--no-progress"]
     if folder.exists():  # started but died before its first checkpoint: nothing to keep
         shutil.rmtree(folder)
-    return [sys.executable, "-m", "pomsrl", "train", "--algo", algo, "--config", str(config),
-            "--seed", str(seed), "--out", str(folder), "--no-progress"]
+    return [
+        sys.executable,
+        "-m",
+        "pomsrl",
+        "train",
+        "--algo",
+        algo,
+        "--config",
+        str(config),
+        "--seed",
+        str(seed),
+        "--out",
+        str(folder),
+        "--no-progress",
+    ]
 
 
 def _run_one(config: Path, algo: str, seed: int, folder: Path) -> dict:
@@ -128,7 +141,9 @@ def run_comparison(cfg: CompareConfig, out: Path, report: Callable[[str], None] 
             try:
                 record = future.result()
                 done += 1
-                report(f"[{done}/{len(cfg.algos) * len(cfg.seeds)}] {algo} seed {seed} finished in {record['wall_s']:.0f} s")
+                report(
+                    f"[{done}/{len(cfg.algos) * len(cfg.seeds)}] {algo} seed {seed} finished in {record['wall_s']:.0f} s"
+                )
             except ExperimentError as error:
                 failures.append(str(error))
                 report(f"failed: {error}")

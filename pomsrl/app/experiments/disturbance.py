@@ -68,7 +68,9 @@ class EpisodeResult:
     columns: dict[str, np.ndarray] = field(repr=False)
 
 
-def run_episode(sim, controller, formula, derived, dt: float, eps: float, seed: int, disturbed: Sequence[str]) -> EpisodeResult:
+def run_episode(
+    sim, controller, formula, derived, dt: float, eps: float, seed: int, disturbed: Sequence[str]
+) -> EpisodeResult:
     """One episode at disturbance bound ``eps``; robustness evaluated over its measured signals."""
     from pomsrl.cosim.recording import Recorder
     from pomsrl.cosim.simulate import run_episode as drive
@@ -100,13 +102,13 @@ def run_disturbance_study(config: DisturbanceConfig, out_dir: Path, progress: bo
     from tqdm import tqdm
 
     from pomsrl.app.experiments.provenance import commit
-    from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, DEFAULT_SPEC
     from pomsrl.carfollowing.controllers import make_controller
+    from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, DEFAULT_SPEC
+    from pomsrl.carfollowing.safety import SafeDistanceParams, safe_distance_signals
     from pomsrl.cosim.errors import ScenarioError
     from pomsrl.cosim.master import CoSimulation
     from pomsrl.cosim.scenario import load_scenario
     from pomsrl.monitor import parse
-    from pomsrl.carfollowing.safety import SafeDistanceParams, safe_distance_signals
 
     if config.disturb not in DISTURBED:
         raise ScenarioError(f"--disturb {config.disturb!r}: choose one of {', '.join(DISTURBED)}")
@@ -127,10 +129,16 @@ def run_disturbance_study(config: DisturbanceConfig, out_dir: Path, progress: bo
             results.append(run_episode(sim, controller, formula, derived, scenario.dt, eps, seed, disturbed))
     rows = summarise(results, config)
     _write_table(rows, out_dir / "table.csv")
-    (out_dir / "summary.json").write_text(json.dumps({"rows": rows, "episodes": [
-        {k: v for k, v in asdict(r).items() if k != "columns"} for r in results]}, indent=2))
-    np.savez(out_dir / "traces.npz", **{
-        f"eps{r.eps:g}_seed{r.seed}_{name}": values for r in results for name, values in r.columns.items()})
+    (out_dir / "summary.json").write_text(
+        json.dumps(
+            {"rows": rows, "episodes": [{k: v for k, v in asdict(r).items() if k != "columns"} for r in results]},
+            indent=2,
+        )
+    )
+    np.savez(
+        out_dir / "traces.npz",
+        **{f"eps{r.eps:g}_seed{r.seed}_{name}": values for r in results for name, values in r.columns.items()},
+    )
     plot_seed = config.seeds[0]
     shown = [r for r in results if r.seed == plot_seed]
     plot_gaps(shown, out_dir / "fig6_gaps.png")
@@ -146,17 +154,19 @@ def summarise(results: Sequence[EpisodeResult], config: DisturbanceConfig) -> li
         group = [r for r in results if r.eps == eps]
         first = [r.first_violation for r in group]
         violated = sum(r.violated for r in group)
-        rows.append({
-            "eps": eps,
-            "episodes": len(group),
-            "violating_episodes": int(violated),
-            "first_violation_s": str(mean_ci(first)),
-            "first_violation_mean_s": mean_ci(first).mean,
-            "min_rho": str(mean_ci([r.min_rho for r in group])),
-            "min_rho_mean": mean_ci([r.min_rho for r in group]).mean,
-            "collisions": sum(r.collided for r in group),
-            "fmu_failures": sum(r.error is not None for r in group),
-        })
+        rows.append(
+            {
+                "eps": eps,
+                "episodes": len(group),
+                "violating_episodes": int(violated),
+                "first_violation_s": str(mean_ci(first)),
+                "first_violation_mean_s": mean_ci(first).mean,
+                "min_rho": str(mean_ci([r.min_rho for r in group])),
+                "min_rho_mean": mean_ci([r.min_rho for r in group]).mean,
+                "collisions": sum(r.collided for r in group),
+                "fmu_failures": sum(r.error is not None for r in group),
+            }
+        )
     return rows
 
 

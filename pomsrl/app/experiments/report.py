@@ -15,6 +15,7 @@ from pathlib import Path
 from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.provenance import commit, versions
 
+
 def _copy_figures(source: Path, names: list[str], target: Path, prefix: str) -> list[str]:
     target.mkdir(parents=True, exist_ok=True)
     copied = []
@@ -28,7 +29,9 @@ def _copy_figures(source: Path, names: list[str], target: Path, prefix: str) -> 
 def _table(rows: list[dict], columns: list[str]) -> list[str]:
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for row in rows:
-        lines.append("| " + " | ".join(f"{row[c]:.3g}" if isinstance(row[c], float) else str(row[c]) for c in columns) + " |")
+        lines.append(
+            "| " + " | ".join(f"{row[c]:.3g}" if isinstance(row[c], float) else str(row[c]) for c in columns) + " |"
+        )
     return lines
 
 
@@ -84,11 +87,18 @@ def write_results(disturbance_dir: Path, compare_dir: Path, out: Path) -> Path:
         f"mean and 95% bootstrap CI over seeds. A violation at t = 0 means the randomised start "
         f"(front and rear gaps) is already below the safe distance.",
         "",
-        *_table(disturbance["rows"], ["eps", "episodes", "violating_episodes", "first_violation_s", "min_rho", "collisions"]),
+        *_table(
+            disturbance["rows"], ["eps", "episodes", "violating_episodes", "first_violation_s", "min_rho", "collisions"]
+        ),
         "",
         *disturbance_conclusion(disturbance["rows"]),
         "",
-        *[f"![{Path(p).stem}]({p})" for p in _copy_figures(disturbance_dir, ["fig6_gaps.png", "fig7_monitoring.png"], figures_dir, "disturbance_")],
+        *[
+            f"![{Path(p).stem}]({p})"
+            for p in _copy_figures(
+                disturbance_dir, ["fig6_gaps.png", "fig7_monitoring.png"], figures_dir, "disturbance_"
+            )
+        ],
         "",
         "## Algorithm comparison (Fig. 8)",
         "",
@@ -112,7 +122,10 @@ def write_results(disturbance_dir: Path, compare_dir: Path, out: Path) -> Path:
         "",
         *compare["conclusion"],
         "",
-        *[f"![{Path(p).stem}]({p})" for p in _copy_figures(compare_dir, ["fig8_returns.png", "fig_safety.png"], figures_dir, "compare_")],
+        *[
+            f"![{Path(p).stem}]({p})"
+            for p in _copy_figures(compare_dir, ["fig8_returns.png", "fig_safety.png"], figures_dir, "compare_")
+        ],
         "",
         "## The paper's full scale",
         "",

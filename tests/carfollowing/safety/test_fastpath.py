@@ -5,13 +5,20 @@ import math
 import numpy as np
 import pytest
 
-from pomsrl.monitor.derived import DerivedSignal
 from pomsrl.carfollowing.safety import SafeDistanceError, SafeDistanceParams, safe_distance_signals, signal_function
+from pomsrl.monitor.derived import DerivedSignal
 from pomsrl.monitor.safety.codegen import CompiledFunction
 
-PARAMS = SafeDistanceParams.uniform(8.0, 
-    t_react=0.75, a_react=1.0, b_ego_min=8.0, b_ego_max=8.0, b_front_max=4.0, b_rear_min=9.5,
-    eps_v=0.5, eps_d=0.25,
+PARAMS = SafeDistanceParams.uniform(
+    8.0,
+    t_react=0.75,
+    a_react=1.0,
+    b_ego_min=8.0,
+    b_ego_max=8.0,
+    b_front_max=4.0,
+    b_rear_min=9.5,
+    eps_v=0.5,
+    eps_d=0.25,
 )
 
 

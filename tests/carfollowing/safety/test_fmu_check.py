@@ -4,9 +4,9 @@ from pathlib import Path
 
 import pytest
 
-from pomsrl.fmus.build import build_all, fmu_path
 from pomsrl.carfollowing.safety.fmu_check import FmuManoeuvre, VehiclePair
 from pomsrl.carfollowing.safety.verify import check_fmu
+from pomsrl.fmus.build import build_all, fmu_path
 
 
 @pytest.fixture(scope="module")

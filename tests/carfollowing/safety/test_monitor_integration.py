@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from pomsrl import monitor
-from pomsrl.monitor.errors import MonitorError
-from pomsrl.carfollowing.safety import SafeDistanceError, SafeDistanceParams, safe_distance_signals
 from pomsrl.carfollowing import DEFAULT_SPEC
+from pomsrl.carfollowing.safety import SafeDistanceError, SafeDistanceParams, safe_distance_signals
+from pomsrl.monitor.errors import MonitorError
 
 
 def test_online_monitor_uses_the_compiled_distances():
@@ -17,15 +17,20 @@ def test_online_monitor_uses_the_compiled_distances():
     rng = np.random.default_rng(3)
     rows = []
     for _ in range(60):
-        row = {"v": rng.uniform(5, 30), "v_f": rng.uniform(5, 30), "v_b": rng.uniform(5, 30),
-               "d_f": rng.uniform(0, 120), "d_b": rng.uniform(0, 120)}
+        row = {
+            "v": rng.uniform(5, 30),
+            "v_f": rng.uniform(5, 30),
+            "v_b": rng.uniform(5, 30),
+            "d_f": rng.uniform(0, 120),
+            "d_b": rng.uniform(0, 120),
+        }
         rows.append(row)
         rho = m.update(row)
     # Independent oracle: the spec's robustness computed directly from its definition.
     front = np.array([r["d_f"] - by_name["d_f_safe"](r["v"], r["v_f"]) for r in rows])
     rear = np.array([r["d_b"] - by_name["d_b_safe"](r["v_b"], r["v"]) for r in rows])
     window = 21  # [0, 2] s at dt = 0.1
-    inner = [min(front[k], max(rear[max(0, k - window + 1): k + 1])) for k in range(len(rows))]
+    inner = [min(front[k], max(rear[max(0, k - window + 1) : k + 1])) for k in range(len(rows))]
     expected = min(inner[-window:])
     assert rho == pytest.approx(expected, abs=1e-9)
 

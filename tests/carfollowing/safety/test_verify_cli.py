@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
+from pomsrl.app.cli import main
 from pomsrl.carfollowing.safety import SafeDistanceParams
 from pomsrl.carfollowing.safety.verify import VerifyConfig, default_param_sets, verify
-from pomsrl.app.cli import main
 
 
 def test_verify_passes_and_counts_paper_failures():
@@ -41,15 +41,33 @@ def test_cli_writes_report_and_plots(tmp_path, capsys):
     params = tmp_path / "params.toml"
     params.write_text("t_react = 0.8\nb_front_max = 7.0\neps_v = 0.3\n")
     out = tmp_path / "derive"
-    status = main(["derive", "--verify", "--out", str(out), "--params", str(params),
-                   "--grid-step", "5", "--samples", "300", "--no-fmu"])
+    status = main(
+        [
+            "derive",
+            "--verify",
+            "--out",
+            str(out),
+            "--params",
+            str(params),
+            "--grid-step",
+            "5",
+            "--samples",
+            "300",
+            "--no-fmu",
+        ]
+    )
     printed = capsys.readouterr().out
     assert status == 0, printed
     assert "verdict: every check passed" in printed
     report = json.loads((out / "verify.json").read_text())
     assert report["passed"] and "user" in report["config"]["param_sets"]
     assert report["config"]["param_sets"]["user"]["t_react"] == 0.8
-    for name in ("safe_distances_default.png", "safe_distances_disturbed.png", "closest_approach.png", "derivation.json"):
+    for name in (
+        "safe_distances_default.png",
+        "safe_distances_disturbed.png",
+        "closest_approach.png",
+        "derivation.json",
+    ):
         assert (out / name).stat().st_size > 0
 
 
@@ -76,4 +94,5 @@ def test_the_shipped_scenario_states_one_braking_limit_so_both_variants_build():
     derived = {s.name: s.function for s in safe_distance_signals(params, "derived")}
     pair = params.pair("d_f_safe")
     assert derived["d_f_safe"](v, v_f) == pytest.approx(
-        float(closed_form_distance(v, v_f, pair.t_react, pair.a_react, pair.b_follow, pair.b_lead, 0.0, 0.0)))
+        float(closed_form_distance(v, v_f, pair.t_react, pair.a_react, pair.b_follow, pair.b_lead, 0.0, 0.0))
+    )
