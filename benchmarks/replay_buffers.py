@@ -10,12 +10,14 @@ updates. Run: ``python -m benchmarks.replay_buffers``.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from functools import partial
 
 import numpy as np
 
 from benchmarks.report import write_report
 from pomsrl.agents.config import ReplayConfig
-from pomsrl.agents.replay import make_buffer
+from pomsrl.agents.replay import ReplayBuffer, make_buffer
 
 STATE, ACTIONS, H, BATCH = 8, 2, 41, 256
 EPISODE = 500  # steps per synthetic episode
@@ -40,7 +42,12 @@ def _filled(kind: str, n: int):
     return buffer, add_us
 
 
-def _time(function, repeats: int) -> float:
+def _sample_and_update(buffer: ReplayBuffer, rng: np.random.Generator) -> None:
+    batch = buffer.sample(BATCH)
+    buffer.update_priorities(batch.indices, rng.standard_normal(BATCH))
+
+
+def _time(function: Callable[[], object], repeats: int) -> float:
     function()
     started = time.perf_counter()
     for _ in range(repeats):
@@ -57,13 +64,9 @@ def main() -> None:
             buffer, add_us = _filled(kind, n)
             if kind == "rper":
                 buffer.resort()
-
-            def sample_and_update():
-                batch = buffer.sample(BATCH)
-                buffer.update_priorities(batch.indices, rng.standard_normal(BATCH))
-
-            sample_ms = _time(lambda: buffer.sample(BATCH), 50)
-            update_ms = _time(sample_and_update, 50) - sample_ms
+            # partial binds this iteration's buffer (a closure would read the loop variable late)
+            sample_ms = _time(partial(buffer.sample, BATCH), 50)
+            update_ms = _time(partial(_sample_and_update, buffer, rng), 50) - sample_ms
             row = {
                 "kind": kind,
                 "n": n,
