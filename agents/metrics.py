@@ -2,8 +2,9 @@
 
 Every row has an "episode" key: the 0-based index of the training episode it belongs to (or,
 for an evaluation, of the last training episode before it). After a resume from a checkpoint
-taken after E episodes, rows of episodes >= E written by the killed process are dropped first (files rewritten, TensorBoard events purged from the
-checkpoint's step), so every episode appears exactly once.
+taken after E episodes, rows of episodes >= E written by the killed process are dropped first
+(files rewritten, TensorBoard events purged from the checkpoint's step), so every episode appears
+exactly once.
 """
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ class ActionNoise(ABC):
     def __call__(self) -> np.ndarray:
         """The next noise vector (float32, shape (action_dim,))."""
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027 (deliberate no-op hook: uncorrelated noise has nothing to forget)
         """Forget temporal correlation (no-op for uncorrelated noise)."""
 
     def state_dict(self) -> dict[str, Any]:

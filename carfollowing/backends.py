@@ -41,8 +41,11 @@ class SimulationBackend(Protocol):
 
     signal_names: tuple[str, ...]
     action_names: tuple[str, ...]
-    waits_for_monitor: bool
-    """True: a lost monitor ends the episode (truncated) instead of raising MonitorUnavailable."""
+
+    @property
+    def waits_for_monitor(self) -> bool:
+        """True: a lost monitor ends the episode (truncated) instead of raising MonitorUnavailable."""
+        ...
 
     def reset(self, seed: int, overrides: Mapping[str, StartValue] | None) -> Outcome: ...
 

@@ -22,7 +22,7 @@ import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,6 +34,9 @@ from pomsrl.transport.errors import CosimUnavailable, MonitorUnavailable, Protoc
 from pomsrl.transport.keys import MONITOR_TOKENS, Keys
 from pomsrl.transport.session import ZenohSettings, open_session
 
+if TYPE_CHECKING:
+    import zenoh
+
 logger = logging.getLogger(__name__)
 
 SETTLE_S = 0.2
@@ -41,6 +44,9 @@ SETTLE_S = 0.2
 
 CRASH_REPORT_WAIT_S = 2.0
 """How long a client waits, once the cosim's token is gone, for its supervisor's crash report."""
+
+_Reply = protocol.EpisodeStart | protocol.StepResult | protocol.BatchStep
+"""What the cosim answers a request with on the signals key."""
 
 
 @dataclass(frozen=True)
@@ -112,8 +118,8 @@ class RemoteBackend:
         self._lock = threading.Lock()
         self._done = threading.Event()
         self._expect = (-1, -1)
-        self._reply: protocol.EpisodeStart | protocol.StepResult | None = None
-        self._rho: float | None = None
+        self._reply: _Reply | None = None
+        self._rho: float | np.ndarray | None = None  # an array answers a batch request
         self._error: protocol.Error | None = None
         self._cosim_alive = False
         self._monitors: dict[str, float] = {}
@@ -201,7 +207,7 @@ class RemoteBackend:
             return None
         return message
 
-    def _on_signals(self, sample) -> None:
+    def _on_signals(self, sample: zenoh.Sample) -> None:
         with self._lock:
             message = self._match(sample.payload.to_bytes(), "signals")
             if (
@@ -211,28 +217,28 @@ class RemoteBackend:
                 self._reply = message
                 self._check_done()
 
-    def _on_robustness(self, sample) -> None:
+    def _on_robustness(self, sample: zenoh.Sample) -> None:
         with self._lock:
             message = self._match(sample.payload.to_bytes(), "robustness")
             if isinstance(message, (protocol.Robustness, protocol.BatchRobustness)) and self._rho is None:
                 self._rho = message.rho
                 self._check_done()
 
-    def _on_error(self, sample) -> None:
+    def _on_error(self, sample: zenoh.Sample) -> None:
         with self._lock:
             message = self._match(sample.payload.to_bytes(), "error")
             if isinstance(message, protocol.Error):
                 self._error = message
                 self._done.set()
 
-    def _on_cosim_token(self, sample) -> None:
+    def _on_cosim_token(self, sample: zenoh.Sample) -> None:
         import zenoh
 
         with self._lock:
             self._cosim_alive = sample.kind == zenoh.SampleKind.PUT
             self._done.set()
 
-    def _on_monitor_token(self, sample) -> None:
+    def _on_monitor_token(self, sample: zenoh.Sample) -> None:
         import zenoh
 
         with self._lock:
@@ -252,7 +258,7 @@ class RemoteBackend:
 
     # -- requests --------------------------------------------------------------------------
 
-    def _exchange(self, request: protocol.Message) -> tuple[protocol.EpisodeStart | protocol.StepResult, float]:
+    def _exchange(self, request: protocol.Message) -> tuple[_Reply, float | np.ndarray]:
         with self._lock:
             self._expect = (request.episode, request.step)
             self._reply, self._rho, self._error = None, None, None
@@ -310,6 +316,7 @@ class RemoteBackend:
         reply, rho = self._exchange(protocol.Reset(self._episode, seed, dict(overrides or {})))
         if not isinstance(reply, protocol.EpisodeStart):
             raise ProtocolError(f"the cosim answered a RESET with {type(reply).__name__}, expected EPISODE_START")
+        rho = _single_rho(rho, "RESET")
         if reply.signal_names != self.signal_names:
             raise TransportError(
                 f"the cosim of run {self.keys.run} worker {self.keys.worker} serves the signals "
@@ -324,6 +331,7 @@ class RemoteBackend:
         reply, rho = self._exchange(protocol.Action(self._episode, self._step, tuple(action)))
         if not isinstance(reply, protocol.StepResult):
             raise ProtocolError(f"the cosim answered step {self._step} with {type(reply).__name__}, expected STEP")
+        rho = _single_rho(rho, f"step {self._step}")
         if reply.status is protocol.Status.FAILED:
             failure = json.loads(reply.text)
             raise FMUStepError(failure["message"], instance=failure["instance"], time=failure["time"])
@@ -375,16 +383,30 @@ class BatchRemote(RemoteBackend):
         self._episode = self._episode % (2**32 - 1) + 1
         self._step = 0
         reply, rho = self._exchange(protocol.BatchReset(self._episode, tuple(int(s) for s in seeds)))
-        return self._checked(reply).signals, rho
+        return self._checked(reply).signals, _batch_rho(rho)
 
     def step_batch(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Apply ``actions`` (physical units, ``(n, n_actions)``); returns status, signals, rho."""
         self._step += 1
         reply, rho = self._exchange(protocol.BatchAction(self._episode, self._step, np.asarray(actions, dtype=float)))
-        reply = self._checked(reply)
-        return reply.status, reply.signals, rho
+        batch = self._checked(reply)
+        return batch.status, batch.signals, _batch_rho(rho)
 
-    def _checked(self, reply) -> protocol.BatchStep:
+    def _checked(self, reply: _Reply) -> protocol.BatchStep:
         if not isinstance(reply, protocol.BatchStep):
             raise ProtocolError(f"the cosim answered a batch request with {type(reply).__name__}, expected BATCH_STEP")
         return reply
+
+
+def _single_rho(rho: float | np.ndarray, request: str) -> float:
+    """The robustness of a single-environment request (a batch's array here is a protocol error)."""
+    if isinstance(rho, np.ndarray):
+        raise ProtocolError(f"the monitor answered {request} with BATCH_ROBUSTNESS, expected ROBUSTNESS")
+    return rho
+
+
+def _batch_rho(rho: float | np.ndarray) -> np.ndarray:
+    """The robustness array of a batch request (one float here is a protocol error)."""
+    if not isinstance(rho, np.ndarray):
+        raise ProtocolError("the monitor answered a batch request with ROBUSTNESS, expected BATCH_ROBUSTNESS")
+    return rho

@@ -13,6 +13,7 @@ import ast
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 from pomsrl.cosim.errors import ScenarioError
 
@@ -32,6 +33,13 @@ FUNCTIONS: Mapping[str, Callable[..., float]] = {
     "clamp": _clamp,
 }
 """Functions an expression may call, by name."""
+
+
+class ValueBuffer(Protocol):
+    """What a compiled expression reads as ``v[i]``: the master's ctypes array, or any float sequence."""
+
+    def __getitem__(self, index: int, /) -> float: ...
+
 
 _BINARY = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
 _UNARY = {ast.USub: "-", ast.UAdd: "+"}
@@ -68,7 +76,7 @@ class Expression:
         return _to_source(self.tree, slots)
 
 
-def compile_tuple(sources: Sequence[str], name: str) -> Callable[[Sequence[float]], tuple[float, ...]]:
+def compile_tuple(sources: Sequence[str], name: str) -> Callable[[ValueBuffer], tuple[float, ...]]:
     """Compile sources from :meth:`Expression.source` into one ``f(v) -> tuple`` (one call per step).
 
     Only sources built from validated expressions may be passed: they are evaluated with no
@@ -128,16 +136,16 @@ def _check(node: ast.AST, text: str, where: str, references: list[VariableRef]) 
 
 def _to_source(node: ast.expr, slots: Mapping[VariableRef, int]) -> str:
     """Python source of the validated tree with references replaced by buffer reads."""
-    if isinstance(node, ast.Constant):
+    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)):
         return repr(float(node.value))
-    if isinstance(node, ast.Attribute):
-        return f"v[{slots[VariableRef(node.value.id, node.attr)]}]"  # type: ignore[attr-defined]
+    if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
+        return f"v[{slots[VariableRef(node.value.id, node.attr)]}]"
     if isinstance(node, ast.BinOp):
         op = _BINARY[type(node.op)]
         return f"({_to_source(node.left, slots)} {op} {_to_source(node.right, slots)})"
     if isinstance(node, ast.UnaryOp):
         return f"({_UNARY[type(node.op)]}{_to_source(node.operand, slots)})"
-    if isinstance(node, ast.Call):
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
         arguments = ", ".join(_to_source(a, slots) for a in node.args)
-        return f"{node.func.id}({arguments})"  # type: ignore[attr-defined]
+        return f"{node.func.id}({arguments})"
     raise AssertionError(f"unvalidated node {ast.dump(node)}")

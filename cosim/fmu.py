@@ -71,7 +71,10 @@ class HotCalls:
 
 def _unchecked(function: Any) -> Any:
     """The same C function as a ctypes prototype without argtypes (returns a C int status)."""
-    return ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.cast(function, ctypes.c_void_p).value)
+    address = ctypes.cast(function, ctypes.c_void_p).value
+    if address is None:
+        raise FMULoadError(f"the FMU's binary exports {function.__name__} as a null pointer")
+    return ctypes.CFUNCTYPE(ctypes.c_int)(address)
 
 
 class FMUInstance:

@@ -86,7 +86,7 @@ class CoSimulation:
         self.step_index = 0
         self.signals: tuple[float, ...] = ()
         self.terminated_by: str | None = None
-        self.progress: Any = None
+        self.progress: ctypes.Array[ctypes.c_int64] | None = None
         """Optional shared int array: element 0 is set to the declaration index of the instance
         before its FMI calls, so a supervisor can name the FMU if one kills the process."""
 
@@ -97,8 +97,8 @@ class CoSimulation:
         scenario = self.scenario
         read = referenced_variables(scenario)
         slots: dict[VariableRef, int] = {}
-        for index, action in enumerate(scenario.actions):
-            slots[VariableRef(ACTION_PREFIX, action)] = index
+        for index, action_name in enumerate(scenario.actions):
+            slots[VariableRef(ACTION_PREFIX, action_name)] = index
         offsets = {}
         for name, variables in read.items():
             offsets[name] = len(slots)
@@ -208,7 +208,7 @@ class CoSimulation:
                 self._check(plan.name, "set inputs at initialisation", calls.set_function(*calls.set_args))
             if calls.has_outputs:
                 self._check(plan.name, "get outputs at initialisation", calls.get_function(*calls.get_args))
-        for index, (name, instance) in enumerate(self.instances.items()):
+        for index, instance in enumerate(self.instances.values()):
             if progress is not None:
                 progress[0] = index
             instance.finish_initialization(0.0)
@@ -229,10 +229,12 @@ class CoSimulation:
         """
         if len(action) != len(self.action_names):
             raise ScenarioError(
-                f"step: expected {len(self.action_names)} action values ({', '.join(self.action_names)}), got {len(action)}"
+                f"step: expected {len(self.action_names)} action values ({', '.join(self.action_names)}), "
+                f"got {len(action)}"
             )
         values = self._values
-        values[0 : len(action)] = action
+        # ctypes arrays take any sequence in a slice assignment; typeshed's stub accepts only a list
+        values[0 : len(action)] = action  # type: ignore[call-overload]
         t = self.step_index * self.dt
         communication_point = ctypes.c_double(t)
         progress = self.progress
@@ -261,9 +263,9 @@ class CoSimulation:
 
     def _evaluate_signals(self) -> tuple[float, ...]:
         signals = self._signal_function(self._values)
-        if not math.isfinite(sum(signals)):  # one check per step; inf - inf is nan
-            if not all(math.isfinite(value) for value in signals):  # not just a sum that overflowed
-                self._non_finite(signals)
+        # one check per step (inf - inf is nan), then per value: not just a sum that overflowed
+        if not math.isfinite(sum(signals)) and not all(math.isfinite(value) for value in signals):
+            self._non_finite(signals)
         return signals
 
     @property
@@ -322,8 +324,8 @@ class CoSimulation:
         )
         raise NonFiniteSignal(
             f"signal {name!r} = {expression.text} is {signals[self.signal_names.index(name)]!r} at "
-            f"t={self.time:g} s (non-finite inputs: {', '.join(culprits) or 'none: the expression itself overflowed'}); "
-            "the episode ends here",
+            f"t={self.time:g} s (non-finite inputs: "
+            f"{', '.join(culprits) or 'none: the expression itself overflowed'}); the episode ends here",
             instance=instance,
             time=self.time,
         )

@@ -50,7 +50,7 @@ class Recorder:
             writer = csv.writer(handle)
             writer.writerow(self.columns)
             writer.writerows(self._rows[: self._count].tolist())
-        np.savez(npz_path, **self.as_dict())
+        np.savez(npz_path, **self.as_dict())  # type: ignore[arg-type]  # numpy's stub matches **arrays against allow_pickle: bool
         return csv_path, npz_path
 
 

@@ -280,8 +280,8 @@ def _connections(entries: Any, where: str) -> list[Connection]:
         if isinstance(entry, str):
             if entry.count("->") != 1:
                 raise ScenarioError(f"{at}: write a connection as 'source -> instance.input', got {entry!r}")
-            source, target = (part.strip() for part in entry.split("->"))
-            connections.append(Connection(parse_expression(source, where=at), _target(target, at)))
+            source, target_text = (part.strip() for part in entry.split("->"))
+            connections.append(Connection(parse_expression(source, where=at), _target(target_text, at)))
         elif isinstance(entry, dict):
             _check_keys(entry, {"from", "to"} | _ADAPTER_KEYS, at)
             if "from" not in entry or "to" not in entry:

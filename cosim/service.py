@@ -10,14 +10,17 @@ instance. The process announces itself with a liveliness token on ``.../alive/co
 
 from __future__ import annotations
 
+import ctypes
 import faulthandler
 import json
 import logging
 import os
 import sys
 from collections.abc import Callable
-from contextlib import ExitStack
+from contextlib import ExitStack, suppress
 from dataclasses import dataclass, field, replace
+from types import FrameType
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -30,6 +33,9 @@ from pomsrl.transport.errors import ProtocolError
 from pomsrl.transport.keys import Keys
 from pomsrl.transport.service import ServiceLoop, error_reply
 from pomsrl.transport.session import ZenohSettings, open_session
+
+if TYPE_CHECKING:
+    import zenoh
 
 logger = logging.getLogger(__name__)
 
@@ -51,7 +57,13 @@ class CosimServiceConfig:
 class CosimService:
     """Answers the requests of one worker with its :class:`~cosim.master.CoSimulation` (s)."""
 
-    def __init__(self, sims: list[CoSimulation], keys: Keys, loop: ServiceLoop, progress=None) -> None:
+    def __init__(
+        self,
+        sims: list[CoSimulation],
+        keys: Keys,
+        loop: ServiceLoop,
+        progress: ctypes.Array[ctypes.c_int64] | None = None,
+    ) -> None:
         self.sims, self.sim, self.keys, self.loop = sims, sims[0], keys, loop
         self.progress = progress
         self.episode: int | None = None
@@ -64,6 +76,7 @@ class CosimService:
         """Handle one request; bad ones are logged, dropped and answered with an ERROR."""
         try:
             message = protocol.decode(payload)
+            reply: protocol.EpisodeStart | protocol.StepResult | protocol.BatchStep
             if self.progress is not None:  # for the supervisor's crash report
                 self.progress[1], self.progress[2] = message.episode, message.step
             if isinstance(message, protocol.Reset):
@@ -203,7 +216,6 @@ def supervise(config: CosimServiceConfig, log_level: int = logging.WARNING) -> i
     that (episode, step) naming the instance, so the agent's error says which FMU crashed.
     SIGTERM and SIGINT are forwarded to the child, which shuts down as usual.
     """
-    import ctypes
     import multiprocessing
     import signal
 
@@ -222,7 +234,11 @@ def supervise(config: CosimServiceConfig, log_level: int = logging.WARNING) -> i
     with open_session(_supervisor_settings(config.zenoh)) as session:
         child = context.Process(target=_serve_child, args=(config, progress, log_level), name="pomsrl-cosim")
         child.start()
-        forward = lambda number, _frame: child.is_alive() and os.kill(child.pid, number)
+
+        def forward(number: int, _frame: FrameType | None) -> None:
+            if child.is_alive() and child.pid is not None:
+                os.kill(child.pid, number)
+
         previous = {number: signal.signal(number, forward) for number in (signal.SIGTERM, signal.SIGINT)}
         try:
             child.join()
@@ -243,16 +259,13 @@ def _supervisor_settings(settings: ZenohSettings) -> ZenohSettings:
     return replace(settings, listen=listen, connect=settings.connect + settings.listen)
 
 
-def _serve_child(config: CosimServiceConfig, progress, log_level: int) -> None:
+def _serve_child(config: CosimServiceConfig, progress: ctypes.Array[ctypes.c_int64], log_level: int) -> None:
     """The child of :func:`supervise`: the real service, dying with its parent."""
-    import ctypes
     import signal
 
     logging.basicConfig(level=log_level, format="%(levelname)s %(name)s: %(message)s")
-    try:  # Linux: SIGTERM when the supervisor dies, so no orphan keeps serving
+    with suppress(OSError, AttributeError):  # Linux: SIGTERM when the supervisor dies, so no orphan keeps serving
         ctypes.CDLL(None).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
     ready = lambda: print(f"cosim ready: run {config.run} worker {config.worker}", flush=True)
     try:
         serve(config, ready=ready, progress=progress)
@@ -261,7 +274,9 @@ def _serve_child(config: CosimServiceConfig, progress, log_level: int) -> None:
         sys.exit(1)
 
 
-def _report_crash(session, config: CosimServiceConfig, progress, signal_name: str) -> None:
+def _report_crash(
+    session: zenoh.Session, config: CosimServiceConfig, progress: ctypes.Array[ctypes.c_int64], signal_name: str
+) -> None:
     """Publish the ERROR that names the instance the dead child was stepping."""
     import time
 
@@ -283,13 +298,18 @@ def _report_crash(session, config: CosimServiceConfig, progress, signal_name: st
     time.sleep(CRASH_REPORT_S)  # let it be delivered before the session closes
 
 
-def serve(config: CosimServiceConfig, ready: Callable[[], None] | None = None, progress=None) -> None:
+def serve(
+    config: CosimServiceConfig,
+    ready: Callable[[], None] | None = None,
+    progress: ctypes.Array[ctypes.c_int64] | None = None,
+) -> None:
     """Run the cosim service until SIGTERM/SIGINT or the lifetime ends.
 
     :param progress: optional shared int64 array [instance, episode, step] (see :func:`supervise`).
     """
     keys = Keys(config.run, config.worker)
-    if not faulthandler.is_enabled():  # an FMU that segfaults leaves the Python stack of the step in the log
+    # an FMU that segfaults leaves the Python stack of the step in the log
+    if not faulthandler.is_enabled() and sys.__stderr__ is not None:
         faulthandler.enable(sys.__stderr__)
     scenario = load_scenario(config.scenario)
     if config.envs < 1:

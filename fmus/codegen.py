@@ -7,6 +7,7 @@ references in C are the same numbers as in modelDescription.xml because both com
 
 from __future__ import annotations
 
+from pomsrl.fmus.errors import FMUBuildError
 from pomsrl.fmus.model_spec import ModelSpec, Variable
 
 _CAUSALITY = {"parameter": "FW_PARAMETER", "input": "FW_INPUT", "output": "FW_OUTPUT"}
@@ -23,6 +24,8 @@ def _c_comment(text: str) -> str:
 
 
 def _c_value(variable: Variable) -> str:
+    if variable.start is None:
+        raise FMUBuildError(f"variable {variable.name} has no start value to write")
     if variable.type == "Integer":
         return str(int(variable.start))
     return repr(float(variable.start))  # repr round-trips a double exactly

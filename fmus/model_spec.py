@@ -12,6 +12,7 @@ import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeGuard
 
 from pomsrl.fmus.errors import FMUBuildError
 
@@ -87,7 +88,7 @@ class ModelSpec:
         return sorted({v.unit for v in self.variables if v.unit})
 
 
-def _c_identifier(text: object) -> bool:
+def _c_identifier(text: object) -> TypeGuard[str]:
     return isinstance(text, str) and text.isidentifier() and text.isascii()
 
 
@@ -107,7 +108,7 @@ def _parse_variable(entry: object, where: str, vr: int) -> Variable:
     type_ = entry.get("type")
     if type_ not in TYPES:
         raise FMUBuildError(f"{where}: type {type_!r} is not one of {TYPES}")
-    allowed = VARIABILITIES[causality]
+    allowed: tuple[str, ...] = VARIABILITIES[causality]
     if type_ == "Integer" and causality != "parameter":
         allowed = ("discrete",)
     variability = entry.get("variability", allowed[0])

@@ -96,10 +96,9 @@ def _python(node: Expr, names: dict[str, str]) -> str:
         for _ in range(abs(node.exponent) - 1):
             product = f"({product} * {base})"
         return f"(_f64(1.0) / {product})" if node.exponent < 0 else product
-    return (
-        f"({_python(node.left, names)} {node.op} "  # type: ignore[attr-defined]
-        f"{_python(node.right, names)})"
-    )  # type: ignore[attr-defined]
+    if isinstance(node, s.Arithmetic):
+        return f"({_python(node.left, names)} {node.op} {_python(node.right, names)})"
+    raise TypeError(f"not an arithmetic expression: {node!r}")
 
 
 def expression_signal(text: str, *, signals: Iterable[str] | None = None) -> ExpressionSignal:

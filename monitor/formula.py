@@ -68,7 +68,7 @@ class Formula:
 
     def subformulas(self) -> list[s.FormulaNode]:
         """Every distinct formula node, children before parents (the root is last)."""
-        seen: dict[s.Node, None] = {}
+        seen: dict[s.FormulaNode, None] = {}
         for node in s.walk(self.root):
             if isinstance(node, s.FormulaNode):
                 seen.setdefault(node, None)
@@ -95,7 +95,7 @@ class Formula:
                     )
                 values[node] = check_dt(dt) + sub[0]
             elif isinstance(node, s.TEMPORAL):
-                interval = node.interval  # type: ignore[attr-defined]
+                interval = node.interval
                 values[node] = (math.inf if interval is None else interval.high) + max(sub)
             else:
                 values[node] = max(sub)
@@ -118,7 +118,9 @@ class Formula:
             elif isinstance(node, s.Prev):
                 steps[node] = 1 + sub[0]
             elif isinstance(node, s.TEMPORAL):
-                interval = node.interval  # type: ignore[attr-defined]
+                interval = node.interval
+                if interval is None:
+                    raise AssertionError(f"unbounded {type(node).__name__} after require_bounded()")
                 steps[node] = to_steps(interval.high, dt, self.text, interval.span) + max(sub)
             else:
                 steps[node] = max(sub)
@@ -132,9 +134,9 @@ class Formula:
         """
         for node in s.walk(self.root):
             if isinstance(node, s.TEMPORAL):
-                interval = node.interval  # type: ignore[attr-defined]
+                interval = node.interval
                 if interval is None or not interval.bounded:
-                    start, _ = node.span  # type: ignore[attr-defined]
+                    start, _ = node.span
                     raise SpecError(
                         "unbounded operator where a bounded horizon is required",
                         self.text,

@@ -45,9 +45,10 @@ class Context(ctypes.Structure):
     """Mirror of ``pstl_ctx`` in kernel.c (field order and types must match)."""
 
     _fields_ = [
-        (name, ctypes.c_int64)
-        for name in ("n_code", "n_pre", "n_mon", "n_slots", "n_inputs", "n_dstate", "n_istate", "root")
-    ] + [
+        *(
+            (name, ctypes.c_int64)
+            for name in ("n_code", "n_pre", "n_mon", "n_slots", "n_inputs", "n_dstate", "n_istate", "root")
+        ),
         ("code", _I64P),
         ("consts", _F64P),
         ("inputs", _F64P),

@@ -181,7 +181,7 @@ class OnlineMonitor(_MonitorBase):
         Without opaque derived functions this method is replaced per instance by the C
         kernel's update, which behaves identically (same results, same errors).
         """
-        values = dict(sample)
+        values: dict[str, float | np.ndarray] = dict(sample)
         try:
             for name, function, get, single in self._plan:
                 values[name] = function(get(values)) if single else function(*get(values))
@@ -238,7 +238,7 @@ class BatchMonitor(_MonitorBase):
     def update(self, samples: Mapping[str, np.ndarray]) -> np.ndarray:
         """Take one sample per monitor (name -> array of shape ``(n,)``); return robustness."""
         try:
-            values = {name: samples[name] for name in self.signals}
+            values: dict[str, np.ndarray | float] = {name: samples[name] for name in self.signals}
         except KeyError:
             raise self._missing(samples) from None
         for function in self._functions:

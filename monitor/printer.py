@@ -39,8 +39,8 @@ def to_text(node: s.Node) -> str:
         return f"({to_text(node.left)} {node.op} {to_text(node.right)})"
     if isinstance(node, s.Not):
         return f"(not {to_text(node.operand)})"
-    if type(node) in _FORMULA_BINARY:
-        return f"({to_text(node.left)} {_FORMULA_BINARY[type(node)]} {to_text(node.right)})"  # type: ignore[attr-defined]
+    if isinstance(node, (s.And, s.Or, s.Implies)):
+        return f"({to_text(node.left)} {_FORMULA_BINARY[type(node)]} {to_text(node.right)})"
     if isinstance(node, s.Once):
         return f"(once{_interval(node.interval)} {to_text(node.operand)})"
     if isinstance(node, s.Historically):

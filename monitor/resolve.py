@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
+from typing import overload
 
 from pomsrl.monitor import syntax as s
 from pomsrl.monitor.derived import DerivedSignal, ExpressionSignal
@@ -36,11 +37,25 @@ class Resolved:
     nodes: dict[s.FormulaNode, s.FormulaNode]
 
 
+@overload
+def _substitute(
+    node: s.FormulaNode, expressions: dict[str, ExpressionSignal], done: dict[s.Node, s.Node], active: tuple[str, ...]
+) -> s.FormulaNode: ...
+
+
+@overload
+def _substitute(
+    node: s.Expr, expressions: dict[str, ExpressionSignal], done: dict[s.Node, s.Node], active: tuple[str, ...]
+) -> s.Expr: ...
+
+
 def _substitute(
     node: s.Node, expressions: dict[str, ExpressionSignal], done: dict[s.Node, s.Node], active: tuple[str, ...]
 ) -> s.Node:
+    """``node`` with every expression signal inlined; a formula stays a formula, an expression an expression."""
     if node in done:
         return done[node]
+    result: s.Node
     if isinstance(node, s.Signal) and node.name in expressions:
         if node.name in active:
             cycle = " -> ".join((*active, node.name))
@@ -83,11 +98,11 @@ def resolve(formula: Formula | str, derived: Iterable[Derived] = ()) -> Resolved
     expressions = {n: d for n, d in by_name.items() if isinstance(d, ExpressionSignal)}
     done: dict[s.Node, s.Node] = {}
     root = _substitute(formula.root, expressions, done, ())
-    resolved = Formula(root, formula.text)  # type: ignore[arg-type]
+    resolved = Formula(root, formula.text)
     functions = _order_functions(resolved.signals, by_name)
     produced = {f.name for f in functions}
     needed = set(resolved.signals).union(*(f.inputs for f in functions)) - produced
-    nodes = {node: done[node] for node in formula.subformulas()}  # type: ignore[misc]
+    nodes = {node: _substitute(node, expressions, done, ()) for node in formula.subformulas()}  # each one is in done
     return Resolved(resolved, tuple(functions), tuple(sorted(needed)), formula, nodes)
 
 

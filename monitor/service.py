@@ -31,6 +31,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -41,6 +42,9 @@ from pomsrl.transport.errors import ProtocolError, TransportError
 from pomsrl.transport.keys import ALL_SIGNALS, Keys, monitor_token
 from pomsrl.transport.service import ServiceLoop, error_reply
 from pomsrl.transport.session import ZenohSettings, open_session
+
+if TYPE_CHECKING:
+    import zenoh
 
 logger = logging.getLogger(__name__)
 
@@ -123,7 +127,7 @@ class MonitorService:
         self.batches: OrderedDict[tuple[str, str], _BatchEpisode] = OrderedDict()
         self._free_batches: dict[tuple[float, int], list[BatchMonitor]] = {}
         self._free: dict[float, list[OnlineMonitor]] = {}
-        self._publishers: dict[str, object] = {}
+        self._publishers: dict[str, zenoh.Publisher] = {}
         self._sender = _DelayedSender(self._put, config.faults) if config.faults.delay_max_s > 0 else None
 
     def handle(self, key: str, payload: bytes) -> None:
@@ -161,8 +165,8 @@ class MonitorService:
         worker = (keys.run, keys.worker)
         if isinstance(message, protocol.EpisodeStart):
             self._drop(worker)
-            state = self._start(worker, message)
-            return self._update(worker, state, message.episode, 0, message.signals, protocol.Status.RUNNING)
+            started = self._start(worker, message)
+            return self._update(worker, started, message.episode, 0, message.signals, protocol.Status.RUNNING)
         if isinstance(message, protocol.BatchStep):
             return self._batch(worker, message)
         if not isinstance(message, protocol.StepResult):
@@ -257,12 +261,13 @@ class MonitorService:
             if len(self.batches) > self.config.max_workers:
                 self._drop_batch(next(iter(self.batches)))
         else:
-            state = self.batches.get(worker)
-            if state is None or state.episode != message.episode:
+            found = self.batches.get(worker)
+            if found is None or found.episode != message.episode:
                 raise ProtocolError(
                     f"batch step {message.step} of episode {message.episode}, whose start this "
                     "monitor never saw: start a new batch episode"
                 )
+            state = found
             if message.step != state.next_step or message.signals.shape != (state.monitor.n, state.width):
                 raise ProtocolError(
                     f"batch step {message.step} with signals {message.signals.shape} out of order "
@@ -350,7 +355,7 @@ def serve(config: MonitorServiceConfig, ready: Callable[[], None] | None = None)
     zid = str(loop.session.zid())
     info = json.dumps(service.config.describe()).encode()
     info_key = f"{monitor_token(zid)}/info"
-    queryable = loop.session.declare_queryable(
+    queryable = loop.session.declare_queryable(  # noqa: F841 (kept: dropping it undeclares the queryable)
         info_key,
         lambda query: query.reply(info_key, info),
     )

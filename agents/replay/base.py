@@ -67,17 +67,17 @@ class ReplayBuffer(ABC):
         slots, weights = self._select(batch_size)
         return ReplaySample(*self.storage.gather(slots), indices=slots, weights=weights)
 
-    def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
+    def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:  # noqa: B027 (deliberate no-op hook)
         """Tell the buffer the new TD errors of sampled slots (ignored by uniform replay)."""
 
     @abstractmethod
     def _select(self, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
         """Choose slots and their float32 IS weights."""
 
-    def _admit(self, slot: int) -> None:
+    def _admit(self, slot: int) -> None:  # noqa: B027 (deliberate no-op hook for prioritised subclasses)
         """Hook: a new transition was written at ``slot``."""
 
-    def _forget(self, slot: int) -> None:
+    def _forget(self, slot: int) -> None:  # noqa: B027 (deliberate no-op hook for prioritised subclasses)
         """Hook: the transition at ``slot`` was evicted."""
 
     def state_dict(self) -> dict[str, Any]:

@@ -28,7 +28,9 @@ class SegmentTree:
         self.scalar_op = scalar_op
         self.neutral = neutral
         self.tree = np.full(2 * self.size, neutral, dtype=np.float64)
-        self._cells = memoryview(self.tree)  # plain-float access to the same memory, for set_one
+        # plain-float access to the same memory, for set_one; numpy's stub declares the buffer protocol
+        # for Python >= 3.12 only, so on 3.11 mypy does not accept an ndarray for memoryview()
+        self._cells: memoryview[float] = memoryview(self.tree)  # type: ignore[arg-type]
 
     def set(self, indices: np.ndarray, values: np.ndarray) -> None:
         """Set leaves (duplicates: the last one wins) and refresh their ancestors."""

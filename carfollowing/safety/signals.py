@@ -39,7 +39,13 @@ def check_variant(variant: str) -> None:
 
 
 def signal_expression(
-    params: SafeDistanceParams, name: str, variant: str, follow: ca.SX, lead: ca.SX, eps_v, eps_d
+    params: SafeDistanceParams,
+    name: str,
+    variant: str,
+    follow: ca.SX,
+    lead: ca.SX,
+    eps_v: float | ca.SX,
+    eps_d: float | ca.SX,
 ) -> ca.SX:
     """``name``'s distance in ``variant`` as SX of the follower's and leader's measured speeds.
 

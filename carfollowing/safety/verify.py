@@ -22,7 +22,7 @@ failed checks, because they are expected.
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -278,16 +278,19 @@ def _check_worst_case(rng: np.random.Generator, n: int, inside: int = 64) -> Che
     """The eps-formula equals the worst eps=0 requirement over the whole disturbance box."""
     s = random_samples(n, rng)
     with_eps = _pair_values(s)
-    worst = np.full(n, -np.inf)
-    corner = None
-    for k in range(inside + 1):
-        df, dl = (1.0, -1.0) if k == 0 else rng.uniform(-1, 1, 2)
+
+    def requirement(df: float, dl: float) -> np.ndarray:
+        """The eps = 0 requirement of the true speeds ``v + df*eps_v`` (follower), ``v + dl*eps_v`` (leader)."""
         truth = dict(s, eps_v=np.zeros(n), eps_d=np.zeros(n))
         truth["v_follow"] = np.maximum(s["v_follow"] + df * s["eps_v"], 0)
         truth["v_lead"] = np.maximum(s["v_lead"] + dl * s["eps_v"], 0)
-        value = _pair_values(truth) + s["eps_d"]
-        corner = value if k == 0 else corner
-        worst = np.maximum(worst, value)
+        return _pair_values(truth) + s["eps_d"]
+
+    corner = requirement(1.0, -1.0)
+    worst = np.maximum(np.full(n, -np.inf), corner)
+    for _ in range(inside):
+        df, dl = rng.uniform(-1, 1, 2)
+        worst = np.maximum(worst, requirement(df, dl))
     above = float(np.max(worst - with_eps))
     corner_error = _relative_error(corner, with_eps)
     return Check(
@@ -310,7 +313,13 @@ class GridOutcome:
     loose: dict[float, np.ndarray]
 
 
-def simulate_grid(function, pair: PairParams, speeds: np.ndarray, deltas: Sequence[float], dt: float) -> GridOutcome:
+def simulate_grid(
+    function: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    pair: PairParams,
+    speeds: np.ndarray,
+    deltas: Sequence[float],
+    dt: float,
+) -> GridOutcome:
     """Run the worst-case manoeuvre from ``d_safe +- delta`` at every grid point of measured speeds.
 
     The truth behind a measurement is taken at its worst: follower ``+eps_v``, leader

@@ -31,12 +31,24 @@ from __future__ import annotations
 
 import numpy as np
 
+Values = float | np.ndarray
+"""A number or an array of them; arrays broadcast together."""
 
-def _worst_speeds(v_follow, v_lead, eps_v):
+
+def _worst_speeds(v_follow: Values, v_lead: Values, eps_v: Values) -> tuple[np.ndarray, np.ndarray]:
     return np.maximum(np.add(v_follow, eps_v), 0.0), np.maximum(np.subtract(v_lead, eps_v), 0.0)
 
 
-def rss_distance(v_follow, v_lead, t_react, a_react, b_follow, b_lead, eps_v, eps_d):
+def rss_distance(
+    v_follow: Values,
+    v_lead: Values,
+    t_react: Values,
+    a_react: Values,
+    b_follow: Values,
+    b_lead: Values,
+    eps_v: Values,
+    eps_d: Values,
+) -> np.ndarray:
     """The RSS minimum distance (at rest) with the disturbance's worst case; arrays broadcast."""
     u, w = _worst_speeds(v_follow, v_lead, eps_v)
     u1 = u + a_react * t_react
@@ -44,7 +56,16 @@ def rss_distance(v_follow, v_lead, t_react, a_react, b_follow, b_lead, eps_v, ep
     return np.maximum(at_rest, 0.0) + eps_d
 
 
-def closed_form_distance(v_follow, v_lead, t_react, a_react, b_follow, b_lead, eps_v, eps_d):
+def closed_form_distance(
+    v_follow: Values,
+    v_lead: Values,
+    t_react: Values,
+    a_react: Values,
+    b_follow: Values,
+    b_lead: Values,
+    eps_v: Values,
+    eps_d: Values,
+) -> np.ndarray:
     """The minimum-over-the-manoeuvre distance by the case analysis above; arrays broadcast."""
     v_follow, v_lead, t_react, a_react, b_follow, b_lead, eps_v, eps_d = np.broadcast_arrays(
         *(np.asarray(x, dtype=float) for x in (v_follow, v_lead, t_react, a_react, b_follow, b_lead, eps_v, eps_d))

@@ -19,7 +19,7 @@ import shutil
 import subprocess
 import sysconfig
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import ModuleType
 
@@ -233,7 +233,8 @@ class CompiledFunction:
         return _evaluate_arrays(self._module.batch, values, self.name)
 
 
-def _evaluate_arrays(batch, values: Sequence, name: str) -> np.ndarray:
+def _evaluate_arrays(batch: Callable[..., None], values: Sequence, name: str) -> np.ndarray:
+    """``batch(inputs..., out)`` of the compiled module over the broadcast inputs."""
     try:
         arrays = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in values))
     except (TypeError, ValueError) as error:

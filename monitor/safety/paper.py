@@ -16,13 +16,13 @@ from __future__ import annotations
 import casadi as ca
 
 
-def paper_front(v: ca.SX, v_f: ca.SX, t_react: float, a_max: float, eps_v: ca.SX) -> ca.SX:
+def paper_front(v: ca.SX, v_f: ca.SX, t_react: float, a_max: float, eps_v: float | ca.SX) -> ca.SX:
     """The paper's ``d_f_safe`` exactly as printed."""
     v_eps = v + eps_v
     return v_eps * t_react + v**2 / (2 * a_max) - v_f**2 / (2 * a_max)
 
 
-def paper_rear(v_b: ca.SX, v: ca.SX, t_react: float, a_max: float, eps_v: ca.SX, v_max: float) -> ca.SX:
+def paper_rear(v_b: ca.SX, v: ca.SX, t_react: float, a_max: float, eps_v: float | ca.SX, v_max: float) -> ca.SX:
     """The paper's ``d_b_safe`` exactly as printed."""
     v_eps = v + eps_v
     return (v_max**2 - v_b**2) / (2 * a_max) - (v_eps * t_react + (v_max**2 - v**2) / (2 * a_max))

@@ -33,9 +33,11 @@ def boundary_samples(n: int, rng: np.random.Generator) -> dict[str, dict[str, np
     Each surface is reached by solving for one speed given the others; ``u``/``w`` are the
     worst-case true speeds, from which the measured ones are recovered via ``eps_v``.
     """
-    surfaces = {}
+    surfaces: dict[str, dict[str, np.ndarray]] = {}
 
-    def place(base, u=None, w=None):
+    def place(
+        base: dict[str, np.ndarray], u: np.ndarray | None = None, w: np.ndarray | None = None
+    ) -> dict[str, np.ndarray]:
         s = dict(base)
         if u is not None:
             s["v_follow"] = u - s["eps_v"]
@@ -43,7 +45,7 @@ def boundary_samples(n: int, rng: np.random.Generator) -> dict[str, dict[str, np
             s["v_lead"] = w + s["eps_v"]
         return s
 
-    def base():
+    def base() -> dict[str, np.ndarray]:
         return random_samples(n, rng)
 
     b = base()

@@ -13,6 +13,7 @@ All functions take numpy arrays (one element per manoeuvre) and broadcast.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal, overload
 
 import numpy as np
 
@@ -26,16 +27,18 @@ class Manoeuvres:
     :param v_lead: leader's true speed (m/s), >= 0.
     """
 
-    gap: np.ndarray
-    v_follow: np.ndarray
-    v_lead: np.ndarray
+    gap: np.ndarray | float
+    v_follow: np.ndarray | float
+    v_lead: np.ndarray | float
     t_react: float
     a_react: float
     b_follow: float
     b_lead: float
 
 
-def _gap_minimum_in_step(gap, closing_speed, closing_accel, h):
+def _gap_minimum_in_step(
+    gap: np.ndarray, closing_speed: np.ndarray, closing_accel: np.ndarray, h: np.ndarray
+) -> np.ndarray:
     """Min over tau in [0, h] of gap - closing_speed*tau - closing_accel*tau^2/2."""
     end = gap - closing_speed * h - closing_accel * h**2 / 2
     lowest = np.minimum(gap, end)
@@ -46,7 +49,19 @@ def _gap_minimum_in_step(gap, closing_speed, closing_accel, h):
     return np.where(inside, np.minimum(lowest, at_vertex), lowest)
 
 
-def simulate_min_gap(m: Manoeuvres, dt: float = 0.1, record: bool = False):
+@overload
+def simulate_min_gap(m: Manoeuvres, dt: float = ..., record: Literal[False] = ...) -> np.ndarray: ...
+
+
+@overload
+def simulate_min_gap(
+    m: Manoeuvres, dt: float = ..., *, record: Literal[True]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+
+
+def simulate_min_gap(
+    m: Manoeuvres, dt: float = 0.1, record: bool = False
+) -> np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Smallest gap over the whole manoeuvre, by event-located exact steps.
 
     :returns: ``min_gap`` (array), or ``(min_gap, times, gaps)`` with ``record=True`` where

@@ -22,9 +22,16 @@ import json
 import logging
 import shutil
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from pomsrl.carfollowing.controllers import Controller
+    from pomsrl.carfollowing.env import CarFollowingEnv
 
 logger = logging.getLogger(__name__)
 
@@ -57,6 +64,7 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
 
     from pomsrl.carfollowing.controllers import make_controller
     from pomsrl.carfollowing.env import CarFollowingConfig, CarFollowingEnv
+    from pomsrl.carfollowing.remote import RemoteBackend
     from pomsrl.transport import launch
     from pomsrl.transport.errors import TransportError
 
@@ -119,7 +127,7 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
                     )
                 times = np.array(step_times) * 1e6
                 summary["step_us"] = {"p50": float(np.percentile(times, 50)), "p99": float(np.percentile(times, 99))}
-                summary["stale_replies_dropped"] = env.backend.stale
+                summary["stale_replies_dropped"] = env.backend.stale if isinstance(env.backend, RemoteBackend) else 0
         finally:
             env.close()
     except Exception as error:
@@ -155,14 +163,33 @@ def _load_trained(run_dir: Path) -> _Trained:
     return _Trained(trainer.agent.act, trainer.cfg.agent.history, dict(trainer.cfg.env.kwargs), trainer.shield)
 
 
-def _policy(config: DemoConfig, env, trained: _Trained | None, make_controller) -> Any:
+Policy = Callable[["np.ndarray", bool], "np.ndarray"]
+"""``(observation, first_step) -> normalised action``."""
+
+
+class _RowWriter(Protocol):
+    """The part of a :func:`csv.writer` that :func:`_episode` uses."""
+
+    def writerow(self, row: Iterable[Any], /) -> Any: ...
+
+
+def _policy(
+    config: DemoConfig,
+    env: CarFollowingEnv,
+    trained: _Trained | None,
+    make_controller: Callable[[str, tuple[str, ...]], Controller],
+) -> Policy:
     """``(observation, first_step) -> normalised action`` for the configured policy."""
     import numpy as np
 
     if trained is not None:
         from pomsrl.agents.history import RollingHistory
+        from pomsrl.carfollowing.errors import CarFollowingError
 
-        history = RollingHistory(env.observation_space.shape, trained.history)
+        shape = env.observation_space.shape
+        if shape is None:
+            raise CarFollowingError(f"the environment's observation space {env.observation_space} has no shape")
+        history = RollingHistory(shape, trained.history)
 
         def act(observation: np.ndarray, first: bool) -> np.ndarray:
             stacked = history.reset(observation) if first else history.push(observation)
@@ -189,7 +216,9 @@ def _policy(config: DemoConfig, env, trained: _Trained | None, make_controller) 
     return follow
 
 
-def _episode(env, episode: int, seed: int, policy, steps, step_times: list[float]) -> list[Any]:
+def _episode(
+    env: CarFollowingEnv, episode: int, seed: int, policy: Policy, steps: _RowWriter, step_times: list[float]
+) -> list[Any]:
     """One episode; appends its steps to the CSV writer; returns the episode row."""
     import numpy as np
 

@@ -61,20 +61,24 @@ def start(
     verbose: bool = True,
 ) -> ServiceProcess:
     """Start ``python -m pomsrl ARGUMENTS --listen ENDPOINT`` and wait for its ready line."""
-    log = tempfile.NamedTemporaryFile("w", prefix=f"pomsrl-{name}-", suffix=".log", delete=False)
     command = [*prefix, sys.executable, "-m", "pomsrl", *(["-v"] if verbose else []), *arguments, "--listen", endpoint]
-    process = subprocess.Popen(
-        command,
-        stdout=subprocess.PIPE,
-        stderr=log,
-        stdin=subprocess.DEVNULL,
-        text=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )
+    # the child writes the log; this process only needs the file's name (closed once the child has it)
+    with tempfile.NamedTemporaryFile("w", prefix=f"pomsrl-{name}-", suffix=".log", delete=False) as log:
+        process = subprocess.Popen(
+            command,
+            stdout=subprocess.PIPE,
+            stderr=log,
+            stdin=subprocess.DEVNULL,
+            text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
     _RUNNING.add(process)
     service = ServiceProcess(name, process, endpoint, log.name)
+    stdout = process.stdout
+    if stdout is None:  # cannot happen with stdout=PIPE; checked for the type checker
+        raise TransportError(f"{name}: the child process has no stdout pipe")
     lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.append(process.stdout.readline()), daemon=True)
+    reader = threading.Thread(target=lambda: lines.append(stdout.readline()), daemon=True)
     reader.start()
     reader.join(ready_timeout_s)
     if not lines or "ready" not in lines[0]:

@@ -26,7 +26,7 @@ import json
 import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 
@@ -90,7 +90,8 @@ class Reset:
 
     episode: int
     seed: int | None
-    overrides: Mapping[str, float | int | bool | str] = field(default_factory=dict)
+    overrides: Mapping[str, float | int | bool] = field(default_factory=dict)
+    """Start values ``{"instance.variable": value}`` (the cosim's StartValue; decode does not check the types)."""
     step: int = 0
 
 
@@ -189,9 +190,18 @@ class BatchRobustness:
     rho: np.ndarray
 
 
-Message = Union[
-    Reset, Action, EpisodeStart, StepResult, Robustness, Error, BatchReset, BatchAction, BatchStep, BatchRobustness
-]
+Message = (
+    Reset
+    | Action
+    | EpisodeStart
+    | StepResult
+    | Robustness
+    | Error
+    | BatchReset
+    | BatchAction
+    | BatchStep
+    | BatchRobustness
+)
 BATCH_MAX = 4096
 """Upper bound of environments per batch message."""
 _SHAPE = struct.Struct("<HH")
@@ -246,13 +256,13 @@ def encode(message: Message) -> bytes:
         )
     if isinstance(message, BatchStep):
         n, m = message.signals.shape
-        meta = json.dumps(dict(message.metadata), separators=(",", ":")).encode() if message.metadata else b""
+        metadata = json.dumps(dict(message.metadata), separators=(",", ":")).encode() if message.metadata else b""
         return (
             _header(Kind.BATCH_STEP, message.episode, message.step)
             + _SHAPE.pack(n, m)
             + np.ascontiguousarray(message.status, dtype="u1").tobytes()
             + np.ascontiguousarray(message.signals, dtype="<f8").tobytes()
-            + meta
+            + metadata
         )
     if isinstance(message, BatchRobustness):
         return (
@@ -326,12 +336,12 @@ def decode(data: bytes) -> Message:
         message = BatchAction(episode, step, reader.matrix(n, m, "<f8", "actions"))
     elif kind is Kind.BATCH_STEP:
         n, m = reader.unpack(_SHAPE, "shape")
-        status = reader.matrix(n, 1, "u1", "status").reshape(n)
-        if status.size and int(status.max()) > max(Status):
-            raise reader.error(f"unknown status {int(status.max())}", back=n)
-        signals = reader.matrix(n, m, "<f8", "signals")
+        statuses = reader.matrix(n, 1, "u1", "status").reshape(n)
+        if statuses.size and int(statuses.max()) > max(Status):
+            raise reader.error(f"unknown status {int(statuses.max())}", back=n)
+        matrix = reader.matrix(n, m, "<f8", "signals")
         text = reader.text("metadata")
-        message = BatchStep(episode, step, status, signals, reader.json_object(text, "metadata") if text else {})
+        message = BatchStep(episode, step, statuses, matrix, reader.json_object(text, "metadata") if text else {})
     elif kind is Kind.BATCH_ROBUSTNESS:
         (n,) = reader.unpack(_COUNT, "count")
         message = BatchRobustness(episode, step, reader.matrix(n, 1, "<f8", "rho").reshape(n))

@@ -20,9 +20,13 @@ import signal
 import threading
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from pomsrl.transport import protocol
 from pomsrl.transport.errors import ProtocolError
+
+if TYPE_CHECKING:
+    import zenoh
 
 logger = logging.getLogger(__name__)
 
@@ -37,24 +41,24 @@ class ServiceLoop:
     :param handle: ``handle(key, payload)`` for every sample; it must catch what bad input raises.
     """
 
-    def __init__(self, session, handle: Callable[[str, bytes], None]) -> None:
+    def __init__(self, session: zenoh.Session, handle: Callable[[str, bytes], None]) -> None:
         self.session = session
         self._handle = handle
         self._lock = threading.Lock()
         self._stop = threading.Event()
-        self._subscribers: list = []
+        self._subscribers: list[zenoh.Subscriber[None]] = []
 
     def subscribe(self, key_expr: str) -> None:
         """Handle every sample on ``key_expr`` (the subscriber lives as long as the loop)."""
 
-        def on_sample(sample) -> None:
+        def on_sample(sample: zenoh.Sample) -> None:
             with self._lock:
                 if not self._stop.is_set():
                     self._handle(str(sample.key_expr), sample.payload.to_bytes())
 
         self._subscribers.append(self.session.declare_subscriber(key_expr, on_sample))
 
-    def publisher(self, key_expr: str):
+    def publisher(self, key_expr: str) -> zenoh.Publisher:
         """A publisher tuned for lockstep messages: express (no batching), reliable, blocking."""
         import zenoh
 

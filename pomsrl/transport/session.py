@@ -15,8 +15,12 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pomsrl.transport.errors import ZenohConfigError
+
+if TYPE_CHECKING:
+    import zenoh
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 DEFAULT_CONFIG = CONFIG_DIR / "default.json5"
@@ -47,7 +51,7 @@ def check_endpoints(what: str, endpoints: Sequence[str]) -> tuple[str, ...]:
     return tuple(endpoints)
 
 
-def build_config(settings: ZenohSettings):  # -> zenoh.Config (imported lazily)
+def build_config(settings: ZenohSettings) -> zenoh.Config:
     """The :class:`zenoh.Config` for ``settings`` (see the module docstring)."""
     import zenoh
 
@@ -66,7 +70,7 @@ def build_config(settings: ZenohSettings):  # -> zenoh.Config (imported lazily)
     return config
 
 
-def open_session(settings: ZenohSettings):  # -> zenoh.Session
+def open_session(settings: ZenohSettings) -> zenoh.Session:
     """Open a session; a bind or connect failure becomes a :class:`ZenohConfigError`."""
     import zenoh
 

@@ -50,7 +50,7 @@ def test_wrapped_ring_pads_with_the_oldest_stored_state():
     assert len(valid) == capacity - 1  # the newest slot holds the pending next state
     batch = storage.gather(valid)
     oldest = 30 - capacity + 1  # the oldest state still stored
-    for row, slot in enumerate(valid):
+    for row in range(len(valid)):
         t = int(batch.observations[row][-1])
         wanted = [max(k, oldest) for k in range(t - h + 1, t + 1)]
         np.testing.assert_array_equal(batch.observations[row], wanted)

@@ -19,7 +19,7 @@ def env():
 def observation(d_f: float, v: float, v_f: float) -> np.ndarray:
     scales = dict(FEATURES)
     state = np.zeros(len(FEATURES), dtype=np.float32)
-    for index, (name, value) in enumerate((("d_f", d_f), ("d_b", 30.0), ("v", v), ("v_f", v_f))):
+    for name, value in (("d_f", d_f), ("d_b", 30.0), ("v", v), ("v_f", v_f)):
         state[[n for n, _ in FEATURES].index(name)] = value / scales[name]
     return np.concatenate([np.zeros(len(FEATURES) * 3, dtype=np.float32), state])  # an h = 4 history
 

@@ -114,7 +114,7 @@ def test_wrong_guid_message_names_both_tokens(_unzipped, built):
     callbacks = fmi2CallbackFunctions()
     callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: messages.append(msg.decode()))
     fmu = FMU2Slave(guid="{bad}", unzipDirectory=_unzipped[("Vehicle", 2)], modelIdentifier="Vehicle")
-    with pytest.raises(Exception):
+    with pytest.raises(Exception, match="Failed to instantiate model"):  # fmpy raises a bare Exception
         fmu.instantiate(callbacks=callbacks)
     expected = fmpy.read_model_description(built[("Vehicle", 2)].path).guid
     assert len(messages) == 1 and "Wrong GUID" in messages[0]

@@ -23,7 +23,7 @@ def test_update_reset_verdict_and_subformulas():
     expected = monitor.evaluate(SPEC, trace, 0.1)
     m = monitor.OnlineMonitor(SPEC, 0.1)
     assert math.isnan(m.robustness)
-    for episode in range(2):  # reset gives the same run again
+    for _ in range(2):  # reset gives the same run again
         values = [m.update({"a": trace["a"][i], "b": trace["b"][i]}) for i in range(50)]
         assert values == expected.tolist()
         assert m.step == 50 and m.verdict == (expected[-1] >= 0)

@@ -178,8 +178,11 @@ def test_waiting_client_ends_the_episode_and_continues_when_the_monitor_returns(
 
 
 def test_waiting_client_refuses_a_replacement_monitor_with_other_limits():
-    with waiting_client_after_monitor_loss("--param", "t_react=0.5") as (env, _), pytest.raises(
-        TransportError, match=r"computes something else .*limits t_react=0.5.*expected .*limits t_react=1.0"
+    with (
+        waiting_client_after_monitor_loss("--param", "t_react=0.5") as (env, _),
+        pytest.raises(
+            TransportError, match=r"computes something else .*limits t_react=0.5.*expected .*limits t_react=1.0"
+        ),
     ):
         env.reset(seed=3)
 

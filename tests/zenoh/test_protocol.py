@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import struct
 
@@ -111,10 +112,8 @@ VALID = [
 
 @given(st.binary(max_size=64))
 def test_random_bytes_decode_or_raise_protocol_error_only(data):
-    try:
+    with contextlib.suppress(ProtocolError):
         protocol.decode(data)
-    except ProtocolError:
-        pass
 
 
 @given(st.sampled_from(VALID), st.integers(0, 200), st.integers(0, 255), st.integers(0, 40))
@@ -122,10 +121,8 @@ def test_corrupted_or_truncated_messages_decode_or_raise_protocol_error_only(dat
     corrupted = bytearray(data)
     corrupted[position % len(corrupted)] = value
     for candidate in (bytes(corrupted), data[: max(0, len(data) - cut)]):
-        try:
+        with contextlib.suppress(ProtocolError):
             protocol.decode(candidate)
-        except ProtocolError:
-            pass
 
 
 def test_monitor_descriptions_match_however_the_limits_are_spelled():

@@ -5,7 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from pomsrl.carfollowing.safety.params import SafeDistanceParams
 
 # Operating points (follower speed, leader speed) of the sensitivity table.
 SENSITIVITY_POINTS = ((10.0, 10.0), (20.0, 15.0), (30.0, 30.0), (35.0, 20.0), (10.0, 25.0))
@@ -39,7 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=run_derive)
 
 
-def load_params(path: Path | None):
+def load_params(path: Path | None) -> SafeDistanceParams:
     """The default scenario's limits, overridden by a flat TOML table if given."""
     import tomllib
 
@@ -94,7 +97,7 @@ def run_derive(args: argparse.Namespace) -> int:
     return _run_verify(args, params)
 
 
-def _run_verify(args: argparse.Namespace, params) -> int:
+def _run_verify(args: argparse.Namespace, params: SafeDistanceParams) -> int:
     from pomsrl.carfollowing.safety.verify import VerifyConfig, default_param_sets, verify
 
     sets = default_param_sets()

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pomsrl.monitor import Formula
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -89,7 +93,7 @@ def _check(args: argparse.Namespace) -> int:
     return 0
 
 
-def _horizon_text(formula, dt: float | None) -> str:
+def _horizon_text(formula: Formula, dt: float | None) -> str:
     """Horizon in seconds, and in steps / history samples when dt is known."""
     import math
 

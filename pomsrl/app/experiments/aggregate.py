@@ -26,6 +26,7 @@ import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -56,7 +57,8 @@ def load_run(folder: Path, algo: str, seed: int) -> Run:
     metrics = folder / "metrics.jsonl"
     if not (folder / DONE).exists() or not metrics.exists():
         raise ExperimentError(f"{folder} is not a finished run (no {DONE}); rerun the comparison to finish it")
-    train, evaluations = [], []
+    train: list[dict[str, Any]] = []
+    evaluations: list[dict[str, Any]] = []
     for line in metrics.read_text().splitlines():
         row = json.loads(line)
         (train if row.get("kind") == "train" else evaluations).append(row)

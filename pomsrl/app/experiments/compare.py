@@ -142,7 +142,8 @@ def run_comparison(cfg: CompareConfig, out: Path, report: Callable[[str], None] 
                 record = future.result()
                 done += 1
                 report(
-                    f"[{done}/{len(cfg.algos) * len(cfg.seeds)}] {algo} seed {seed} finished in {record['wall_s']:.0f} s"
+                    f"[{done}/{len(cfg.algos) * len(cfg.seeds)}] {algo} seed {seed} "
+                    f"finished in {record['wall_s']:.0f} s"
                 )
             except ExperimentError as error:
                 failures.append(str(error))

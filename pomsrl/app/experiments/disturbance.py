@@ -21,10 +21,16 @@ import logging
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pomsrl.app.experiments.stats import mean_ci
+
+if TYPE_CHECKING:
+    from pomsrl.cosim.controller import Controller
+    from pomsrl.cosim.master import CoSimulation
+    from pomsrl.monitor import DerivedSignal, Formula
 
 logger = logging.getLogger(__name__)
 
@@ -69,7 +75,14 @@ class EpisodeResult:
 
 
 def run_episode(
-    sim, controller, formula, derived, dt: float, eps: float, seed: int, disturbed: Sequence[str]
+    sim: CoSimulation,
+    controller: Controller,
+    formula: Formula,
+    derived: Sequence[DerivedSignal],
+    dt: float,
+    eps: float,
+    seed: int,
+    disturbed: Sequence[str],
 ) -> EpisodeResult:
     """One episode at disturbance bound ``eps``; robustness evaluated over its measured signals."""
     from pomsrl.cosim.recording import Recorder
@@ -135,10 +148,8 @@ def run_disturbance_study(config: DisturbanceConfig, out_dir: Path, progress: bo
             indent=2,
         )
     )
-    np.savez(
-        out_dir / "traces.npz",
-        **{f"eps{r.eps:g}_seed{r.seed}_{name}": values for r in results for name, values in r.columns.items()},
-    )
+    traces = {f"eps{r.eps:g}_seed{r.seed}_{name}": values for r in results for name, values in r.columns.items()}
+    np.savez(out_dir / "traces.npz", **traces)  # type: ignore[arg-type]  # numpy's stub matches **arrays against allow_pickle: bool
     plot_seed = config.seeds[0]
     shown = [r for r in results if r.seed == plot_seed]
     plot_gaps(shown, out_dir / "fig6_gaps.png")

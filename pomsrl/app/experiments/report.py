@@ -49,7 +49,8 @@ def disturbance_conclusion(rows: list[dict]) -> list[str]:
         f"- The Boolean verdict turns false earlier as eps grows: **{'confirmed' if earlier else 'not confirmed'}** "
         f"(mean first violation, an episode without one counted at its end: "
         f"{', '.join(f'{t:.3g} s at eps {e:g}' for e, t in zip(eps, first))}; "
-        f"{sum(row['violating_episodes'] for row in rows)} of {sum(row['episodes'] for row in rows)} episodes violate somewhere).",
+        f"{sum(row['violating_episodes'] for row in rows)} of {sum(row['episodes'] for row in rows)} "
+        "episodes violate somewhere).",
     ]
     return lines
 
@@ -104,7 +105,8 @@ def write_results(disturbance_dir: Path, compare_dir: Path, out: Path) -> Path:
         "",
         "```sh",
         f"pomsrl experiment compare --algos {','.join(compare_config['algos'])} "
-        f"--seeds {','.join(map(str, compare_config['seeds']))} --episodes {compare_config['episodes']} --out {compare_dir}",
+        f"--seeds {','.join(map(str, compare_config['seeds']))} --episodes {compare_config['episodes']} "
+        f"--out {compare_dir}",
         "```",
         "",
         f"{len(compare_config['algos'])} algorithms x {len(compare_config['seeds'])} seeds; budget "
