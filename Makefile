@@ -13,7 +13,7 @@ OUT    ?= runs/demo
 # reads the package through a tree of links that has the installed layout.
 TYPECHECK := build/typecheck
 
-.PHONY: run test setup fmus lint pytest wheel-smoke bench clean
+.PHONY: run test setup fmus lint typecheck pytest wheel-smoke bench clean
 
 run: setup
 	rm -rf $(OUT)
@@ -39,10 +39,19 @@ fmus: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(MAKE) --no-print-directory typecheck
+
+# mypy alone (the last step of lint; also the pre-commit hook).
+typecheck: $(STAMP)
 	rm -rf $(TYPECHECK) && mkdir -p $(TYPECHECK)/pomsrl
 	for entry in pomsrl/*; do ln -s "$(CURDIR)/$$entry" $(TYPECHECK)/pomsrl/; done
 	for package in fmus cosim monitor agents carfollowing; do ln -s "$(CURDIR)/$$package" $(TYPECHECK)/pomsrl/$$package; done
 	cd $(TYPECHECK) && $(CURDIR)/$(BIN)/mypy --config-file $(CURDIR)/pyproject.toml -p pomsrl
+
+# The wheel, installed with its dependencies in a fresh venv outside the checkout, builds the
+# FMUs, simulates and trains from another folder with a fresh cache (tests/wheel_smoke.sh).
+wheel-smoke: $(STAMP)
+	SMOKE_PYTHON=$(abspath $(BIN))/python bash tests/wheel_smoke.sh
 
 bench: setup
 	$(BIN)/python -m benchmarks
