@@ -96,16 +96,36 @@ class ActionTarget:
 
 @dataclass(frozen=True)
 class Action:
-    """A control channel: the agent's value in [-1, 1] maps linearly onto ``[low, high]``."""
+    """A control channel: the agent's value in [-1, 1] maps onto ``[low, high]``.
+
+    The map is linear, or, with ``center`` given, piecewise linear through it: [-1, 0] onto
+    [low, center] and [0, 1] onto [center, high], so that the normalised 0 is the physical
+    ``center`` (an acceleration range [-8, 3] with center 0 makes 0 "keep the speed", where the
+    linear map would brake at -2.5 m/s2).
+    """
 
     name: str
     low: float
     high: float
     targets: tuple[ActionTarget, ...]
+    center: float | None = None
+
+    @property
+    def middle(self) -> float:
+        """The physical value of the normalised 0."""
+        return 0.5 * (self.low + self.high) if self.center is None else self.center
 
     def scale(self, normalised: float) -> float:
         """Map a normalised action in [-1, 1] to physical units."""
-        return self.low + (normalised + 1.0) * 0.5 * (self.high - self.low)
+        middle = self.middle
+        return middle + normalised * ((self.high - middle) if normalised >= 0.0 else (middle - self.low))
+
+    def normalise(self, physical: float) -> float:
+        """The normalised action in [-1, 1] whose :meth:`scale` is ``physical`` (clipped to the range)."""
+        middle = self.middle
+        if physical >= middle:
+            return min(1.0, (physical - middle) / (self.high - middle))
+        return max(-1.0, (physical - middle) / (middle - self.low))
 
 
 @dataclass(frozen=True)
@@ -308,10 +328,15 @@ def _actions(table: Mapping[str, Any], where: str) -> dict[str, Action]:
         at = f"{where} [actions.{name}]"
         if not isinstance(spec, dict):
             raise ScenarioError(f"{at}: must be a table with 'range' and 'to'")
-        _check_keys(spec, {"range", "to"}, at)
+        _check_keys(spec, {"range", "to", "center"}, at)
         bounds = spec.get("range")
         if not (isinstance(bounds, list) and len(bounds) == 2 and float(bounds[0]) < float(bounds[1])):
             raise ScenarioError(f"{at}: range must be [low, high] with low < high, got {bounds!r}")
+        center = spec.get("center")
+        if center is not None and not (
+            isinstance(center, int | float) and not isinstance(center, bool) and bounds[0] < center < bounds[1]
+        ):
+            raise ScenarioError(f"{at}: center must be a number strictly inside the range {bounds!r}, got {center!r}")
         targets_spec = spec.get("to")
         if isinstance(targets_spec, (str, dict)):
             targets_spec = [targets_spec]
@@ -327,7 +352,9 @@ def _actions(table: Mapping[str, Any], where: str) -> dict[str, Action]:
                 targets.append(ActionTarget(_target(item.get("var"), item_at), _adapter(item, item_at)))
             else:
                 raise ScenarioError(f"{item_at}: expected 'instance.input' or a table with 'var'")
-        actions[name] = Action(name, float(bounds[0]), float(bounds[1]), tuple(targets))
+        actions[name] = Action(
+            name, float(bounds[0]), float(bounds[1]), tuple(targets), None if center is None else float(center)
+        )
     return actions
 
 
