@@ -16,13 +16,16 @@ import torch
 
 from pomsrl.agents.errors import CheckpointError
 
-FORMAT = 1
+FORMAT = 2
 CHECKPOINT_NAME = "checkpoint.pt"
+"""The full state of a run, for resuming it."""
+BEST_NAME = "best.pt"
+"""The policy that scored best on the validation seeds (actor weights and that evaluation)."""
 
 
-def save_checkpoint(run_dir: Path, payload: dict[str, Any]) -> Path:
-    """Write ``payload`` to run_dir/checkpoint.pt atomically; returns the path."""
-    path = run_dir / CHECKPOINT_NAME
+def save_checkpoint(run_dir: Path, payload: dict[str, Any], name: str = CHECKPOINT_NAME) -> Path:
+    """Write ``payload`` to ``run_dir/name`` atomically; returns the path."""
+    path = run_dir / name
     descriptor, temporary = tempfile.mkstemp(prefix=".checkpoint-", suffix=".tmp", dir=run_dir)
     try:
         with os.fdopen(descriptor, "wb") as handle:
@@ -41,9 +44,9 @@ def save_checkpoint(run_dir: Path, payload: dict[str, Any]) -> Path:
     return path
 
 
-def load_checkpoint(run_dir: Path) -> dict[str, Any]:
-    """Read run_dir/checkpoint.pt, refusing missing, corrupt or foreign-format files."""
-    path = run_dir / CHECKPOINT_NAME
+def load_checkpoint(run_dir: Path, name: str = CHECKPOINT_NAME) -> dict[str, Any]:
+    """Read ``run_dir/name``, refusing missing, corrupt or foreign-format files."""
+    path = run_dir / name
     if not path.is_file():
         raise CheckpointError(f"no checkpoint at {path}: the run wrote none yet (or the folder is wrong)")
     try:

@@ -27,10 +27,12 @@ from pathlib import Path
 from typing import Any
 
 from pomsrl.agents.errors import AgentConfigError
+from pomsrl.agents.losses import CRITIC_LOSSES
 from pomsrl.agents.noise import NOISES
 from pomsrl.agents.replay import BUFFERS
-from pomsrl.agents.replay.robustness_score import REWARD_NORMS
+from pomsrl.agents.replay.robustness_score import SCORE_NORMS
 from pomsrl.agents.replay.rper import PRIORITY_READINGS
+from pomsrl.agents.shaping import SHAPINGS
 
 
 @dataclass(frozen=True)
@@ -47,17 +49,21 @@ class EnvConfig:
 
 @dataclass(frozen=True)
 class AgentConfig:
-    """DDPG networks, optimisation and exploration (defaults: RL-Zoo's DDPG for Pendulum-v1)."""
+    """DDPG networks, optimisation, stabilisers and exploration.
 
-    actor_hidden: tuple[int, ...] = (400, 300)
+    The stabilisers are off by default (plain DDPG, Lillicrap et al. 2016); the shipped
+    car-following config turns on those that measured best (docs/agents.md, "Learning").
+    """
+
+    actor_hidden: tuple[int, ...] = (64, 64)
     """Hidden layer sizes of the actor."""
-    critic_hidden: tuple[int, ...] = (400, 300)
+    critic_hidden: tuple[int, ...] = (64, 64)
     """Hidden layer sizes of the critic."""
-    actor_lr: float = 1e-3
+    actor_lr: float = 1e-4
     """Adam learning rate of the actor."""
     critic_lr: float = 1e-3
     """Adam learning rate of the critic."""
-    gamma: float = 0.98
+    gamma: float = 0.99
     """Discount factor."""
     tau: float = 0.005
     """Soft target update rate."""
@@ -65,6 +71,24 @@ class AgentConfig:
     """Minibatch size of one update."""
     history: int = 1
     """h, states stacked into one observation: 1 = plain MDP, 0 = the spec's horizon in steps + 1."""
+    reward_scale: float = 1.0
+    """The critic learns from reward * reward_scale (returns are reported unscaled)."""
+    critic_loss: str = "mse"
+    """Critic loss on the TD error: "mse" (the paper's eq. 13) or "huber" (robust to large errors)."""
+    huber_delta: float = 1.0
+    """Where the Huber loss turns from quadratic to linear (scaled reward units)."""
+    grad_clip: float = 0.0
+    """Largest global gradient norm of each network's update; 0 = no clipping."""
+    actor_reg: float = 0.0
+    """Weight of the mean squared pre-tanh actor output in the actor loss (keeps it off saturation)."""
+    target_noise: float = 0.0
+    """TD3 target policy smoothing: std of the noise on the target action; 0 = off."""
+    target_noise_clip: float = 0.5
+    """TD3: the target noise is clipped to [-clip, clip]."""
+    twin_critics: bool = False
+    """TD3 clipped double Q: two critics, the target takes their minimum."""
+    policy_delay: int = 1
+    """TD3: update the actor and the targets every k critic updates."""
     noise: str = "gaussian"
     """Exploration noise: "gaussian" or "ou"."""
     noise_std: float = 0.1
@@ -82,7 +106,7 @@ class ReplayConfig:
     kind: str = "uniform"
     """"uniform", "per" (Schaul et al. proportional) or "rper" (the paper's robustness ranks)."""
     capacity: int = 200_000
-    """Ring slots (about one per transition)."""
+    """Slots in all (about one per transition), split over the environments."""
     alpha: float = 0.6
     """Priority exponent of PER / RPER."""
     beta0: float = 0.4
@@ -97,36 +121,46 @@ class ReplayConfig:
     """RPER weight of the normalised reward."""
     k3: float = 1.0
     """RPER weight of the robustness rho."""
-    reward_norm: str = "zscore"
-    """RPER reward normalisation: "zscore" (coherent) or "printed"."""
+    score_norm: str = "zscore"
+    """RPER normalisation of the three terms: "zscore" (each term to unit spread) or "printed"."""
     priority: str = "rank"
     """RPER priority: "rank" (coherent, p = 1/rank) or "inverse-score" (printed, p = 1/score)."""
-    resort_every: int = 1000
-    """RPER: full re-sort and reward statistics refresh every K updates."""
+    resort_every: int = 100
+    """RPER: full re-sort and score statistics refresh every K updates."""
     score_floor: float = 1e-3
     """RPER inverse-score reading: scores below this are raised to it."""
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Training budget, schedule, checkpoints and evaluation."""
+    """Training budget, schedule (SB3-style), checkpoints and evaluation."""
 
     total_steps: int = 20_000
-    """Environment steps; whole episodes are run until at least this many."""
+    """Environment steps (transitions over all environments)."""
     learning_starts: int = 10_000
     """Steps of uniformly random actions before the first update."""
-    updates_per_step: int = 1
-    """Gradient updates per environment step once learning has started."""
-    checkpoint_every: int = 1
-    """Write a checkpoint every K finished episodes (and at the end)."""
+    n_envs: int = 1
+    """Environments stepped together in this process (a Gymnasium SyncVectorEnv)."""
+    train_freq: int = 1
+    """Vector steps (n_envs transitions each) between two rounds of updates."""
+    gradient_steps: int = 1
+    """Updates per round."""
+    checkpoint_every: int = 10_000
+    """Write a checkpoint every K environment steps (and at the end)."""
     eval_every: int = 0
-    """Evaluate every K episodes; 0 = only at the end."""
+    """Evaluate on the validation seeds every K environment steps and keep the best policy; 0 = only at the end."""
     eval_episodes: int = 10
     """Episodes per evaluation."""
+    validation_seed: int = 2_000_000
+    """Root seed of the periodic evaluations that choose the best policy."""
     eval_seed: int = 1_000_000
-    """Root seed of the evaluation episodes (independent of the training seed)."""
+    """Root seed of the held-out test episodes (``pomsrl evaluate``, the run's final report)."""
     progress: bool = True
     """Show a progress bar."""
+    torch_threads: int = 1
+    """Threads of torch's CPU kernels. The networks are small: one thread is fastest, and more
+    threads spin against the environment and other runs on a shared machine (measured: an
+    update of the 64x64 nets costs 2.7 ms with 1 thread, 34 ms with 2 under load)."""
     rho_key: str = "rho"
     """The info key carrying the monitor's robustness."""
     shield: str = ""
@@ -142,7 +176,11 @@ class RunConfig:
     seed: int = 0
     """Root seed of networks, noise, replay sampling and training episodes."""
     eta: float = 0.0
-    """Reward shaping weight: the agent learns from r + eta * rho."""
+    """Reward shaping weight: the agent learns from r + eta * shape(rho)."""
+    shaping: str = "tanh"
+    """How rho enters shaping and RPER (pomsrl.agents.shaping): "tanh" (bounded), "clip" or "raw"."""
+    rho_scale: float = 1.0
+    """Robustness that counts as large, in the spec's units: tanh(rho / scale), or the clip bound."""
     env: EnvConfig = field(default_factory=EnvConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)
     replay: ReplayConfig = field(default_factory=ReplayConfig)
@@ -201,8 +239,10 @@ _SECTIONS = {"env": EnvConfig, "agent": AgentConfig, "replay": ReplayConfig, "tr
 _CHOICES = {
     ("agent", "noise"): tuple(NOISES),
     ("replay", "kind"): tuple(BUFFERS),
-    ("replay", "reward_norm"): REWARD_NORMS,
+    ("replay", "score_norm"): SCORE_NORMS,
     ("replay", "priority"): PRIORITY_READINGS,
+    ("agent", "critic_loss"): CRITIC_LOSSES,
+    ("", "shaping"): tuple(SHAPINGS),
 }
 """Keys whose values are names from a lookup table (shields are checked when the env exists)."""
 
@@ -284,10 +324,26 @@ def _check_ranges(cfg: RunConfig) -> None:
         (a.batch_size >= 1, f"agent.batch_size must be >= 1, got {a.batch_size}"),
         (0 < a.tau <= 1, f"agent.tau must be in (0, 1], got {a.tau}"),
         (0 <= a.gamma <= 1, f"agent.gamma must be in [0, 1], got {a.gamma}"),
-        (r.capacity >= 2, f"replay.capacity must be >= 2, got {r.capacity}"),
-        (t.checkpoint_every >= 1, f"train.checkpoint_every must be >= 1 episode, got {t.checkpoint_every}"),
-        (t.updates_per_step >= 1, f"train.updates_per_step must be >= 1, got {t.updates_per_step}"),
+        (a.reward_scale > 0, f"agent.reward_scale must be > 0, got {a.reward_scale}"),
+        (a.huber_delta > 0, f"agent.huber_delta must be > 0, got {a.huber_delta}"),
+        (a.grad_clip >= 0, f"agent.grad_clip must be >= 0 (0 = off), got {a.grad_clip}"),
+        (a.actor_reg >= 0, f"agent.actor_reg must be >= 0, got {a.actor_reg}"),
+        (a.target_noise >= 0 and a.target_noise_clip >= 0, "agent.target_noise and target_noise_clip must be >= 0"),
+        (a.policy_delay >= 1, f"agent.policy_delay must be >= 1, got {a.policy_delay}"),
+        (cfg.rho_scale > 0, f"rho_scale must be > 0 (robustness units), got {cfg.rho_scale}"),
+        (r.capacity >= 2 * t.n_envs, f"replay.capacity must be >= 2 slots per environment, got {r.capacity}"),
+        (t.n_envs >= 1, f"train.n_envs must be >= 1, got {t.n_envs}"),
+        (t.train_freq >= 1, f"train.train_freq must be >= 1 vector step, got {t.train_freq}"),
+        (t.gradient_steps >= 1, f"train.gradient_steps must be >= 1, got {t.gradient_steps}"),
+        (t.checkpoint_every >= 1, f"train.checkpoint_every must be >= 1 step, got {t.checkpoint_every}"),
+        (t.eval_every >= 0, f"train.eval_every must be >= 0 steps (0 = only at the end), got {t.eval_every}"),
+        (t.eval_episodes >= 1, f"train.eval_episodes must be >= 1, got {t.eval_episodes}"),
         (t.total_steps >= 1, f"train.total_steps must be >= 1, got {t.total_steps}"),
+        (t.torch_threads >= 1, f"train.torch_threads must be >= 1, got {t.torch_threads}"),
+        (
+            r.priority != "inverse-score" or r.score_norm == "printed",
+            'replay.priority = "inverse-score" is the printed reading: pair it with score_norm = "printed"',
+        ),
     ]
     for ok, message in rules:
         if not ok:

@@ -1,9 +1,12 @@
-"""DDPG (Lillicrap et al. 2016): one update, readable top to bottom.
+"""DDPG (Lillicrap et al. 2016) with TD3's stabilisers as options, one update read top to bottom.
 
 The agent works in the normalised action space [-1, 1]; the training loop scales actions to
 the environment's bounds. Importance-sampling weights from prioritised buffers scale the
-critic's squared TD errors (uniform replay passes weights of 1); the TD errors go back to the
-buffer as new priorities.
+critic's per-sample losses (uniform replay passes weights of 1); the TD errors go back to the
+buffer as new priorities. With every option off this is the paper's DDPG (eqs. 12-15); the
+options are TD3's (Fujimoto et al. 2018: twin critics, target policy smoothing, delayed actor
+updates), a robust critic loss, gradient clipping, a penalty on the actor's pre-tanh output,
+and reward scaling for the critic.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import numpy as np
 import torch
 
 from pomsrl.agents.config import AgentConfig
+from pomsrl.agents.losses import CRITIC_LOSSES
 from pomsrl.agents.networks import Actor, Critic, soft_update
 from pomsrl.agents.replay import ReplaySample
 
@@ -23,72 +27,100 @@ class UpdateResult(NamedTuple):
     """What one update reports (losses as 0-d tensors, so reading them is the caller's choice)."""
 
     critic_loss: torch.Tensor
-    actor_loss: torch.Tensor
-    td_errors: np.ndarray  # (B,) Q(s, a) - y, for the buffer's priorities
+    actor_loss: torch.Tensor | None  # None on updates without an actor step (policy_delay > 1)
+    td_errors: np.ndarray  # (B,) Q(s, a) - y of the first critic, for the buffer's priorities
 
 
 class DDPG:
-    """Actor, critic, their target copies and Adam optimisers.
+    """Actor, critic(s), their target copies and Adam optimisers.
 
     :param obs_dim: length of the (stacked) observation vector.
     :param action_dim: length of the action vector.
-    :param cfg: network sizes, learning rates, gamma, tau.
+    :param cfg: network sizes, learning rates, gamma, tau and the stabilisers.
     """
 
     def __init__(self, obs_dim: int, action_dim: int, cfg: AgentConfig) -> None:
         self.cfg = cfg
         self.actor = Actor(obs_dim, action_dim, cfg.actor_hidden)
-        self.critic = Critic(obs_dim, action_dim, cfg.critic_hidden)
+        self.critics = torch.nn.ModuleList(
+            Critic(obs_dim, action_dim, cfg.critic_hidden) for _ in range(2 if cfg.twin_critics else 1)
+        )
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
-        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.critic_targets = copy.deepcopy(self.critics).requires_grad_(False)
         self.actor_parameters = list(self.actor.parameters())
+        self.critic_parameters = list(self.critics.parameters())
         # fused: one kernel per optimiser step instead of ~5 per tensor (same Adam, ~3x cheaper).
         self.actor_optimizer = torch.optim.Adam(self.actor_parameters, lr=cfg.actor_lr, fused=True)
-        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
+        self.critic_optimizer = torch.optim.Adam(self.critic_parameters, lr=cfg.critic_lr, fused=True)
+        self.loss = CRITIC_LOSSES[cfg.critic_loss]
+        self.updates = 0
 
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """mu(s^h) for one observation, in [-1, 1] (no exploration noise)."""
-        return self.actor(torch.from_numpy(obs).unsqueeze(0))[0].numpy()
+        """mu(s^h) in [-1, 1] for one observation (1-d) or a batch (2-d), no exploration noise."""
+        batch = torch.from_numpy(np.asarray(obs, dtype=np.float32))
+        if batch.ndim == 1:
+            return self.actor(batch.unsqueeze(0))[0].numpy()
+        return self.actor(batch).numpy()
 
     def update(self, batch: ReplaySample) -> UpdateResult:
-        """One gradient step of critic and actor, then the soft target update."""
+        """One gradient step of the critic(s), every ``policy_delay`` one of the actor and targets."""
+        cfg = self.cfg
         obs = torch.from_numpy(batch.observations)
         actions = torch.from_numpy(batch.actions)
-        rewards = torch.from_numpy(batch.rewards)
+        rewards = torch.from_numpy(batch.rewards) * cfg.reward_scale
         next_obs = torch.from_numpy(batch.next_observations)
         not_done = 1.0 - torch.from_numpy(batch.terminated)
         weights = torch.from_numpy(batch.weights)
 
-        # Critic: regress Q(s, a) on y = r + gamma (1 - terminated) Q'(s', mu'(s')).
+        # Critic: regress Q(s, a) on y = r + gamma (1 - terminated) Q'(s', mu'(s') [+ clipped noise]).
         with torch.no_grad():
-            target_q = self.critic_target(next_obs, self.actor_target(next_obs))
-            y = rewards + self.cfg.gamma * not_done * target_q
-        td_errors = self.critic(obs, actions) - y
-        critic_loss = (weights * td_errors.square()).mean()
+            next_actions = self.actor_target(next_obs)
+            if cfg.target_noise > 0:
+                noise = (torch.randn_like(next_actions) * cfg.target_noise).clamp(
+                    -cfg.target_noise_clip, cfg.target_noise_clip
+                )
+                next_actions = (next_actions + noise).clamp(-1.0, 1.0)
+            target_q = self.critic_targets[0](next_obs, next_actions)
+            for target in self.critic_targets[1:]:
+                target_q = torch.minimum(target_q, target(next_obs, next_actions))
+            y = rewards + cfg.gamma * not_done * target_q
+        td_errors = [critic(obs, actions) - y for critic in self.critics]
+        critic_loss = torch.stack([(weights * self.loss(td, cfg.huber_delta)).mean() for td in td_errors]).sum()
         self.critic_optimizer.zero_grad(set_to_none=True)
         critic_loss.backward()
+        if cfg.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(self.critic_parameters, cfg.grad_clip, foreach=True)
         self.critic_optimizer.step()
+        self.updates += 1
 
-        # Actor: ascend Q(s, mu(s)). Gradients flow through the critic but only the actor's are
-        # needed: backward(inputs=...) skips the critic's weight gradients (~15% of the step).
-        actor_loss = -self.critic(obs, self.actor(obs)).mean()
-        self.actor_optimizer.zero_grad(set_to_none=True)
-        actor_loss.backward(inputs=self.actor_parameters)
-        self.actor_optimizer.step()
+        actor_loss: torch.Tensor | None = None
+        if self.updates % cfg.policy_delay == 0:
+            # Actor: ascend Q(s, mu(s)). Gradients flow through the critic but only the actor's are
+            # needed: backward(inputs=...) skips the critic's weight gradients (~15% of the step).
+            pre_tanh = self.actor.pre_activation(obs)
+            actor_loss = -self.critics[0](obs, torch.tanh(pre_tanh)).mean()
+            if cfg.actor_reg > 0:
+                actor_loss = actor_loss + cfg.actor_reg * pre_tanh.square().mean()
+            self.actor_optimizer.zero_grad(set_to_none=True)
+            actor_loss.backward(inputs=self.actor_parameters)
+            if cfg.grad_clip > 0:
+                torch.nn.utils.clip_grad_norm_(self.actor_parameters, cfg.grad_clip, foreach=True)
+            self.actor_optimizer.step()
+            # Targets trail the online networks: theta' <- tau theta + (1 - tau) theta'.
+            soft_update(self.actor_target, self.actor, cfg.tau)
+            soft_update(self.critic_targets, self.critics, cfg.tau)
+        return UpdateResult(
+            critic_loss.detach(), None if actor_loss is None else actor_loss.detach(), td_errors[0].detach().numpy()
+        )
 
-        # Targets trail the online networks: theta' <- tau theta + (1 - tau) theta'.
-        soft_update(self.actor_target, self.actor, self.cfg.tau)
-        soft_update(self.critic_target, self.critic, self.cfg.tau)
-        return UpdateResult(critic_loss.detach(), actor_loss.detach(), td_errors.detach().numpy())
+    _PARTS = ("actor", "critics", "actor_target", "critic_targets", "actor_optimizer", "critic_optimizer")
 
     def state_dict(self) -> dict[str, Any]:
-        """Networks, targets and optimisers (everything an exact resume needs)."""
-        return {
-            name: getattr(self, name).state_dict()
-            for name in ("actor", "critic", "actor_target", "critic_target", "actor_optimizer", "critic_optimizer")
-        }
+        """Networks, targets, optimisers and the update count (everything an exact resume needs)."""
+        return {**{name: getattr(self, name).state_dict() for name in self._PARTS}, "updates": self.updates}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        for name, value in state.items():
-            getattr(self, name).load_state_dict(value)
+        for name in self._PARTS:
+            getattr(self, name).load_state_dict(state[name])
+        self.updates = int(state["updates"])

@@ -1,5 +1,12 @@
 """Per-episode statistics shared by training and evaluation, and reading rho from ``info``.
 
+Why an episode ended is recorded as one outcome: the name of the environment's termination
+condition when it reports one (``info["terminated_by"]``: the car-following env says
+``collision_front``, ``collision_rear`` or ``off_road``), ``fmu_error`` / ``monitor_error``
+for a failed step, ``terminated`` for an environment that names no reason, and
+``time_limit`` for a truncation. Collisions are the outcomes starting with ``collision``;
+leaving the road is counted apart.
+
 Robustness arrives as ``info[rho_key]`` each step when a monitor is attached. When the key is
 absent (e.g. Pendulum), a run that needs it (eta != 0, or RPER with k3 != 0) stops with a clear
 error at the first step; a run that does not need it stores rho = 0 and reports no robustness.
@@ -33,6 +40,26 @@ def read_rho(info: Mapping[str, Any], key: str, required: bool, env_id: str) -> 
     return rho if math.isfinite(rho) else None
 
 
+TIME_LIMIT = "time_limit"
+OUTCOMES = ("collision", "off_road", TIME_LIMIT)
+"""The outcome groups the metrics count (``collision`` stands for every ``collision_*``)."""
+
+
+def outcome(info: Mapping[str, Any], terminated: bool, truncated: bool) -> str | None:
+    """Why the episode ended on this step, or None while it goes on."""
+    for key in ("fmu_error", "monitor_error"):
+        if info.get(key):
+            return key
+    if terminated:
+        return str(info.get("terminated_by") or "terminated")
+    return TIME_LIMIT if truncated else None
+
+
+def outcome_group(ended_by: str) -> str:
+    """The counted group of an outcome: collision, off_road, time_limit, or the outcome itself."""
+    return "collision" if ended_by.startswith("collision") else ended_by
+
+
 @dataclass
 class EpisodeStats:
     """Accumulates one episode; ``row()`` gives the metrics row."""
@@ -43,28 +70,38 @@ class EpisodeStats:
     rho_sum: float = 0.0
     rho_steps: int = 0
     violations: int = 0
-    collisions: int = 0
     shield_interventions: int = 0
+    ended_by: str = ""
 
-    def record(self, reward: float, rho: float | None, info: Mapping[str, Any], intervened: bool) -> None:
+    def record(self, reward: float, rho: float | None, intervened: bool, ended_by: str | None) -> None:
         self.episode_return += float(reward)
         self.length += 1
         if rho is not None:
             self.rho_sum += rho
             self.rho_steps += 1
             self.violations += rho < 0
-        self.collisions += bool(info.get("collision", False))
         self.shield_interventions += intervened
+        if ended_by is not None:
+            self.ended_by = ended_by
 
     def row(self) -> dict[str, Any]:
         rho_mean = self.rho_sum / self.rho_steps if self.rho_steps else math.nan
         violation_rate = self.violations / self.rho_steps if self.rho_steps else math.nan
+        group = outcome_group(self.ended_by)
         return {
             "episode": self.episode,
             "return": self.episode_return,
             "length": self.length,
             "rho_mean": rho_mean,
             "violation_rate": violation_rate,
-            "collisions": self.collisions,
+            "ended_by": self.ended_by,
+            **{name: int(group == name) for name in OUTCOMES},
             "shield_interventions": self.shield_interventions,
         }
+
+    def state(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+    @classmethod
+    def from_state(cls, state: Mapping[str, Any]) -> EpisodeStats:
+        return cls(**state)

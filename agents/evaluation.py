@@ -1,24 +1,33 @@
-"""Evaluation: the deterministic policy on fixed evaluation seeds, separate from training seeds."""
+"""Evaluation: a deterministic policy on fixed seeds, several environments side by side.
+
+Episode j always resets with ``eval_episode_seed(root, j)``, so every evaluation of a run (and
+of different runs, and of the baselines) sees the same start states. The environments take
+the episodes in order and the policy acts on all running ones at once (one batched forward
+pass per step); which environment runs which episode does not change its result.
+"""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from pomsrl.agents.episode import EpisodeStats, read_rho
-from pomsrl.agents.gym_setup import ActionScaler
+from pomsrl.agents.episode import OUTCOMES, EpisodeStats, outcome, read_rho
+from pomsrl.agents.gym_setup import ActionScaler, boxes
 from pomsrl.agents.history import RollingHistory
 from pomsrl.agents.seeding import eval_episode_seed
 from pomsrl.agents.shield import Shield, shielded
 
+Policy = Callable[[np.ndarray], np.ndarray]
+"""Normalised actions (k, action_dim) for stacked observations (k, h * state_dim)."""
+
 
 def evaluate_policy(
-    env: gym.Env,
-    policy: Callable[[np.ndarray], np.ndarray],
+    envs: Sequence[gym.Env],
+    policy: Policy,
     *,
     history: int,
     episodes: int,
@@ -27,40 +36,58 @@ def evaluate_policy(
     shield: Shield | None = None,
     trajectories: list[dict[str, np.ndarray]] | None = None,
 ) -> list[dict[str, Any]]:
-    """Run ``episodes`` episodes of ``policy`` (normalised actions) and return one row per episode.
+    """Run ``episodes`` episodes of ``policy`` and return one metrics row per episode, in order.
 
-    Episode j always resets with ``eval_episode_seed(eval_seed, j)``, so every evaluation of a
-    run (and of different runs) sees the same start states. If ``trajectories`` is a list, one
-    dict per episode with per-step ``reward``, ``rho`` (NaN where absent) and ``action`` (as
-    executed, normalised) is appended to it, for plots.
+    If ``trajectories`` is a list, one dict per episode (in episode order) with per-step
+    ``reward``, ``rho`` (NaN where absent) and ``action`` (as executed, normalised) is
+    appended to it, for plots.
     """
-    scaler = ActionScaler(env.action_space)
-    rolling = RollingHistory(env.observation_space.shape, history)
-    env_id = env.spec.id if env.spec else type(env).__name__
-    rows = []
-    for j in range(episodes):
-        state, _ = env.reset(seed=eval_episode_seed(eval_seed, j))
-        obs = rolling.reset(state)
-        stats = EpisodeStats(episode=j)
-        steps: list[tuple[float, float, np.ndarray]] = []
-        while True:
-            action, intervened = shielded(shield, obs, policy(obs))
-            state, reward, terminated, truncated, info = env.step(scaler.to_env(action))
+    first = envs[0]
+    observation_space, action_space = boxes(first)
+    scaler = ActionScaler(action_space)
+    rolling = RollingHistory(observation_space.shape, history, len(envs))
+    env_id = first.spec.id if first.spec else type(first.unwrapped).__name__
+    stats: dict[int, EpisodeStats] = {}
+    steps: dict[int, list[tuple[float, float, np.ndarray]]] = {}
+    running: dict[int, int] = {}  # environment -> episode
+    next_episode = 0
+
+    def start(env: int) -> None:
+        nonlocal next_episode
+        state, _ = envs[env].reset(seed=eval_episode_seed(eval_seed, next_episode))
+        rolling.reset(env, state)
+        running[env] = next_episode
+        stats[next_episode], steps[next_episode] = EpisodeStats(episode=next_episode), []
+        next_episode += 1
+
+    for env in range(min(len(envs), episodes)):
+        start(env)
+    while running:
+        active = np.array(sorted(running))
+        observations = rolling.stacked()[active]
+        proposals = np.clip(policy(observations), -1.0, 1.0).astype(np.float32)
+        for row, env in enumerate(active.tolist()):
+            episode = running[env]
+            action, intervened = shielded(shield, observations[row], proposals[row])
+            state, reward, terminated, truncated, info = envs[env].step(scaler.to_env(action))
             rho = read_rho(info, rho_key, False, env_id)
-            stats.record(reward, rho, info, intervened)
-            steps.append((float(reward), math.nan if rho is None else rho, action))
-            obs = rolling.push(state)
-            if terminated or truncated:
-                break
-        rows.append(stats.row())
-        if trajectories is not None:
-            rewards, rhos, actions = zip(*steps)
+            ended_by = outcome(info, terminated, truncated)
+            stats[episode].record(float(reward), rho, intervened, ended_by)
+            steps[episode].append((float(reward), math.nan if rho is None else rho, action))
+            rolling.push(state[None], np.array([env]))
+            if ended_by is not None:
+                del running[env]
+                if next_episode < episodes:
+                    start(env)
+    if trajectories is not None:
+        for episode in range(episodes):
+            rewards, rhos, actions = zip(*steps[episode])
             trajectories.append({"reward": np.array(rewards), "rho": np.array(rhos), "action": np.array(actions)})
-    return rows
+    return [stats[episode].row() for episode in range(episodes)]
 
 
 def summarise(rows: list[dict[str, Any]]) -> dict[str, float]:
-    """Mean and std of returns and the means of the other per-episode numbers."""
+    """Mean and std of returns, the means of the per-step rates, and the outcome counts."""
     returns = np.array([row["return"] for row in rows])
 
     def mean(key: str) -> float:
@@ -72,7 +99,8 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, float]:
         "return_std": float(returns.std()),
         "rho_mean": mean("rho_mean"),
         "violation_rate": mean("violation_rate"),
-        "collisions": float(sum(row["collisions"] for row in rows)),
+        **{f"{name}s" if name == "collision" else name: float(sum(row[name] for row in rows)) for name in OUTCOMES},
+        "failures": float(sum(not any(row[name] for name in OUTCOMES) for row in rows)),
         "shield_interventions": float(sum(row["shield_interventions"] for row in rows)),
         "episodes": float(len(rows)),
     }

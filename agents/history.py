@@ -57,32 +57,40 @@ def history_positions(end: np.ndarray, first: np.ndarray, h: int) -> np.ndarray:
 
 
 class RollingHistory:
-    """The acting path's small ring of the last h states of the current episode.
+    """The acting path's small rings of the last h states of each environment's current episode.
 
     :param state_shape: shape of one state as the environment returns it.
-    :param h: history length; the stacked observation has shape (h * prod(state_shape),).
+    :param h: history length; a stacked observation has shape (h * prod(state_shape),).
+    :param n: environments (rows); each starts its episodes on its own.
     """
 
-    def __init__(self, state_shape: tuple[int, ...], h: int) -> None:
-        self.h = h
-        self._ring = np.zeros((h, *state_shape), dtype=np.float32)
-        self._end = -1
-        self._first = 0
+    def __init__(self, state_shape: tuple[int, ...], h: int, n: int = 1) -> None:
+        self.h, self.n = h, n
+        self._ring = np.zeros((n, h, *state_shape), dtype=np.float32)
+        self._end = np.full(n, -1, dtype=np.int64)
+        self._first = np.zeros(n, dtype=np.int64)
 
-    def reset(self, state: np.ndarray) -> np.ndarray:
-        """Start a new episode at ``state``; returns the padded stack s^h_0."""
-        self._end += 1
-        self._first = self._end
-        return self.push(state, advance=False)
+    def reset(self, env: int, state: np.ndarray) -> None:
+        """Start a new episode of environment ``env`` at ``state`` (its stack is s^h_0 = (s_0, ..., s_0))."""
+        self._end[env] += 1
+        self._first[env] = self._end[env]
+        self._ring[env, self._end[env] % self.h] = state
 
-    def push(self, state: np.ndarray, advance: bool = True) -> np.ndarray:
-        """Append the next state of the episode; returns the stack ending at it (flattened)."""
-        if advance:
-            self._end += 1
-        self._ring[self._end % self.h] = state
-        return self.stacked()
+    def push(self, states: np.ndarray, envs: np.ndarray | None = None) -> None:
+        """Append the next state of each environment in ``envs`` (default: all, one row each)."""
+        rows = np.arange(self.n) if envs is None else np.asarray(envs)
+        self._end[rows] += 1
+        self._ring[rows, self._end[rows] % self.h] = states
 
     def stacked(self) -> np.ndarray:
-        """The current stack, oldest state first, flattened to one vector."""
-        positions = history_positions(np.array([self._end]), np.array([self._first]), self.h)[0]
-        return self._ring[positions % self.h].reshape(-1)
+        """The current stacks, one row per environment, oldest state first, flattened: (n, h * d)."""
+        positions = history_positions(self._end, self._first, self.h) % self.h
+        return self._ring[np.arange(self.n)[:, None], positions].reshape(self.n, -1)
+
+    def state(self) -> dict[str, np.ndarray]:
+        return {"ring": self._ring.copy(), "end": self._end.copy(), "first": self._first.copy()}
+
+    def load(self, state: dict[str, np.ndarray]) -> None:
+        self._ring[:] = state["ring"]
+        self._end[:] = state["end"]
+        self._first[:] = state["first"]

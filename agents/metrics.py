@@ -1,10 +1,11 @@
 """One writer for metrics: JSONL (every row), CSV per kind, TensorBoard scalars.
 
-Every row has an "episode" key: the 0-based index of the training episode it belongs to (or,
-for an evaluation, of the last training episode before it). After a resume from a checkpoint
-taken after E episodes, rows of episodes >= E written by the killed process are dropped first
-(files rewritten, TensorBoard events purged from the checkpoint's step), so every episode appears
-exactly once.
+Kinds: ``train`` (one row per finished training episode), ``eval`` (each periodic evaluation
+on the validation seeds) and ``test`` (the held-out evaluation of the chosen policy at the end).
+Every row has a "step" key: the environment steps done when it was written. After a resume
+from a checkpoint taken at step S, rows written after S by the killed process are dropped
+first (files rewritten, TensorBoard events purged from S), so every episode appears exactly
+once.
 """
 
 from __future__ import annotations
@@ -15,18 +16,18 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-KINDS = ("train", "eval")
+KINDS = ("train", "eval", "test")
 
 
 class MetricsLog:
     """Append-only metrics of one run folder.
 
     :param run_dir: the run folder.
-    :param keep_until: on resume, the checkpoint's (episode count, step): rows of episodes at
-        or after that count and TensorBoard events after that step are removed; None for a fresh run.
+    :param keep_until: on resume, the checkpoint's step: rows and TensorBoard events written
+        after it are removed; None for a fresh run.
     """
 
-    def __init__(self, run_dir: Path, keep_until: tuple[int, int] | None = None) -> None:
+    def __init__(self, run_dir: Path, keep_until: int | None = None) -> None:
         from torch.utils.tensorboard import SummaryWriter
 
         self.jsonl_path = run_dir / "metrics.jsonl"
@@ -34,7 +35,7 @@ class MetricsLog:
         rows: list[dict[str, Any]] = []
         if keep_until is not None and self.jsonl_path.exists():
             rows = [json.loads(line) for line in self.jsonl_path.read_text().splitlines() if line.strip()]
-            rows = [row for row in rows if row["episode"] < keep_until[0]]
+            rows = [row for row in rows if row["step"] <= keep_until]
         self.jsonl_path.write_text("".join(json.dumps(row) + "\n" for row in rows))
         for kind, path in self.csv_paths.items():
             kept = [{k: v for k, v in row.items() if k != "kind"} for row in rows if row["kind"] == kind]
@@ -43,11 +44,11 @@ class MetricsLog:
                     writer = csv.DictWriter(handle, fieldnames=list(kept[0]))
                     writer.writeheader()
                     writer.writerows(kept)
-        purge = None if keep_until is None else keep_until[1] + 1
+        purge = None if keep_until is None else keep_until + 1
         self.tensorboard = SummaryWriter(str(run_dir / "tensorboard"), purge_step=purge)
 
     def write(self, kind: str, step: int, row: Mapping[str, Any]) -> None:
-        """Record one row (must contain "episode") under ``kind`` ("train" or "eval")."""
+        """Record one row (must contain "step") under ``kind`` (one of :data:`KINDS`)."""
         with self.jsonl_path.open("a") as handle:
             handle.write(json.dumps({"kind": kind, **row}) + "\n")
         path = self.csv_paths[kind]
@@ -58,7 +59,7 @@ class MetricsLog:
                 writer.writeheader()
             writer.writerow(dict(row))
         for key, value in row.items():
-            if isinstance(value, int | float) and not isinstance(value, bool) and key != "episode":
+            if isinstance(value, int | float) and not isinstance(value, bool) and key not in ("episode", "step"):
                 self.tensorboard.add_scalar(f"{kind}/{key}", value, step)
 
     def flush(self) -> None:

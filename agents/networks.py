@@ -8,15 +8,13 @@ import torch
 from torch import nn
 
 
-def mlp(sizes: Sequence[int], out_activation: nn.Module | None = None) -> nn.Sequential:
-    """Linear layers with ReLU between them and an optional activation at the end."""
+def mlp(sizes: Sequence[int]) -> nn.Sequential:
+    """Linear layers with ReLU between them."""
     layers: list[nn.Module] = []
     for i, (fan_in, fan_out) in enumerate(zip(sizes[:-1], sizes[1:])):
         layers.append(nn.Linear(fan_in, fan_out))
         if i < len(sizes) - 2:
             layers.append(nn.ReLU())
-    if out_activation is not None:
-        layers.append(out_activation)
     return nn.Sequential(*layers)
 
 
@@ -25,10 +23,14 @@ class Actor(nn.Module):
 
     def __init__(self, obs_dim: int, action_dim: int, hidden: Sequence[int]) -> None:
         super().__init__()
-        self.net = mlp([obs_dim, *hidden, action_dim], nn.Tanh())
+        self.net = mlp([obs_dim, *hidden, action_dim])
+
+    def pre_activation(self, obs: torch.Tensor) -> torch.Tensor:
+        """The output before tanh (regularised to keep the actor off saturation)."""
+        return self.net(obs)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.net(obs)
+        return torch.tanh(self.net(obs))
 
 
 class Critic(nn.Module):

@@ -1,6 +1,9 @@
 """Exploration noise added to the actor's action in the normalised action space [-1, 1].
 
-Each noise owns a numpy generator so its draws are reproducible and checkpointable.
+One noise object serves all ``n`` environments of a vector env: each call returns an
+``(n, action_dim)`` array, and a correlated noise keeps one state per environment, reset
+when that environment starts an episode. Each noise owns a numpy generator so its draws are
+reproducible and checkpointable.
 """
 
 from __future__ import annotations
@@ -16,19 +19,20 @@ from pomsrl.agents.errors import AgentConfigError
 class ActionNoise(ABC):
     """A source of exploration noise, one vector per call; ``reset`` at episode starts."""
 
-    def __init__(self, action_dim: int, sigma: float, seed: int) -> None:
+    def __init__(self, action_dim: int, sigma: float, seed: int, n: int = 1) -> None:
         if sigma < 0:
             raise AgentConfigError(f"noise standard deviation must be >= 0, got {sigma}")
         self.action_dim = action_dim
         self.sigma = sigma
+        self.n = n
         self.rng = np.random.default_rng(seed)
 
     @abstractmethod
     def __call__(self) -> np.ndarray:
-        """The next noise vector (float32, shape (action_dim,))."""
+        """The next noise, one row per environment (float32, shape (n, action_dim))."""
 
-    def reset(self) -> None:  # noqa: B027 (deliberate no-op hook: uncorrelated noise has nothing to forget)
-        """Forget temporal correlation (no-op for uncorrelated noise)."""
+    def reset(self, env: int) -> None:  # noqa: B027 - a no-op hook: uncorrelated noise has nothing to forget
+        """Forget the temporal correlation of environment ``env`` (its new episode)."""
 
     def state_dict(self) -> dict[str, Any]:
         return {"rng": self.rng.bit_generator.state}
@@ -41,7 +45,7 @@ class GaussianNoise(ActionNoise):
     """Independent N(0, sigma^2) per step (RL-Zoo's "normal" noise)."""
 
     def __call__(self) -> np.ndarray:
-        return (self.sigma * self.rng.standard_normal(self.action_dim)).astype(np.float32)
+        return (self.sigma * self.rng.standard_normal((self.n, self.action_dim))).astype(np.float32)
 
     def __repr__(self) -> str:
         return f"GaussianNoise(sigma={self.sigma})"
@@ -51,18 +55,20 @@ class OrnsteinUhlenbeckNoise(ActionNoise):
     """Temporally correlated noise of the DDPG paper (Lillicrap et al. 2016):
     x <- x + theta (0 - x) dt + sigma sqrt(dt) N(0, 1), starting from 0 each episode."""
 
-    def __init__(self, action_dim: int, sigma: float, seed: int, theta: float = 0.15, dt: float = 1e-2) -> None:
-        super().__init__(action_dim, sigma, seed)
+    def __init__(
+        self, action_dim: int, sigma: float, seed: int, n: int = 1, theta: float = 0.15, dt: float = 1e-2
+    ) -> None:
+        super().__init__(action_dim, sigma, seed, n)
         self.theta, self.dt = theta, dt
-        self.x = np.zeros(action_dim)
+        self.x = np.zeros((n, action_dim))
 
     def __call__(self) -> np.ndarray:
-        noise = self.rng.standard_normal(self.action_dim)
+        noise = self.rng.standard_normal((self.n, self.action_dim))
         self.x = self.x - self.theta * self.x * self.dt + self.sigma * np.sqrt(self.dt) * noise
         return self.x.astype(np.float32)
 
-    def reset(self) -> None:
-        self.x = np.zeros(self.action_dim)
+    def reset(self, env: int) -> None:
+        self.x[env] = 0.0
 
     def state_dict(self) -> dict[str, Any]:
         return {**super().state_dict(), "x": self.x.copy()}

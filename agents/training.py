@@ -1,13 +1,20 @@
-"""The training loop: episodes of acting, storing and updating, with checkpoints and resume.
+"""The training loop: several environments act, every transition is stored, updates run on a schedule.
+
+One *vector step* steps the ``train.n_envs`` environments of a Gymnasium ``SyncVectorEnv``
+once each (n transitions); every ``train_freq`` vector steps the agent makes
+``gradient_steps`` updates (SB3's schedule). Each finished environment starts the next
+training episode at once, with the seed of that episode (``train_episode_seed(seed, i)``), so
+every episode is reproducible from the run seed. Every ``eval_every`` steps the deterministic
+policy is evaluated on the validation seeds and the best one is kept (``best.pt``); at the end
+the best policy is evaluated on the held-out test seeds.
 
 A run folder holds ``config.toml`` (the resolved configuration), ``checkpoint.pt`` (written
-atomically every ``train.checkpoint_every`` episodes and at the end), ``metrics.jsonl``,
-``train.csv``, ``eval.csv`` and ``tensorboard/``. Checkpoints are taken between episodes, so
-``resume(run_dir)`` after a kill -9 loses at most the episodes since the last checkpoint (just
-the one in progress with checkpoint_every = 1, the default) and then continues exactly as the
-uninterrupted run would have: networks, optimisers, replay (with priorities), noise, every
-random generator and the counters are restored, and episode i always resets the environment
-with the seed derived from (seed, i).
+atomically every ``checkpoint_every`` steps and at the end), ``best.pt``, ``metrics.jsonl``,
+``train.csv``, ``eval.csv``, ``test.csv`` and ``tensorboard/``. ``resume(run_dir)`` after a
+kill -9 continues exactly as the uninterrupted run would have: networks, optimisers, replay
+(with priorities), noise, every random generator and the counters are restored, and the
+episodes that were running are replayed to the same state from their seeds and the actions
+taken (the environments are deterministic given both; a mismatch is refused).
 """
 
 from __future__ import annotations
@@ -16,20 +23,27 @@ import logging
 import math
 import time
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import tomli_w
+import torch
 
-from pomsrl.agents.checkpoint import CHECKPOINT_NAME, check_compatible, load_checkpoint, save_checkpoint
+from pomsrl.agents.checkpoint import (
+    BEST_NAME,
+    CHECKPOINT_NAME,
+    check_compatible,
+    load_checkpoint,
+    save_checkpoint,
+)
 from pomsrl.agents.config import RunConfig, config_from_dict, config_to_dict
 from pomsrl.agents.ddpg import DDPG
-from pomsrl.agents.episode import EpisodeStats, read_rho
+from pomsrl.agents.episode import OUTCOMES, EpisodeStats, outcome, read_rho
 from pomsrl.agents.errors import AgentConfigError, CheckpointError, TrainingDivergedError
 from pomsrl.agents.evaluation import evaluate_policy, summarise
-from pomsrl.agents.gym_setup import ActionScaler, make_env
+from pomsrl.agents.gym_setup import ActionScaler, boxes, make_env, make_vector_env
 from pomsrl.agents.history import RollingHistory, resolve_history
 from pomsrl.agents.metrics import MetricsLog
 from pomsrl.agents.noise import NOISES
@@ -41,27 +55,59 @@ from pomsrl.agents.seeding import (
     set_random_seed,
     train_episode_seed,
 )
+from pomsrl.agents.shaping import robustness_term
 from pomsrl.agents.shield import Shield, make_shield, shielded
 
 log = logging.getLogger(__name__)
 
 CONFIG_NAME = "config.toml"
+_INFO_KEYS = ("terminated_by", "fmu_error", "monitor_error")
 
 
 @dataclass
 class TrainResult:
-    """Where a run ended and how its last evaluation went."""
+    """Where a run ended, its chosen policy's validation and its held-out test evaluation."""
 
     run_dir: Path
     episodes: int
     steps: int
     updates: int
     shield_interventions: int
+    validation: dict[str, float]
     evaluation: dict[str, float]
+    wall_s: float
+
+
+@dataclass
+class RunningEpisode:
+    """The episode one environment is in: enough to replay it after a resume."""
+
+    episode: int
+    seed: int
+    stats: EpisodeStats
+    actions: list[np.ndarray] = field(default_factory=list)
+    """Executed normalised actions so far (replayed from the seed on resume)."""
+
+    def state(self) -> dict[str, Any]:
+        return {
+            "episode": self.episode,
+            "seed": self.seed,
+            "stats": self.stats.state(),
+            "actions": np.array(self.actions, dtype=np.float32),
+        }
+
+    @classmethod
+    def from_state(cls, state: dict[str, Any]) -> RunningEpisode:
+        return cls(
+            int(state["episode"]),
+            int(state["seed"]),
+            EpisodeStats.from_state(state["stats"]),
+            list(np.asarray(state["actions"], dtype=np.float32)),
+        )
 
 
 class Trainer:
-    """Everything of one run: env, agent, buffer, noise, generators and counters.
+    """Everything of one run: environments, agent, buffer, noise, generators and counters.
 
     :param cfg: the resolved configuration.
     :param run_dir: the run folder (must exist).
@@ -72,31 +118,52 @@ class Trainer:
         self.cfg = cfg
         self.run_dir = run_dir
         set_random_seed(cfg.seed)
-        self.env = make_env(cfg.env)
-        self.shield = shield or make_shield(cfg.train.shield, self.env)
+        train = cfg.train
+        torch.set_num_threads(train.torch_threads)
+        self.n = train.n_envs
+        self.envs = make_vector_env(cfg.env, self.n)
+        single = self.envs.envs[0]
+        try:
+            self.shield = shield or make_shield(train.shield, single)
+            self.history = resolve_history(cfg.agent.history, single)
+        except BaseException:
+            self.envs.close()
+            raise
         self.env_id = cfg.env.id
-        self.history = resolve_history(cfg.agent.history, self.env)
-        state_shape = self.env.observation_space.shape
-        action_dim = int(np.prod(self.env.action_space.shape))
-        h = self.history
-        self.obs_dim = h * int(np.prod(state_shape))
-        self.action_dim = action_dim
-        self.scaler = ActionScaler(self.env.action_space)
-        self.rolling = RollingHistory(state_shape, h)
-        self.agent = DDPG(self.obs_dim, action_dim, cfg.agent)
-        updates_planned = max(1, (cfg.train.total_steps - cfg.train.learning_starts) * cfg.train.updates_per_step)
+        observation_space, action_space = boxes(self.envs)
+        state_shape = observation_space.shape
+        self.action_dim = int(np.prod(action_space.shape))
+        self.obs_dim = self.history * int(np.prod(state_shape))
+        self.scaler = ActionScaler(action_space)
+        self.rolling = RollingHistory(state_shape, self.history, self.n)
+        self.agent = DDPG(self.obs_dim, self.action_dim, cfg.agent)
+        rounds = max(1, (train.total_steps - train.learning_starts) // (self.n * train.train_freq))
         self.buffer = make_buffer(
-            cfg.replay, state_shape, action_dim, h, component_seed(cfg.seed, "replay"), updates_planned
+            cfg.replay,
+            state_shape,
+            self.action_dim,
+            self.history,
+            component_seed(cfg.seed, "replay"),
+            rounds * train.gradient_steps,
+            lanes=self.n,
         )
-        noise_cls = NOISES[cfg.agent.noise]
         noise_kwargs = {"theta": cfg.agent.ou_theta, "dt": cfg.agent.ou_dt} if cfg.agent.noise == "ou" else {}
-        self.noise = noise_cls(action_dim, cfg.agent.noise_std, component_seed(cfg.seed, "noise"), **noise_kwargs)
+        self.noise = NOISES[cfg.agent.noise](
+            self.action_dim, cfg.agent.noise_std, component_seed(cfg.seed, "noise"), self.n, **noise_kwargs
+        )
         self.rng = np.random.default_rng(component_seed(cfg.seed, "warmup"))
-        self.episode = 0
+        self.states = np.zeros((self.n, *state_shape), dtype=np.float32)
+        self.running: list[RunningEpisode] = []
         self.step = 0
+        self.vector_steps = 0
         self.updates = 0
+        self.episodes_started = 0
+        self.episodes_done = 0
         self.shield_interventions = 0
-        self.last_evaluation: dict[str, float] = {}
+        self.best_score = -math.inf
+        self.best_evaluation: dict[str, float] = {}
+        self.losses = {"critic": 0.0, "actor": 0.0, "critic_n": 0, "actor_n": 0}
+        self._eval_envs: list[Any] = []
 
     # -- identity of a run, for refusing incompatible checkpoints ---------------------------
     def compatibility(self) -> dict[str, Any]:
@@ -104,75 +171,119 @@ class Trainer:
         return {
             "algo": cfg.algo,
             "env_id": cfg.env.id,
-            "observation_shape": list(self.env.observation_space.shape),
+            "observation_shape": list(boxes(self.envs)[0].shape),
             "action_dim": self.action_dim,
             "history": self.history,
             "actor_hidden": list(cfg.agent.actor_hidden),
             "critic_hidden": list(cfg.agent.critic_hidden),
+            "twin_critics": cfg.agent.twin_critics,
             "replay_kind": cfg.replay.kind,
             "replay_priority": cfg.replay.priority if cfg.replay.kind == "rper" else None,
             "replay_capacity": cfg.replay.capacity,
+            "n_envs": self.n,
             "noise": cfg.agent.noise,
         }
 
-    # -- one training episode -------------------------------------------------------------
-    def run_episode(self) -> dict[str, Any]:
-        """Act, store and update for one episode; returns its metrics row."""
-        cfg, agent, buffer = self.cfg, self.agent, self.buffer
-        train, eta = cfg.train, cfg.eta
-        batch_size = cfg.agent.batch_size
-        stats = EpisodeStats(episode=self.episode)
-        critic_loss_sum = actor_loss_sum = 0.0
-        episode_updates = 0
-        started = time.perf_counter()
-
-        state, _ = self.env.reset(seed=train_episode_seed(cfg.seed, self.episode))
-        obs = self.rolling.reset(state)
-        self.noise.reset()
-        while True:
-            if self.step < train.learning_starts:
-                proposal = self.rng.uniform(-1.0, 1.0, self.action_dim).astype(np.float32)
+    # -- episodes ------------------------------------------------------------------------------
+    def _start_episodes(self, envs: list[int]) -> None:
+        """Reset ``envs`` into the next training episodes, in order."""
+        seeds: list[int | None] = [None] * self.n
+        for env in envs:
+            episode = self.episodes_started
+            self.episodes_started += 1
+            seed = train_episode_seed(self.cfg.seed, episode)
+            seeds[env] = seed
+            episode_state = RunningEpisode(episode, seed, EpisodeStats(episode=episode))
+            if env < len(self.running):
+                self.running[env] = episode_state
             else:
-                proposal = np.clip(agent.act(obs) + self.noise(), -1.0, 1.0).astype(np.float32)
-            action, intervened = shielded(self.shield, obs, proposal)
-            next_state, reward, terminated, truncated, info = self.env.step(self.scaler.to_env(action))
-            rho = read_rho(info, train.rho_key, cfg.needs_rho, self.env_id)
-            stored_rho = 0.0 if rho is None else rho  # a step without robustness counts as 0
-            learned_reward = reward + eta * stored_rho if eta else reward
-            buffer.add(state, action, learned_reward, next_state, terminated, truncated, stored_rho)
-            stats.record(reward, rho, info, intervened)
-            obs = self.rolling.push(next_state)
-            state = next_state
-            self.step += 1
+                self.running.append(episode_state)
+        mask = np.zeros(self.n, dtype=bool)
+        mask[envs] = True
+        observations, _ = self.envs.reset(seed=seeds, options={"reset_mask": mask})
+        for env in envs:
+            self.states[env] = observations[env]
+            self.rolling.reset(env, observations[env])
+            self.noise.reset(env)
 
-            if self.step > train.learning_starts:
-                for _ in range(train.updates_per_step):
-                    batch = buffer.sample(batch_size)
-                    result = agent.update(batch)
-                    buffer.update_priorities(batch.indices, result.td_errors)
-                    critic_loss, actor_loss = result.critic_loss.item(), result.actor_loss.item()
-                    self.updates += 1
-                    if not (math.isfinite(critic_loss) and math.isfinite(actor_loss)):
-                        self._diverged(critic_loss, actor_loss)
-                    critic_loss_sum += critic_loss
-                    actor_loss_sum += actor_loss
-                    episode_updates += 1
-            if terminated or truncated:
-                break
+    def _vector_step(self, metrics: MetricsLog) -> list[dict[str, Any]]:
+        """Act in every environment once, store the n transitions; returns rows of finished episodes."""
+        cfg = self.cfg
+        observations = self.rolling.stacked()
+        if self.step < cfg.train.learning_starts:
+            proposals = self.rng.uniform(-1.0, 1.0, (self.n, self.action_dim)).astype(np.float32)
+        else:
+            proposals = np.clip(self.agent.act(observations) + self.noise(), -1.0, 1.0).astype(np.float32)
+        actions = np.empty_like(proposals)
+        intervened = np.zeros(self.n, dtype=bool)
+        for env in range(self.n):
+            actions[env], intervened[env] = shielded(self.shield, observations[env], proposals[env])
+        next_states, rewards, terminated, truncated, infos = self.envs.step(self.scaler.to_env(actions))
+        finished, rows = [], []
+        for env in range(self.n):
+            info = _env_info(infos, env, cfg.train.rho_key)
+            rho = read_rho(info, cfg.train.rho_key, cfg.needs_rho, self.env_id)
+            term = 0.0 if rho is None else robustness_term(rho, cfg.shaping, cfg.rho_scale)
+            reward = float(rewards[env])
+            learned = reward + cfg.eta * term if cfg.eta else reward
+            self.buffer.add(
+                self.states[env],
+                actions[env],
+                learned,
+                next_states[env],
+                bool(terminated[env]),
+                bool(truncated[env]),
+                term,
+                lane=env,
+            )
+            ended_by = outcome(info, bool(terminated[env]), bool(truncated[env]))
+            running = self.running[env]
+            running.stats.record(reward, rho, bool(intervened[env]), ended_by)
+            running.actions.append(actions[env])
+            if ended_by is not None:
+                finished.append(env)
+        self.rolling.push(next_states)
+        self.states[:] = next_states
+        self.step += self.n
+        self.vector_steps += 1
+        self.shield_interventions += int(intervened.sum())
+        for env in finished:
+            rows.append(self._episode_row(self.running[env]))
+            metrics.write("train", self.step, rows[-1])
+            self.episodes_done += 1
+        if finished:
+            self._start_episodes(finished)
+        return rows
 
-        self.shield_interventions += stats.shield_interventions
-        self.episode += 1
-        elapsed = time.perf_counter() - started
-        row = stats.row()
+    def _episode_row(self, running: RunningEpisode) -> dict[str, Any]:
+        losses = self.losses
+        row = running.stats.row()
         row.update(
             step=self.step,
-            critic_loss=critic_loss_sum / episode_updates if episode_updates else math.nan,
-            actor_loss=actor_loss_sum / episode_updates if episode_updates else math.nan,
-            steps_per_s=stats.length / elapsed if elapsed > 0 else math.nan,
+            critic_loss=losses["critic"] / losses["critic_n"] if losses["critic_n"] else math.nan,
+            actor_loss=losses["actor"] / losses["actor_n"] if losses["actor_n"] else math.nan,
         )
+        self.losses = {"critic": 0.0, "actor": 0.0, "critic_n": 0, "actor_n": 0}
         return row
 
-    def _diverged(self, critic_loss: float, actor_loss: float) -> None:
+    def _train_round(self) -> None:
+        batch_size = self.cfg.agent.batch_size
+        for _ in range(self.cfg.train.gradient_steps):
+            batch = self.buffer.sample(batch_size)
+            result = self.agent.update(batch)
+            self.buffer.update_priorities(batch.indices, result.td_errors)
+            self.updates += 1
+            critic_loss = result.critic_loss.item()
+            actor_loss = None if result.actor_loss is None else result.actor_loss.item()
+            if not math.isfinite(critic_loss) or (actor_loss is not None and not math.isfinite(actor_loss)):
+                self._diverged(critic_loss, actor_loss)
+            self.losses["critic"] += critic_loss
+            self.losses["critic_n"] += 1
+            if actor_loss is not None:
+                self.losses["actor"] += actor_loss
+                self.losses["actor_n"] += 1
+
+    def _diverged(self, critic_loss: float, actor_loss: float | None) -> None:
         checkpoint = self.run_dir / CHECKPOINT_NAME
         kept = (
             f"the last good checkpoint {checkpoint} is kept"
@@ -180,35 +291,87 @@ class Trainer:
             else "no checkpoint had been written yet"
         )
         raise TrainingDivergedError(
-            f"non-finite loss at update {self.updates} (episode {self.episode}, step {self.step}): "
-            f"critic {critic_loss}, actor {actor_loss}. Training stopped; {kept}. Check rewards and "
-            f"observations for NaN/inf, or lower the learning rates (agent.actor_lr, agent.critic_lr)"
+            f"non-finite loss at update {self.updates} (step {self.step}): critic {critic_loss}, actor {actor_loss}. "
+            f"Training stopped; {kept}. Check rewards and observations for NaN/inf, or lower the learning rates "
+            "(agent.actor_lr, agent.critic_lr), or turn on agent.grad_clip / agent.critic_loss = 'huber'"
         )
 
     # -- evaluation -------------------------------------------------------------------------
     def evaluate(
-        self, episodes: int | None = None, trajectories: list[dict[str, np.ndarray]] | None = None
+        self,
+        episodes: int | None = None,
+        seed: int | None = None,
+        shield: Shield | None | bool = True,
+        trajectories: list[dict[str, np.ndarray]] | None = None,
     ) -> tuple[list[dict[str, Any]], dict[str, float]]:
-        """Deterministic policy on the fixed evaluation seeds, in a separate env instance."""
-        env = make_env(self.cfg.env)
-        try:
-            rows = evaluate_policy(
-                env,
-                self.agent.act,
-                history=self.history,
-                episodes=episodes or self.cfg.train.eval_episodes,
-                eval_seed=self.cfg.train.eval_seed,
-                rho_key=self.cfg.train.rho_key,
-                shield=self.shield,
-                trajectories=trajectories,
-            )
-        finally:
-            env.close()
+        """The deterministic policy on fixed seeds (default: the test seeds), in separate environments.
+
+        ``shield=True`` applies the run's shield, ``False``/``None`` none, or a given one.
+        """
+        train = self.cfg.train
+        episodes = episodes or train.eval_episodes
+        rows = evaluate_policy(
+            self.evaluation_envs(episodes),
+            self.agent.act,
+            history=self.history,
+            episodes=episodes,
+            eval_seed=train.eval_seed if seed is None else seed,
+            rho_key=train.rho_key,
+            shield=self.shield if shield is True else shield or None,
+            trajectories=trajectories,
+        )
         return rows, summarise(rows)
+
+    def evaluation_envs(self, episodes: int | None = None) -> list[Any]:
+        """The environments evaluations run in (made once, as many as train.n_envs, at most one per episode)."""
+        if not self._eval_envs:
+            count = max(1, min(self.n, episodes or self.cfg.train.eval_episodes))
+            self._eval_envs = [make_env(self.cfg.env) for _ in range(count)]
+        return self._eval_envs
+
+    def _evaluate_and_log(self, metrics: MetricsLog, kind: str, seed: int) -> dict[str, float]:
+        """Evaluate (with and, if the run has a shield, without it) and write one row of ``kind``."""
+        _, summary = self.evaluate(seed=seed)
+        row: dict[str, Any] = {"episode": self.episodes_done, "step": self.step, **summary}
+        if self.shield is not None:
+            _, honest = self.evaluate(seed=seed, shield=False)
+            row.update({f"unshielded_{key}": value for key, value in honest.items()})
+        metrics.write(kind, self.step, row)
+        log.info(
+            "%s at step %d: return %.1f ± %.1f, collisions %d, off-road %d",
+            kind,
+            self.step,
+            summary["return_mean"],
+            summary["return_std"],
+            summary["collisions"],
+            summary["off_road"],
+        )
+        return row
+
+    def _validate(self, metrics: MetricsLog) -> None:
+        """Evaluate on the validation seeds and keep the policy if it is the best so far."""
+        row = self._evaluate_and_log(metrics, "eval", self.cfg.train.validation_seed)
+        if row["return_mean"] > self.best_score:
+            self.best_score = row["return_mean"]
+            self.best_evaluation = row
+            save_checkpoint(
+                self.run_dir,
+                {
+                    "compatibility": self.compatibility(),
+                    "config": config_to_dict(self.cfg),
+                    "actor": self.agent.actor.state_dict(),
+                    "evaluation": row,
+                },
+                name=BEST_NAME,
+            )
+
+    def close(self) -> None:
+        self.envs.close()
+        for env in self._eval_envs:
+            env.close()
 
     # -- checkpoints -------------------------------------------------------------------------
     def checkpoint(self) -> Path:
-        env_rng = getattr(self.env.unwrapped, "_np_random", None)
         return save_checkpoint(
             self.run_dir,
             {
@@ -217,18 +380,21 @@ class Trainer:
                 "agent": self.agent.state_dict(),
                 "buffer": self.buffer.state_dict(),
                 "noise": self.noise.state_dict(),
-                "rng": {
-                    **global_rng_states(),
-                    "warmup": self.rng.bit_generator.state,
-                    "env": None if env_rng is None else env_rng.bit_generator.state,
-                },
+                "rng": {**global_rng_states(), "warmup": self.rng.bit_generator.state},
+                "running": [episode.state() for episode in self.running],
+                "states": self.states.copy(),
+                "rolling": self.rolling.state(),
+                "losses": dict(self.losses),
                 "counters": {
-                    "episode": self.episode,
                     "step": self.step,
+                    "vector_steps": self.vector_steps,
                     "updates": self.updates,
+                    "episodes_started": self.episodes_started,
+                    "episodes_done": self.episodes_done,
                     "shield_interventions": self.shield_interventions,
+                    "best_score": self.best_score,
                 },
-                "last_evaluation": self.last_evaluation,
+                "best_evaluation": self.best_evaluation,
             },
         )
 
@@ -240,21 +406,61 @@ class Trainer:
         rng = payload["rng"]
         set_global_rng_states(rng)
         self.rng.bit_generator.state = rng["warmup"]
-        if rng["env"] is not None:
-            self.env.reset(seed=0)  # creates the env's generator, then its state is replaced
-            self.env.unwrapped.np_random.bit_generator.state = rng["env"]
         counters = payload["counters"]
-        self.episode = counters["episode"]
-        self.step = counters["step"]
-        self.updates = counters["updates"]
-        self.shield_interventions = counters["shield_interventions"]
-        self.last_evaluation = payload["last_evaluation"]
+        self.step = int(counters["step"])
+        self.vector_steps = int(counters["vector_steps"])
+        self.updates = int(counters["updates"])
+        self.episodes_started = int(counters["episodes_started"])
+        self.episodes_done = int(counters["episodes_done"])
+        self.shield_interventions = int(counters["shield_interventions"])
+        self.best_score = float(counters["best_score"])
+        self.best_evaluation = payload["best_evaluation"]
+        self.losses = dict(payload["losses"])
+        self.running = [RunningEpisode.from_state(state) for state in payload["running"]]
+        for env, running in enumerate(self.running):
+            self._replay(env, running, np.asarray(payload["states"][env]))
+        self.states[:] = payload["states"]
+        self.rolling.load(payload["rolling"])
+
+    def _replay(self, env: int, running: RunningEpisode, expected: np.ndarray) -> None:
+        """Bring environment ``env`` back into its running episode: reset from the seed, redo the actions."""
+        single = self.envs.envs[env]
+        state, _ = single.reset(seed=running.seed)
+        for action in running.actions:
+            state, *_ = single.step(self.scaler.to_env(action))
+        if not np.array_equal(np.asarray(state, dtype=np.float32), expected):
+            raise CheckpointError(
+                f"resuming {self.run_dir}: replaying episode {running.episode} (seed {running.seed}, "
+                f"{len(running.actions)} actions) in environment {env} gives another state than the checkpoint "
+                f"recorded; env {self.env_id!r} is not deterministic given its seed and actions, so this run "
+                "cannot be resumed exactly (start a new run folder)"
+            )
 
     # -- the loop ------------------------------------------------------------------------------
+    def advance(self, metrics: MetricsLog) -> list[dict[str, Any]]:
+        """One vector step, then what is due: a round of updates, a validation, a checkpoint.
+
+        Returns the metrics rows of the episodes that finished.
+        """
+        train = self.cfg.train
+        before = self.step
+        if not self.running:
+            self._start_episodes(list(range(self.n)))
+        rows = self._vector_step(metrics)
+        if self.step > train.learning_starts and self.vector_steps % train.train_freq == 0:
+            self._train_round()
+        if train.eval_every and self.step // train.eval_every > before // train.eval_every:
+            self._validate(metrics)
+        if self.step // train.checkpoint_every > before // train.checkpoint_every:
+            metrics.flush()
+            self.checkpoint()
+        return rows
+
     def run(self, metrics: MetricsLog) -> TrainResult:
-        """Train until train.total_steps, then evaluate and write the final checkpoint."""
+        """Train until train.total_steps, then choose the best policy and evaluate it on the test seeds."""
         from tqdm import tqdm
 
+        started = time.monotonic()
         train = self.cfg.train
         bar = tqdm(
             total=train.total_steps,
@@ -263,43 +469,54 @@ class Trainer:
             disable=not train.progress,
             dynamic_ncols=True,
         )
+        counts = dict.fromkeys(OUTCOMES, 0)
         try:
             while self.step < train.total_steps:
-                row = self.run_episode()
-                metrics.write("train", self.step, row)
-                bar.update(min(row["length"], train.total_steps - bar.n))
-                bar.set_postfix(
-                    ep=self.episode,
-                    ret=f"{row['return']:.1f}",
-                    rho=f"{row['rho_mean']:.3g}",
-                    coll=row["collisions"],
-                    sps=f"{row['steps_per_s']:.0f}",
-                )
-                if train.eval_every and self.episode % train.eval_every == 0:
-                    self._evaluate_and_log(metrics)
-                if self.episode % train.checkpoint_every == 0:
-                    metrics.flush()
-                    self.checkpoint()
+                before = self.step
+                rows = self.advance(metrics)
+                bar.update(min(self.step, train.total_steps) - min(before, train.total_steps))
+                for row in rows:
+                    for name in OUTCOMES:
+                        counts[name] += row[name]
+                    bar.set_postfix(
+                        ep=self.episodes_done,
+                        ret=f"{row['return']:.1f}",
+                        rho=f"{row['rho_mean']:.3g}",
+                        coll=counts["collision"],
+                        off=counts["off_road"],
+                        ok=counts["time_limit"],
+                    )
         finally:
             bar.close()
-        if self.last_evaluation.get("episode") != self.episode - 1:
-            self._evaluate_and_log(metrics)
+        if self.best_evaluation.get("step") != self.step:
+            self._validate(metrics)
         self.checkpoint()
+        test = self._test(metrics)
         metrics.flush()
         return TrainResult(
-            self.run_dir, self.episode, self.step, self.updates, self.shield_interventions, self.last_evaluation
+            self.run_dir,
+            self.episodes_done,
+            self.step,
+            self.updates,
+            self.shield_interventions,
+            self.best_evaluation,
+            test,
+            time.monotonic() - started,
         )
 
-    def _evaluate_and_log(self, metrics: MetricsLog) -> None:
-        _, summary = self.evaluate()
-        self.last_evaluation = {"episode": self.episode - 1, "step": self.step, **summary}
-        metrics.write("eval", self.step, self.last_evaluation)
-        log.info(
-            "evaluation after %d episodes: return %.1f ± %.1f",
-            self.episode,
-            summary["return_mean"],
-            summary["return_std"],
-        )
+    def _test(self, metrics: MetricsLog) -> dict[str, float]:
+        """The best policy on the held-out test seeds (the run's reported result)."""
+        self.agent.actor.load_state_dict(load_checkpoint(self.run_dir, BEST_NAME)["actor"])
+        return self._evaluate_and_log(metrics, "test", self.cfg.train.eval_seed)
+
+
+def _env_info(infos: dict[str, Any], env: int, rho_key: str) -> dict[str, Any]:
+    """The info entries of one environment of a vector step that the loop reads."""
+    info = {}
+    for key in (rho_key, *_INFO_KEYS):
+        if key in infos and infos[f"_{key}"][env]:
+            info[key] = infos[key][env]
+    return info
 
 
 def train(cfg: RunConfig, run_dir: str | Path, shield: Shield | None = None) -> TrainResult:
@@ -318,7 +535,7 @@ def train(cfg: RunConfig, run_dir: str | Path, shield: Shield | None = None) -> 
         return trainer.run(metrics)
     finally:
         metrics.close()
-        trainer.env.close()
+        trainer.close()
 
 
 def load_run_config(run_dir: Path) -> RunConfig:
@@ -335,24 +552,35 @@ def resume(run_dir: str | Path, shield: Shield | None = None) -> TrainResult:
     cfg = load_run_config(run_dir)
     payload = load_checkpoint(run_dir)
     trainer = Trainer(cfg, run_dir, shield)
-    trainer.restore(payload)
-    log.info("resuming %s at episode %d, step %d", run_dir, trainer.episode, trainer.step)
-    metrics = MetricsLog(run_dir, keep_until=(trainer.episode, trainer.step))
     try:
-        return trainer.run(metrics)
+        trainer.restore(payload)
+        log.info("resuming %s at step %d (%d episodes done)", run_dir, trainer.step, trainer.episodes_done)
+        metrics = MetricsLog(run_dir, keep_until=trainer.step)
+        try:
+            return trainer.run(metrics)
+        finally:
+            metrics.close()
     finally:
-        metrics.close()
-        trainer.env.close()
+        trainer.close()
 
 
-def load_agent(run_dir: str | Path) -> tuple[Trainer, dict[str, Any]]:
-    """A Trainer with the checkpoint's networks loaded (for evaluation), and the checkpoint."""
+def load_agent(run_dir: str | Path, which: str = "best") -> Trainer:
+    """A Trainer with the run's ``best`` (default) or ``last`` policy loaded, for evaluation."""
     run_dir = Path(run_dir)
     trainer = Trainer(load_run_config(run_dir), run_dir)
-    payload = load_checkpoint(run_dir)
-    check_compatible(run_dir / CHECKPOINT_NAME, payload["compatibility"], trainer.compatibility())
-    trainer.agent.load_state_dict(payload["agent"])
-    return trainer, payload
+    try:
+        if which == "best" and (run_dir / BEST_NAME).exists():
+            payload = load_checkpoint(run_dir, BEST_NAME)
+            check_compatible(run_dir / BEST_NAME, payload["compatibility"], trainer.compatibility())
+            trainer.agent.actor.load_state_dict(payload["actor"])
+        else:
+            payload = load_checkpoint(run_dir)
+            check_compatible(run_dir / CHECKPOINT_NAME, payload["compatibility"], trainer.compatibility())
+            trainer.agent.load_state_dict(payload["agent"])
+    except BaseException:
+        trainer.close()
+        raise
+    return trainer
 
 
 __all__ = ["TrainResult", "Trainer", "train", "resume", "load_agent", "load_run_config"]

@@ -11,6 +11,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+from pomsrl.carfollowing.defaults import ROAD_SPEED_LIMIT
 from pomsrl.cosim.controller import Controller
 from pomsrl.cosim.errors import ScenarioError
 
@@ -28,24 +29,35 @@ class ConstantController:
 
 
 @dataclass(frozen=True)
+class LaneKeeper:
+    """Steering back to the lane centre: ``-k_lat * lat_offset - k_heading * psi`` (rad)."""
+
+    k_lat: float = 0.02
+    k_heading: float = 0.3
+
+    def steer(self, signals: Mapping[str, float]) -> float:
+        return -self.k_lat * signals["lat_offset"] - self.k_heading * signals["psi"]
+
+
+@dataclass(frozen=True)
 class IDMController:
     """Intelligent Driver Model on the measured front gap, plus lane keeping.
 
     IDM (Treiber, Hennecke & Helbing 2000):
     ``a = a_max * (1 - (v/v0)^delta - (s*/s)^2)``,
-    ``s* = s0 + v*T + v*(v - v_f) / (2*sqrt(a_max*b))``. Steering is a proportional lane
-    keeper, ``-k_lat * lat_offset``. The result is not clipped here: the scenario's action
+    ``s* = s0 + v*T + v*(v - v_f) / (2*sqrt(a_max*b))``, with the road's speed limit as v0.
+    Steering is the :class:`LaneKeeper`. The result is not clipped here: the scenario's action
     range and the vehicle's own limits do that.
     """
 
-    desired_speed: float = 25.0
+    desired_speed: float = ROAD_SPEED_LIMIT
     time_headway: float = 1.5
     min_gap: float = 2.0
     max_acceleration: float = 1.5
     comfortable_deceleration: float = 2.0
     delta: float = 4.0
-    k_lat: float = 0.1
-    required_signals: tuple[str, ...] = ("d_f", "v", "v_f", "lat_offset")
+    lane: LaneKeeper = LaneKeeper()
+    required_signals: tuple[str, ...] = ("d_f", "v", "v_f", "lat_offset", "psi")
 
     def act(self, signals: Mapping[str, float]) -> dict[str, float]:
         v, gap = max(0.0, signals["v"]), max(1e-3, signals["d_f"])
@@ -54,11 +66,29 @@ class IDMController:
         )
         desired_gap = self.min_gap + max(0.0, v * self.time_headway + interaction)
         acceleration = self.max_acceleration * (1.0 - (v / self.desired_speed) ** self.delta - (desired_gap / gap) ** 2)
-        return {"acceleration": acceleration, "steering": -self.k_lat * signals["lat_offset"]}
+        return {"acceleration": acceleration, "steering": self.lane.steer(signals)}
 
 
-CONTROLLERS = {"idm": IDMController, "constant": ConstantController}
+@dataclass(frozen=True)
+class StopController:
+    """Brake comfortably to a standstill and stand in the lane: the "do nothing useful" baseline.
+
+    A task reward that pays this as much as driving (as the paper's does) teaches an agent to stop.
+    """
+
+    deceleration: float = 2.0
+    lane: LaneKeeper = LaneKeeper()
+    required_signals: tuple[str, ...] = ("v", "lat_offset", "psi")
+
+    def act(self, signals: Mapping[str, float]) -> dict[str, float]:
+        return {"acceleration": -self.deceleration if signals["v"] > 0.0 else 0.0, "steering": self.lane.steer(signals)}
+
+
+CONTROLLERS = {"idm": IDMController, "stop": StopController, "constant": ConstantController}
 """Baseline controllers by the name ``pomsrl simulate --controller`` accepts."""
+
+BASELINES = ("idm", "stop")
+"""The controllers ``pomsrl evaluate --baseline`` scores an agent against."""
 
 
 def make_controller(name: str, signal_names: tuple[str, ...]) -> Controller:

@@ -10,8 +10,27 @@ from pathlib import Path
 
 from pomsrl.carfollowing.errors import CarFollowingError
 
-DEFAULT_SPEC = "historically[0, 2]((d_f > d_f_safe) and once[0, 2](d_b > d_b_safe))"
-"""The paper's formula 16 with its bounds made explicit (DESIGN.md)."""
+PAPER_SPEC = "historically[0, 2]((d_f > d_f_safe) and once[0, 2](d_b > d_b_safe))"
+"""The paper's formula 16 with its bounds made explicit (DESIGN.md): safe distances only."""
+
+ROAD_SPEED_LIMIT = 15.0
+"""v_max of the road (m/s), the paper's value for all vehicles (Sec. 4.3): the reward's target
+speed and the IDM baseline's desired speed."""
+
+LANE_MARGIN = 0.85
+"""Largest |lateral offset| (m) at which the ego, 1.8 m wide, is still inside its 3.5 m lane."""
+
+DEFAULT_SPEC = (
+    "historically[0, 2]((d_f > d_f_safe) and once[0, 2](d_b > d_b_safe)"
+    f" and (lat_offset < {LANE_MARGIN}) and (lat_offset > -{LANE_MARGIN}))"
+)
+"""Formula 16 plus a lane clause: the ego stays inside its lane (:data:`LANE_MARGIN`).
+
+Without it the robustness stays positive while a car steers off the road, so shaping and the
+monitor say nothing about the commonest crash of an untrained policy."""
+
+SPECS = {"default": DEFAULT_SPEC, "paper": PAPER_SPEC}
+"""Specifications by the name an environment config may give instead of a formula."""
 
 _HERE = Path(__file__).resolve().parent
 SCENARIOS_DIR = _HERE / "scenarios"
@@ -37,6 +56,11 @@ def find_file(name_or_path: str | Path, folder: Path, kind: str) -> Path:
         f"{kind} {str(name_or_path)!r}: no such file (looked for {path.resolve()}) and no shipped {kind} of "
         f"that name (shipped: {', '.join(files) or 'none'})"
     )
+
+
+def spec_text(name_or_formula: str) -> str:
+    """The formula of a named spec (:data:`SPECS`), or the text itself if it is a formula."""
+    return SPECS.get(name_or_formula, name_or_formula)
 
 
 def scenario_file(name_or_path: str | Path) -> Path:

@@ -2,18 +2,19 @@
 
 One ``step(action)``: the normalised action in [-1, 1]^n is scaled onto the scenario's action
 ranges, the co-simulation advances one communication step, the monitor turns the new signals
-into the robustness rho of the safety spec (``info["rho"]``), and the reward is the paper's
-``R = R_v + R_l + R_c`` (:mod:`pomsrl.carfollowing.rewards`). Shaping with rho and the h-history
+into the robustness rho of the safety spec (``info["rho"]``), and the reward is computed from
+the true signals (:mod:`pomsrl.carfollowing.rewards`: by default the following reward, which
+ranks safe following above standing still above any crash). Shaping with rho and the h-history
 belong to the learner (:mod:`pomsrl.agents`), which owns both settings; the environment states
 the horizon of its spec in steps (``spec_horizon_steps``) so the learner can compute h.
 
 Observation: one state, :data:`FEATURES` (gaps, speeds, acceleration, lateral offset, heading)
 divided by fixed scales and clipped to [-10, 10].
 
-Episodes terminate on collision (a termination condition whose name starts with
-``collision``, reported as ``info["collision"]``), on leaving the road (both crashes, so both
-earn the crash penalty R_c), or when an FMU fails (``info["fmu_error"]``), and are
-truncated at the scenario's stop time. ``reset(seed=...)`` draws every random start value
+Episodes terminate on a collision or on leaving the road (the scenario's termination condition
+is named in ``info["terminated_by"]``: ``collision_front``, ``collision_rear``, ``off_road``;
+both kinds of crash earn the crash penalty R_c), or when an FMU fails (``info["fmu_error"]``),
+and are truncated at the scenario's stop time. ``reset(seed=...)`` draws every random start value
 (front profile seed, start gaps, sensor noise seed) from that seed alone.
 """
 
@@ -29,8 +30,8 @@ import gymnasium as gym
 import numpy as np
 
 from pomsrl.carfollowing.backends import InProcessBackend, SimulationBackend
-from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, DEFAULT_SPEC, scenario_file
-from pomsrl.carfollowing.rewards import RewardConfig, car_following_reward
+from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, scenario_file, spec_text
+from pomsrl.carfollowing.rewards import REWARD_SIGNALS, make_reward
 from pomsrl.cosim.errors import FMUStepError, ScenarioError
 from pomsrl.cosim.master import CoSimulation
 from pomsrl.cosim.scenario import load_scenario
@@ -57,8 +58,6 @@ FEATURES: tuple[tuple[str, float], ...] = (
 )
 """Signals of one state and the scale each is divided by (m, m/s, m/s2, rad)."""
 
-TRUE_SPEED, TRUE_LATERAL = "v_true", "lat_offset"
-"""Signals the reward reads: the ego's true speed and lateral offset, not the measured ones."""
 
 OBSERVATION_CLIP = 10.0
 
@@ -69,14 +68,16 @@ class CarFollowingConfig:
 
     scenario: str = str(DEFAULT_SCENARIO)
     """Scenario TOML (FMUs, wiring, signals): a path or the name of a shipped scenario."""
-    spec: str = DEFAULT_SPEC
-    """Safety specification in pSTL."""
+    spec: str = "default"
+    """Safety specification: a pSTL formula, or a named one ("default" with the lane clause, "paper")."""
     safe_distance: str = "derived"
     """``derived`` (CasADi derivation) or ``paper`` (the printed formulas)."""
     safe_distance_params: Mapping[str, float] = field(default_factory=dict)
     """Overrides of :class:`~pomsrl.carfollowing.safety.SafeDistanceParams`; the braking limits and
     disturbance bounds are otherwise read from the scenario (``SCENARIO_LIMITS``)."""
-    reward: RewardConfig = field(default_factory=RewardConfig)
+    reward: Mapping[str, Any] = field(default_factory=dict)
+    """The reward: ``kind`` ("following", the default, or "paper") and that reward's fields
+    (:mod:`pomsrl.carfollowing.rewards`)."""
     zenoh: Mapping[str, Any] = field(default_factory=dict)
     """Empty: co-simulation and monitor run in this process. Otherwise the fields of
     :class:`pomsrl.carfollowing.remote.RemoteConfig` (run, worker, connect, ...): the steps go over Zenoh to
@@ -98,7 +99,7 @@ class CarFollowingConfig:
         """What a monitor process must report (its info) to compute what this config says."""
         from pomsrl.monitor.service import describe_monitor
 
-        return describe_monitor(self.spec, self.derived_signals(scenario))
+        return describe_monitor(spec_text(self.spec), self.derived_signals(scenario))
 
     def monitor_arguments(self) -> list[str]:
         """``pomsrl monitor serve`` options for a monitor that computes what this config says."""
@@ -106,7 +107,7 @@ class CarFollowingConfig:
             "monitor",
             "serve",
             "--spec",
-            self.spec,
+            spec_text(self.spec),
             "--scenario",
             str(self.scenario),
             "--safe-distance",
@@ -128,14 +129,15 @@ class CarFollowingEnv(gym.Env):
         self.config = _make_config(config, overrides)
         self.scenario = load_scenario(scenario_file(self.config.scenario))
         ensure_built(instance.fmu for instance in self.scenario.instances.values())
-        needed = [name for name, _ in FEATURES] + [TRUE_SPEED]
+        needed = list(dict.fromkeys([name for name, _ in FEATURES] + list(REWARD_SIGNALS)))
         missing = [name for name in needed if name not in self.scenario.signals]
         if missing:
             raise ScenarioError(
                 f"scenario {self.config.scenario}: the car-following environment needs the signals "
                 f"{', '.join(missing)} in [signals] (it reads {', '.join(needed)})"
             )
-        self.formula = parse(self.config.spec)
+        self.formula = parse(spec_text(self.config.spec))
+        self.reward = make_reward(self.config.reward, self.scenario.steps)
         self.safe_distance_params = self.config.limits(self.scenario)
         self.derived_signals = self.config.derived_signals(self.scenario)
         """The monitor's derived signals (d_f_safe, d_b_safe), also used by the safety shield."""
@@ -145,8 +147,7 @@ class CarFollowingEnv(gym.Env):
         names = self.backend.signal_names
         self._feature_index = np.array([names.index(name) for name in dict(FEATURES)])
         self._feature_scale = np.array([scale for _, scale in FEATURES])
-        self._speed_index = names.index(TRUE_SPEED)
-        self._lateral_index = names.index(TRUE_LATERAL)
+        self._reward_index = [names.index(name) for name in REWARD_SIGNALS]
         self._actions = [self.scenario.actions[name] for name in self.backend.action_names]
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(len(self._actions),), dtype=np.float32)
         self.observation_space = gym.spaces.Box(
@@ -173,7 +174,7 @@ class CarFollowingEnv(gym.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         action = np.asarray(action, dtype=np.float64).reshape(-1)
         if action.shape != self.action_space.shape or not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be {self.action_space.shape[0]} finite numbers in [-1, 1], got {action!r}")
+            raise ValueError(f"action must be {len(self._actions)} finite numbers in [-1, 1], got {action!r}")
         physical = [a.scale(float(np.clip(x, -1.0, 1.0))) for a, x in zip(self._actions, action)]
         try:
             outcome = self.backend.step(physical)
@@ -183,7 +184,6 @@ class CarFollowingEnv(gym.Env):
             info = {
                 "rho": math.nan,
                 "sat": False,
-                "collision": False,
                 "reward": 0.0,
                 "fmu_error": str(failure),
                 "t": failure.time,
@@ -196,25 +196,21 @@ class CarFollowingEnv(gym.Env):
             info = {
                 "rho": math.nan,
                 "sat": False,
-                "collision": False,
                 "reward": 0.0,
                 "monitor_error": str(lost),
                 "t": math.nan,
             }
             return self._observation, 0.0, False, True, info
         signals, rho, ended_by = outcome.signals, outcome.rho, outcome.terminated_by
-        collided = ended_by is not None and ended_by.startswith("collision")
         # R_c applies to every crash the scenario terminates on: a collision or leaving the road.
         crashed = ended_by is not None
-        reward = car_following_reward(
-            signals[self._speed_index], signals[self._lateral_index], crashed, self.config.reward
-        )
+        v, gap, lateral = (signals[i] for i in self._reward_index)
+        reward = self.reward(v, gap, lateral, crashed)
         terminated = ended_by is not None
         truncated = not terminated and outcome.step_index >= self.scenario.steps
         info = {
             "rho": rho,
             "sat": rho >= 0.0,
-            "collision": collided,
             "reward": reward,
             "terminated_by": ended_by,
             "t": outcome.time,
@@ -235,7 +231,7 @@ class CarFollowingEnv(gym.Env):
         from pomsrl.carfollowing.remote import RemoteBackend, RemoteConfig
         from pomsrl.monitor.service import describe_monitor
 
-        expected = describe_monitor(self.config.spec, derived)
+        expected = describe_monitor(spec_text(self.config.spec), derived)
         return RemoteBackend(RemoteConfig.from_mapping(self.config.zenoh), self.scenario, expected)
 
     @property
@@ -282,10 +278,4 @@ def _make_config(
     unknown = sorted(set(values) - known)
     if unknown:
         raise ScenarioError(f"unknown car-following option(s) {', '.join(unknown)}; valid: {', '.join(sorted(known))}")
-    if isinstance(values.get("reward"), Mapping):
-        reward_known = {f.name for f in fields(RewardConfig)}
-        bad = sorted(set(values["reward"]) - reward_known)
-        if bad:
-            raise ScenarioError(f"unknown reward option(s) {', '.join(bad)}; valid: {', '.join(sorted(reward_known))}")
-        values["reward"] = RewardConfig(**values["reward"])
     return replace(base, **values)

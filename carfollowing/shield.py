@@ -1,13 +1,23 @@
 """The car-following safety shield (the paper's "enforced execution"), off by default.
 
-Before an action is executed the shield predicts the front constraint of the spec one step
-ahead, ``d_f(t+dt) > d_f_safe(v(t+dt), v_f(t+dt))``, under the worst case the safe distance
-itself assumes for the leader (braking at ``b_front_max``) and the proposed acceleration held
-for the step (constant-acceleration kinematics, no car reverses). If the prediction violates the
-constraint, the acceleration is lowered to the largest value that satisfies it (bisection:
-the margin falls monotonically with the acceleration), or to full braking if none does.
-Steering is never changed, and neither is the rear constraint: under the safe-distance model
-the rear gap is the rear driver's responsibility, and braking for the front always wins.
+Before an action is executed the shield predicts the spec's constraints one step ahead and
+clamps what would break them; a proposal that keeps them passes unchanged.
+
+**Acceleration** (front constraint): ``d_f(t+dt) > d_f_safe(v(t+dt), v_f(t+dt))`` under the
+worst case the safe distance itself assumes for the leader (braking at ``b_front_max``) and the
+proposed acceleration held for the step (constant-acceleration kinematics, no car reverses).
+If the prediction violates it, the acceleration is lowered to the largest value that
+satisfies it (bisection: the margin falls monotonically with the acceleration), or to full
+braking if none does. The rear constraint is left alone: under the safe-distance model the
+rear gap is the rear driver's responsibility, and braking for the front always wins.
+
+**Steering** (lane clause): the ego's kinematic bicycle (the Vehicle FMU's equations, rear-axle
+reference, front bumper ``d = length - rear_overhang`` ahead) is advanced one step with the
+proposed wheel angle, then full counter-steer is applied until the heading is back to zero;
+the largest lateral offset of the front bumper on that path must stay within the lane clause's
+bound. Otherwise the wheel angle is moved towards full counter-steer, by bisection, to the
+first angle that keeps it. So the shield never lets the car into a heading it cannot recover
+from within the lane.
 
 The shield reads the newest state of the observation (the agent's h-history ends with it),
 decoding it with the environment's feature scales, so it works for any history length.
@@ -15,11 +25,13 @@ decoding it with the environment's feature scales, so it works for any history l
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from pomsrl.carfollowing.defaults import LANE_MARGIN
 from pomsrl.carfollowing.env import FEATURES, CarFollowingEnv
 
 _SCALE = dict(FEATURES)
@@ -35,22 +47,63 @@ def travel(v: float, a: float, dt: float) -> tuple[float, float]:
     return v * dt + 0.5 * a * dt * dt, v + a * dt
 
 
+@dataclass(frozen=True)
+class Bicycle:
+    """The geometry of the ego's kinematic bicycle (from the scenario's start values)."""
+
+    wheelbase: float
+    front: float
+    """Rear axle to front bumper (m): ``length - rear_overhang``."""
+
+    def after_arc(self, lateral: float, heading: float, arc: float, wheel_angle: float) -> tuple[float, float]:
+        """Front-bumper lateral offset and heading after driving ``arc`` metres at ``wheel_angle``."""
+        curvature = math.tan(wheel_angle) / self.wheelbase
+        half = 0.5 * curvature * arc
+        sinc = 1.0 - half * half / 6.0 if abs(half) < 1e-4 else math.sin(half) / half
+        rear = lateral - self.front * math.sin(heading) + arc * sinc * math.sin(heading + half)
+        heading += curvature * arc
+        return rear + self.front * math.sin(heading), heading
+
+    def recovery_peak(self, lateral: float, heading: float, max_wheel_angle: float) -> float:
+        """Largest |front-bumper offset| while full counter-steer brings the heading back to 0."""
+        if heading == 0.0:
+            return abs(lateral)
+        curvature = math.tan(max_wheel_angle) / self.wheelbase
+        arc = abs(heading) / curvature
+        peak = abs(lateral)
+        for fraction in (0.25, 0.5, 0.75, 1.0):  # the path is smooth: a few points bound its peak
+            offset, _ = self.after_arc(lateral, heading, fraction * arc, -math.copysign(max_wheel_angle, heading))
+            peak = max(peak, abs(offset))
+        return peak
+
+
 @dataclass
 class CarFollowingShield:
-    """Clamp the ego's acceleration so the front safe distance holds one step ahead.
+    """Clamp the ego's acceleration and steering so the spec holds one step ahead.
 
     :param dt: the control step (s).
-    :param scale: maps the normalised acceleration action in [-1, 1] to m/s2.
+    :param acceleration: maps the normalised acceleration action in [-1, 1] to m/s2.
     :param acceleration_index: position of the acceleration in the action vector.
     :param d_f_safe: the monitor's derived ``d_f_safe(v, v_f)``.
     :param b_front_max: the leader's strongest deceleration (m/s2), as in the safe distance.
+    :param steering: maps the normalised steering action to the wheel angle (rad), or None.
+    :param steering_index: position of the steering in the action vector.
+    :param bicycle: the ego's geometry.
+    :param lane_margin: largest |lateral offset| the lane clause allows (m).
+    :param lateral_reserve: kept free of the lane margin (m), for what the one-step model leaves
+        out (the speed changing within the step); measured overshoot without it: 2 mm.
     """
 
     dt: float
-    scale: Callable[[float], float]
+    acceleration: Callable[[float], float]
     acceleration_index: int
     d_f_safe: Callable[[float, float], float]
     b_front_max: float
+    steering: Callable[[float], float] | None = None
+    steering_index: int = 1
+    bicycle: Bicycle = Bicycle(2.7, 3.6)
+    lane_margin: float = LANE_MARGIN
+    lateral_reserve: float = 0.05
 
     @classmethod
     def from_env(cls, env: CarFollowingEnv) -> CarFollowingShield:
@@ -59,38 +112,61 @@ class CarFollowingShield:
         if "acceleration" not in actions:
             raise ValueError("the car-following shield needs an action named 'acceleration' in the scenario")
         signal = next(s for s in env.derived_signals if s.name == "d_f_safe")
+        ego = env.scenario.instances["ego"].parameters
+        names = list(actions)
         return cls(
             dt=env.scenario.dt,
-            scale=actions["acceleration"].scale,
-            acceleration_index=list(actions).index("acceleration"),
+            acceleration=actions["acceleration"].scale,
+            acceleration_index=names.index("acceleration"),
             d_f_safe=lambda v, v_f: float(signal.function(v, v_f)),
             b_front_max=env.safe_distance_params.b_front_max,
+            steering=actions["steering"].scale if "steering" in actions else None,
+            steering_index=names.index("steering") if "steering" in actions else 0,
+            bicycle=Bicycle(float(ego["wheelbase"]), float(ego["length"]) - float(ego["rear_overhang"])),
         )
 
     def margin(self, d_f: float, v: float, v_f: float, normalised_acceleration: float) -> float:
         """Predicted d_f - d_f_safe after one step with this acceleration."""
-        ego_distance, v_next = travel(v, self.scale(normalised_acceleration), self.dt)
+        ego_distance, v_next = travel(v, self.acceleration(normalised_acceleration), self.dt)
         front_distance, v_f_next = travel(v_f, -self.b_front_max, self.dt)
         return d_f + front_distance - ego_distance - self.d_f_safe(v_next, v_f_next)
 
+    def lateral_margin(self, lateral: float, heading: float, v: float, normalised_steering: float) -> float:
+        """Lane margin left after one step with this steering and a full counter-steer recovery
+        (infinite for a scenario without a steering action)."""
+        if self.steering is None:
+            return math.inf
+        offset, heading = self.bicycle.after_arc(lateral, heading, v * self.dt, self.steering(normalised_steering))
+        peak = self.bicycle.recovery_peak(offset, heading, abs(self.steering(1.0)))
+        return self.lane_margin - self.lateral_reserve - peak
+
     def __call__(self, observation: np.ndarray, action: np.ndarray) -> np.ndarray:
         state = np.asarray(observation, dtype=np.float64).reshape(-1)[-len(FEATURES) :]
-        d_f, v, v_f = (state[_INDEX[n]] * _SCALE[n] for n in ("d_f", "v", "v_f"))
-        proposed = float(action[self.acceleration_index])
-        if self.margin(d_f, v, v_f, proposed) >= 0.0:
-            return action
-        low, high = -1.0, proposed  # margin(low) >= 0 is the hope; bisect for the largest safe value
-        if self.margin(d_f, v, v_f, low) < 0.0:
-            safe = low
-        else:
-            for _ in range(BISECTION_STEPS):
-                middle = 0.5 * (low + high)
-                low, high = (middle, high) if self.margin(d_f, v, v_f, middle) >= 0.0 else (low, middle)
-            safe = low
-        clamped = np.array(action, dtype=np.float32, copy=True)
-        clamped[self.acceleration_index] = safe
-        return clamped
+        d_f, v, v_f, lateral, heading = (state[_INDEX[n]] * _SCALE[n] for n in ("d_f", "v", "v_f", "lat_offset", "psi"))
+        clamped = None
+        index = self.acceleration_index
+        if self.margin(d_f, v, v_f, float(action[index])) < 0.0:
+            clamped = np.array(action, dtype=np.float32, copy=True)
+            clamped[index] = _largest_safe(lambda a: self.margin(d_f, v, v_f, a), -1.0, float(action[index]))
+        if self.steering is not None:
+            index = self.steering_index
+            proposed = float(action[index])
+            if self.lateral_margin(lateral, heading, v, proposed) < 0.0:
+                # Counter-steer against the side the car is heading (or drifting) to.
+                away = -1.0 if math.sin(heading) * v * self.dt + lateral > 0.0 else 1.0
+                clamped = np.array(action if clamped is None else clamped, dtype=np.float32, copy=True)
+                clamped[index] = _largest_safe(lambda s: self.lateral_margin(lateral, heading, v, s), away, proposed)
+        return action if clamped is None else clamped
 
 
-SHIELDS = {"car-following": CarFollowingShield.from_env}
-"""Shields by the name ``[train] shield`` accepts."""
+def _largest_safe(margin: Callable[[float], float], safest: float, proposed: float) -> float:
+    """The value between ``safest`` and ``proposed`` closest to ``proposed`` with margin >= 0
+    (bisection on a margin that falls monotonically from ``safest`` to ``proposed``), or
+    ``safest`` itself when even it does not keep the margin."""
+    if margin(safest) < 0.0:
+        return safest
+    low, high = safest, proposed
+    for _ in range(BISECTION_STEPS):
+        middle = 0.5 * (low + high)
+        low, high = (middle, high) if margin(middle) >= 0.0 else (low, middle)
+    return low

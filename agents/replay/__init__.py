@@ -37,7 +37,7 @@ def _per(cfg: ReplayConfig, storage: TransitionStorage, seed: int, beta_steps: i
 
 
 def _rper(cfg: ReplayConfig, storage: TransitionStorage, seed: int, beta_steps: int) -> ReplayBuffer:
-    score = RobustnessScore(cfg.k1, cfg.k2, cfg.k3, cfg.reward_norm)
+    score = RobustnessScore(cfg.k1, cfg.k2, cfg.k3, cfg.score_norm)
     if cfg.priority == "rank":
         return RankPrioritizedReplay(storage, seed, score, cfg.alpha, cfg.beta0, beta_steps, cfg.resort_every)
     return InverseScoreReplay(storage, seed, score, cfg.alpha, cfg.beta0, beta_steps, cfg.resort_every, cfg.score_floor)
@@ -58,9 +58,13 @@ def make_buffer(
     history: int,
     seed: int,
     beta_steps: int,
+    lanes: int = 1,
 ) -> ReplayBuffer:
-    """Build the buffer ``cfg.kind`` names; ``beta_steps`` is used where cfg.beta_steps is 0."""
+    """Build the buffer ``cfg.kind`` names, with one storage lane per environment.
+
+    ``beta_steps`` is used where cfg.beta_steps is 0.
+    """
     if cfg.kind not in BUFFERS:
         raise AgentConfigError(f"unknown replay kind {cfg.kind!r}; valid: {', '.join(BUFFERS)}")
-    storage = TransitionStorage(cfg.capacity, state_shape, action_dim, history)
+    storage = TransitionStorage(cfg.capacity, state_shape, action_dim, history, lanes)
     return BUFFERS[cfg.kind](cfg, storage, seed, cfg.beta_steps or beta_steps)

@@ -52,9 +52,10 @@ class ReplayBuffer(ABC):
         terminated: bool,
         truncated: bool,
         rho: float = 0.0,
+        lane: int = 0,
     ) -> int:
-        """Store a transition (single states, not stacks); returns its slot."""
-        slot, lost = self.storage.add(obs, action, reward, next_obs, terminated, truncated, rho)
+        """Store a transition (single states, not stacks) of environment ``lane``; returns its slot."""
+        slot, lost = self.storage.add(obs, action, reward, next_obs, terminated, truncated, rho, lane)
         if lost >= 0:
             self._forget(lost)
         self._admit(slot)
@@ -99,10 +100,11 @@ class UniformReplay(ReplayBuffer):
 
     def _select(self, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
         storage = self.storage
-        slots = self.rng.integers(0, storage.filled, size=batch_size)
+        filled = storage.filled
+        slots = storage.written_slots(self.rng.integers(0, filled, size=batch_size))
         bad = ~storage.is_transition[slots]
         # Final-state slots start no transition (about one per episode): redraw those only.
         while bad.any():
-            slots[bad] = self.rng.integers(0, storage.filled, size=int(bad.sum()))
+            slots[bad] = storage.written_slots(self.rng.integers(0, filled, size=int(bad.sum())))
             bad = ~storage.is_transition[slots]
         return slots, np.ones(batch_size, dtype=np.float32)

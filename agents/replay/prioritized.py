@@ -107,9 +107,8 @@ class PrioritizedReplay(ReplayBuffer):
 
     def state_dict(self) -> dict[str, Any]:
         state = super().state_dict()
-        n = self.storage.filled
         state.update(
-            leaves=self.sums.get(np.arange(n)),
+            leaves=self.sums.get(np.arange(self.storage.capacity)),
             max_priority=self.max_priority,
             samples=self.samples,
         )

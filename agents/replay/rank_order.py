@@ -1,142 +1,122 @@
-"""An approximately sorted order of slots by score: a binary max-heap (Schaul et al. 2016, B.2.1).
+"""An approximate order of slots by score, kept with vectorised numpy only.
 
-Rank-based prioritisation needs each transition's rank, but sorting 10^6 scores per update
-costs ~0.1 s. Schaul et al. keep the scores in a binary heap, whose array is approximately
-sorted (a parent is never below its children and the top is the exact maximum), take the heap
-position as the rank, and fully re-sort every so often. Updating one score is a sift in
-O(log n); the re-sort is one numpy argsort, and a sorted array is a valid heap.
+Rank-based prioritisation needs each transition's rank, but a full sort of 10^6 scores costs
+~0.1 s, far too much per update, and a binary heap (Schaul et al. 2016, B.2.1) needs a Python
+loop of sifts per sampled transition. Here the order is three segments, read as one ranking:
 
-Keys and slots live in preallocated ``array.array`` buffers: element access from Python is
-fast, storage is 8 bytes per entry, and numpy views the same memory for the vectorised parts.
+1. *fresh*: transitions stored since the last re-sort and not yet replayed (rank 1, 2, ...: a
+   new transition is replayed soon, as Schaul et al. insert it at maximal priority);
+2. *sorted*: every transition ordered by score at the last re-sort, best first;
+3. *pending*: transitions replayed since the last re-sort, whose new score is not yet placed
+   (lowest ranks until then: they were just replayed).
+
+A re-sort (every K updates: one ``argsort``) merges all three by their current scores. A slot
+that is evicted, or evicted and reused, leaves a stale entry behind in its old segment; each
+slot records the segment that holds its live entry (:attr:`segment`), and sampling redraws
+positions that hit a stale entry; when stale entries make the ranking longer than the
+capacity, they are dropped (:meth:`RankOrder.compact`). Between re-sorts the order is approximate, exactly as the
+heap's is; after a re-sort it is exact.
 """
 
 from __future__ import annotations
 
-from array import array
+from typing import Any
 
 import numpy as np
 
-from pomsrl.agents.errors import ReplayError
+NONE, FRESH, SORTED, PENDING = 0, 1, 2, 3
 
 
 class RankOrder:
-    """Max-heap of (score, slot) with a slot -> position index.
+    """Fresh / sorted / pending segments over slots ``0 .. capacity - 1``.
 
-    :param capacity: largest slot number + 1 (and largest heap size).
+    :param capacity: largest slot number + 1.
     """
 
     def __init__(self, capacity: int) -> None:
         self.capacity = capacity
-        self._keys = array("d", bytes(8 * capacity))
-        self._slots = array("q", bytes(8 * capacity))
-        self._where = array("q", [-1]) * capacity
-        self.n = 0
+        self.segment = np.zeros(capacity, dtype=np.int8)
+        """Which segment holds each slot's live entry (NONE, FRESH, SORTED or PENDING)."""
+        self.fresh = np.zeros(0, dtype=np.int64)
+        self.sorted = np.zeros(0, dtype=np.int64)
+        self.pending = np.zeros(0, dtype=np.int64)
 
     def __len__(self) -> int:
-        return self.n
+        """Entries in the ranking, stale ones included (they are redrawn when sampled)."""
+        return len(self.fresh) + len(self.sorted) + len(self.pending)
 
-    def __contains__(self, slot: int) -> bool:
-        return self._where[slot] >= 0
+    def live(self) -> int:
+        """Slots in the ranking."""
+        return int(np.count_nonzero(self.segment))
 
-    def keys(self) -> np.ndarray:
-        """Scores in heap order (a read-only view, position 0 = rank 1)."""
-        view = np.frombuffer(self._keys, dtype=np.float64)[: self.n]
-        view.flags.writeable = False
-        return view
-
-    def slots(self) -> np.ndarray:
-        """Slots in heap order (a read-only view)."""
-        view = np.frombuffer(self._slots, dtype=np.int64)[: self.n]
-        view.flags.writeable = False
-        return view
-
-    def positions(self, slots: np.ndarray) -> np.ndarray:
-        """Heap positions (approximate rank - 1) of slots; -1 where absent."""
-        return np.frombuffer(self._where, dtype=np.int64)[np.asarray(slots, dtype=np.int64)]
-
-    def set(self, slot: int, key: float) -> None:
-        """Insert ``slot`` with ``key`` or change its key, restoring the heap property."""
-        position = self._where[slot]
-        if position < 0:
-            position = self.n
-            self.n += 1
-            self._slots[position] = slot
-            self._where[slot] = position
-            self._keys[position] = key
-            self._sift_up(position)
-            return
-        old = self._keys[position]
-        self._keys[position] = key
-        if key > old:
-            self._sift_up(position)
-        elif key < old:
-            self._sift_down(position)
+    def admit(self, slot: int) -> None:
+        """A new transition at ``slot``: the newest fresh entry."""
+        self.fresh = np.append(self.fresh, slot)
+        self.segment[slot] = FRESH
 
     def remove(self, slot: int) -> None:
-        """Drop ``slot`` (its transition was evicted)."""
-        position = self._where[slot]
-        if position < 0:
-            raise ReplayError(f"slot {slot} is not in the rank order")
-        last = self.n - 1
-        self._where[slot] = -1
-        self.n = last
-        if position == last:
-            return
-        moved_key, moved_slot = self._keys[last], self._slots[last]
-        self._keys[position], self._slots[position] = moved_key, moved_slot
-        self._where[moved_slot] = position
-        self._sift_up(position)
-        self._sift_down(self._where[moved_slot])
+        """The transition at ``slot`` was evicted (its entry goes stale)."""
+        self.segment[slot] = NONE
+
+    def replayed(self, slots: np.ndarray) -> None:
+        """Slots that were replayed and got new scores move to the pending segment."""
+        slots = np.unique(slots[(self.segment[slots] != NONE) & (self.segment[slots] != PENDING)])
+        self.segment[slots] = PENDING
+        self.fresh = self.fresh[self.segment[self.fresh] == FRESH]
+        self.pending = np.concatenate([self.pending, slots])
 
     def resort(self, slots: np.ndarray, keys: np.ndarray) -> None:
-        """Replace the whole order by ``slots`` sorted by ``keys``, descending (ties: lower slot first)."""
+        """Make ``slots`` (every live slot) the sorted segment by ``keys``, highest first
+        (ties: lower slot first), and empty the other two."""
         order = np.lexsort((slots, -keys))
-        self.load(keys[order], slots[order])
+        self.sorted = np.asarray(slots, dtype=np.int64)[order]
+        self.fresh = np.zeros(0, dtype=np.int64)
+        self.pending = np.zeros(0, dtype=np.int64)
+        self.segment[:] = NONE
+        self.segment[self.sorted] = SORTED
 
-    def load(self, keys: np.ndarray, slots: np.ndarray) -> None:
-        """Take ``keys``/``slots`` as the heap array as is (a sorted or saved heap array)."""
-        n = len(slots)
-        np.frombuffer(self._keys, dtype=np.float64)[:n] = keys
-        np.frombuffer(self._slots, dtype=np.int64)[:n] = slots
-        where = np.frombuffer(self._where, dtype=np.int64)
-        where[:] = -1
-        where[slots] = np.arange(n)
-        self.n = n
+    def compact(self) -> None:
+        """Drop the stale entries, keeping the order of the live ones (len becomes :meth:`live`)."""
+        self.fresh = self.fresh[self.segment[self.fresh] == FRESH]
+        self.sorted = self.sorted[self.segment[self.sorted] == SORTED]
+        self.pending = self.pending[self.segment[self.pending] == PENDING]
 
-    def _sift_up(self, position: int) -> None:
-        keys, slots, where = self._keys, self._slots, self._where
-        key, slot = keys[position], slots[position]
-        while position > 0:
-            parent = (position - 1) >> 1
-            if keys[parent] >= key:
-                break
-            keys[position], slots[position] = keys[parent], slots[parent]
-            where[slots[position]] = position
-            position = parent
-        keys[position], slots[position] = key, slot
-        where[slot] = position
+    def at(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Slots at ranking positions (0 = rank 1) and whether each entry is live."""
+        n_fresh, n_sorted = len(self.fresh), len(self.sorted)
+        slots = np.empty(len(positions), dtype=np.int64)
+        codes = np.empty(len(positions), dtype=np.int8)
+        for segment, array, start in (
+            (FRESH, self.fresh, 0),
+            (SORTED, self.sorted, n_fresh),
+            (PENDING, self.pending, n_fresh + n_sorted),
+        ):
+            inside = (positions >= start) & (positions < start + len(array))
+            slots[inside] = array[positions[inside] - start]
+            codes[inside] = segment
+        return slots, self.segment[slots] == codes
 
-    def _sift_down(self, position: int) -> None:
-        keys, slots, where, n = self._keys, self._slots, self._where, self.n
-        key, slot = keys[position], slots[position]
-        while True:
-            child = 2 * position + 1
-            if child >= n:
-                break
-            if child + 1 < n and keys[child + 1] > keys[child]:
-                child += 1
-            if keys[child] <= key:
-                break
-            keys[position], slots[position] = keys[child], slots[child]
-            where[slots[position]] = position
-            position = child
-        keys[position], slots[position] = key, slot
-        where[slot] = position
+    def ranks(self, slots: np.ndarray) -> np.ndarray:
+        """Ranking position of each live slot (for tests; O(len))."""
+        order = np.concatenate([self.fresh, self.sorted, self.pending])
+        codes = np.concatenate(
+            [np.full(len(self.fresh), FRESH), np.full(len(self.sorted), SORTED), np.full(len(self.pending), PENDING)]
+        )
+        live = self.segment[order] == codes
+        position = np.full(self.capacity, -1, dtype=np.int64)
+        position[order[live]] = np.flatnonzero(live)
+        return position[slots]
 
-    def is_heap(self) -> bool:
-        """Heap property and index consistency (for tests)."""
-        keys = self.keys()
-        children = np.arange(1, self.n)
-        ordered = bool(np.all(keys[(children - 1) // 2] >= keys[children]))
-        consistent = bool(np.all(self.positions(self.slots()) == np.arange(self.n)))
-        return ordered and consistent
+    def state(self) -> dict[str, Any]:
+        return {
+            "segment": self.segment.copy(),
+            "fresh": self.fresh.copy(),
+            "sorted": self.sorted.copy(),
+            "pending": self.pending.copy(),
+        }
+
+    def load(self, state: dict[str, Any]) -> None:
+        self.segment[:] = state["segment"]
+        self.fresh = np.asarray(state["fresh"], dtype=np.int64).copy()
+        self.sorted = np.asarray(state["sorted"], dtype=np.int64).copy()
+        self.pending = np.asarray(state["pending"], dtype=np.int64).copy()

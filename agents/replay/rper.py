@@ -13,8 +13,8 @@ with rank(i) equal to that score. Two readings:
   It inverts the intent (a higher score gets a lower priority) and is undefined for s_i <= 0,
   where we floor s_i at ``score_floor``. :class:`InverseScoreReplay`.
 
-Scores are refreshed after every update for the sampled transitions; the reward statistics of
-R_i and (rank reading) the full order are recomputed every ``resort_every`` updates.
+The TD errors of sampled transitions are stored after every update; the score statistics and
+(rank reading) the full order are recomputed every ``resort_every`` updates.
 """
 
 from __future__ import annotations
@@ -56,29 +56,30 @@ class _ScoredTransitions:
         return self.updates % self.resort_every == 0
 
     def refresh_statistics(self) -> np.ndarray:
-        """Recompute the reward statistics; returns the valid slots."""
+        """Recompute the score statistics over the stored transitions; returns the valid slots."""
         valid = self.storage.valid_slots()
-        self.score.refresh(self.storage.rewards[valid])
+        self.score.refresh(self.td_abs[valid], self.storage.rewards[valid], self.storage.rho[valid])
         return valid
 
     def state(self) -> dict[str, Any]:
-        n = self.storage.filled
-        return {"td_abs": self.td_abs[:n].copy(), "updates": self.updates, "score": self.score.state()}
+        return {"td_abs": self.td_abs.copy(), "updates": self.updates, "score": self.score.state()}
 
     def load(self, state: dict[str, Any]) -> None:
-        self.td_abs[: len(state["td_abs"])] = state["td_abs"]
+        self.td_abs[:] = state["td_abs"]
         self.updates = int(state["updates"])
-        self.score.mean = float(state["score"]["mean"])
-        self.score.std = float(state["score"]["std"])
+        self.score.load(state["score"])
 
 
 class RankPrioritizedReplay(ReplayBuffer):
-    """RPER, rank reading: P(i) ∝ (1/rank(i))^alpha over an approximately sorted heap.
+    """RPER, rank reading: P(i) ∝ (1/rank(i))^alpha over an approximately sorted order.
 
-    Sampling inverts the rank distribution exactly: the cumulative table of k^-alpha for
-    k = 1..capacity is computed once, so for any fill level n one minibatch is B stratified
-    draws plus a binary search each (Schaul et al. precompute equal-probability rank segments
-    and draw uniformly inside each; inverting the table is as cheap and exact).
+    The order (:class:`~pomsrl.agents.replay.rank_order.RankOrder`) is kept with vectorised
+    numpy: new transitions rank first until replayed, replayed ones wait at the end until the
+    re-sort every ``resort_every`` updates places them by their new score. Sampling inverts the
+    rank distribution exactly: the cumulative table of k^-alpha for k = 1..capacity is
+    computed once, so one minibatch is B stratified draws plus a binary search each (Schaul et
+    al. precompute equal-probability rank segments and draw uniformly inside each; inverting
+    the table is as cheap and exact). A draw that hits a stale entry is redrawn.
     IS weights w_i = (n P(i))^-beta / max_j w_j, the max at rank n.
     """
 
@@ -90,7 +91,7 @@ class RankPrioritizedReplay(ReplayBuffer):
         alpha: float = 0.7,
         beta0: float = 0.5,
         beta_steps: int = 100_000,
-        resort_every: int = 1000,
+        resort_every: int = 100,
     ) -> None:
         super().__init__(storage, seed)
         if alpha < 0 or not 0 <= beta0 <= 1:
@@ -107,7 +108,7 @@ class RankPrioritizedReplay(ReplayBuffer):
 
     def _admit(self, slot: int) -> None:
         self.scored.td_abs[slot] = np.inf
-        self.order.set(slot, np.inf)
+        self.order.admit(slot)
 
     def _forget(self, slot: int) -> None:
         self.order.remove(slot)
@@ -118,54 +119,54 @@ class RankPrioritizedReplay(ReplayBuffer):
             raise ReplayError(f"{len(indices)} indices but {len(td_errors)} TD errors")
         live = self.storage.is_transition[indices]
         indices = indices[live]
-        if self.scored.record(indices, np.asarray(td_errors)[live]):
+        due = self.scored.record(indices, np.asarray(td_errors)[live])
+        self.order.replayed(indices)
+        if due:
             self.resort()
-            return
-        for slot, key in zip(indices.tolist(), self.scored.scores(indices).tolist()):
-            self.order.set(slot, key)
 
     def resort(self) -> None:
-        """Refresh the reward statistics and sort the whole order exactly (every K updates)."""
+        """Refresh the score statistics and sort the whole order exactly (every K updates)."""
         valid = self.scored.refresh_statistics()
         self.order.resort(valid, self.scored.scores(valid))
 
     def probabilities(self, positions: np.ndarray) -> np.ndarray:
-        """P of heap positions (rank = position + 1) at the current fill level."""
+        """P of ranking positions (rank = position + 1) over the current ranking."""
         n = len(self.order)
         return (positions + 1.0) ** -self.alpha / self.rank_cdf[n - 1]
 
     def _select(self, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
+        if len(self.order) > self.storage.capacity:  # stale entries piled up: the table covers capacity ranks
+            self.order.compact()
         n = len(self.order)
         cdf = self.rank_cdf[:n]
         total = cdf[-1]
         values = (np.arange(batch_size) + self.rng.random(batch_size)) * (total / batch_size)
         positions = np.minimum(np.searchsorted(cdf, values, side="right"), n - 1)
+        slots, live = self.order.at(positions)
+        while not live.all():  # stale entries (evicted slots): redraw those only
+            redraw = np.flatnonzero(~live)
+            values = self.rng.random(len(redraw)) * total
+            positions[redraw] = np.minimum(np.searchsorted(cdf, values, side="right"), n - 1)
+            slots[redraw], live[redraw] = self.order.at(positions[redraw])
         beta = self.beta
         self.samples += 1
         probabilities = self.probabilities(positions)
         max_weight = (n * self.probabilities(np.array([n - 1]))[0]) ** -beta
         weights = (n * probabilities) ** -beta / max_weight
-        return self.order.slots()[positions].copy(), weights.astype(np.float32)
+        return slots, weights.astype(np.float32)
 
     def nbytes(self) -> int:
-        return super().nbytes() + self.scored.td_abs.nbytes + self.rank_cdf.nbytes + 24 * self.order.capacity
+        return super().nbytes() + self.scored.td_abs.nbytes + self.rank_cdf.nbytes + 9 * self.order.capacity
 
     def state_dict(self) -> dict[str, Any]:
         state = super().state_dict()
-        state.update(
-            scored=self.scored.state(),
-            order_keys=self.order.keys().copy(),
-            order_slots=self.order.slots().copy(),
-            samples=self.samples,
-        )
+        state.update(scored=self.scored.state(), order=self.order.state(), samples=self.samples)
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)
         self.scored.load(state["scored"])
-        # The saved heap array is restored as is, so a resumed run samples exactly as an
-        # uninterrupted one would.
-        self.order.load(np.asarray(state["order_keys"]), np.asarray(state["order_slots"]))
+        self.order.load(state["order"])  # as saved: a resumed run samples as an uninterrupted one
         self.samples = int(state["samples"])
 
 

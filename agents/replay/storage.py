@@ -1,14 +1,19 @@
-"""Transition storage: every state once, in a ring, with histories rebuilt by index.
+"""Transition storage: every state once, in one ring per environment, with histories rebuilt by index.
 
-Layout: slot ``j`` of the ring holds one state and, if that state starts a stored transition,
-the action, shaped reward, robustness and termination flag of the step taken from it. The next
-state of a transition is the state in the following slot; at an episode end the final next
-state gets a slot of its own that starts no transition. So a transition costs about one state,
-plus one extra state per episode, and s^h / s'^h are rebuilt with
-:func:`agents.history.history_positions` (padding documented there).
+Layout: the storage has one *lane* per environment of a vector env, each a ring of
+``capacity // lanes`` slots, so that the states of one episode are consecutive in their lane
+(several environments step in turn, so one shared ring would interleave their episodes). Slot
+``j`` of a lane holds one state and, if that state starts a stored transition, the action,
+shaped reward, robustness and termination flag of the step taken from it. The next state of a
+transition is the state in the following slot; at an episode end the final next state gets a
+slot of its own that starts no transition. So a transition costs about one state, plus one
+extra state per episode, and s^h / s'^h are rebuilt with
+:func:`pomsrl.agents.history.history_positions` (padding documented there).
 
-Positions are absolute (they count every slot ever written); ``position % capacity`` is the
-ring slot. Each slot remembers the absolute position of its episode's first state.
+A *slot number* names a slot of the whole storage: ``lane * lane_capacity + j``; the
+prioritised buffers keep their priorities by slot number. Positions are absolute within a
+lane (they count every slot ever written there); ``position % lane_capacity`` is the ring
+slot. Each slot remembers the absolute position of its episode's first state.
 """
 
 from __future__ import annotations
@@ -29,46 +34,68 @@ class Transitions(NamedTuple):
     rewards: np.ndarray  # (B,): the reward the agent learns from (shaped when eta != 0)
     next_observations: np.ndarray  # (B, h * state_dim): s'^h
     terminated: np.ndarray  # (B,) float32, 1.0 where s' is terminal (no bootstrap)
-    rho: np.ndarray  # (B,) robustness after the step (0 where the env reports none)
+    rho: np.ndarray  # (B,) robustness term after the step (0 where the env reports none)
 
 
 class TransitionStorage:
-    """Ring of states and transition data for one replay buffer.
+    """Lanes of states and transition data for one replay buffer.
 
-    :param capacity: number of slots (transitions plus one final state per stored episode).
+    :param capacity: number of slots in all (transitions plus one final state per stored
+        episode), split evenly over the lanes.
     :param state_shape: shape of one environment state.
     :param action_dim: length of the action vector.
     :param history: h, the number of states stacked into one observation (1 = plain MDP).
+    :param lanes: one per environment that adds transitions (the vector env's ``num_envs``).
     """
 
     _ARRAYS = ("states", "actions", "rewards", "rho", "terminated", "is_transition", "episode_first")
+    _COUNTERS = ("next", "last", "in_episode", "episode_first_current")
 
-    def __init__(self, capacity: int, state_shape: tuple[int, ...], action_dim: int, history: int) -> None:
-        if capacity < 2:
-            raise ReplayError(f"replay capacity must be at least 2 slots, got {capacity}")
+    def __init__(
+        self, capacity: int, state_shape: tuple[int, ...], action_dim: int, history: int, lanes: int = 1
+    ) -> None:
+        if lanes < 1:
+            raise ReplayError(f"replay storage needs at least one lane (environment), got {lanes}")
+        if capacity < 2 * lanes:
+            raise ReplayError(f"replay capacity must be at least 2 slots per environment, got {capacity} for {lanes}")
         if history < 1:
             raise ReplayError(f"history length h must be >= 1, got {history}")
-        self.capacity = capacity
+        self.lanes = lanes
+        self.lane_capacity = capacity // lanes
+        self.capacity = self.lane_capacity * lanes
         self.state_shape = tuple(state_shape)
         self.action_dim = action_dim
         self.history = history
-        self.states = np.zeros((capacity, *self.state_shape), dtype=np.float32)
-        self.actions = np.zeros((capacity, action_dim), dtype=np.float32)
-        self.rewards = np.zeros(capacity, dtype=np.float32)
-        self.rho = np.zeros(capacity, dtype=np.float32)
-        self.terminated = np.zeros(capacity, dtype=bool)
-        self.is_transition = np.zeros(capacity, dtype=bool)
-        self.episode_first = np.zeros(capacity, dtype=np.int64)
-        self._next = 0  # absolute position where the next episode's first state goes
-        self._last = -1  # absolute position of the newest written slot
-        self._in_episode = False  # whether slot _next already holds the current state
-        self._episode_first = 0
+        self.states = np.zeros((self.capacity, *self.state_shape), dtype=np.float32)
+        self.actions = np.zeros((self.capacity, action_dim), dtype=np.float32)
+        self.rewards = np.zeros(self.capacity, dtype=np.float32)
+        self.rho = np.zeros(self.capacity, dtype=np.float32)
+        self.terminated = np.zeros(self.capacity, dtype=bool)
+        self.is_transition = np.zeros(self.capacity, dtype=bool)
+        self.episode_first = np.zeros(self.capacity, dtype=np.int64)
+        # Per lane: absolute position where the next state goes, of the newest written slot,
+        # whether slot `next` already holds the current state, and the episode's first position.
+        self.next = np.zeros(lanes, dtype=np.int64)
+        self.last = np.full(lanes, -1, dtype=np.int64)
+        self.in_episode = np.zeros(lanes, dtype=bool)
+        self.episode_first_current = np.zeros(lanes, dtype=np.int64)
         self.n_transitions = 0
 
     @property
     def filled(self) -> int:
-        """Number of ring slots that have been written at least once."""
-        return min(self._last + 1, self.capacity)
+        """Number of slots that have been written at least once, over all lanes."""
+        return int(np.minimum(self.last + 1, self.lane_capacity).sum())
+
+    def lane_filled(self) -> np.ndarray:
+        """Written slots per lane."""
+        return np.minimum(self.last + 1, self.lane_capacity)
+
+    def written_slots(self, draws: np.ndarray) -> np.ndarray:
+        """Map integers in [0, filled) onto the written slot numbers, lane after lane."""
+        filled = self.lane_filled()
+        starts = np.cumsum(filled) - filled
+        lanes = np.searchsorted(np.cumsum(filled), draws, side="right")
+        return lanes * self.lane_capacity + (draws - starts[lanes])
 
     def add(
         self,
@@ -79,65 +106,67 @@ class TransitionStorage:
         terminated: bool,
         truncated: bool,
         rho: float,
+        lane: int = 0,
     ) -> tuple[int, int]:
-        """Store one transition of the current episode.
+        """Store one transition of the current episode of ``lane``.
 
         :return: (slot of the new transition, slot whose transition was lost to make room for
             ``next_obs``, or -1); prioritised buffers drop the lost slot from their order.
         """
-        if not self._in_episode:
-            self._episode_first = self._next
-            self._write_state(self._next, obs)
-        slot = self._next % self.capacity
+        position = int(self.next[lane])
+        if not self.in_episode[lane]:
+            self.episode_first_current[lane] = position
+            self._write_state(lane, position, obs)
+        slot = self._slot(lane, position)
         self.actions[slot] = action
         self.rewards[slot] = reward
         self.rho[slot] = rho
         self.terminated[slot] = terminated
-        self.episode_first[slot] = self._episode_first
+        self.episode_first[slot] = self.episode_first_current[lane]
         if not self.is_transition[slot]:
             self.n_transitions += 1
         self.is_transition[slot] = True
-        lost = self._write_state(self._next + 1, next_obs)
+        lost = self._write_state(lane, position + 1, next_obs)
         ended = terminated or truncated
-        self._next += 2 if ended else 1
-        self._in_episode = not ended
+        self.next[lane] = position + (2 if ended else 1)
+        self.in_episode[lane] = not ended
         return slot, lost
 
-    def _write_state(self, position: int, state: np.ndarray) -> int:
+    def _slot(self, lane: int, position: int) -> int:
+        return lane * self.lane_capacity + position % self.lane_capacity
+
+    def _write_state(self, lane: int, position: int, state: np.ndarray) -> int:
         """Write a state that starts no transition (yet); returns the slot whose transition it evicted."""
-        slot = position % self.capacity
+        slot = self._slot(lane, position)
         lost = -1
         if self.is_transition[slot]:
             self.is_transition[slot] = False
             self.n_transitions -= 1
             lost = slot
         self.states[slot] = state
-        self.episode_first[slot] = self._episode_first
-        self._last = max(self._last, position)
+        self.episode_first[slot] = self.episode_first_current[lane]
+        self.last[lane] = max(self.last[lane], position)
         return lost
 
-    def absolute(self, slots: np.ndarray) -> np.ndarray:
-        """Absolute positions of ring slots (each slot holds the newest position mapping to it)."""
-        return self._last - (self._last - slots) % self.capacity
-
-    def stacks(self, ends: np.ndarray, firsts: np.ndarray) -> np.ndarray:
+    def stacks(self, lanes: np.ndarray, ends: np.ndarray, firsts: np.ndarray) -> np.ndarray:
         """Flattened h-histories ending at absolute positions ``ends`` (shape (B, h * state_size))."""
-        positions = history_positions(ends, firsts, self.history) % self.capacity
-        return self.states[positions].reshape(len(ends), -1)
+        positions = history_positions(ends, firsts, self.history) % self.lane_capacity
+        return self.states[lanes[:, None] * self.lane_capacity + positions].reshape(len(ends), -1)
 
     def gather(self, slots: np.ndarray) -> Transitions:
         """Rebuild s^h, a, r, s'^h, terminated, rho for transition slots."""
         if not np.all(self.is_transition[slots]):
             bad = slots[~self.is_transition[slots]][:5].tolist()
             raise ReplayError(f"slots {bad} hold no stored transition (evicted or never written)")
-        ends = self.absolute(slots)
-        oldest = self._last - self.capacity + 1
-        firsts = np.maximum(self.episode_first[slots], oldest)
+        lanes, local = np.divmod(slots, self.lane_capacity)
+        last = self.last[lanes]
+        ends = last - (last - local) % self.lane_capacity  # the newest position mapping to each slot
+        firsts = np.maximum(self.episode_first[slots], last - self.lane_capacity + 1)
         return Transitions(
-            observations=self.stacks(ends, firsts),
+            observations=self.stacks(lanes, ends, firsts),
             actions=self.actions[slots],
             rewards=self.rewards[slots],
-            next_observations=self.stacks(ends + 1, firsts),
+            next_observations=self.stacks(lanes, ends + 1, firsts),
             terminated=self.terminated[slots].astype(np.float32),
             rho=self.rho[slots],
         )
@@ -151,28 +180,27 @@ class TransitionStorage:
         return sum(getattr(self, name).nbytes for name in self._ARRAYS)
 
     def state_dict(self) -> dict[str, Any]:
-        """Everything needed to continue exactly; only the written part of the ring is kept."""
-        n = self.filled
-        state: dict[str, Any] = {name: getattr(self, name)[:n].copy() for name in self._ARRAYS}
-        state.update(
-            capacity=self.capacity,
-            next=self._next,
-            last=self._last,
-            in_episode=self._in_episode,
-            episode_first_current=self._episode_first,
-            n_transitions=self.n_transitions,
-        )
+        """Everything needed to continue exactly; only the written part of each lane is kept."""
+        n = int(self.lane_filled().max())
+        state: dict[str, Any] = {}
+        for name in self._ARRAYS:
+            array = getattr(self, name)
+            state[name] = array.reshape(self.lanes, self.lane_capacity, *array.shape[1:])[:, :n].copy()
+        state.update({name: getattr(self, name).copy() for name in self._COUNTERS})
+        state.update(capacity=self.capacity, lanes=self.lanes, n_transitions=self.n_transitions)
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore what :meth:`state_dict` returned (same capacity and shapes)."""
-        if state["capacity"] != self.capacity:
-            raise ReplayError(f"replay state has capacity {state['capacity']}, this buffer {self.capacity}")
-        n = len(state["states"])
+        """Restore what :meth:`state_dict` returned (same capacity, lanes and shapes)."""
+        if (state["capacity"], state["lanes"]) != (self.capacity, self.lanes):
+            raise ReplayError(
+                f"replay state has capacity {state['capacity']} in {state['lanes']} lanes, this buffer "
+                f"{self.capacity} in {self.lanes}"
+            )
         for name in self._ARRAYS:
-            getattr(self, name)[:n] = state[name]
-        self._next = int(state["next"])
-        self._last = int(state["last"])
-        self._in_episode = bool(state["in_episode"])
-        self._episode_first = int(state["episode_first_current"])
+            array = getattr(self, name)
+            saved = np.asarray(state[name])
+            array.reshape(self.lanes, self.lane_capacity, *array.shape[1:])[:, : saved.shape[1]] = saved
+        for name in self._COUNTERS:
+            getattr(self, name)[:] = state[name]
         self.n_transitions = int(state["n_transitions"])

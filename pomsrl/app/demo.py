@@ -27,10 +27,12 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
-if TYPE_CHECKING:
-    import numpy as np
+import numpy as np
 
-    from pomsrl.carfollowing.controllers import Controller
+from pomsrl.agents.episode import outcome
+from pomsrl.agents.history import RollingHistory
+
+if TYPE_CHECKING:
     from pomsrl.carfollowing.env import CarFollowingEnv
 
 logger = logging.getLogger(__name__)
@@ -59,10 +61,8 @@ class DemoConfig:
 
 def run_demo(config: DemoConfig) -> dict[str, Any]:
     """Run the demo (see the module docstring) and return its summary."""
-    import numpy as np
     import tomli_w
 
-    from pomsrl.carfollowing.controllers import make_controller
     from pomsrl.carfollowing.env import CarFollowingConfig, CarFollowingEnv
     from pomsrl.carfollowing.remote import RemoteBackend
     from pomsrl.transport import launch
@@ -105,7 +105,7 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
         env = CarFollowingEnv(env_config, zenoh=zenoh)
         resolved = {"demo": {k: v for k, v in asdict(config).items() if k != "env"}, "env": _plain(asdict(env.config))}
         (out / "config.toml").write_text(tomli_w.dumps(resolved))
-        policy = _policy(config, env, trained, make_controller)
+        policy = _policy(config, env, trained)
         try:
             with (
                 open(out / "episodes.csv", "w", newline="") as episodes_file,
@@ -158,13 +158,9 @@ class _Trained:
 def _load_trained(run_dir: Path) -> _Trained:
     from pomsrl.agents.training import load_agent
 
-    trainer, _ = load_agent(run_dir)
-    trainer.env.close()  # only the networks are needed; the demo's env runs over Zenoh
-    return _Trained(trainer.agent.act, trainer.cfg.agent.history, dict(trainer.cfg.env.kwargs), trainer.shield)
-
-
-Policy = Callable[["np.ndarray", bool], "np.ndarray"]
-"""``(observation, first_step) -> normalised action``."""
+    trainer = load_agent(run_dir)  # the best policy; only the networks are needed: the demo's env runs over Zenoh
+    trainer.close()
+    return _Trained(trainer.agent.act, trainer.history, dict(trainer.cfg.env.kwargs), trainer.shield)
 
 
 class _RowWriter(Protocol):
@@ -173,57 +169,45 @@ class _RowWriter(Protocol):
     def writerow(self, row: Iterable[Any], /) -> Any: ...
 
 
-def _policy(
-    config: DemoConfig,
-    env: CarFollowingEnv,
-    trained: _Trained | None,
-    make_controller: Callable[[str, tuple[str, ...]], Controller],
-) -> Policy:
-    """``(observation, first_step) -> normalised action`` for the configured policy."""
-    import numpy as np
+@dataclass
+class _DemoPolicy:
+    """A policy over stacked observations (:data:`pomsrl.agents.evaluation.Policy`) and its history."""
 
+    act: Callable[[np.ndarray], np.ndarray]
+    history: RollingHistory
+    shield: Any = None
+
+    def __call__(self, observation: np.ndarray, first: bool) -> np.ndarray:
+        if first:
+            self.history.reset(0, observation)
+        else:
+            self.history.push(observation[None])
+        stacked = self.history.stacked()
+        action = np.clip(self.act(stacked)[0], -1.0, 1.0).astype(np.float32)
+        return action if self.shield is None else self.shield(stacked[0], action)
+
+
+def _policy(config: DemoConfig, env: CarFollowingEnv, trained: _Trained | None) -> _DemoPolicy:
+    """The configured policy: the trained agent, the IDM baseline, or uniform random actions."""
+    from pomsrl.carfollowing.baselines import baseline_policy
+
+    shape = env.observation_space.shape or (0,)
     if trained is not None:
-        from pomsrl.agents.history import RollingHistory
-        from pomsrl.carfollowing.errors import CarFollowingError
-
-        shape = env.observation_space.shape
-        if shape is None:
-            raise CarFollowingError(f"the environment's observation space {env.observation_space} has no shape")
-        history = RollingHistory(shape, trained.history)
-
-        def act(observation: np.ndarray, first: bool) -> np.ndarray:
-            stacked = history.reset(observation) if first else history.push(observation)
-            action = np.clip(trained.act(stacked), -1.0, 1.0).astype(np.float32)
-            return action if trained.shield is None else trained.shield(stacked, action)
-
-        return act
+        return _DemoPolicy(trained.act, RollingHistory(shape, trained.history), trained.shield)
     if config.policy == "random":
         rng = np.random.default_rng(config.seed)
-        return lambda observation, first: rng.uniform(-1.0, 1.0, size=env.action_space.shape).astype(np.float32)
-    controller = make_controller("idm", env.backend.signal_names)
-    ranges = [(env.scenario.actions[name].low, env.scenario.actions[name].high) for name in env.backend.action_names]
-
-    def follow(observation: np.ndarray, first: bool) -> np.ndarray:
-        physical = controller.act(env.signals)
-        return np.array(
-            [
-                2.0 * (np.clip(physical[name], low, high) - low) / (high - low) - 1.0
-                for name, (low, high) in zip(env.backend.action_names, ranges)
-            ],
-            dtype=np.float32,
+        return _DemoPolicy(
+            lambda obs: rng.uniform(-1.0, 1.0, (len(obs), len(env.backend.action_names))), RollingHistory(shape, 1)
         )
-
-    return follow
+    return _DemoPolicy(baseline_policy("idm", env), RollingHistory(shape, 1))
 
 
 def _episode(
-    env: CarFollowingEnv, episode: int, seed: int, policy: Policy, steps: _RowWriter, step_times: list[float]
+    env: CarFollowingEnv, episode: int, seed: int, policy: _DemoPolicy, steps: _RowWriter, step_times: list[float]
 ) -> list[Any]:
     """One episode; appends its steps to the CSV writer; returns the episode row."""
-    import numpy as np
-
     observation, info = env.reset(seed=seed)
-    total, rhos, ended_by, k = 0.0, [info["rho"]], "stop time", 0
+    total, rhos, ended_by, k = 0.0, [info["rho"]], "time_limit", 0
     while True:
         action = policy(observation, k == 0)
         started = time.perf_counter()
@@ -237,7 +221,7 @@ def _episode(
             [episode, k, info["t"], *action.tolist(), reward, info["rho"], signals["d_f"], signals["d_b"], signals["v"]]
         )
         if terminated or truncated:
-            ended_by = info.get("terminated_by") or info.get("fmu_error") or info.get("monitor_error") or "stop time"
+            ended_by = outcome(info, terminated, truncated) or "time_limit"
             break
     rho = np.array(rhos)
     return [episode, seed, k, total, float(np.nanmin(rho)), int(np.sum(rho < 0)), ended_by]

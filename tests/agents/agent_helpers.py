@@ -48,7 +48,7 @@ def tiny(algo: str = "ddpg", **sections) -> RunConfig:
         "train": {
             "total_steps": 600,
             "learning_starts": 100,
-            "checkpoint_every": 1,
+            "checkpoint_every": 200,
             "eval_episodes": 1,
             "progress": False,
         },

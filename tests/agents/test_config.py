@@ -6,6 +6,7 @@ from agent_helpers import PendulumWithRho, tiny
 
 from pomsrl.agents.config import config_from_dict, load_config
 from pomsrl.agents.errors import AgentConfigError
+from pomsrl.agents.metrics import MetricsLog
 from pomsrl.agents.replay import RankPrioritizedReplay, UniformReplay
 from pomsrl.agents.training import Trainer
 from pomsrl.app.cli import main
@@ -24,18 +25,20 @@ def test_each_algorithm_learns_from_what_the_paper_says(tmp_path, algo, shaped, 
     """What the run does, not what the preset table says: stored rewards, replay, observation."""
     trainer = Trainer(tiny(algo, train={"total_steps": 50, "learning_starts": 50}), tmp_path)
     try:
-        trainer.run_episode()
-        reported = np.array(trainer.env.get_wrapper_attr("log"))
+        metrics = MetricsLog(tmp_path)
+        for _ in range(50):
+            trainer.advance(metrics)
+        reported = np.array(trainer.envs.envs[0].get_wrapper_attr("log"))
         stored = trainer.buffer.storage.rewards[: len(reported)]
         eta = trainer.cfg.eta
-        expected = reported[:, 0] + eta * reported[:, 1] if shaped else reported[:, 0]
+        expected = reported[:, 0] + eta * np.tanh(reported[:, 1] / trainer.cfg.rho_scale) if shaped else reported[:, 0]
         assert (eta > 0) == shaped
         np.testing.assert_allclose(stored, expected.astype(np.float32), rtol=1e-6)
         assert type(trainer.buffer) is buffer
         assert trainer.history == history
-        assert trainer.obs_dim == history * trainer.env.observation_space.shape[0]
+        assert trainer.obs_dim == history * trainer.envs.single_observation_space.shape[0]
     finally:
-        trainer.env.close()
+        trainer.close()
 
 
 @pytest.mark.parametrize(
@@ -44,7 +47,7 @@ def test_each_algorithm_learns_from_what_the_paper_says(tmp_path, algo, shaped, 
         ({"algo": "td3"}, "unknown algorithm 'td3'; valid: ddpg, rrs-sddpg, rper-sddpg, pom-sddpg"),
         (
             {"sead": 1},
-            "unknown config key(s) sead in the top level; valid keys: algo, seed, eta, env, agent, replay, train",
+            "unknown config key(s) sead in the top level; valid keys: algo, seed, eta, shaping, rho_scale, env,",
         ),
         ({"agent": {"hiden": [3]}}, "unknown config key(s) hiden in [agent]; valid keys: actor_hidden,"),
         ({"eta": 0.5}, "algorithm 'ddpg': no reward shaping means eta = 0, the config sets eta = 0.5"),
@@ -66,9 +69,9 @@ def test_bad_configs_are_refused_with_the_fix(values, message):
 
 def test_toml_file_and_command_line_overrides(tmp_path):
     path = tmp_path / "run.toml"
-    path.write_text('algo = "rper-sddpg"\nseed = 3\n[replay]\nk1 = 2\nreward_norm = "printed"\n')
+    path.write_text('algo = "rper-sddpg"\nseed = 3\n[replay]\nk1 = 2\nscore_norm = "printed"\n')
     cfg = load_config(path, seed=7)
-    assert (cfg.algo, cfg.seed, cfg.replay.k1, cfg.replay.reward_norm) == ("rper-sddpg", 7, 2.0, "printed")
+    assert (cfg.algo, cfg.seed, cfg.replay.k1, cfg.replay.score_norm) == ("rper-sddpg", 7, 2.0, "printed")
     assert cfg.replay.alpha == 0.7  # the preset's default survives a partial [replay] table
     path.write_text("seed = [")
     with pytest.raises(AgentConfigError, match="is not valid TOML"):

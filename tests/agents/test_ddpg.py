@@ -52,33 +52,34 @@ def test_one_update_matches_a_hand_written_ddpg_step():
         t["rewards"]
         + 0.9
         * (1 - t["terminated"])
-        * reference.critic_target(t["next_observations"], reference.actor_target(t["next_observations"])).detach()
+        * reference.critic_targets[0](t["next_observations"], reference.actor_target(t["next_observations"])).detach()
     )
-    q = reference.critic(t["observations"], t["actions"])
+    q = reference.critics[0](t["observations"], t["actions"])
     critic_loss = (t["weights"] * (q - y) ** 2).mean()
     np.testing.assert_allclose(result.td_errors, (q - y).detach().numpy(), rtol=1e-5, atol=1e-6)
     assert result.critic_loss.item() == pytest.approx(critic_loss.item(), rel=1e-5)
     # The critic moved by one Adam step: its first step is lr * sign(grad) for every weight.
     reference.critic_optimizer.zero_grad()
     critic_loss.backward()
-    for p_new, p_old in zip(agent.critic.parameters(), reference.critic.parameters()):
+    for p_new, p_old in zip(agent.critics[0].parameters(), reference.critics[0].parameters()):
         expected = p_old - 1e-2 * torch.sign(p_old.grad)
         torch.testing.assert_close(p_new, expected, atol=1e-6, rtol=1e-4)
     # Targets moved towards the updated networks by tau.
     for target, old, new in zip(
-        agent.critic_target.parameters(), reference.critic_target.parameters(), agent.critic.parameters()
+        agent.critic_targets[0].parameters(), reference.critic_targets[0].parameters(), agent.critics[0].parameters()
     ):
         torch.testing.assert_close(target, 0.05 * new + 0.95 * old)
 
 
 def test_noise_statistics_and_reset():
-    gaussian = GaussianNoise(2, 0.3, seed=0)
+    gaussian = GaussianNoise(2, 0.3, seed=0, n=3)
     draws = np.array([gaussian() for _ in range(5000)])
-    assert draws.std(axis=0) == pytest.approx([0.3, 0.3], rel=0.05)
-    ou = OrnsteinUhlenbeckNoise(1, 0.2, seed=0, theta=0.5, dt=0.1)
-    xs = np.array([ou()[0] for _ in range(20000)])
+    assert draws.shape == (5000, 3, 2)
+    assert draws.std(axis=0) == pytest.approx(np.full((3, 2), 0.3), rel=0.05)
+    ou = OrnsteinUhlenbeckNoise(1, 0.2, seed=0, n=2, theta=0.5, dt=0.1)
+    xs = np.array([ou()[0, 0] for _ in range(20000)])
     # Stationary variance of the Euler-discretised OU process: sigma^2 dt / (1 - (1 - theta dt)^2).
     stationary = 0.2**2 * 0.1 / (1 - (1 - 0.05) ** 2)
     assert xs[1000:].var() == pytest.approx(stationary, rel=0.1)
-    ou.reset()
-    assert np.all(ou.x == 0)
+    ou.reset(1)
+    assert np.all(ou.x[1] == 0) and np.all(ou.x[0] != 0)  # one environment's new episode only

@@ -67,9 +67,14 @@ def test_gather_refuses_slots_without_a_transition():
 def test_rolling_history_matches_the_naive_stack():
     rng = np.random.default_rng(5)
     h = 5
-    rolling = RollingHistory((3,), h)
+    rolling = RollingHistory((3,), h, n=2)
+    other = rng.standard_normal(3).astype(np.float32)
+    rolling.reset(1, other)
     for _ in range(4):
         states = [rng.standard_normal(3).astype(np.float32) for _ in range(int(rng.integers(1, 12)))]
-        np.testing.assert_array_equal(rolling.reset(states[0]), _naive_stack(states, 0, h))
+        rolling.reset(0, states[0])
+        np.testing.assert_array_equal(rolling.stacked()[0], _naive_stack(states, 0, h))
         for t in range(1, len(states)):
-            np.testing.assert_array_equal(rolling.push(states[t]), _naive_stack(states, t, h))
+            rolling.push(states[t][None], np.array([0]))
+            np.testing.assert_array_equal(rolling.stacked()[0], _naive_stack(states, t, h))
+        np.testing.assert_array_equal(rolling.stacked()[1], np.tile(other, h))  # the other row is left alone

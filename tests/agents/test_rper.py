@@ -1,11 +1,10 @@
-"""RPER: scores, ranks vs a brute-force sort, heap invariants, rank sampling and the printed reading."""
+"""RPER: normalised scores, ranks vs a brute-force sort, the approximate order, rank sampling, printed reading."""
 
 import numpy as np
 import pytest
 
 from pomsrl.agents.errors import ReplayError
 from pomsrl.agents.replay import InverseScoreReplay, RankPrioritizedReplay, TransitionStorage
-from pomsrl.agents.replay.rank_order import RankOrder
 from pomsrl.agents.replay.robustness_score import RobustnessScore
 
 
@@ -26,15 +25,31 @@ def _rper(n=200, resort_every=1000, **score):
 
 
 def test_normalisation_readings():
-    r = np.array([1.0, 2.0, 6.0])
-    coherent = RobustnessScore(reward_norm="zscore")
-    coherent.refresh(r)
-    np.testing.assert_allclose(coherent.normalised_reward(r), (r - r.mean()) / r.std())
-    printed = RobustnessScore(reward_norm="printed")
-    printed.refresh(r)
+    td, r, rho = np.array([0.5, 1.0, 4.0]), np.array([1.0, 2.0, 6.0]), np.array([-3.0, 0.0, 30.0])
+    coherent = RobustnessScore(k1=1.0, k2=2.0, k3=0.5)
+    coherent.refresh(td, r, rho)
+
+    def z(x):
+        return (x - x.mean()) / x.std()
+
+    np.testing.assert_allclose(coherent(td, r, rho), z(td) + 2.0 * z(r) + 0.5 * z(rho))
+    printed = RobustnessScore(norm="printed")
+    printed.refresh(td, r, rho)
     np.testing.assert_allclose(printed.normalised_reward(r), np.sqrt((r - r.mean()) ** 2 / r.std()))
+    np.testing.assert_allclose(printed(td, r, rho), td + np.sqrt((r - r.mean()) ** 2 / r.std()) + rho)
     with pytest.raises(ReplayError, match="valid: zscore, printed"):
-        RobustnessScore(reward_norm="minmax")
+        RobustnessScore(norm="minmax")
+
+
+def test_each_term_has_unit_spread_so_the_weights_mean_what_they_say():
+    """Raw terms of very different size (TD ~ 1000, rho in metres) weigh as k1:k2:k3 after z-scoring."""
+    rng = np.random.default_rng(7)
+    td, r, rho = np.abs(rng.standard_normal(5000)) * 1000, rng.standard_normal(5000), rng.standard_normal(5000) * 20
+    score = RobustnessScore(k1=1.0, k2=1.0, k3=1.0)
+    score.refresh(td, r, rho)
+    total = score(td, r, rho)
+    for term in (td, r, rho):
+        assert np.corrcoef(total, term)[0, 1] == pytest.approx(1 / np.sqrt(3), abs=0.05)
 
 
 def test_ranks_after_a_resort_equal_a_brute_force_sort():
@@ -44,46 +59,50 @@ def test_ranks_after_a_resort_equal_a_brute_force_sort():
     td = rng.standard_normal(200)
     buffer.update_priorities(slots, td)
     buffer.resort()
-    z = (rewards - rewards.astype(np.float64).mean()) / rewards.astype(np.float64).std()
-    score = 1.0 * np.abs(td) + 0.5 * z + 2.0 * rhos
+
+    def z(x):
+        x = x.astype(np.float64)
+        return (x - x.mean()) / x.std()
+
+    score = 1.0 * z(np.abs(td)) + 0.5 * z(rewards) + 2.0 * z(rhos)
     brute_rank = np.empty(200, dtype=int)
     brute_rank[np.argsort(-score, kind="stable")] = np.arange(1, 201)
-    np.testing.assert_array_equal(buffer.order.positions(slots) + 1, brute_rank)
+    np.testing.assert_array_equal(buffer.order.ranks(slots) + 1, brute_rank)
 
 
-def test_heap_stays_a_heap_and_its_top_is_the_exact_maximum():
+def test_replayed_transitions_wait_at_the_end_until_the_next_resort():
     rng = np.random.default_rng(1)
-    order = RankOrder(300)
-    keys = {}
-    for step in range(3000):
-        slot = int(rng.integers(0, 300))
-        if slot in order and rng.random() < 0.2:
-            order.remove(slot)
-            del keys[slot]
-        else:
-            keys[slot] = float(rng.standard_normal())
-            order.set(slot, keys[slot])
-        if step % 100 == 0:
-            assert order.is_heap()
-            assert order.keys()[0] == max(keys.values())
-            assert sorted(order.slots().tolist()) == sorted(keys)
-
-
-def test_updates_between_resorts_keep_an_approximate_order():
-    rng = np.random.default_rng(2)
-    buffer = _rper(n=500)
-    slots, _, _ = _fill(buffer, 500, rng)
-    buffer.update_priorities(slots, rng.standard_normal(500))
+    buffer = _rper(n=300, resort_every=10)
+    slots, _, _ = _fill(buffer, 300, rng)
+    buffer.update_priorities(slots, rng.standard_normal(300))  # update 1
     buffer.resort()
-    for _ in range(20):
+    batch = buffer.sample(32)
+    buffer.update_priorities(batch.indices, rng.standard_normal(32))  # update 2: not a resort
+    replayed = np.unique(batch.indices)
+    ranks = buffer.order.ranks(replayed)
+    n = len(buffer.order)  # their old entries in the sorted segment went stale
+    assert sorted(ranks.tolist()) == list(range(n - len(replayed), n))
+    for _ in range(8):  # updates 3 .. 10: the tenth re-sorts
         batch = buffer.sample(32)
-        buffer.update_priorities(batch.indices, rng.standard_normal(32) * 2)
-    assert buffer.order.is_heap()
+        buffer.update_priorities(batch.indices, rng.standard_normal(32))
     exact = buffer.scored.scores(slots)
-    approximate_rank = buffer.order.positions(slots)
-    exact_rank = np.argsort(np.argsort(-exact))
-    assert np.corrcoef(approximate_rank, exact_rank)[0, 1] > 0.9
-    assert buffer.order.keys()[0] == pytest.approx(exact.max())
+    np.testing.assert_array_equal(buffer.order.ranks(slots), np.argsort(np.lexsort((slots, -exact))))
+
+
+def test_evicted_slots_are_never_sampled():
+    rng = np.random.default_rng(2)
+    storage = TransitionStorage(60, (1,), 1, history=1)
+    buffer = RankPrioritizedReplay(storage, seed=1, score=RobustnessScore(), resort_every=1000)
+    for i in range(200):  # the ring turns over three times: stale entries pile up between resorts
+        ended = i % 25 == 24
+        buffer.add(
+            np.array([i], dtype=np.float32), np.zeros(1), 0.0, np.array([i + 1], dtype=np.float32), ended, False, 0.0
+        )
+        if i % 10 == 9:
+            batch = buffer.sample(16)
+            assert storage.is_transition[batch.indices].all()
+            buffer.update_priorities(batch.indices, rng.standard_normal(16))
+    assert buffer.order.live() == storage.n_transitions
 
 
 def test_new_transitions_rank_first():
@@ -92,7 +111,7 @@ def test_new_transitions_rank_first():
     slots, _, _ = _fill(buffer, 49, rng)
     buffer.update_priorities(slots, rng.standard_normal(49))
     newest = buffer.add(np.array([99.0]), np.zeros(1), -50.0, np.array([100.0]), False, False, -5.0)
-    assert buffer.order.positions(np.array([newest]))[0] == 0
+    assert buffer.order.ranks(np.array([newest]))[0] == 0
 
 
 def test_rank_sampling_frequencies_and_weights():
@@ -107,12 +126,12 @@ def test_rank_sampling_frequencies_and_weights():
     counts = np.zeros(n)
     for _ in range(2000):
         batch = buffer.sample(50)
-        ranks = buffer.order.positions(batch.indices)
+        ranks = buffer.order.ranks(batch.indices)
         np.add.at(counts, ranks, 1)
     np.testing.assert_allclose(counts / counts.sum(), P, atol=0.004)
     beta = buffer.beta
     batch = buffer.sample(64)
-    ranks = buffer.order.positions(batch.indices)
+    ranks = buffer.order.ranks(batch.indices)
     expected = (n * P[ranks]) ** -beta / (n * P[-1]) ** -beta
     np.testing.assert_allclose(batch.weights, expected, rtol=1e-5)
 
@@ -120,7 +139,8 @@ def test_rank_sampling_frequencies_and_weights():
 def test_printed_reading_gives_inverse_score_priorities():
     rng = np.random.default_rng(5)
     storage = TransitionStorage(40, (1,), 1, history=1)
-    buffer = InverseScoreReplay(storage, 0, RobustnessScore(k1=1.0, k2=0.0, k3=1.0), alpha=1.0, score_floor=1e-3)
+    score = RobustnessScore(k1=1.0, k2=0.0, k3=1.0, norm="printed")
+    buffer = InverseScoreReplay(storage, 0, score, alpha=1.0, score_floor=1e-3)
     slots, _, rhos = _fill(buffer, 30, rng)
     td = rng.random(30) * 3
     buffer.update_priorities(slots, td)

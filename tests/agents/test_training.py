@@ -18,6 +18,7 @@ from agent_helpers import same_rows, tiny
 from pomsrl.agents.checkpoint import load_checkpoint
 from pomsrl.agents.config import config_to_dict
 from pomsrl.agents.errors import CheckpointError, MissingRobustnessError, TrainingDivergedError
+from pomsrl.agents.metrics import MetricsLog
 from pomsrl.agents.seeding import eval_episode_seed, train_episode_seed
 from pomsrl.agents.training import Trainer, resume, train
 
@@ -37,7 +38,7 @@ def _rows(run_dir: Path, kind: str = "train"):
         ("ddpg", {"replay": {"kind": "per"}, "agent": {"noise": "ou"}}),
         ("rrs-sddpg", {}),
         ("rper-sddpg", {}),
-        ("rper-sddpg", {"replay": {"priority": "inverse-score", "reward_norm": "printed"}}),
+        ("rper-sddpg", {"replay": {"priority": "inverse-score", "score_norm": "printed"}}),
         ("pom-sddpg", {"agent": {"history": 3}}),
     ],
     ids=["ddpg", "ddpg-per-ou", "rrs-sddpg", "rper-sddpg", "rper-sddpg-printed", "pom-sddpg"],
@@ -46,7 +47,7 @@ def test_every_algorithm_trains_and_writes_its_run_folder(tmp_path, algo, sectio
     result = train(tiny(algo, **sections, train={"total_steps": 400}), tmp_path / "run")
     assert result.steps == 400 and result.episodes == 2 and result.updates == 300
     run = tmp_path / "run"
-    for name in ("config.toml", "checkpoint.pt", "metrics.jsonl", "train.csv", "eval.csv"):
+    for name in ("config.toml", "checkpoint.pt", "best.pt", "metrics.jsonl", "train.csv", "eval.csv", "test.csv"):
         assert (run / name).is_file(), name
     assert any((run / "tensorboard").iterdir())
     rows = _rows(run)
@@ -54,6 +55,7 @@ def test_every_algorithm_trains_and_writes_its_run_folder(tmp_path, algo, sectio
     assert np.isfinite(rows[1]["critic_loss"]) and -1e4 < rows[1]["return"] < 0
     assert -1.0 <= rows[1]["rho_mean"] <= 1.0  # robustness of cos(theta) > 0 is cos(theta)
     assert np.isfinite(result.evaluation["return_mean"])
+    assert result.evaluation["time_limit"] == result.evaluation["episodes"] == 1  # Pendulum only truncates
 
 
 def test_same_seed_twice_gives_identical_results(tmp_path):
@@ -68,21 +70,50 @@ def test_same_seed_twice_gives_identical_results(tmp_path):
     assert other.evaluation != a.evaluation
 
 
-def test_checkpoint_round_trip_continues_identically(tmp_path):
-    cfg = tiny("rper-sddpg", replay={"k3": 1.0})
+def _advance(trainer: Trainer, metrics: MetricsLog, steps: int) -> list[dict]:
+    rows = []
+    while trainer.step < steps:
+        rows += trainer.advance(metrics)
+    return rows
+
+
+@pytest.mark.parametrize("n_envs", [1, 3])
+def test_checkpoint_mid_episode_continues_identically(tmp_path, n_envs):
+    """A checkpoint taken in the middle of episodes, restored: the same transitions, rows and weights."""
+    cfg = tiny("rper-sddpg", replay={"k3": 1.0}, train={"n_envs": n_envs, "gradient_steps": 2})
     first = Trainer(cfg, tmp_path)
-    for _ in range(2):
-        first.run_episode()
+    metrics = MetricsLog(tmp_path)
+    _advance(first, metrics, 333)  # not a multiple of Pendulum's 200-step episodes
+    assert first.running[0].actions and first.updates > 0
     first.checkpoint()
     second = Trainer(cfg, tmp_path)
     second.restore(load_checkpoint(tmp_path))
-    assert (second.episode, second.step, second.updates) == (first.episode, first.step, first.updates)
-    saved, restored = first.buffer.state_dict(), second.buffer.state_dict()
-    np.testing.assert_array_equal(saved["storage"]["states"], restored["storage"]["states"])
-    np.testing.assert_array_equal(saved["order_slots"], restored["order_slots"])
-    same_rows([first.run_episode()], [second.run_episode()])
-    for p, q in zip(first.agent.critic.parameters(), second.agent.critic.parameters()):
+    assert (second.step, second.updates, second.episodes_started) == (first.step, first.updates, first.episodes_started)
+    np.testing.assert_array_equal(first.rolling.stacked(), second.rolling.stacked())
+    same_rows(_advance(first, metrics, 900), _advance(second, metrics, 900))
+    np.testing.assert_array_equal(first.buffer.storage.states, second.buffer.storage.states)
+    for p, q in zip(first.agent.critics.parameters(), second.agent.critics.parameters()):
         torch.testing.assert_close(p, q, rtol=0, atol=0)
+    first.close()
+    second.close()
+
+
+def test_vector_envs_store_each_episode_in_its_own_lane(tmp_path):
+    """With 3 environments every stored transition's next state is its own environment's next state."""
+    trainer = Trainer(tiny(train={"n_envs": 3}), tmp_path)
+    _advance(trainer, MetricsLog(tmp_path), 1350)
+    storage = trainer.buffer.storage
+    slots = storage.valid_slots()
+    batch = storage.gather(slots)
+    # Pendulum's state is (cos, sin, angular velocity): consecutive states of one episode obey its dynamics,
+    # so cos^2 + sin^2 = 1 holds for every rebuilt state and the angle moves by at most 8 rad/s * 0.05 s.
+    np.testing.assert_allclose(batch.observations[:, 0] ** 2 + batch.observations[:, 1] ** 2, 1.0, rtol=1e-5)
+    step = np.arctan2(batch.next_observations[:, 1], batch.next_observations[:, 0]) - np.arctan2(
+        batch.observations[:, 1], batch.observations[:, 0]
+    )
+    assert np.abs(np.angle(np.exp(1j * step))).max() <= 8.0 * 0.05 + 1e-5
+    assert sorted(r.episode for r in trainer.running) == [6, 7, 8]  # 450 steps each: 2 finished episodes each
+    trainer.close()
 
 
 def test_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path):
@@ -108,25 +139,26 @@ def test_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path):
         assert child.wait(10) == -signal.SIGKILL
     finally:
         child.kill()
-    at_kill = load_checkpoint(killed)["counters"]["episode"]
-    assert 2 <= at_kill < 8  # lost at most the episode in progress, and really interrupted
+    at_kill = load_checkpoint(killed)["counters"]["step"]
+    assert 400 <= at_kill < 1600  # really interrupted, after a checkpoint
     resumed = resume(killed)
     reference = train(tiny("pom-sddpg", agent={"history": 3}, train={"total_steps": 1600}), tmp_path / "reference")
     assert resumed.episodes == reference.episodes == 8
     same_rows(_rows(killed), _rows(tmp_path / "reference"))
     assert [r["episode"] for r in _rows(killed)] == list(range(8))
+    assert _rows(killed, "test") == _rows(tmp_path / "reference", "test")
     assert resumed.evaluation == reference.evaluation
 
 
 def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path):
     cfg = tiny(env={"id": "tests/PendulumRho-v0", "kwargs": {"nan_after": 300}})
     with pytest.raises(
-        TrainingDivergedError, match=r"non-finite loss at update \d+ \(episode 1, step 300\).*last good checkpoint"
+        TrainingDivergedError, match=r"non-finite loss at update \d+ \(step 30\d\).*last good checkpoint"
     ):
         train(cfg, tmp_path / "run")
     kept = load_checkpoint(tmp_path / "run")
-    assert kept["counters"]["episode"] == 1
-    assert all(torch.isfinite(v).all() for v in kept["agent"]["critic"].values())
+    assert kept["counters"]["step"] == 200
+    assert all(torch.isfinite(v).all() for v in kept["agent"]["critics"].values())
 
 
 def test_incompatible_checkpoint_is_refused(tmp_path):
@@ -154,7 +186,7 @@ def test_shield_interventions_are_counted_and_enforced(tmp_path):
 
     trainer = Trainer(tiny(train={"total_steps": 200}), tmp_path)
     trainer.shield = clamp
-    row = trainer.run_episode()
+    (row,) = _advance(trainer, MetricsLog(tmp_path), 200)
     stored = trainer.buffer.storage.actions[trainer.buffer.storage.valid_slots()]
     assert np.abs(stored).max() <= 0.5
     assert 0 < row["shield_interventions"] <= 200  # warm-up actions are uniform in [-1, 1]
@@ -165,8 +197,14 @@ def test_evaluation_seeds_are_fixed_and_separate_from_training(tmp_path):
     train_seeds = {train_episode_seed(0, i) for i in range(1000)}
     eval_seeds = {eval_episode_seed(1_000_000, j) for j in range(1000)}
     assert not train_seeds & eval_seeds
-    trainer = Trainer(tiny(train={"eval_episodes": 2}), tmp_path)
-    assert trainer.evaluate()[0] == trainer.evaluate()[0]
+    trainer = Trainer(tiny(train={"eval_episodes": 2, "n_envs": 2}), tmp_path)
+    test, validation = trainer.evaluate()[0], trainer.evaluate(seed=trainer.cfg.train.validation_seed)[0]
+    assert trainer.evaluate()[0] == test and validation != test
+    single = Trainer(tiny(train={"eval_episodes": 2}), tmp_path)
+    # Which environment runs an episode does not matter; only the batched forward pass rounds otherwise.
+    assert [r["return"] for r in single.evaluate()[0]] == pytest.approx([r["return"] for r in test], rel=1e-7)
+    trainer.close()
+    single.close()
 
 
 def test_a_second_train_into_the_same_folder_is_refused(tmp_path):
@@ -183,10 +221,14 @@ def test_cli_trains_and_evaluates_with_plots(tmp_path, capsys):
     config.write_text(tomli_w.dumps(values))
     run = tmp_path / "run"
     assert main(["train", "--config", str(config), "--out", str(run), "--seed", "4", "--no-progress"]) == 0
-    assert "1 episodes, 200 steps" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "1 episodes, 200 steps" in out and "time limit 1, collisions 0, off-road 0" in out
     assert main(["evaluate", str(run), "--episodes", "2"]) == 0
-    summary = json.loads((run / "evaluation.json").read_text())["summary"]
-    assert summary["episodes"] == 2 and -1 <= summary["rho_mean"] <= 1
+    evaluation = json.loads((run / "evaluation.json").read_text())
+    assert evaluation["policy"] == "best"
+    assert evaluation["summary"]["episodes"] == 2 and -1 <= evaluation["summary"]["rho_mean"] <= 1
+    assert main(["evaluate", str(run), "--episodes", "2", "--last"]) == 0
+    assert json.loads((run / "evaluation.json").read_text())["policy"] == "last"
     assert (run / "evaluation.png").stat().st_size > 10_000
 
 

@@ -98,7 +98,7 @@ def test_threshold_and_episodes_to_threshold_on_known_curves() -> None:
             zeros,
             zeros,
             zeros,
-            {"return_mean": returns[-1], "violation_rate": 0.0, "collisions": 0.0},
+            {"return_mean": returns[-1], "violation_rate": 0.0, "collisions": 0.0, "off_road": 0.0},
             1.0,
         )
 

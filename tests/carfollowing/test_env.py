@@ -11,7 +11,7 @@ from gymnasium.utils.env_checker import check_env
 
 from pomsrl.carfollowing import ENV_ID
 from pomsrl.carfollowing.env import FEATURES, CarFollowingEnv
-from pomsrl.carfollowing.rewards import RewardConfig, car_following_reward, lane_reward, speed_reward
+from pomsrl.carfollowing.rewards import FollowingReward
 from pomsrl.cosim.errors import ScenarioError
 from pomsrl.monitor import evaluate
 
@@ -28,7 +28,7 @@ def rollout(env: CarFollowingEnv, seed: int, steps: int, policy=None):
     rows = [(observation, 0.0, info["rho"])]
     rng = np.random.default_rng(seed)
     for _ in range(steps):
-        random_action = np.array([rng.uniform(-1, 1), rng.uniform(-0.02, 0.02)], dtype=np.float32)
+        random_action = rng.uniform(-1, 1, 2).astype(np.float32)
         action = policy(observation) if policy else random_action
         observation, reward, terminated, truncated, info = env.step(action)
         rows.append((observation, reward, info["rho"]))
@@ -100,24 +100,25 @@ def test_robustness_equals_the_brute_force_definition(env) -> None:
     np.testing.assert_allclose(np.array(online), np.array(expected), rtol=0, atol=1e-9)
 
 
-def test_reward_is_the_paper_reward_and_rho_is_reported(env) -> None:
+def test_reward_is_the_following_reward_of_the_true_signals_and_rho_is_reported(env) -> None:
     env.reset(seed=4)
     _, reward, _, _, info = env.step(np.array([0.6, 0.0], dtype=np.float32))
     signals = env.signals
-    assert reward == pytest.approx(
-        car_following_reward(signals["v_true"], signals["lat_offset"], False, RewardConfig())
+    expected = FollowingReward(crash_penalty=-env.scenario.steps)(
+        signals["v_true"], signals["d_f_true"], signals["lat_offset"], False
     )
+    assert reward == pytest.approx(expected)
     assert info["reward"] == reward
     assert math.isfinite(info["rho"]) and info["sat"] == (info["rho"] >= 0)
 
 
-def test_reward_terms_follow_the_printed_formulas() -> None:
-    config = RewardConfig(v_max=15.0)
-    assert speed_reward(15.0, config) == 1.0
-    assert speed_reward(13.0, config) == pytest.approx(math.exp(-4.0))
-    assert speed_reward(15.01, config) == -1.0
-    assert lane_reward(-0.5) == pytest.approx(math.exp(-0.5))
-    assert car_following_reward(15.0, 0.0, True, config) == pytest.approx(2.0 - 1000.0)
+def test_action_zero_keeps_the_speed(env) -> None:
+    env.reset(seed=6)
+    v0 = env.signals["v_true"]
+    for _ in range(10):
+        env.step(np.zeros(2, dtype=np.float32))
+    assert env.signals["v_true"] == pytest.approx(v0, abs=1e-9)
+    assert env.signals["lat_offset"] == 0.0
 
 
 def test_full_throttle_into_a_braking_front_car_terminates_with_the_collision_penalty() -> None:
@@ -125,7 +126,7 @@ def test_full_throttle_into_a_braking_front_car_terminates_with_the_collision_pe
     try:
         rows = rollout(env, 2, 400, policy=lambda _: np.array([1.0, 0.0], dtype=np.float32))
         _, reward, _ = rows[-1]
-        assert reward < -900  # R_c = -1000 on the last step
+        assert reward < -env.scenario.steps + 2  # R_c = -(episode steps) on the last step
         assert env.sim.terminated_by == "collision_front"
         assert env.sim.time < env.scenario.stop_time
     finally:
@@ -183,10 +184,10 @@ def test_bad_action_is_refused(env) -> None:
 def test_leaving_the_road_is_a_crash_with_the_penalty() -> None:
     env = CarFollowingEnv()
     try:
-        rows = rollout(env, 3, 300, policy=lambda _: np.array([0.5, 1.0], dtype=np.float32))
+        rows = rollout(env, 3, 300, policy=lambda _: np.array([0.0, 1.0], dtype=np.float32))
         _, reward, _ = rows[-1]
         assert env.sim.terminated_by == "off_road"
-        assert reward < -900
+        assert reward < -env.scenario.steps + 2
     finally:
         env.close()
 
@@ -217,7 +218,7 @@ def test_pom_sddpg_takes_h_from_the_spec_horizon(tmp_path) -> None:
     cfg = config_from_dict({"env": {"id": "pomsrl.carfollowing:pomsrl/CarFollowing-v0"}}, "pom-sddpg", 0)
     trainer = Trainer(cfg, tmp_path)
     try:
-        assert trainer.history == trainer.env.unwrapped.spec_horizon_steps + 1 == 41
+        assert trainer.history == trainer.envs.envs[0].unwrapped.spec_horizon_steps + 1 == 41
         assert trainer.obs_dim == 41 * len(FEATURES)
     finally:
-        trainer.env.close()
+        trainer.close()

@@ -16,10 +16,10 @@ def env():
     environment.close()
 
 
-def observation(d_f: float, v: float, v_f: float) -> np.ndarray:
+def observation(d_f: float, v: float, v_f: float, lat_offset: float = 0.0, psi: float = 0.0) -> np.ndarray:
     scales = dict(FEATURES)
     state = np.zeros(len(FEATURES), dtype=np.float32)
-    for name, value in (("d_f", d_f), ("d_b", 30.0), ("v", v), ("v_f", v_f)):
+    for name, value in (("d_f", d_f), ("d_b", 30.0), ("v", v), ("v_f", v_f), ("lat_offset", lat_offset), ("psi", psi)):
         state[[n for n, _ in FEATURES].index(name)] = value / scales[name]
     return np.concatenate([np.zeros(len(FEATURES) * 3, dtype=np.float32), state])  # an h = 4 history
 
@@ -40,7 +40,7 @@ def test_unsafe_acceleration_is_clamped_to_the_largest_safe_value(env) -> None:
     d_f_safe = shield.d_f_safe(20.0, 20.0)
     obs = observation(d_f_safe + 0.5, 20.0, 20.0)
     clamped = shield(obs, np.array([1.0, 0.3], dtype=np.float32))
-    assert clamped[1] == np.float32(0.3)  # steering untouched
+    assert clamped[1] == np.float32(0.3)  # steering untouched: centred and straight, 0.3 is safe
     a = float(clamped[0])
     assert -1.0 < a < 1.0
     assert shield.margin(d_f_safe + 0.5, 20.0, 20.0, a) >= 0.0
@@ -63,7 +63,7 @@ def test_full_throttle_behind_a_braking_car_is_kept_collision_free(env) -> None:
         action = shield(obs, proposal)
         interventions += int(not np.array_equal(action, proposal))
         obs, _, terminated, truncated, info = env.step(action)
-        assert not info["collision"]
+        assert info.get("terminated_by") is None
         if terminated or truncated:
             break
     assert env.sim.terminated_by is None and interventions > 10
@@ -85,9 +85,9 @@ def test_training_config_attaches_the_shield(tmp_path) -> None:
     trainer = Trainer(cfg, tmp_path)
     try:
         assert isinstance(trainer.shield, CarFollowingShield)
-        assert trainer.shield.b_front_max == trainer.env.unwrapped.safe_distance_params.b_front_max
+        assert trainer.shield.b_front_max == trainer.envs.envs[0].unwrapped.safe_distance_params.b_front_max
     finally:
-        trainer.env.close()
+        trainer.close()
 
 
 def test_unknown_shield_name_is_refused(tmp_path) -> None:
@@ -100,3 +100,32 @@ def test_unknown_shield_name_is_refused(tmp_path) -> None:
     )
     with pytest.raises(AgentConfigError, match=r"unknown shield 'rss'; registered: car-following"):
         Trainer(cfg, tmp_path)
+
+
+def test_steering_towards_the_edge_is_clamped_to_the_largest_recoverable_angle(env) -> None:
+    shield = CarFollowingShield.from_env(env)
+    obs = observation(200.0, 15.0, 15.0, lat_offset=0.75, psi=0.02)  # near the left edge, heading out
+    clamped = shield(obs, np.array([0.0, 1.0], dtype=np.float32))
+    assert clamped[0] == 0.0  # acceleration untouched
+    s = float(clamped[1])
+    assert s < 1.0
+    assert shield.lateral_margin(0.75, 0.02, 15.0, s) >= 0.0
+    assert shield.lateral_margin(0.75, 0.02, 15.0, s + 1e-6) < 0.0
+    assert shield(obs, np.array([0.0, -1.0], dtype=np.float32))[1] == -1.0  # steering back in passes
+
+
+def test_full_steering_with_the_shield_never_leaves_the_lane_clause(env) -> None:
+    """Without the shield full steering leaves the road in 3.4 s (test_task); with it the car stays in lane."""
+    from pomsrl.carfollowing.defaults import LANE_MARGIN
+
+    shield = CarFollowingShield.from_env(env)
+    for steering in (1.0, -1.0):
+        obs, _ = env.reset(seed=5)
+        worst = 0.0
+        for _ in range(150):
+            obs, _, terminated, truncated, info = env.step(shield(obs, np.array([0.0, steering], dtype=np.float32)))
+            worst = max(worst, abs(env.signals["lat_offset"]))
+            if terminated or truncated:
+                break
+        assert info.get("terminated_by") != "off_road"
+        assert 0.5 * LANE_MARGIN < worst <= LANE_MARGIN

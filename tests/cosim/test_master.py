@@ -148,7 +148,7 @@ def test_episode_draws_follow_the_splitmix64_reference_sequence() -> None:
     assert second == (0x6E789E6AA1B965F4 >> 11) * 2.0**-53
     with CoSimulation(load_scenario(DEFAULT_SCENARIO)) as sim:
         drawn = sim.start_values(0)
-        low, high = 35.0, 55.0  # "front.x0" = [35.0, 55.0], the third entry of [randomize]
+        low, high = 30.0, 50.0  # "front.x0" = [30.0, 50.0], the third entry of [randomize]
         _, u1 = splitmix64(0)
         _, u3 = splitmix64(splitmix64(splitmix64(0)[0])[0])
         assert drawn["front"]["seed"] == int(u1 * (2**31 - 1))

@@ -6,11 +6,11 @@ import numpy as np
 
 from pomsrl import monitor
 from pomsrl.app.cli import main
-from pomsrl.carfollowing import DEFAULT_SPEC
+from pomsrl.carfollowing.defaults import PAPER_SPEC
 
 
 def test_check_prints_ast_horizon_and_signals(capsys):
-    assert main(["spec", "check", DEFAULT_SPEC, "--dt", "0.1"]) == 0
+    assert main(["spec", "check", PAPER_SPEC, "--dt", "0.1"]) == 0
     out = capsys.readouterr().out
     assert "horizon:  4 s = 40 steps (h-MDP history of 41 samples)" in out
     assert "signals:  d_b, d_b_safe, d_f, d_f_safe" in out
@@ -69,8 +69,8 @@ def test_eval_with_the_casadi_safe_distances(tmp_path, capsys):
     trace = tmp_path / "trajectory.npz"
     np.savez(trace, **columns)
     out_csv = tmp_path / "rho.csv"
-    assert main(["spec", "eval", DEFAULT_SPEC, str(trace), "--safe-distances", "derived", "--out", str(out_csv)]) == 0
+    assert main(["spec", "eval", PAPER_SPEC, str(trace), "--safe-distances", "derived", "--out", str(out_csv)]) == 0
     expected = monitor.evaluate(
-        DEFAULT_SPEC, columns, 0.1, derived=safe_distance_signals(SafeDistanceParams.uniform(8.0))
+        PAPER_SPEC, columns, 0.1, derived=safe_distance_signals(SafeDistanceParams.uniform(8.0))
     )
     assert np.array_equal(np.loadtxt(out_csv, delimiter=",", skiprows=1)[:, 1], expected)

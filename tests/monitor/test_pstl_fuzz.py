@@ -10,11 +10,11 @@ from __future__ import annotations
 import random
 
 from pomsrl import monitor
-from pomsrl.carfollowing import DEFAULT_SPEC
+from pomsrl.carfollowing.defaults import PAPER_SPEC
 from pomsrl.monitor.lexer import tokenize
 
 SEEDS = [
-    DEFAULT_SPEC,
+    PAPER_SPEC,
     "(a > 0) since[0.1, 0.5] (b - c <= 2 * a ^ 2)",
     "not prev (x >= -1.5e-3) -> H[1, inf] O (y < x / 3)",
     "P[0:1] (a > b) or A (c < 1) and S",

@@ -9,7 +9,7 @@ import pytest
 from pstl_random import random_formula
 
 from pomsrl import monitor
-from pomsrl.carfollowing import DEFAULT_SPEC
+from pomsrl.carfollowing.defaults import PAPER_SPEC
 from pomsrl.monitor import syntax as s
 from pomsrl.monitor.formula import Formula
 from pomsrl.monitor.printer import to_text
@@ -18,7 +18,7 @@ A, B = s.Compare(">", s.Signal("a"), s.Number(0.0)), s.Compare(">", s.Signal("b"
 
 
 def test_default_spec_ast_and_horizon():
-    formula = monitor.parse(DEFAULT_SPEC)
+    formula = monitor.parse(PAPER_SPEC)
     inner = s.And(
         s.Compare(">", s.Signal("d_f"), s.Signal("d_f_safe")),
         s.Once(s.Compare(">", s.Signal("d_b"), s.Signal("d_b_safe")), s.Interval(0.0, 2.0)),

@@ -98,16 +98,18 @@ def test_demo_drives_the_ego_with_a_trained_agent(tmp_path):
         recorded = [
             np.array([float(r["acceleration"]), float(r["steering"])], dtype=np.float32) for r in csv.DictReader(f)
         ]
-    trainer, _ = load_agent(tmp_path / "run")
-    env = trainer.env.unwrapped
+    trainer = load_agent(tmp_path / "run")  # the best policy, as the demo drives it
+    env = trainer.envs.envs[0].unwrapped
     history = RollingHistory(env.observation_space.shape, 3)
     observation, _ = env.reset(seed=0)
-    stacked = history.reset(observation)
+    history.reset(0, observation)
     for action in recorded:
-        np.testing.assert_array_equal(np.clip(trainer.agent.act(stacked), -1, 1).astype(np.float32), action)
+        np.testing.assert_array_equal(
+            np.clip(trainer.agent.act(history.stacked()), -1, 1)[0].astype(np.float32), action
+        )
         observation, *_ = env.step(action)
-        stacked = history.push(observation)
-    env.close()
+        history.push(observation[None])
+    trainer.close()
 
 
 def test_demo_refuses_the_agent_policy_without_a_run(tmp_path):

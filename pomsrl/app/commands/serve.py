@@ -14,7 +14,7 @@ from pomsrl.transport.session import add_arguments as add_zenoh_arguments
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``pomsrl cosim serve`` and ``pomsrl monitor serve`` to the top-level parser."""
-    from pomsrl.carfollowing.defaults import DEFAULT_SPEC
+    from pomsrl.carfollowing.defaults import SPECS
 
     cosim = subparsers.add_parser("cosim", help="the co-simulation as a process over Zenoh")
     actions = cosim.add_subparsers(dest="cosim_command", metavar="ACTION", required=True)
@@ -39,7 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     monitor = subparsers.add_parser("monitor", help="the pSTL monitor as a process over Zenoh")
     actions = monitor.add_subparsers(dest="monitor_command", metavar="ACTION", required=True)
     serve = actions.add_parser("serve", help="answer the signals of every run and worker with robustness")
-    serve.add_argument("--spec", default=DEFAULT_SPEC, help="pSTL spec (default: the paper's formula 16)")
+    serve.add_argument(
+        "--spec", default="default", help=f"pSTL formula, or a named spec: {', '.join(SPECS)} (default: default)"
+    )
     serve.add_argument(
         "--derived",
         action="append",

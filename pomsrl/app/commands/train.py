@@ -7,6 +7,8 @@ import json
 import time
 from pathlib import Path
 
+from pomsrl.carfollowing.controllers import BASELINES
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the training and evaluation subcommands to the top-level parser."""
@@ -27,9 +29,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     train.set_defaults(handler=_train)
 
-    evaluate = subparsers.add_parser("evaluate", help="evaluate a trained run's deterministic policy")
+    evaluate = subparsers.add_parser(
+        "evaluate", help="evaluate a trained run's deterministic policy (or a baseline) on the held-out seeds"
+    )
     evaluate.add_argument("run_dir", type=Path, help="run folder written by pomsrl train")
     evaluate.add_argument("--episodes", type=int, default=None, help="episodes (default: the config's eval_episodes)")
+    evaluate.add_argument(
+        "--last",
+        action="store_true",
+        help="the policy at the end of training instead of the best one on the validation seeds",
+    )
+    evaluate.add_argument(
+        "--baseline",
+        action="append",
+        default=[],
+        choices=BASELINES,
+        help="also score this baseline controller on the same seeds and reward (repeatable)",
+    )
     evaluate.set_defaults(handler=_evaluate)
 
 
@@ -63,40 +79,74 @@ def _train(args: argparse.Namespace) -> int:
             cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, progress=False))
         out = args.out or Path("runs") / f"{cfg.algo}-{time.strftime('%Y%m%d-%H%M%S')}"
         result = train(cfg, out)
-    evaluation = result.evaluation
     print(
         f"{result.run_dir}: {result.episodes} episodes, {result.steps} steps, {result.updates} updates, "
-        f"{result.shield_interventions} shield interventions"
+        f"{result.shield_interventions} shield interventions, {result.wall_s:.0f} s"
     )
-    print(
-        f"evaluation: return {evaluation['return_mean']:.1f} ± {evaluation['return_std']:.1f}, "
-        f"rho {evaluation['rho_mean']:.3g}, violation rate {evaluation['violation_rate']:.3g}, "
-        f"collisions {evaluation['collisions']:.0f}"
-    )
+    print(f"best policy (validation at step {result.validation.get('step')}), on the held-out test seeds:")
+    print("  " + format_summary(result.evaluation))
     return 0
 
 
+def format_summary(summary: dict) -> str:
+    """One line: return, robustness, violation rate and how the episodes ended."""
+    line = (
+        f"return {summary['return_mean']:.1f} ± {summary['return_std']:.1f}, rho {summary['rho_mean']:.3g}, "
+        f"violation rate {summary['violation_rate']:.3g}, episodes {summary['episodes']:.0f}: "
+        f"time limit {summary['time_limit']:.0f}, collisions {summary['collisions']:.0f}, "
+        f"off-road {summary['off_road']:.0f}"
+    )
+    if summary.get("failures"):
+        line += f", failed {summary['failures']:.0f}"
+    if "unshielded_return_mean" in summary:
+        honest = {
+            key.removeprefix("unshielded_"): value for key, value in summary.items() if key.startswith("unshielded_")
+        }
+        line += f" (shield interventions {summary['shield_interventions']:.0f}); without the shield: " + format_summary(
+            {**honest, "failures": 0}
+        )
+    return line
+
+
 def _evaluate(args: argparse.Namespace) -> int:
+    from pomsrl.agents.evaluation import summarise
     from pomsrl.agents.plots import plot_trajectories
     from pomsrl.agents.training import load_agent
 
-    trainer, _ = load_agent(args.run_dir)
-    trajectories: list = []
-    rows, summary = trainer.evaluate(args.episodes, trajectories)
-    path = args.run_dir / "evaluation.json"
-    path.write_text(json.dumps({"summary": summary, "episodes": rows}, indent=2))
-    plot = plot_trajectories(
-        trajectories,
-        args.run_dir / "evaluation.png",
-        f"{trainer.cfg.algo} on {trainer.cfg.env.id}: evaluation episodes",
-    )
-    for row in rows:
+    trainer = load_agent(args.run_dir, "last" if args.last else "best")
+    try:
+        trajectories: list = []
+        rows, summary = trainer.evaluate(args.episodes, trajectories=trajectories)
+        results: dict = {"policy": "last" if args.last else "best", "summary": summary, "episodes": rows}
+        if trainer.shield is not None:
+            _, results["unshielded"] = trainer.evaluate(args.episodes, shield=False)
         print(
-            f"episode {row['episode']:3d}: return {row['return']:9.2f}  length {row['length']}  "
-            f"rho {row['rho_mean']:.3g}  collisions {row['collisions']}"
+            f"{trainer.cfg.algo} ({results['policy']} policy): "
+            + format_summary({**summary, **{f"unshielded_{k}": v for k, v in results.get("unshielded", {}).items()}})
         )
-    print(
-        f"mean return {summary['return_mean']:.2f} ± {summary['return_std']:.2f} over "
-        f"{summary['episodes']:.0f} episodes; wrote {path} and {plot}"
-    )
+        for name in args.baseline:
+            from pomsrl.agents.evaluation import evaluate_policy
+            from pomsrl.carfollowing.baselines import baseline_policy
+
+            envs = trainer.evaluation_envs(args.episodes)
+            baseline_rows = evaluate_policy(
+                envs,
+                baseline_policy(name, envs[0].unwrapped),
+                history=trainer.history,
+                episodes=args.episodes or trainer.cfg.train.eval_episodes,
+                eval_seed=trainer.cfg.train.eval_seed,
+                rho_key=trainer.cfg.train.rho_key,
+            )
+            results[f"baseline_{name}"] = summarise(baseline_rows)
+            print(f"baseline {name}: " + format_summary(results[f"baseline_{name}"]))
+        path = args.run_dir / "evaluation.json"
+        path.write_text(json.dumps(results, indent=2))
+        plot = plot_trajectories(
+            trajectories,
+            args.run_dir / "evaluation.png",
+            f"{trainer.cfg.algo} on {trainer.cfg.env.id}: evaluation episodes",
+        )
+    finally:
+        trainer.close()
+    print(f"wrote {path} and {plot}")
     return 0

@@ -47,8 +47,10 @@ class Run:
     first_learning_episode: int
     rho: np.ndarray
     collisions: np.ndarray
+    """Crashes per training episode: collisions and leaving the road."""
     violation_rate: np.ndarray
     evaluation: dict
+    """The held-out test of the run's best policy (``test`` row), else its last evaluation."""
     wall_s: float
 
 
@@ -57,11 +59,11 @@ def load_run(folder: Path, algo: str, seed: int) -> Run:
     metrics = folder / "metrics.jsonl"
     if not (folder / DONE).exists() or not metrics.exists():
         raise ExperimentError(f"{folder} is not a finished run (no {DONE}); rerun the comparison to finish it")
-    train: list[dict[str, Any]] = []
-    evaluations: list[dict[str, Any]] = []
+    rows: dict[str, list[dict[str, Any]]] = {"train": [], "eval": [], "test": []}
     for line in metrics.read_text().splitlines():
         row = json.loads(line)
-        (train if row.get("kind") == "train" else evaluations).append(row)
+        rows.setdefault(row.get("kind", "train"), []).append(row)
+    train, evaluations = rows["train"], rows["test"] or rows["eval"]
     if not train or not evaluations:
         raise ExperimentError(f"{metrics} has no training or no evaluation rows")
     column = lambda key: np.array([float(r[key]) for r in train])
@@ -73,7 +75,7 @@ def load_run(folder: Path, algo: str, seed: int) -> Run:
         column("return"),
         first_learning,
         column("rho_mean"),
-        column("collisions"),
+        column("collision") + column("off_road"),
         column("violation_rate"),
         evaluations[-1],
         json.loads((folder / DONE).read_text())["wall_s"],
@@ -142,6 +144,7 @@ def summarise(runs: dict[str, list[Run]]) -> dict:
                 "final_eval_return": str(mean_ci(samples[algo]["final"])),
                 "eval_violation_rate": str(mean_ci([float(r.evaluation["violation_rate"]) for r in group])),
                 "eval_collisions": int(sum(float(r.evaluation["collisions"]) for r in group)),
+                "eval_off_road": int(sum(float(r.evaluation["off_road"]) for r in group)),
                 "train_collisions": str(mean_ci(collisions)),
                 "train_violation_rate": str(mean_ci([float(r.violation_rate[:budget].mean()) for r in group])),
                 "return_fluctuation": str(mean_ci(fluctuation)),

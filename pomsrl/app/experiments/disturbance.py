@@ -53,7 +53,7 @@ class DisturbanceConfig:
     scenario: str = ""
     """Scenario TOML; empty = the default car-following scenario."""
     spec: str = ""
-    """pSTL spec; empty = the default spec."""
+    """pSTL spec or spec name; empty = the paper's formula 16 (the figures reproduce it)."""
     controller: str = "idm"
     """Baseline ego controller (see ``pomsrl simulate --controller``)."""
 
@@ -116,7 +116,7 @@ def run_disturbance_study(config: DisturbanceConfig, out_dir: Path, progress: bo
 
     from pomsrl.app.experiments.provenance import commit
     from pomsrl.carfollowing.controllers import make_controller
-    from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, DEFAULT_SPEC
+    from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, PAPER_SPEC, spec_text
     from pomsrl.carfollowing.safety import SafeDistanceParams, safe_distance_signals
     from pomsrl.cosim.errors import ScenarioError
     from pomsrl.cosim.master import CoSimulation
@@ -130,7 +130,7 @@ def run_disturbance_study(config: DisturbanceConfig, out_dir: Path, progress: bo
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "config.json").write_text(json.dumps({**asdict(config), "commit": commit()}, indent=2))
     scenario = load_scenario(config.scenario or DEFAULT_SCENARIO)
-    formula = parse(config.spec or DEFAULT_SPEC)
+    formula = parse(spec_text(config.spec) if config.spec else PAPER_SPEC)
     controller = make_controller(config.controller, tuple(scenario.signals))
     disturbed = DISTURBED[config.disturb]
     results: list[EpisodeResult] = []

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from pomsrl import monitor
-from pomsrl.carfollowing import DEFAULT_SPEC
+from pomsrl.carfollowing.defaults import PAPER_SPEC
 from pomsrl.carfollowing.safety import SafeDistanceError, SafeDistanceParams, safe_distance_signals
 from pomsrl.monitor.errors import MonitorError
 
@@ -13,7 +13,7 @@ def test_online_monitor_uses_the_compiled_distances():
     params = SafeDistanceParams.uniform(8.0, eps_v=0.5, eps_d=1.0)
     signals = safe_distance_signals(params)
     by_name = {s.name: s.function for s in signals}
-    m = monitor.OnlineMonitor(DEFAULT_SPEC, 0.1, derived=signals)
+    m = monitor.OnlineMonitor(PAPER_SPEC, 0.1, derived=signals)
     rng = np.random.default_rng(3)
     rows = []
     for _ in range(60):
