@@ -45,9 +45,10 @@ class Critic(nn.Module):
 
 
 @torch.no_grad()
-def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
-    """theta' <- tau theta + (1 - tau) theta' for every parameter (paper eq. 15).
+def soft_update(targets: Sequence[torch.Tensor], sources: Sequence[torch.Tensor], tau: float) -> None:
+    """theta' <- tau theta + (1 - tau) theta' for every pair of parameters (paper eq. 15).
 
-    One fused call over all tensors (``lerp`` computes theta' + tau (theta - theta')).
+    One fused call over all tensors (``lerp`` computes theta' + tau (theta - theta')); the
+    caller lists the parameters once, since walking the modules costs more than the update.
     """
-    torch._foreach_lerp_(list(target.parameters()), list(source.parameters()), tau)
+    torch._foreach_lerp_(list(targets), list(sources), tau)

@@ -17,10 +17,10 @@ def test_soft_update_is_polyak_averaging():
     torch.manual_seed(0)
     source, target = torch.nn.Linear(4, 3), torch.nn.Linear(4, 3)
     before = [p.detach().clone() for p in target.parameters()]
-    soft_update(target, source, 0.1)
+    soft_update(list(target.parameters()), list(source.parameters()), 0.1)
     for old, new, src in zip(before, target.parameters(), source.parameters()):
         torch.testing.assert_close(new, 0.1 * src + 0.9 * old)
-    soft_update(target, source, 1.0)
+    soft_update(list(target.parameters()), list(source.parameters()), 1.0)
     for new, src in zip(target.parameters(), source.parameters()):
         torch.testing.assert_close(new, src)
 
