@@ -50,7 +50,7 @@ def load_checkpoint(run_dir: Path, name: str = CHECKPOINT_NAME) -> dict[str, Any
     if not path.is_file():
         raise CheckpointError(f"no checkpoint at {path}: the run wrote none yet (or the folder is wrong)")
     try:
-        payload = torch.load(path, weights_only=False)
+        payload = torch.load(path, weights_only=name == BEST_NAME)  # best.pt holds only tensors and plain data
     except Exception as error:  # torch raises several unrelated types for a bad file
         raise CheckpointError(f"checkpoint {path} cannot be read ({error}); it is corrupt") from error
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:

@@ -35,6 +35,8 @@ SPECS = {"default": DEFAULT_SPEC, "paper": PAPER_SPEC}
 _HERE = Path(__file__).resolve().parent
 SCENARIOS_DIR = _HERE / "scenarios"
 CONFIGS_DIR = _HERE / "configs"
+POLICIES_DIR = _HERE / "policies"
+"""Trained policies shipped with the package, one run folder each (config.toml + best.pt)."""
 DEFAULT_SCENARIO = SCENARIOS_DIR / "car_following.toml"
 """The paper's case study: ego between a front car that brakes hard and an IDM rear car."""
 
@@ -66,6 +68,20 @@ def spec_text(name_or_formula: str) -> str:
 def scenario_file(name_or_path: str | Path) -> Path:
     """A scenario path, or the path of a shipped scenario by name (e.g. ``car_following``)."""
     return find_file(name_or_path, SCENARIOS_DIR, "scenario")
+
+
+def policy_folder(name_or_path: str | Path) -> Path:
+    """A training run folder, or a shipped policy's folder by name (e.g. ``pom-sddpg``)."""
+    path = Path(name_or_path).expanduser()
+    if path.is_dir():
+        return path
+    shipped_policies = sorted(p.name for p in POLICIES_DIR.iterdir() if (p / "best.pt").is_file())
+    if str(name_or_path) in shipped_policies:
+        return POLICIES_DIR / str(name_or_path)
+    raise CarFollowingError(
+        f"policy {str(name_or_path)!r}: no such run folder (looked for {path.resolve()}) and no shipped policy of "
+        f"that name (shipped: {', '.join(shipped_policies) or 'none'})"
+    )
 
 
 def config_file(name_or_path: str | Path) -> Path:

@@ -63,6 +63,7 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
     """Run the demo (see the module docstring) and return its summary."""
     import tomli_w
 
+    from pomsrl.carfollowing.defaults import policy_folder
     from pomsrl.carfollowing.env import CarFollowingConfig, CarFollowingEnv
     from pomsrl.carfollowing.remote import RemoteBackend
     from pomsrl.transport import launch
@@ -74,7 +75,7 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
         raise TransportError("the agent policy needs --agent RUN_DIR (a folder written by pomsrl train), and only it")
     out = Path(config.out)
     (out / "logs").mkdir(parents=True, exist_ok=True)
-    trained = _load_trained(Path(config.agent)) if config.agent else None
+    trained = _load_trained(policy_folder(config.agent)) if config.agent else None
     env_config = CarFollowingConfig(**{**(trained.env_kwargs if trained else {}), **config.env})
     lifetime = ["--lifetime", str(config.lifetime_s)]
     started = time.monotonic()

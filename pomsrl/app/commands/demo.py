@@ -19,7 +19,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=POLICIES,
         help="idm or random baseline, or agent (default: agent with --agent, else idm)",
     )
-    demo.add_argument("--agent", default="", metavar="RUN_DIR", help="drive the ego with this trained run's policy")
+    demo.add_argument(
+        "--agent",
+        default="",
+        metavar="RUN_DIR",
+        help="drive the ego with the best policy of this training run, or of a shipped one by name "
+        "(pom-sddpg: trained with the car_following config)",
+    )
     demo.set_defaults(handler=_demo)
 
 

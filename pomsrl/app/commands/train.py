@@ -32,7 +32,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evaluate = subparsers.add_parser(
         "evaluate", help="evaluate a trained run's deterministic policy (or a baseline) on the held-out seeds"
     )
-    evaluate.add_argument("run_dir", type=Path, help="run folder written by pomsrl train")
+    evaluate.add_argument("run_dir", help="run folder written by pomsrl train, or a shipped policy by name (pom-sddpg)")
+    evaluate.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="where evaluation.json and .png go (default: the run folder; runs/evaluate-NAME for a shipped policy)",
+    )
     evaluate.add_argument("--episodes", type=int, default=None, help="episodes (default: the config's eval_episodes)")
     evaluate.add_argument(
         "--last",
@@ -112,8 +118,12 @@ def _evaluate(args: argparse.Namespace) -> int:
     from pomsrl.agents.evaluation import summarise
     from pomsrl.agents.plots import plot_trajectories
     from pomsrl.agents.training import load_agent
+    from pomsrl.carfollowing.defaults import POLICIES_DIR, policy_folder
 
-    trainer = load_agent(args.run_dir, "last" if args.last else "best")
+    run_dir = policy_folder(args.run_dir)
+    out = args.out or (Path("runs") / f"evaluate-{run_dir.name}" if run_dir.parent == POLICIES_DIR else run_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    trainer = load_agent(run_dir, "last" if args.last else "best")
     try:
         trajectories: list = []
         rows, summary = trainer.evaluate(args.episodes, trajectories=trajectories)
@@ -139,11 +149,11 @@ def _evaluate(args: argparse.Namespace) -> int:
             )
             results[f"baseline_{name}"] = summarise(baseline_rows)
             print(f"baseline {name}: " + format_summary(results[f"baseline_{name}"]))
-        path = args.run_dir / "evaluation.json"
+        path = out / "evaluation.json"
         path.write_text(json.dumps(results, indent=2))
         plot = plot_trajectories(
             trajectories,
-            args.run_dir / "evaluation.png",
+            out / "evaluation.png",
             f"{trainer.cfg.algo} on {trainer.cfg.env.id}: evaluation episodes",
         )
     finally:
