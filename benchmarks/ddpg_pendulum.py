@@ -29,21 +29,45 @@ from benchmarks.report import write_report
 SPEED_STEPS = 1200  # 6 episodes: 1 random warm-up + 5 learning
 LEARNING_STARTS = 200
 ROUNDS = 3
+RL_ZOO_AGENT = {
+    "actor_hidden": [400, 300],
+    "critic_hidden": [400, 300],
+    "actor_lr": 1e-3,
+    "critic_lr": 1e-3,
+    "gamma": 0.98,
+    "noise_std": 0.1,
+    "batch_size": 256,
+}
+"""RL-Zoo's DDPG hyper-parameters for Pendulum-v1 (the pomsrl defaults are tuned for car following)."""
 
 
 def _ours_steps_per_s(seed: int) -> float:
     from pomsrl.agents.config import config_from_dict
+    from pomsrl.agents.metrics import MetricsLog
     from pomsrl.agents.training import Trainer
 
     cfg = config_from_dict(
-        {"seed": seed, "train": {"total_steps": SPEED_STEPS, "learning_starts": LEARNING_STARTS, "progress": False}}
+        {
+            "seed": seed,
+            "agent": RL_ZOO_AGENT,
+            "train": {
+                "total_steps": SPEED_STEPS,
+                "learning_starts": LEARNING_STARTS,
+                "progress": False,
+                "checkpoint_every": 10 * SPEED_STEPS,
+            },
+        }
     )
     with tempfile.TemporaryDirectory() as folder:
         trainer = Trainer(cfg, Path(folder))
+        metrics = MetricsLog(Path(folder))
         started = time.perf_counter()
         while trainer.step < SPEED_STEPS:
-            trainer.run_episode()
-        return trainer.step / (time.perf_counter() - started)
+            trainer.advance(metrics)
+        elapsed = time.perf_counter() - started
+        metrics.close()
+        trainer.close()
+        return trainer.step / elapsed
 
 
 def _sb3_steps_per_s(seed: int) -> float:
@@ -97,11 +121,12 @@ def _quality(seed: int, total_steps: int, learning_starts: int) -> dict[str, flo
         cfg = config_from_dict(
             {
                 "seed": seed,
+                "agent": RL_ZOO_AGENT,
                 "train": {
                     "total_steps": total_steps,
                     "learning_starts": learning_starts,
                     "eval_episodes": 10,
-                    "checkpoint_every": 100,
+                    "checkpoint_every": total_steps,
                     "progress": False,
                 },
             }

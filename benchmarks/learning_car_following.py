@@ -1,0 +1,223 @@
+"""Learning on the car-following task: quality and wall time of our agents beside SB3's SAC and TD3.
+
+Every learner gets the same budget (``--steps`` environment steps over 4 environments, 2 updates
+per vector step, batch 256, 64x64 networks, learning from step 5000), keeps the policy that
+scores best on the validation seeds (evaluated every 10k steps), and that policy is scored on
+the same 20 held-out test episodes, with the same reward, next to the IDM controller and a car
+that stops in the lane. Our agents run as ``pomsrl train --config car_following``; SB3's in a
+worker process of this module. Runs go ``--jobs`` at a time (2: one per core), each on one
+torch thread. A run counts as *safe* when none of its 20 test episodes ended in a collision
+or off the road.
+
+Run: ``python -m benchmarks.learning_car_following`` (4 runs of 300k steps, about 30 minutes on 2
+cores); ``--steps 20000 --algos ddpg sb3-sac`` for a quick check; ``--seeds 0 1 2 3 4`` for the
+table of docs/agents.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.report import RESULTS_DIR, write_report
+
+ALGOS = ("ddpg", "pom-sddpg", "sb3-sac", "sb3-td3")
+N_ENVS, GRADIENT_STEPS, BATCH, LEARNING_STARTS, HIDDEN = 4, 2, 256, 5000, [64, 64]
+EVAL_EVERY, EVAL_EPISODES = 10_000, 20
+VALIDATION_SEED, TEST_SEED = 2_000_000, 1_000_000
+
+
+def _env(n: int) -> list[Any]:
+    from pomsrl.carfollowing.env import CarFollowingEnv
+
+    return [CarFollowingEnv() for _ in range(n)]
+
+
+def _score(envs: list[Any], policy: Any, seed: int) -> dict[str, float]:
+    from pomsrl.agents.evaluation import evaluate_policy, summarise
+
+    return summarise(evaluate_policy(envs, policy, history=1, episodes=EVAL_EPISODES, eval_seed=seed))
+
+
+def _sb3_worker(algo: str, seed: int, steps: int, out: Path) -> None:
+    """Train SB3's SAC or TD3 on the task; keep the best policy on the validation seeds; test it."""
+    import copy
+
+    import torch
+    from stable_baselines3 import SAC, TD3
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.noise import NormalActionNoise
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    torch.set_num_threads(1)
+    envs = DummyVecEnv([lambda env=env: env for env in _env(N_ENVS)])
+    common = {
+        "buffer_size": 200_000,
+        "learning_starts": LEARNING_STARTS,
+        "batch_size": BATCH,
+        "gamma": 0.99,
+        "train_freq": 1,
+        "gradient_steps": GRADIENT_STEPS,
+        "policy_kwargs": {"net_arch": HIDDEN},
+        "seed": seed,
+        "device": "cpu",
+        "verbose": 0,
+    }
+    if algo == "sb3-sac":
+        model = SAC("MlpPolicy", envs, **common)
+    else:
+        noise = NormalActionNoise(np.zeros(2), 0.2 * np.ones(2))
+        model = TD3("MlpPolicy", envs, action_noise=noise, **common)
+    eval_envs = _env(N_ENVS)
+
+    def policy(observations: np.ndarray) -> np.ndarray:
+        return model.predict(observations, deterministic=True)[0]
+
+    best: dict[str, Any] = {"score": -np.inf}
+
+    class KeepBest(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps % EVAL_EVERY < N_ENVS:
+                validation = _score(eval_envs, policy, VALIDATION_SEED)
+                if validation["return_mean"] > best["score"]:
+                    best.update(
+                        score=validation["return_mean"],
+                        state=copy.deepcopy(model.policy.state_dict()),
+                        step=self.num_timesteps,
+                    )
+            return True
+
+    started = time.perf_counter()
+    model.learn(steps, callback=KeepBest())
+    wall = time.perf_counter() - started
+    model.policy.load_state_dict(best["state"])
+    test = _score(eval_envs, policy, TEST_SEED)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "result.json").write_text(json.dumps({"test": test, "wall_s": wall, "best_step": best["step"]}))
+
+
+def _run(algo: str, seed: int, steps: int, out: Path) -> dict[str, Any]:
+    """One run in its own process; returns its held-out test summary and wall time."""
+    folder = out / f"{algo}-seed{seed}"
+    environment = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    if algo.startswith("sb3-"):
+        command = [
+            sys.executable,
+            "-m",
+            "benchmarks.learning_car_following",
+            "--worker",
+            algo,
+            "--seeds",
+            str(seed),
+            "--steps",
+            str(steps),
+            "--out",
+            str(folder),
+        ]
+    else:
+        config = out / "config.toml"
+        command = [
+            sys.executable,
+            "-m",
+            "pomsrl",
+            "train",
+            "--algo",
+            algo,
+            "--config",
+            str(config),
+            "--seed",
+            str(seed),
+            "--out",
+            str(folder),
+            "--no-progress",
+        ]
+    done = subprocess.run(command, env=environment, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"{algo} seed {seed} failed:\n{done.stderr[-3000:]}")
+    if algo.startswith("sb3-"):
+        result = json.loads((folder / "result.json").read_text())
+        return {"algo": algo, "seed": seed, **result}
+    rows = [json.loads(line) for line in (folder / "metrics.jsonl").read_text().splitlines()]
+    test = next(row for row in rows if row["kind"] == "test")
+    return {"algo": algo, "seed": seed, "test": test, "wall_s": _wall_of(done.stdout)}
+
+
+def _wall_of(stdout: str) -> float:
+    """The wall time ``pomsrl train`` prints ("..., 512 s")."""
+    first = stdout.splitlines()[0]
+    return float(first.rsplit(",", 1)[1].strip().removesuffix(" s"))
+
+
+def _config(out: Path, steps: int) -> None:
+    """The shipped car_following config with the benchmark's budget."""
+    import tomllib
+
+    import tomli_w
+
+    from pomsrl.carfollowing.defaults import config_file
+
+    values = tomllib.loads(config_file("car_following").read_text())
+    values["train"].update(total_steps=steps, progress=False)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.toml").write_text(tomli_w.dumps(values))
+
+
+def _row(name: str, summaries: list[dict[str, float]], walls: list[float]) -> dict[str, Any]:
+    returns = np.array([s["return_mean"] for s in summaries])
+    safe = sum(s["collisions"] + s["off_road"] == 0 for s in summaries)
+    return {
+        "learner": name,
+        "runs": len(summaries),
+        "test return (mean over runs)": float(returns.mean()),
+        "std over runs": float(returns.std()),
+        "safe runs": f"{safe}/{len(summaries)}",
+        "crashed episodes": int(sum(s["collisions"] + s["off_road"] for s in summaries)),
+        "violation rate": float(np.mean([s["violation_rate"] for s in summaries])),
+        "wall min/run": float(np.mean(walls)) / 60 if walls else float("nan"),
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--steps", type=int, default=300_000)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=RESULTS_DIR / "learning_car_following")
+    parser.add_argument("--worker", choices=("sb3-sac", "sb3-td3"), help=argparse.SUPPRESS)
+    args = parser.parse_args(argv if argv is not None else [])
+    if args.worker:
+        _sb3_worker(args.worker, args.seeds[0], args.steps, args.out)
+        return
+    _config(args.out, args.steps)
+    jobs = [(algo, seed) for seed in args.seeds for algo in args.algos]
+    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        results = list(pool.map(lambda job: _run(job[0], job[1], args.steps, args.out), jobs))
+    from pomsrl.carfollowing.baselines import baseline_policy
+
+    envs = _env(N_ENVS)
+    rows = [_row(name, [_score(envs, baseline_policy(name, envs[0]), TEST_SEED)], []) for name in ("idm", "stop")]
+    for algo in args.algos:
+        mine = [r for r in results if r["algo"] == algo]
+        rows.append(_row(algo, [r["test"] for r in mine], [r["wall_s"] for r in mine]))
+    write_report(
+        "learning_car_following",
+        rows,
+        steps=args.steps,
+        seeds=args.seeds,
+        runs=results,
+        schedule={"n_envs": N_ENVS, "gradient_steps": GRADIENT_STEPS, "batch": BATCH, "hidden": HIDDEN},
+    )
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
