@@ -7,7 +7,7 @@ and zips them into :func:`pomsrl.paths.fmu_dir`, where scenarios find them as
 ``pomsrl:<Model>.fmu``. See docs/fmus.md.
 """
 
-from pomsrl.fmus.build import BuildResult, build_all, ensure_built, fmu_path
+from pomsrl.fmus.build import BuildResult, build_all, build_folder, ensure_built, fmu_path
 from pomsrl.fmus.errors import FMUBuildError
 
-__all__ = ["BuildResult", "FMUBuildError", "build_all", "ensure_built", "fmu_path"]
+__all__ = ["BuildResult", "FMUBuildError", "build_all", "build_folder", "ensure_built", "fmu_path"]

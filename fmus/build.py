@@ -41,7 +41,9 @@ logger = logging.getLogger(__name__)
 
 SOURCE_DIR = Path(__file__).resolve().parent
 """The model folders and ``framework/`` (package data of ``pomsrl.fmus``)."""
-CFLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-Wall", "-Werror", "-fvisibility=hidden")
+# -ffp-contract=off: no fused multiply-add, so C arithmetic rounds like numpy (the monitor FMU must
+# equal the monitor's offline evaluation float for float).
+CFLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-Wall", "-Werror", "-fvisibility=hidden", "-ffp-contract=off")
 _BUILDER_MODULES = (Path(__file__), Path(model_spec.__file__), Path(codegen.__file__), Path(description.__file__))
 _COMPILER_LOCATION = re.compile(r"^([^\s:][^:]*):\d+(?::\d+)?: (?:fatal )?error", re.MULTILINE)
 
@@ -177,6 +179,26 @@ def build_model(
         shutil.rmtree(work, ignore_errors=True)
     logger.info("built %s (FMI %d) -> %s", spec.name, fmi_version, target)
     return BuildResult(spec.name, target, "built", fmi_version)
+
+
+def build_folder(
+    model_dir: Path, target: Path, fmi_versions: Iterable[int] = (2, 3), force: bool = False
+) -> list[BuildResult]:
+    """Build a model folder from anywhere (e.g. generated) on this package's framework.
+
+    ``target`` is the FMI 2 file; the FMI 3 build goes to ``fmi3/<name>`` beside it, as for our
+    own FMUs (``pomsrl:fmi3/Vehicle.fmu``). Incremental like :func:`build_all`: a target whose
+    token matches the sources is left as it is.
+    """
+    spec = model_spec.load_model_spec(Path(model_dir) / "model.toml")
+    target = Path(target)
+    results = []
+    for version in fmi_versions:
+        if version not in PLATFORM_FOLDERS:
+            raise FMUBuildError(f"fmi_versions must hold 2 and/or 3, got {version!r}")
+        path = target if version == 2 else target.parent / "fmi3" / target.name
+        results.append(build_model(spec, SOURCE_DIR / "framework", version, path, force))
+    return results
 
 
 def build_all(src_dir: Path | None = None, out_dir: Path | None = None, force: bool = False) -> list[BuildResult]:

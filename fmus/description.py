@@ -29,16 +29,34 @@ def _number(value: float | int) -> str:
 
 def _common_header(root: ET.Element, spec: ModelSpec, extra_units: tuple[str, ...] = ()) -> None:
     """UnitDefinitions, LogCategories and DefaultExperiment, in the order both schemas require."""
+    definitions = {**{name: UNITS[name] for name in extra_units}, **spec.unit_definitions}
     units = ET.SubElement(root, "UnitDefinitions")
-    for name in sorted(set(spec.units) | set(extra_units)):
+    for name in sorted(definitions):
         unit = ET.SubElement(units, "Unit", name=name)
-        ET.SubElement(unit, "BaseUnit", {k: str(v) for k, v in UNITS[name].items()})
+        if definitions[name]:  # an empty definition: a unit without SI conversion (FMI allows it)
+            ET.SubElement(unit, "BaseUnit", {k: _number(v) for k, v in definitions[name].items()})
     categories = ET.SubElement(root, "LogCategories")
     for name, description in LOG_CATEGORIES.items():
         ET.SubElement(categories, "Category", name=name, description=description)
     ET.SubElement(
         root, "DefaultExperiment", startTime="0.0", stopTime=_number(spec.stop_time), stepSize=_number(spec.step_size)
     )
+
+
+def _annotation(parent: ET.Element, spec: ModelSpec) -> None:
+    """The model's ``annotation`` as one element with string attributes (what this tool knows of the model)."""
+    if spec.annotation is not None:
+        tag, attributes = spec.annotation
+        ET.SubElement(parent, tag, dict(attributes))
+
+
+def _start_text(variable: Variable) -> str:
+    if variable.type == "Boolean":
+        return "true" if variable.start else "false"
+    return _number(variable.start)  # type: ignore[arg-type]
+
+
+_FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 
 
 def _attributes(variable: Variable) -> dict[str, str]:
@@ -77,18 +95,20 @@ def fmi2_model_description(spec: ModelSpec, guid: str) -> str:
         root,
         "CoSimulation",
         modelIdentifier=spec.name,
-        canHandleVariableCommunicationStepSize="true",
+        canHandleVariableCommunicationStepSize=str(spec.variable_step).lower(),
         canGetAndSetFMUstate="true",
         canSerializeFMUstate="true",
         canNotUseMemoryManagementFunctions="true",
     )
     _common_header(root, spec)
+    if spec.annotation is not None:
+        _annotation(ET.SubElement(ET.SubElement(root, "VendorAnnotations"), "Tool", name="pomsrl"), spec)
     variables = ET.SubElement(root, "ModelVariables")
     for variable in spec.variables:
         scalar = ET.SubElement(variables, "ScalarVariable", _attributes(variable))
         typed: dict[str, str] = {}
         if variable.start is not None:
-            typed["start"] = _number(variable.start)
+            typed["start"] = _start_text(variable)
         if variable.unit:
             typed["unit"] = variable.unit
         ET.SubElement(scalar, variable.type, typed)
@@ -118,7 +138,7 @@ def fmi3_model_description(spec: ModelSpec, token: str) -> str:
         root,
         "CoSimulation",
         modelIdentifier=spec.name,
-        canHandleVariableCommunicationStepSize="true",
+        canHandleVariableCommunicationStepSize=str(spec.variable_step).lower(),
         canGetAndSetFMUState="true",
         canSerializeFMUState="true",
         hasEventMode="false",
@@ -139,13 +159,15 @@ def fmi3_model_description(spec: ModelSpec, token: str) -> str:
     for variable in spec.variables:
         attributes = _attributes(variable)
         if variable.start is not None:
-            attributes["start"] = _number(variable.start)
+            attributes["start"] = _start_text(variable)
         if variable.unit:
             attributes["unit"] = variable.unit
-        ET.SubElement(variables, "Float64" if variable.type == "Real" else "Int32", attributes)
+        ET.SubElement(variables, _FMI3_TYPES[variable.type], attributes)
     structure = ET.SubElement(root, "ModelStructure")
     for variable in spec.outputs:
         ET.SubElement(structure, "Output", valueReference=str(variable.value_reference), dependencies="")
     for variable in spec.outputs:
         ET.SubElement(structure, "InitialUnknown", valueReference=str(variable.value_reference))
+    if spec.annotation is not None:
+        _annotation(ET.SubElement(ET.SubElement(root, "Annotations"), "Annotation", type="pomsrl"), spec)
     return _serialize(root)

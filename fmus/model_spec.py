@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TypeGuard
 
@@ -25,18 +26,40 @@ UNITS: dict[str, dict[str, int]] = {
     "rad": {"rad": 1},
 }
 
+SI_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+"""Exponent keys of a unit definition (FMI 2.0 section 2.2.2, FMI 3.0 section 2.4.3)."""
+UNIT_KEYS = {*SI_BASE_UNITS, "factor", "offset"}
+
 CAUSALITIES = ("parameter", "input", "output")
-TYPES = ("Real", "Integer")
+TYPES = ("Real", "Integer", "Boolean")
 # Allowed variabilities per causality; the first is the default.
 VARIABILITIES = {
     "parameter": ("fixed", "tunable"),
     "input": ("continuous", "discrete"),
     "output": ("continuous", "discrete"),
 }
-C_TYPES = ("double", "int32_t", "uint64_t")
+C_TYPES = ("double", "int32_t", "int64_t", "uint64_t")
 VARIABLE_KEYS = {"name", "causality", "variability", "type", "unit", "start", "description"}
-INTERNAL_KEYS = {"name", "ctype", "description"}
-MODEL_KEYS = {"description", "fmi3", "stop_time", "step_size", "variables", "internal"}
+INTERNAL_KEYS = {"name", "ctype", "length", "description"}
+MODEL_KEYS = {
+    "description",
+    "fmi3",
+    "stop_time",
+    "step_size",
+    "variable_step",
+    "nonfinite_inputs",
+    "units",
+    "annotation",
+    "variables",
+    "internal",
+}
+_KEYWORD_TEXT = (
+    "auto break case char const continue default do double else enum extern float for goto if inline int long "
+    "register restrict return short signed sizeof static struct switch typedef union unsigned void volatile while "
+    "_Bool _Complex _Imaginary bool true false"
+)
+C_KEYWORDS = frozenset(_KEYWORD_TEXT.split(" "))
+"""C99 keywords (and stdbool's names): a variable is a field of the C struct ModelData."""
 
 
 @dataclass(frozen=True)
@@ -54,7 +77,7 @@ class Variable:
 
     @property
     def c_type(self) -> str:
-        return "double" if self.type == "Real" else "int32_t"
+        return "double" if self.type == "Real" else "int32_t"  # Booleans are stored as 0 / 1
 
 
 @dataclass(frozen=True)
@@ -64,11 +87,24 @@ class InternalField:
     name: str
     ctype: str
     description: str = ""
+    length: int | None = None
+    """None: a scalar; n: a C array of n elements (e.g. a monitor's window state)."""
 
 
 @dataclass(frozen=True)
 class ModelSpec:
-    """A parsed ``model.toml``: the model identifier is its folder name."""
+    """A parsed ``model.toml``: the model identifier is its folder name.
+
+    :param variable_step: the FMU accepts any communication step size
+        (``canHandleVariableCommunicationStepSize``); false when ``model.c`` refuses all but
+        a fixed one.
+    :param nonfinite_inputs: Real inputs may be set to inf or NaN; ``model.c`` then decides
+        what they mean (by default the framework refuses non-finite values at set time).
+    :param unit_definitions: every unit a variable uses -> its SI exponents (with ``factor``
+        and ``offset``); an empty mapping declares the unit without a BaseUnit.
+    :param annotation: ``(tag, attributes)`` written as the tool annotation ``pomsrl`` of the
+        model description, or None.
+    """
 
     name: str
     folder: Path
@@ -78,6 +114,10 @@ class ModelSpec:
     fmi3: bool
     stop_time: float
     step_size: float
+    variable_step: bool = True
+    nonfinite_inputs: bool = False
+    unit_definitions: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    annotation: tuple[str, tuple[tuple[str, str], ...]] | None = None
 
     @property
     def outputs(self) -> tuple[Variable, ...]:
@@ -89,10 +129,46 @@ class ModelSpec:
 
 
 def _c_identifier(text: object) -> TypeGuard[str]:
-    return isinstance(text, str) and text.isidentifier() and text.isascii()
+    return isinstance(text, str) and text.isidentifier() and text.isascii() and text not in C_KEYWORDS
 
 
-def _parse_variable(entry: object, where: str, vr: int) -> Variable:
+def _parse_units(table: object, path: Path) -> dict[str, dict[str, float]]:
+    """The model's own ``units`` table merged over :data:`UNITS`."""
+    units: dict[str, dict[str, float]] = {name: dict(exponents) for name, exponents in UNITS.items()}
+    if table is None:
+        return units
+    if not isinstance(table, dict):
+        raise FMUBuildError(f"{path}: units must be a table of unit name -> {{ m = 1, s = -1, ... }}")
+    for name, definition in table.items():
+        if not isinstance(definition, dict):
+            raise FMUBuildError(f"{path}: unit {name!r} must be a table of SI exponents, got {definition!r}")
+        unknown = set(definition) - UNIT_KEYS
+        if unknown:
+            raise FMUBuildError(
+                f"{path}: unit {name!r} has unknown key(s) {sorted(unknown)}; allowed: {sorted(UNIT_KEYS)}"
+            )
+        for key, value in definition.items():
+            integer = key in SI_BASE_UNITS
+            if isinstance(value, bool) or not isinstance(value, int if integer else int | float):
+                kind = "an integer exponent" if integer else "a number"
+                raise FMUBuildError(f"{path}: unit {name!r}: {key} = {value!r} must be {kind}")
+        units[name] = dict(definition)
+    return units
+
+
+def _parse_annotation(table: object, path: Path) -> tuple[str, tuple[tuple[str, str], ...]] | None:
+    if table is None:
+        return None
+    if not isinstance(table, dict) or not _c_identifier(table.get("tag")):
+        raise FMUBuildError(f"{path}: annotation must be a table with a 'tag' (an XML element name) and string values")
+    attributes = tuple((k, v) for k, v in table.items() if k != "tag")
+    bad = [k for k, v in attributes if not isinstance(v, str) or not _c_identifier(k)]
+    if bad:
+        raise FMUBuildError(f"{path}: annotation attribute(s) {bad} must be identifiers with string values")
+    return table["tag"], attributes
+
+
+def _parse_variable(entry: object, where: str, vr: int, units: Mapping[str, object] = UNITS) -> Variable:
     if not isinstance(entry, dict):
         raise FMUBuildError(f"{where}: each variable must be an inline table, got {entry!r}")
     unknown = set(entry) - VARIABLE_KEYS
@@ -100,7 +176,9 @@ def _parse_variable(entry: object, where: str, vr: int) -> Variable:
         raise FMUBuildError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {sorted(VARIABLE_KEYS)}")
     name = entry.get("name")
     if not _c_identifier(name):
-        raise FMUBuildError(f"{where}: variable name {name!r} must be a C identifier (letters, digits, _)")
+        raise FMUBuildError(
+            f"{where}: variable name {name!r} must be a C identifier (letters, digits, _; not a C keyword)"
+        )
     where = f"{where} ({name})"
     causality = entry.get("causality")
     if causality not in CAUSALITIES:
@@ -109,7 +187,7 @@ def _parse_variable(entry: object, where: str, vr: int) -> Variable:
     if type_ not in TYPES:
         raise FMUBuildError(f"{where}: type {type_!r} is not one of {TYPES}")
     allowed: tuple[str, ...] = VARIABILITIES[causality]
-    if type_ == "Integer" and causality != "parameter":
+    if type_ in ("Integer", "Boolean") and causality != "parameter":
         allowed = ("discrete",)
     variability = entry.get("variability", allowed[0])
     if variability not in allowed:
@@ -117,13 +195,13 @@ def _parse_variable(entry: object, where: str, vr: int) -> Variable:
             f"{where}: variability {variability!r} is not allowed for a {type_} {causality}; use one of {allowed}"
         )
     unit = entry.get("unit")
-    if unit is not None and unit not in UNITS:
+    if unit is not None and unit not in units:
         raise FMUBuildError(
-            f"{where}: unit {unit!r} is not defined; known units: {sorted(UNITS)} "
-            "(add it to pomsrl/fmus/model_spec.py UNITS with its SI exponents)"
+            f"{where}: unit {unit!r} is not defined; known units: {sorted(units)} "
+            "(define it in the model's units table, or in pomsrl/fmus/model_spec.py UNITS, with its SI exponents)"
         )
-    if type_ == "Integer" and unit is not None:
-        raise FMUBuildError(f"{where}: Integer variables take no unit")
+    if type_ != "Real" and unit is not None:
+        raise FMUBuildError(f"{where}: {type_} variables take no unit")
     start = entry.get("start")
     if causality == "output":
         if start is not None:
@@ -132,6 +210,8 @@ def _parse_variable(entry: object, where: str, vr: int) -> Variable:
         raise FMUBuildError(f"{where}: a {causality} needs a start value")
     elif type_ == "Integer" and (isinstance(start, bool) or not isinstance(start, int)):
         raise FMUBuildError(f"{where}: start {start!r} of an Integer must be an integer")
+    elif type_ == "Boolean" and not isinstance(start, bool):
+        raise FMUBuildError(f"{where}: start {start!r} of a Boolean must be true or false")
     elif type_ == "Real" and (
         isinstance(start, bool) or not isinstance(start, int | float) or not math.isfinite(start)
     ):
@@ -161,7 +241,10 @@ def _parse_internal(entry: object, where: str) -> InternalField:
     ctype = entry.get("ctype")
     if ctype not in C_TYPES:
         raise FMUBuildError(f"{where} ({entry['name']}): ctype {ctype!r} is not one of {C_TYPES}")
-    return InternalField(name=entry["name"], ctype=ctype, description=str(entry.get("description", "")))
+    length = entry.get("length")
+    if length is not None and (isinstance(length, bool) or not isinstance(length, int) or length < 1):
+        raise FMUBuildError(f"{where} ({entry['name']}): length {length!r} must be an integer >= 1")
+    return InternalField(name=entry["name"], ctype=ctype, description=str(entry.get("description", "")), length=length)
 
 
 def load_model_spec(path: Path) -> ModelSpec:
@@ -179,8 +262,10 @@ def load_model_spec(path: Path) -> ModelSpec:
     unknown = set(model) - MODEL_KEYS
     if unknown:
         raise FMUBuildError(f"{path}: unknown key(s) {sorted(unknown)} in [model]; allowed: {sorted(MODEL_KEYS)}")
+    units = _parse_units(model.get("units"), path)
     variables = tuple(
-        _parse_variable(entry, f"{path}: variables[{i}]", i + 1) for i, entry in enumerate(model.get("variables", []))
+        _parse_variable(entry, f"{path}: variables[{i}]", i + 1, units)
+        for i, entry in enumerate(model.get("variables", []))
     )
     internal = tuple(
         _parse_internal(entry, f"{path}: internal[{i}]") for i, entry in enumerate(model.get("internal", []))
@@ -200,4 +285,8 @@ def load_model_spec(path: Path) -> ModelSpec:
         fmi3=bool(model.get("fmi3", False)),
         stop_time=float(model.get("stop_time", 10.0)),
         step_size=float(model.get("step_size", 0.1)),
+        variable_step=bool(model.get("variable_step", True)),
+        nonfinite_inputs=bool(model.get("nonfinite_inputs", False)),
+        unit_definitions={v.unit: units[v.unit] for v in variables if v.unit},
+        annotation=_parse_annotation(model.get("annotation"), path),
     )

@@ -84,8 +84,7 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
-    (void)value;
-    return (fmi2Status)fw_no_such_type(INST, "fmi2GetBoolean", "Boolean", vr, nvr);
+    return (fmi2Status)fw_get_bool(INST, "fmi2GetBoolean", vr, nvr, value, sizeof(fmi2Boolean));
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
@@ -104,8 +103,7 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Boolean value[]) {
-    (void)value;
-    return (fmi2Status)fw_no_such_type(INST, "fmi2SetBoolean", "Boolean", vr, nvr);
+    return (fmi2Status)fw_set_bool(INST, "fmi2SetBoolean", vr, nvr, value, sizeof(fmi2Boolean));
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {

@@ -98,7 +98,7 @@ fmi3Status fmi3Terminate(fmi3Instance instance) { return (fmi3Status)fw_terminat
 
 fmi3Status fmi3Reset(fmi3Instance instance) { return (fmi3Status)fw_reset(INST, "fmi3Reset"); }
 
-/* ---- variable access: Float64 and Int32 are real, the rest refuse any value reference ---- */
+/* ---- variable access: Float64, Int32 and Boolean are real, the rest refuse any value reference ---- */
 
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
@@ -124,6 +124,20 @@ fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueRef
     return (fmi3Status)fw_set_int(INST, "fmi3SetInt32", valueReferences, nValueReferences, values);
 }
 
+fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                          size_t nValueReferences, fmi3Boolean values[], size_t nValues) {
+    if (!counts_match(INST, "fmi3GetBoolean", nValueReferences, nValues)) return fmi3Error;
+    return (fmi3Status)fw_get_bool(INST, "fmi3GetBoolean", valueReferences, nValueReferences, values,
+                                   sizeof(fmi3Boolean));
+}
+
+fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                          size_t nValueReferences, const fmi3Boolean values[], size_t nValues) {
+    if (!counts_match(INST, "fmi3SetBoolean", nValueReferences, nValues)) return fmi3Error;
+    return (fmi3Status)fw_set_bool(INST, "fmi3SetBoolean", valueReferences, nValueReferences, values,
+                                   sizeof(fmi3Boolean));
+}
+
 /* One getter/setter pair per value type that no model declares. */
 #define NO_SUCH_TYPE(Type)                                                                                     \
     fmi3Status fmi3Get##Type(fmi3Instance instance, const fmi3ValueReference valueReferences[],                \
@@ -145,7 +159,6 @@ NO_SUCH_TYPE(UInt16)
 NO_SUCH_TYPE(UInt32)
 NO_SUCH_TYPE(Int64)
 NO_SUCH_TYPE(UInt64)
-NO_SUCH_TYPE(Boolean)
 NO_SUCH_TYPE(String)
 
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[],

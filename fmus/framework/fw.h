@@ -30,7 +30,7 @@ typedef enum {
 
 #define FW_ANY_STATE (FW_INSTANTIATED | FW_INIT_MODE | FW_STEP_MODE | FW_TERMINATED | FW_ERROR_STATE)
 
-typedef enum { FW_REAL, FW_INTEGER } FwType;
+typedef enum { FW_REAL, FW_INTEGER, FW_BOOLEAN } FwType; /* Booleans are int32_t 0/1 in ModelData */
 typedef enum { FW_INDEPENDENT, FW_PARAMETER, FW_INPUT, FW_OUTPUT } FwCausality;
 typedef enum { FW_FIXED, FW_TUNABLE, FW_DISCRETE, FW_CONTINUOUS } FwVariability;
 
@@ -111,7 +111,11 @@ FwStatus fw_get_real(FwInstance *inst, const char *function, const unsigned vr[]
 FwStatus fw_set_real(FwInstance *inst, const char *function, const unsigned vr[], size_t n, const double in[]);
 FwStatus fw_get_int(FwInstance *inst, const char *function, const unsigned vr[], size_t n, int32_t out[]);
 FwStatus fw_set_int(FwInstance *inst, const char *function, const unsigned vr[], size_t n, const int32_t in[]);
-/* For value types no model declares (Boolean, String, Float32, Int8, ...): only n == 0 is valid. */
+/* Booleans: `size` is the importer's element size (fmi2Boolean: int, fmi3Boolean: bool). */
+FwStatus fw_get_bool(FwInstance *inst, const char *function, const unsigned vr[], size_t n, void *out, size_t size);
+FwStatus fw_set_bool(FwInstance *inst, const char *function, const unsigned vr[], size_t n, const void *in,
+                     size_t size);
+/* For value types no model declares (String, Float32, Int8, ...): only n == 0 is valid. */
 FwStatus fw_no_such_type(FwInstance *inst, const char *function, const char *type_name, const unsigned vr[],
                          size_t n);
 /* For optional FMI functions this framework does not provide. */

@@ -20,6 +20,14 @@ static const char *state_name(FwState state) {
     }
 }
 
+static const char *type_name(FwType type) {
+    switch (type) {
+    case FW_REAL: return "Real/Float64";
+    case FW_INTEGER: return "Integer/Int32";
+    default: return "Boolean";
+    }
+}
+
 static const char *category_of(FwStatus status) {
     switch (status) {
     case FW_OK: return "logAll";
@@ -175,8 +183,7 @@ static const FwVariable *lookup(const FwInstance *inst, const char *function, un
     v = &FW_VARIABLES[vr];
     if (v->type != type) {
         fw_log(inst, FW_ERROR, "%s: variable \"%s\" (value reference %u) is %s, not %s.", function, v->name, vr,
-               v->type == FW_REAL ? "Real/Float64" : "Integer/Int32",
-               type == FW_REAL ? "Real/Float64" : "Integer/Int32");
+               type_name(v->type), type_name(type));
         return NULL;
     }
     return v;
@@ -211,7 +218,18 @@ static int settable(FwInstance *inst, const char *function, unsigned vr, const F
     return 0;
 }
 
-/* Shared body of the four typed accessors; elem is the C element size of the value array. */
+/* Copies one Boolean between the importer's element (elem bytes: int or bool) and ModelData's int32_t. */
+static void copy_bool(unsigned char *slot, size_t elem, int32_t *stored, int writing) {
+    if (writing) {
+        *stored = elem == 1 ? (*slot != 0) : (*(const int *)(const void *)slot != 0);
+    } else if (elem == 1) {
+        *slot = (unsigned char)(*stored != 0);
+    } else {
+        *(int *)(void *)slot = *stored != 0;
+    }
+}
+
+/* Shared body of the typed accessors; elem is the C element size of the value array. */
 static FwStatus transfer(FwInstance *inst, const char *function, FwType type, const unsigned vr[], size_t n,
                        void *values, size_t elem, int writing) {
     size_t i;
@@ -236,13 +254,19 @@ static FwStatus transfer(FwInstance *inst, const char *function, FwType type, co
         }
         if (writing) {
             if (!settable(inst, function, vr[i], v)) return FW_ERROR;
-            if (type == FW_REAL && !isfinite(*(const double *)slot)) {
+            if (type == FW_REAL && !isfinite(*(const double *)slot) &&
+                !(FW_NONFINITE_INPUTS && v->causality == FW_INPUT)) {
                 fw_log(inst, FW_ERROR, "%s: value %g for \"%s\" is not finite.", function, *(const double *)slot,
                        v->name);
                 return FW_ERROR;
             }
-            memcpy((unsigned char *)&inst->m + v->offset, slot, elem);
+            if (type == FW_BOOLEAN)
+                copy_bool(slot, elem, (int32_t *)(void *)((unsigned char *)&inst->m + v->offset), 1);
+            else
+                memcpy((unsigned char *)&inst->m + v->offset, slot, elem);
             if (inst->state == FW_INIT_MODE) inst->init_dirty = 1;
+        } else if (type == FW_BOOLEAN) {
+            copy_bool(slot, elem, (int32_t *)(void *)((unsigned char *)&inst->m + v->offset), 0);
         } else {
             memcpy(slot, (const unsigned char *)&inst->m + v->offset, elem);
         }
@@ -264,6 +288,15 @@ FwStatus fw_get_int(FwInstance *inst, const char *function, const unsigned vr[],
 
 FwStatus fw_set_int(FwInstance *inst, const char *function, const unsigned vr[], size_t n, const int32_t in[]) {
     return transfer(inst, function, FW_INTEGER, vr, n, (void *)in, sizeof(int32_t), 1);
+}
+
+FwStatus fw_get_bool(FwInstance *inst, const char *function, const unsigned vr[], size_t n, void *out, size_t size) {
+    return transfer(inst, function, FW_BOOLEAN, vr, n, out, size, 0);
+}
+
+FwStatus fw_set_bool(FwInstance *inst, const char *function, const unsigned vr[], size_t n, const void *in,
+                     size_t size) {
+    return transfer(inst, function, FW_BOOLEAN, vr, n, (void *)in, size, 1);
 }
 
 FwStatus fw_no_such_type(FwInstance *inst, const char *function, const char *type_name, const unsigned vr[],

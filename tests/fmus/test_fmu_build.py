@@ -119,6 +119,13 @@ def test_c_error_names_the_failing_file(tmp_path):
         ('{ name = "q", causality = "output", type = "Real", start = 1.0 }', "outputs are calculated"),
         ('{ name = "q", causality = "parameter", type = "Real" }', "a parameter needs a start value"),
         ('{ name = "seed", causality = "parameter", type = "Integer", start = 1 }', "names declared twice"),
+        ('{ name = "double", causality = "input", type = "Real", start = 0.0 }', "not a C keyword"),
+        ('{ name = "on", causality = "parameter", type = "Boolean", start = 1 }', "of a Boolean must be true or false"),
+        ('{ name = "on", causality = "input", type = "Boolean", unit = "m", start = true }', "Boolean variables take"),
+        (
+            '{ name = "on", causality = "output", type = "Boolean", variability = "continuous" }',
+            "variability 'continuous' is not allowed for a Boolean output",
+        ),
     ],
 )
 def test_bad_model_toml_is_reported_with_file_and_variable(tmp_path, line, expected):
