@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import ast
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -87,8 +87,14 @@ def compile_tuple(sources: Sequence[str], name: str) -> Callable[[ValueBuffer], 
     return eval(code, {"__builtins__": {}, **FUNCTIONS})
 
 
-def parse_expression(text: str, *, where: str) -> Expression:
-    """Parse ``text``; ``where`` names its place in the scenario for error messages."""
+def parse_expression(
+    text: str, *, where: str, names: Collection[str] = (), names_instance: str = "action"
+) -> Expression:
+    """Parse ``text``; ``where`` names its place in the scenario for error messages.
+
+    ``names`` are bare names the expression may use (an action target's expression names the
+    actions); each reads as ``names_instance.name``, so it compiles like any other reference.
+    """
     if not isinstance(text, str) or not text.strip():
         raise ScenarioError(f"{where}: expected an expression string, got {text!r}")
     try:
@@ -98,12 +104,31 @@ def parse_expression(text: str, *, where: str) -> Expression:
         raise ScenarioError(
             f"{where}: cannot parse expression {text!r}:\n  {text.strip()}\n  {' ' * column}^ {error.msg}"
         ) from None
+    if names:
+        tree = _BareNames(set(names), names_instance).visit(tree)
     references: list[VariableRef] = []
-    _check(tree, text, where, references)
+    _check(tree, text, where, references, sorted(names))
     return Expression(text=text.strip(), tree=tree, references=tuple(dict.fromkeys(references)))
 
 
-def _check(node: ast.AST, text: str, where: str, references: list[VariableRef]) -> None:
+class _BareNames(ast.NodeTransformer):
+    """Rewrites the allowed bare names ``n`` into ``instance.n`` (the rest is left to :func:`_check`)."""
+
+    def __init__(self, names: set[str], instance: str) -> None:
+        self.names, self.instance = names, instance
+
+    def visit_Name(self, node: ast.Name) -> ast.expr:
+        if node.id in self.names:
+            return ast.Attribute(value=ast.Name(id=self.instance, ctx=ast.Load()), attr=node.id, ctx=ast.Load())
+        return node
+
+    def visit_Call(self, node: ast.Call) -> ast.expr:
+        """Function names are never rewritten, only the arguments."""
+        node.args = [self.visit(argument) for argument in node.args]
+        return node
+
+
+def _check(node: ast.AST, text: str, where: str, references: list[VariableRef], names: list[str]) -> None:
     """Reject everything outside the whitelist, collecting variable references."""
     if isinstance(node, ast.Constant) and type(node.value) in (int, float):
         return
@@ -111,11 +136,11 @@ def _check(node: ast.AST, text: str, where: str, references: list[VariableRef]) 
         references.append(VariableRef(node.value.id, node.attr))
         return
     if isinstance(node, ast.BinOp) and type(node.op) in _BINARY:
-        _check(node.left, text, where, references)
-        _check(node.right, text, where, references)
+        _check(node.left, text, where, references, names)
+        _check(node.right, text, where, references, names)
         return
     if isinstance(node, ast.UnaryOp) and type(node.op) in _UNARY:
-        _check(node.operand, text, where, references)
+        _check(node.operand, text, where, references, names)
         return
     if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and not node.keywords:
         if node.func.id not in FUNCTIONS:
@@ -123,10 +148,12 @@ def _check(node: ast.AST, text: str, where: str, references: list[VariableRef]) 
                 f"{where}: unknown function {node.func.id!r} in {text!r}; known: {', '.join(sorted(FUNCTIONS))}"
             )
         for argument in node.args:
-            _check(argument, text, where, references)
+            _check(argument, text, where, references, names)
         return
     if isinstance(node, ast.Name):
         hint = f"write it as instance.variable, e.g. ego.{node.id}"
+        if names:
+            hint = f"the names here are the actions ({', '.join(names)}) and instance.variable references"
         raise ScenarioError(f"{where}: bare name {node.id!r} in {text!r}: {hint}")
     raise ScenarioError(
         f"{where}: {ast.unparse(node)!r} is not allowed in {text!r}; expressions may use numbers, "

@@ -23,6 +23,7 @@ from typing import Any
 
 from pomsrl.cosim.errors import FMULoadError, FMUStepError, ScenarioError
 from pomsrl.cosim.scenario import StartValue
+from pomsrl.cosim.start_values import settable_names, start_value_problem
 from pomsrl.fmi import PLATFORM_FOLDERS
 from pomsrl.paths import fmu_dir
 
@@ -132,6 +133,28 @@ class FMUInstance:
             )
             raise ScenarioError(
                 f"{where}: FMU {self.path.name} (instance {self.name!r}) has no variable {name!r}; {hint}"
+            )
+        return variable
+
+    def start_variable(self, name: str, *, where: str) -> Any:
+        """A variable the scenario gives a start value: FMI must let it be set before initialisation.
+
+        Refused otherwise (see :mod:`pomsrl.cosim.start_values`), naming the variable's causality,
+        variability and ``initial`` and the variables that can be set instead.
+        """
+        variable = self.variable(name, where=where)
+        problem = start_value_problem(variable)
+        if problem is not None:
+            raise ScenarioError(
+                f"{where}: cannot give {self.name}.{name} a start value: {problem}. "
+                f"What FMU {self.path.name} lets you set: {settable_names(self.variables.values())}"
+            )
+        if variable.initial == "approx":
+            logger.info(
+                "%s: %s.%s has initial='approx': its start value is a guess the FMU may change during initialisation",
+                where,
+                self.name,
+                name,
             )
         return variable
 
@@ -249,7 +272,7 @@ class FMUInstance:
         """Kind (real/integer/boolean) and value reference of a variable given a start value."""
         cached = self._start_kinds.get(name)
         if cached is None:
-            variable = self.variable(name, where=f"start values of instance {self.name!r}")
+            variable = self.start_variable(name, where=f"start values of instance {self.name!r}")
             kind = _VALUE_KINDS.get(variable.type)
             if kind is None:
                 raise ScenarioError(

@@ -3,11 +3,20 @@
 One communication step from ``t_k`` to ``t_k + dt`` (``t_k = start + k*dt``, never summed):
 
 1. the action values are written into the value buffer;
-2. every instance in **Gauss–Seidel order** (see :func:`gauss_seidel_order`) gets its inputs
-   from the buffer — outputs of instances already stepped in this step are at ``t_k + dt``,
-   the others still at ``t_k`` — then ``doStep(t_k, dt)``, then its outputs are read straight
-   into the buffer;
+2. every instance in dependency order (see :func:`gauss_seidel_order`) gets its inputs from the
+   buffer, then ``doStep(t_k, dt)``, then its outputs are read straight into the buffer. In
+   **Gauss–Seidel** order (the default) the inputs are computed just before the instance steps,
+   so outputs of instances already stepped in this step are at ``t_k + dt``, the others still
+   at ``t_k``; in **Jacobi** order (``[simulation] order = "jacobi"``) every instance's inputs
+   are computed first, all from the values at ``t_k``, as libcosim does;
 3. the named signals and the termination expressions are evaluated from the buffer.
+
+Initialisation (:meth:`CoSimulation.reset`) follows FMI: start values before initialisation
+mode, then inputs propagated from outputs in dependency order (repeated while a value changes,
+for FMUs whose outputs depend on their inputs at initialisation), then each instance leaves
+initialisation mode in dependency order with the final outputs of those before it, so an FMU
+that computes its outputs only on leaving it (as pythonfmu's do) still feeds fresh values to
+the instances after it.
 
 Everything that can be resolved once is: value references, ctypes arrays, the compiled
 expressions (one generated function per instance for its inputs, one for all signals). The
@@ -29,11 +38,16 @@ from typing import Any
 from pomsrl.cosim.errors import FMUStepError, ScenarioError
 from pomsrl.cosim.expressions import VariableRef, compile_tuple
 from pomsrl.cosim.fmu import STATUS_NAMES, WARNING, FMUInstance, HotCalls, default_unzip_root
-from pomsrl.cosim.scenario import Scenario, StartValue, referenced_variables
+from pomsrl.cosim.scenario import (
+    ACTION_INSTANCE,
+    Scenario,
+    StartValue,
+    referenced_variables,
+)
 
 logger = logging.getLogger(__name__)
 
-ACTION_PREFIX = "action"
+ACTION_PREFIX = ACTION_INSTANCE
 """Actions occupy the first slots of the value buffer under the pseudo-instance ``action``."""
 
 
@@ -107,6 +121,7 @@ class CoSimulation:
                 slots[VariableRef(name, variable)] = len(slots)
         self._values = (ctypes.c_double * max(1, len(slots)))()
         self._slots = slots
+        self._check_start_values()
 
         feeds: dict[str, list[tuple[str, str]]] = {name: [] for name in self.instances}
         for connection in scenario.connections:
@@ -116,15 +131,15 @@ class CoSimulation:
                 (connection.target.variable, connection.adapter.wrap(connection.source.source(slots)))
             )
         for action in scenario.actions.values():
-            source = f"v[{slots[VariableRef(ACTION_PREFIX, action.name)]}]"
+            plain = f"v[{slots[VariableRef(ACTION_PREFIX, action.name)]}]"
             for target in action.targets:
                 where = f"scenario {scenario.name}, action {action.name!r} -> {target.target}"
                 self.instances[target.target.instance].input_variable(target.target.variable, where=where)
-                if any(existing == target.target.variable for existing, _ in feeds[target.target.instance]):
-                    raise ScenarioError(f"{where}: {target.target} is already driven by a connection")
+                source = plain if target.expression is None else target.expression.source(slots)
                 feeds[target.target.instance].append((target.target.variable, target.adapter.wrap(source)))
 
         self.order = gauss_seidel_order(scenario, self.instances)
+        self._jacobi = scenario.order == "jacobi"
         self._plans = []
         for name in self.order:
             instance = self.instances[name]
@@ -148,6 +163,15 @@ class CoSimulation:
         self._termination_function = compile_tuple(
             [e.source(slots) for e in scenario.termination.values()] or ["1.0"], "termination"
         )
+
+    def _check_start_values(self) -> None:
+        """Refuse start values (scenario, randomised) that the FMUs would ignore, before any run."""
+        where = str(self.scenario.path or self.scenario.name)
+        for name, spec in self.scenario.instances.items():
+            for variable in spec.parameters:
+                self.instances[name].start_variable(variable, where=f"{where} [instances.{name}] parameters")
+        for item in self.scenario.randomize:
+            self.instances[item.target.instance].start_variable(item.target.variable, where=f"{where} [randomize]")
 
     # -- episode ---------------------------------------------------------------------------
 
@@ -183,9 +207,13 @@ class CoSimulation:
         """Start a new episode at t = 0 and return the initial signals.
 
         Instances are reset in place (fmi2Reset/fmi3Reset), never re-extracted or
-        re-instantiated. Inputs are set from the initial outputs in Gauss–Seidel order while
-        every FMU is in initialisation mode, so the first step starts from consistent values;
-        outputs are read once more after initialisation.
+        re-instantiated, and get their start values before initialisation mode. In it, inputs
+        are set from outputs in dependency order, pass after pass until no value changes (at
+        most one pass per instance: FMUs whose outputs depend on their inputs, and cycles,
+        need more than one). Then each instance in turn gets its inputs from the final outputs
+        of those before it, leaves initialisation mode and has its outputs read, so the values
+        an FMU computes only on leaving initialisation reach the instances after it, and the
+        first signals describe the initialised system.
         """
         start_values = self.start_values(seed, overrides)
         stop_time = self.scenario.stop_time
@@ -199,26 +227,38 @@ class CoSimulation:
         values = self._values
         for index in range(len(self.action_names)):
             values[index] = 0.0
+        previous = None
+        for _ in range(len(self._plans)):
+            for plan in self._plans:
+                self._exchange_at_initialization(plan, "initialisation")
+            snapshot = bytes(values)
+            if snapshot == previous:
+                break
+            previous = snapshot
         for plan in self._plans:
-            calls = plan.calls
             if progress is not None:
                 progress[0] = plan.index
+            calls = plan.calls
             if plan.feed is not None:
                 plan.inputs[0 : plan.n_inputs] = plan.feed(values)
-                self._check(plan.name, "set inputs at initialisation", calls.set_function(*calls.set_args))
-            if calls.has_outputs:
-                self._check(plan.name, "get outputs at initialisation", calls.get_function(*calls.get_args))
-        for index, instance in enumerate(self.instances.values()):
-            if progress is not None:
-                progress[0] = index
-            instance.finish_initialization(0.0)
-        for plan in self._plans:  # some FMUs compute their initial outputs only on exit
-            calls = plan.calls
+                self._check(plan.name, "set inputs before leaving initialisation", calls.set_function(*calls.set_args))
+            self.instances[plan.name].finish_initialization(0.0)
             if calls.has_outputs:
                 self._check(plan.name, "get outputs after initialisation", calls.get_function(*calls.get_args))
         self.terminated_by = None
         self.signals = self._evaluate_signals()
         return self.signals
+
+    def _exchange_at_initialization(self, plan: _StepPlan, when: str) -> None:
+        """Set one instance's inputs from the buffer and read its outputs back (initialisation mode)."""
+        calls = plan.calls
+        if self.progress is not None:
+            self.progress[0] = plan.index
+        if plan.feed is not None:
+            plan.inputs[0 : plan.n_inputs] = plan.feed(self._values)
+            self._check(plan.name, f"set inputs at {when}", calls.set_function(*calls.set_args))
+        if calls.has_outputs:
+            self._check(plan.name, f"get outputs at {when}", calls.get_function(*calls.get_args))
 
     def step(self, action: Sequence[float]) -> tuple[float, ...]:
         """Advance one communication step with ``action`` (physical units, scenario order).
@@ -238,12 +278,14 @@ class CoSimulation:
         t = self.step_index * self.dt
         communication_point = ctypes.c_double(t)
         progress = self.progress
-        for plan in self._plans:
+        # Jacobi: every instance's inputs from the values at t_k, before any instance steps
+        fed = [None if plan.feed is None else plan.feed(values) for plan in self._plans] if self._jacobi else None
+        for position, plan in enumerate(self._plans):
             calls = plan.calls
             if progress is not None:
                 progress[0] = plan.index
             if plan.feed is not None:
-                plan.inputs[0 : plan.n_inputs] = plan.feed(values)
+                plan.inputs[0 : plan.n_inputs] = plan.feed(values) if fed is None else fed[position]
                 if calls.set_function(*calls.set_args) > WARNING:
                     self._fail(plan.name, "fmiSetReal of the inputs", t)
             step_args = calls.step_args
@@ -368,13 +410,14 @@ def gauss_seidel_order(scenario: Scenario, instances: Mapping[str, FMUInstance])
     only of direct-feedthrough paths is an algebraic loop, which a fixed-step master cannot
     solve, and is refused naming the variables on it.
     """
-    _check_algebraic_loops(scenario, instances)
+    if scenario.order == "gauss-seidel":  # in Jacobi order every value crosses a step boundary
+        _check_algebraic_loops(scenario, instances)
     names = list(scenario.instances)
     upstream: dict[str, set[str]] = {name: set() for name in names}
-    for connection in scenario.connections:
-        for reference in connection.source.references:
-            if reference.instance != connection.target.instance:
-                upstream[connection.target.instance].add(reference.instance)
+    for target, references in _dataflow(scenario):
+        for reference in references:
+            if reference.instance not in (target.instance, ACTION_INSTANCE):
+                upstream[target.instance].add(reference.instance)
     order: list[str] = []
     remaining = list(names)
     while remaining:
@@ -386,18 +429,29 @@ def gauss_seidel_order(scenario: Scenario, instances: Mapping[str, FMUInstance])
     return order
 
 
+def _dataflow(scenario: Scenario) -> list[tuple[VariableRef, tuple[VariableRef, ...]]]:
+    """Every input the master sets, with the variables its value is computed from."""
+    flows = [(c.target, c.source.references) for c in scenario.connections]
+    for action in scenario.actions.values():
+        for target in action.targets:
+            if target.expression is not None:
+                flows.append((target.target, target.expression.references))
+    return flows
+
+
 def _check_algebraic_loops(scenario: Scenario, instances: Mapping[str, FMUInstance]) -> None:
     """Depth-first search for a cycle in the graph output -> input -> (feedthrough) output."""
     edges: dict[str, set[str]] = {}
-    for connection in scenario.connections:
-        target = str(connection.target)
-        for reference in connection.source.references:
-            edges.setdefault(str(reference), set()).add(target)
-        instance = instances[connection.target.instance]
+    for target_ref, references in _dataflow(scenario):
+        target = str(target_ref)
+        for reference in references:
+            if reference.instance != ACTION_INSTANCE:
+                edges.setdefault(str(reference), set()).add(target)
+        instance = instances[target_ref.instance]
         for output in instance.model_description.outputs:
             name = output.variable.name
-            if connection.target.variable in instance.direct_feedthrough(name):
-                edges.setdefault(target, set()).add(f"{connection.target.instance}.{name}")
+            if target_ref.variable in instance.direct_feedthrough(name):
+                edges.setdefault(target, set()).add(f"{target_ref.instance}.{name}")
     visiting: list[str] = []
     done: set[str] = set()
 

@@ -3,10 +3,11 @@
 A scenario is a TOML file (see ``pomsrl/carfollowing/scenarios/car_following.toml`` and
 ``docs/scenarios.md``)::
 
-    [simulation]      dt, stop_time
+    [simulation]      dt, stop_time, order = "gauss-seidel" | "jacobi"
     [instances.NAME]  fmu = "path.fmu" or "pomsrl:Vehicle.fmu", parameters = {...}
     connections       ["ego.x -> rear.x_lead", {from = "...", to = "...", gain = ..., ...}]
-    [actions.NAME]    range = [low, high], to = "ego.a_cmd" (or a list of adapted targets)
+    [actions.NAME]    range = [low, high], unit = "m/s2", to = "ego.a_cmd" (or a list of
+                      targets, each with an adapter or an expression of the action)
     [signals]         NAME = "expression over instance.variable"
     [termination]     NAME = "expression": the episode ends when it is <= 0
     [randomize]       "instance.parameter" = [low, high] or "seed"
@@ -50,6 +51,15 @@ UNIT_CONVERSIONS: Mapping[str, tuple[float, float]] = {
 
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
+ORDERS = ("gauss-seidel", "jacobi")
+"""Step orders of the master (:mod:`pomsrl.cosim.master`): Gauss-Seidel feeds each instance the
+outputs of those stepped before it in the same step; Jacobi feeds every instance the outputs at
+the start of the step, as libcosim and most parallel masters do."""
+
+ACTION_INSTANCE = "action"
+"""Pseudo-instance of the actions in the master's value buffer (``action.acceleration``); no FMU
+instance may take this name."""
+
 
 @dataclass(frozen=True)
 class Adapter:
@@ -88,10 +98,16 @@ class Connection:
 
 @dataclass(frozen=True)
 class ActionTarget:
-    """One FMU input an action drives, through its adapter."""
+    """One FMU input an action drives: the action's value, or ``expression`` of it, then the adapter.
+
+    ``expression`` maps the action non-linearly onto one input (an asymmetric throttle/brake
+    pedal: ``max(acceleration, 0) / 3 + min(acceleration, 0) / 8``); bare names in it are the
+    scenario's actions, ``instance.variable`` its FMU variables.
+    """
 
     target: VariableRef
     adapter: Adapter = Adapter()
+    expression: Expression | None = None
 
 
 @dataclass(frozen=True)
@@ -109,6 +125,11 @@ class Action:
     high: float
     targets: tuple[ActionTarget, ...]
     center: float | None = None
+    unit: str | None = None
+    """What the physical value is measured in (``m/s2``, ``rad``, ``1`` for a fraction): a
+    controller that writes this action checks it (a throttle fraction is no acceleration)."""
+    quantity: str | None = None
+    """What the value is (``acceleration``, ``steering angle``, ``throttle``), for people and checks."""
 
     @property
     def middle(self) -> float:
@@ -162,6 +183,8 @@ class Scenario:
     termination: Mapping[str, Expression]
     randomize: tuple[Randomization, ...]
     raw: Mapping[str, Any] = field(repr=False, default_factory=dict)
+    order: str = "gauss-seidel"
+    """How one step feeds the instances their inputs (:data:`ORDERS`)."""
 
     @property
     def steps(self) -> int:
@@ -170,8 +193,12 @@ class Scenario:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario TOML file."""
+    """Read and validate a scenario TOML file, or an SSP 1.0 system (``.ssp``, :mod:`pomsrl.cosim.ssp`)."""
     path = Path(path)
+    if path.suffix.lower() == ".ssp":
+        from pomsrl.cosim.ssp import read_ssp
+
+        return read_ssp(path)
     if not path.is_file():
         raise ScenarioError(f"scenario file {path} does not exist")
     try:
@@ -190,9 +217,15 @@ def scenario_from_dict(
         raw, {"simulation", "instances", "connections", "actions", "signals", "termination", "randomize"}, where
     )
     simulation = _table(raw, "simulation", where, required=True)
-    _check_keys(simulation, {"dt", "stop_time"}, f"{where} [simulation]")
+    _check_keys(simulation, {"dt", "stop_time", "order"}, f"{where} [simulation]")
     dt = _positive(simulation, "dt", f"{where} [simulation]", default=0.1)
     stop_time = _positive(simulation, "stop_time", f"{where} [simulation]", default=30.0)
+    order = simulation.get("order", "gauss-seidel")
+    if order not in ORDERS:
+        raise ScenarioError(
+            f"{where} [simulation]: order {order!r} is not a step order; choose one of "
+            f"{', '.join(repr(o) for o in ORDERS)} (docs/scenarios.md, 'Step order')"
+        )
 
     instances = _instances(_table(raw, "instances", where, required=True), base_dir, where)
     scenario = Scenario(
@@ -207,8 +240,10 @@ def scenario_from_dict(
         termination=_expressions(_table(raw, "termination", where), f"{where} [termination]"),
         randomize=tuple(_randomizations(_table(raw, "randomize", where), where)),
         raw=raw,
+        order=order,
     )
     _check_instance_names(scenario, where)
+    _check_inputs_driven_once(scenario, where)
     return scenario
 
 
@@ -244,6 +279,8 @@ def _instances(table: Mapping[str, Any], base_dir: Path, where: str) -> dict[str
         at = f"{where} [instances.{name}]"
         if not _IDENTIFIER.match(name):
             raise ScenarioError(f"{at}: instance names must be identifiers (letters, digits, _)")
+        if name == ACTION_INSTANCE:
+            raise ScenarioError(f"{at}: {ACTION_INSTANCE!r} is reserved for the actions; rename the instance")
         if not isinstance(spec, dict):
             raise ScenarioError(f"{at}: must be a table with an 'fmu' path")
         _check_keys(spec, {"fmu", "parameters"}, at)
@@ -315,10 +352,6 @@ def _connections(entries: Any, where: str) -> list[Connection]:
             )
         else:
             raise ScenarioError(f"{at}: expected a string or a table, got {entry!r}")
-    targets = [c.target for c in connections]
-    for target in set(targets):
-        if targets.count(target) > 1:
-            raise ScenarioError(f"{where}: input {target} is connected {targets.count(target)} times")
     return connections
 
 
@@ -326,36 +359,58 @@ def _actions(table: Mapping[str, Any], where: str) -> dict[str, Action]:
     actions = {}
     for name, spec in table.items():
         at = f"{where} [actions.{name}]"
+        if not _IDENTIFIER.match(name):
+            raise ScenarioError(f"{at}: action names must be identifiers (letters, digits, _)")
         if not isinstance(spec, dict):
             raise ScenarioError(f"{at}: must be a table with 'range' and 'to'")
-        _check_keys(spec, {"range", "to", "center"}, at)
+        _check_keys(spec, {"range", "to", "center", "unit", "quantity"}, at)
         bounds = spec.get("range")
-        if not (isinstance(bounds, list) and len(bounds) == 2 and float(bounds[0]) < float(bounds[1])):
+        if not (
+            isinstance(bounds, list)
+            and len(bounds) == 2
+            and all(isinstance(b, int | float) and not isinstance(b, bool) for b in bounds)
+            and float(bounds[0]) < float(bounds[1])
+        ):
             raise ScenarioError(f"{at}: range must be [low, high] with low < high, got {bounds!r}")
         center = spec.get("center")
         if center is not None and not (
             isinstance(center, int | float) and not isinstance(center, bool) and bounds[0] < center < bounds[1]
         ):
             raise ScenarioError(f"{at}: center must be a number strictly inside the range {bounds!r}, got {center!r}")
+        for key in ("unit", "quantity"):
+            if key in spec and not (isinstance(spec[key], str) and spec[key].strip()):
+                raise ScenarioError(f"{at}: {key} must be a non-empty string, got {spec[key]!r}")
         targets_spec = spec.get("to")
         if isinstance(targets_spec, (str, dict)):
             targets_spec = [targets_spec]
         if not isinstance(targets_spec, list) or not targets_spec:
             raise ScenarioError(f"{at}: 'to' must name at least one instance.input")
-        targets = []
-        for index, item in enumerate(targets_spec):
-            item_at = f"{at} to[{index}]"
-            if isinstance(item, str):
-                targets.append(ActionTarget(_target(item, item_at)))
-            elif isinstance(item, dict):
-                _check_keys(item, {"var"} | _ADAPTER_KEYS, item_at)
-                targets.append(ActionTarget(_target(item.get("var"), item_at), _adapter(item, item_at)))
-            else:
-                raise ScenarioError(f"{item_at}: expected 'instance.input' or a table with 'var'")
+        targets = [_action_target(item, f"{at} to[{index}]", table) for index, item in enumerate(targets_spec)]
         actions[name] = Action(
-            name, float(bounds[0]), float(bounds[1]), tuple(targets), None if center is None else float(center)
+            name,
+            float(bounds[0]),
+            float(bounds[1]),
+            tuple(targets),
+            None if center is None else float(center),
+            spec.get("unit"),
+            spec.get("quantity"),
         )
     return actions
+
+
+def _action_target(item: Any, where: str, actions: Mapping[str, Any]) -> ActionTarget:
+    """``"instance.input"``, or a table with ``var`` and an adapter and/or an ``expression``."""
+    if isinstance(item, str):
+        return ActionTarget(_target(item, where))
+    if not isinstance(item, dict):
+        raise ScenarioError(f"{where}: expected 'instance.input' or a table with 'var'")
+    _check_keys(item, {"var", "expression"} | _ADAPTER_KEYS, where)
+    expression = None
+    if "expression" in item:
+        expression = parse_expression(
+            item["expression"], where=f"{where} expression", names=set(actions), names_instance=ACTION_INSTANCE
+        )
+    return ActionTarget(_target(item.get("var"), where), _adapter(item, where), expression)
 
 
 def _expressions(table: Mapping[str, Any], where: str) -> dict[str, Expression]:
@@ -389,7 +444,14 @@ def _check_instance_names(scenario: Scenario, where: str) -> None:
         references += [(r, "connections") for r in connection.source.references]
         references.append((connection.target, "connections"))
     for action in scenario.actions.values():
-        references += [(t.target, f"[actions.{action.name}]") for t in action.targets]
+        for target in action.targets:
+            references.append((target.target, f"[actions.{action.name}]"))
+            if target.expression is not None:
+                references += [
+                    (r, f"[actions.{action.name}]")
+                    for r in target.expression.references
+                    if r.instance != ACTION_INSTANCE
+                ]
     for section, table in (("[signals]", scenario.signals), ("[termination]", scenario.termination)):
         for expression in table.values():
             references += [(r, section) for r in expression.references]
@@ -401,16 +463,48 @@ def _check_instance_names(scenario: Scenario, where: str) -> None:
             raise ScenarioError(f"{where} {section}: {reference} names unknown instance {reference.instance!r}{hint}")
 
 
+def _check_inputs_driven_once(scenario: Scenario, where: str) -> None:
+    """An input takes one value per step: refuse two drivers, naming both and how to merge them."""
+    drivers: dict[VariableRef, list[tuple[str | None, str]]] = {}  # input -> (action name or None, label)
+    for index, connection in enumerate(scenario.connections):
+        drivers.setdefault(connection.target, []).append((None, f"connections[{index}] ({connection.source.text})"))
+    for action in scenario.actions.values():
+        for index, target in enumerate(action.targets):
+            drivers.setdefault(target.target, []).append((action.name, f"action {action.name!r} to[{index}]"))
+    for driven, sources in drivers.items():
+        if len(sources) < 2:
+            continue
+        owners = {owner for owner, _ in sources}
+        labels = " and ".join(label for _, label in sources)
+        if len(owners) == 1 and None not in owners:
+            owner = sources[0][0]
+            hint = (
+                "an input takes one value: map the action onto it with one target and an expression, e.g. "
+                f'{{ var = "{driven}", expression = "max({owner}, 0) / 3 + min({owner}, 0) / 8" }}'
+            )
+        else:
+            hint = "an input takes one value per step: drive it from one place (combine the sources in one expression)"
+        raise ScenarioError(f"{where}: input {driven} is driven {len(sources)} times, by {labels}; {hint}")
+
+
+def action_target_expressions(scenario: Scenario) -> list[Expression]:
+    """The expressions of the scenario's action targets (they may read FMU variables too)."""
+    return [t.expression for a in scenario.actions.values() for t in a.targets if t.expression is not None]
+
+
 def referenced_variables(scenario: Scenario) -> dict[str, list[str]]:
     """Variables each instance must provide to others (read each step), in first-use order."""
     read: dict[str, list[str]] = {name: [] for name in scenario.instances}
     expressions: Sequence[Expression] = [
         *(c.source for c in scenario.connections),
+        *action_target_expressions(scenario),
         *scenario.signals.values(),
         *scenario.termination.values(),
     ]
     for expression in expressions:
         for reference in expression.references:
+            if reference.instance == ACTION_INSTANCE:
+                continue
             if reference.variable not in read[reference.instance]:
                 read[reference.instance].append(reference.variable)
     return read

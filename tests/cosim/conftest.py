@@ -1,4 +1,4 @@
-"""Fixtures for the co-simulation tests: a third-party FMU built with pythonfmu."""
+"""Fixtures for the co-simulation tests: third-party FMUs built with pythonfmu (a tool other than ours)."""
 
 from __future__ import annotations
 
@@ -11,18 +11,34 @@ import pytest
 THIRD_PARTY = Path(__file__).parent / "third_party"
 
 
-@pytest.fixture(scope="session")
-def force_car_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """ForceCar.fmu, built by pythonfmu (a tool other than ours) once per test session."""
-    out = tmp_path_factory.mktemp("pythonfmu")
+def build_with_pythonfmu(name: str, out: Path) -> Path:
+    """``third_party/<name>.py`` built into ``out/<name>.fmu`` by pythonfmu's command line."""
     pythonfmu = Path(sys.executable).parent / "pythonfmu"
     subprocess.run(
-        [str(pythonfmu), "build", "-f", str(THIRD_PARTY / "ForceCar.py"), "-d", str(out)],
+        [str(pythonfmu), "build", "-f", str(THIRD_PARTY / f"{name}.py"), "-d", str(out)],
         check=True,
         capture_output=True,
         text=True,
     )
-    return out / "ForceCar.fmu"
+    return out / f"{name}.fmu"
+
+
+@pytest.fixture(scope="session")
+def force_car_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """ForceCar.fmu (force inputs, km/h output), built once per test session."""
+    return build_with_pythonfmu("ForceCar", tmp_path_factory.mktemp("pythonfmu"))
+
+
+@pytest.fixture(scope="session")
+def throttle_car_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """ThrottleCar.fmu (one pedal in [-1, 1], local speed state, outputs set on leaving initialisation)."""
+    return build_with_pythonfmu("ThrottleCar", tmp_path_factory.mktemp("pythonfmu"))
+
+
+@pytest.fixture(scope="session")
+def oscillator_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Oscillator.fmu, a mass-spring-damper: a third-party FMU that is not a car."""
+    return build_with_pythonfmu("Oscillator", tmp_path_factory.mktemp("pythonfmu"))
 
 
 FORCE_CAR_SCENARIO = """

@@ -74,7 +74,11 @@ def test_algebraic_loop_is_refused(force_car_scenario) -> None:
 def test_input_driven_twice(force_car_scenario) -> None:
     path = force_car_scenario()
     path.write_text('connections = ["car.position -> car.F_drive"]\n' + path.read_text())
-    with pytest.raises(ScenarioError, match=r"car.F_drive is already driven by a connection"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"input car.F_drive is driven 2 times, by connections\[0\] \(car.position\) "
+        r"and action 'acceleration' to\[0\]",
+    ):
         open_sim(path)
 
 
