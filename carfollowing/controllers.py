@@ -2,7 +2,9 @@
 
 A controller maps the current named signals to the scenario's actions in physical units
 (``{"acceleration": m/s2, "steering": rad}``). They read only measured signals (``d_f``,
-``v``, ``v_f``, ``lat_offset``), as a learned policy would.
+``v``, ``v_f``, ``lat_offset``), as a learned policy would, and declare the unit of each action
+they write (``drives``), so that :func:`make_controller` refuses a scenario whose action is
+something else (a throttle fraction is no acceleration).
 """
 
 from __future__ import annotations
@@ -10,10 +12,17 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
 
 from pomsrl.carfollowing.defaults import ROAD_SPEED_LIMIT
-from pomsrl.cosim.controller import Controller
+from pomsrl.cosim.controller import Controller, check_action_units
 from pomsrl.cosim.errors import ScenarioError
+
+if TYPE_CHECKING:
+    from pomsrl.cosim.scenario import Action
+
+CAR_ACTION_UNITS: Mapping[str, str] = {"acceleration": "m/s2", "steering": "rad"}
+"""What every baseline here writes: a longitudinal acceleration and a front-wheel angle."""
 
 
 @dataclass(frozen=True)
@@ -23,6 +32,7 @@ class ConstantController:
     acceleration: float = 0.0
     steering: float = 0.0
     required_signals: tuple[str, ...] = ()
+    drives: ClassVar[Mapping[str, str]] = CAR_ACTION_UNITS
 
     def act(self, signals: Mapping[str, float]) -> dict[str, float]:
         return {"acceleration": self.acceleration, "steering": self.steering}
@@ -58,6 +68,7 @@ class IDMController:
     delta: float = 4.0
     lane: LaneKeeper = LaneKeeper()
     required_signals: tuple[str, ...] = ("d_f", "v", "v_f", "lat_offset", "psi")
+    drives: ClassVar[Mapping[str, str]] = CAR_ACTION_UNITS
 
     def act(self, signals: Mapping[str, float]) -> dict[str, float]:
         v, gap = max(0.0, signals["v"]), max(1e-3, signals["d_f"])
@@ -79,6 +90,7 @@ class StopController:
     deceleration: float = 2.0
     lane: LaneKeeper = LaneKeeper()
     required_signals: tuple[str, ...] = ("v", "lat_offset", "psi")
+    drives: ClassVar[Mapping[str, str]] = CAR_ACTION_UNITS
 
     def act(self, signals: Mapping[str, float]) -> dict[str, float]:
         return {"acceleration": -self.deceleration if signals["v"] > 0.0 else 0.0, "steering": self.lane.steer(signals)}
@@ -91,11 +103,20 @@ BASELINES = ("idm", "stop")
 """The controllers ``pomsrl evaluate --baseline`` scores an agent against."""
 
 
-def make_controller(name: str, signal_names: tuple[str, ...]) -> Controller:
-    """Build a baseline controller by name and check the scenario provides what it reads."""
+def make_controller(
+    name: str, signal_names: tuple[str, ...], actions: Mapping[str, Action] | None = None
+) -> Controller:
+    """Build a baseline controller by name and check the scenario provides what it reads.
+
+    With the scenario's ``actions``, also check that each action it writes is declared in the
+    unit it writes (:func:`~pomsrl.cosim.controller.check_action_units`).
+    """
     if name not in CONTROLLERS:
         raise ScenarioError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
-    controller: Controller = CONTROLLERS[name]()
+    baseline = CONTROLLERS[name]()
+    if actions is not None:
+        check_action_units(name, baseline.drives, actions)
+    controller: Controller = baseline
     missing = [s for s in controller.required_signals if s not in signal_names]
     if missing:
         raise ScenarioError(
