@@ -57,3 +57,7 @@ class SignalError(MonitorError):
 
 class KernelError(MonitorError):
     """The C kernel of the online monitor could not be compiled or loaded."""
+
+
+class ExportError(MonitorError):
+    """A monitor cannot be exported as an FMU as asked (a name, a unit, a derived signal, a step)."""
