@@ -1,4 +1,4 @@
-"""``pomsrl spec check`` and ``pomsrl spec eval``: the pSTL monitor (:mod:`pomsrl.monitor`) on the command line."""
+"""``pomsrl spec check``, ``eval`` and ``export-fmu``: the pSTL monitor (:mod:`pomsrl.monitor`) on the command line."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ if TYPE_CHECKING:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``spec check`` and ``spec eval`` to the top-level parser."""
+    """Add ``spec check``, ``spec eval`` and ``spec export-fmu`` to the top-level parser."""
     spec = subparsers.add_parser("spec", help="check pSTL specs and evaluate them on traces")
     actions = spec.add_subparsers(dest="spec_command", metavar="ACTION", required=True)
 
@@ -34,6 +34,46 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evaluate.add_argument("--out", type=Path, default=None, help="write time, robustness, satisfied per sample as CSV")
     _derived_argument(evaluate)
     evaluate.set_defaults(handler=_eval)
+
+    export = actions.add_parser(
+        "export-fmu", help="write the monitor as an FMU (FMI 2.0 and 3.0 Co-Simulation) for any FMI tool"
+    )
+    export.add_argument("formula", help="the spec text")
+    export.add_argument("--dt", type=float, required=True, help="sampling step in seconds (the communication step)")
+    export.add_argument(
+        "--out", type=Path, required=True, help="FMI 2.0 file, e.g. Monitor.fmu (FMI 3.0: fmi3/Monitor.fmu beside it)"
+    )
+    export.add_argument(
+        "--derived",
+        action="append",
+        default=[],
+        metavar="'NAME = EXPR' | NAME",
+        help="a derived signal: an expression (inlined), or d_f_safe / d_b_safe, the case study's CasADi safe "
+        "distances as generated C with their limits as FMU parameters (repeatable)",
+    )
+    export.add_argument(
+        "--safe-distances",
+        choices=("derived", "paper"),
+        default=None,
+        help="add both safe distances in this variant (default variant for a bare --derived name: derived)",
+    )
+    export.add_argument(
+        "--scenario", default="car_following", help="scenario stating the safe distances' limits (start values)"
+    )
+    export.add_argument(
+        "--unit", action="append", default=[], metavar="SIGNAL=UNIT", help="unit of an input, e.g. d_f=m (repeatable)"
+    )
+    export.add_argument(
+        "--outputs", choices=("rho", "all"), default="rho", help="rho and sat, or also rho_<k> per subformula"
+    )
+    export.add_argument("--fmi", choices=("2", "3", "both"), default="both", help="FMI versions to write")
+    export.add_argument("--name", default=None, help="modelIdentifier (default: the stem of --out)")
+    export.add_argument(
+        "--max-multiple", type=int, default=1, help="also accept doStep with h = k*dt for k up to this (inputs held)"
+    )
+    export.add_argument("--stop-time", type=float, default=10.0, help="DefaultExperiment stopTime (s)")
+    export.add_argument("--force", action="store_true", help="rebuild even if the FMU is up to date")
+    export.set_defaults(handler=_export_fmu)
 
 
 def _derived_argument(parser: argparse.ArgumentParser) -> None:
@@ -139,4 +179,51 @@ def _eval(args: argparse.Namespace) -> int:
         from pomsrl.monitor.plots import plot_robustness
 
         print(f"wrote {plot_robustness(times, rho, str(formula), args.plot)}")
+    return 0
+
+
+def _units(pairs: list[str]) -> dict[str, str]:
+    from pomsrl.monitor.errors import ExportError
+
+    units = {}
+    for pair in pairs:
+        name, equals, unit = pair.partition("=")
+        if not equals or not name.strip() or not unit.strip():
+            raise ExportError(f"--unit {pair!r}: write SIGNAL=UNIT, e.g. --unit d_f=m")
+        units[name.strip()] = unit.strip()
+    return units
+
+
+def _export_fmu(args: argparse.Namespace) -> int:
+    import math
+
+    from pomsrl.app.monitor_fmu import ExportConfig, export_monitor_fmu
+
+    versions = (2, 3) if args.fmi == "both" else (int(args.fmi),)
+    result = export_monitor_fmu(
+        ExportConfig(
+            formula=args.formula,
+            dt=args.dt,
+            out=args.out,
+            name=args.name,
+            derived=args.derived,
+            safe_distances=args.safe_distances,
+            scenario=args.scenario,
+            units=_units(args.unit),
+            outputs=args.outputs,
+            fmi_versions=versions,
+            max_multiple=args.max_multiple,
+            stop_time=args.stop_time,
+            force=args.force,
+        )
+    )
+    model = result.model
+    horizon = "unbounded" if math.isinf(model.horizon) else f"{model.horizon:g} s = {model.horizon_steps} steps"
+    print(f"formula:    {model.canonical}")
+    print(f"horizon:    {horizon}")
+    print("inputs:     " + (", ".join(f"{n} [{u}]" if u else n for n, u in model.inputs) or "none"))
+    print("parameters: " + ", ".join(["inputs_at_step_end", *(f"{p.name} = {p.start:g}" for p in model.parameters)]))
+    print(f"outputs:    {', '.join(name for name, _ in model.outputs)}")
+    for build in result.builds:
+        print(f"{build.status:>10}  FMI {build.fmi_version}.0  {build.path}")
     return 0
