@@ -12,7 +12,7 @@ MAX_PANELS = 12
 
 
 def plot_signals(columns: Mapping[str, np.ndarray], names: Sequence[str], path: Path, title: str = "") -> Path:
-    """One panel per signal in ``names`` (and per action, dashed) against ``columns["time"]``."""
+    """One panel per signal in ``names`` against ``columns["time"]`` (whatever the system: no car axes)."""
     import matplotlib
 
     matplotlib.use("Agg")
