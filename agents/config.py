@@ -350,8 +350,17 @@ def _check_ranges(cfg: RunConfig) -> None:
             raise AgentConfigError(message)
 
 
+FILE_SUFFIXES = (".toml", ".ssp", ".json", ".json5", ".yaml", ".yml", ".fmu", ".csv", ".npz", ".pt")
+"""A string in ``[env] kwargs`` ending in one of these is a file, relative to the config file."""
+
+
 def load_config(path: str | Path, algo: str | None = None, seed: int | None = None) -> RunConfig:
-    """Read a TOML file into a checked RunConfig."""
+    """Read a TOML file into a checked RunConfig.
+
+    File names in ``[env] kwargs`` (``scenario = "my_scenario.toml"``) are relative to the
+    config file's folder, not to wherever the command runs, so a config and its scenario can
+    be moved together; the resolved config saved with a run holds absolute paths.
+    """
     path = Path(path)
     try:
         values = tomllib.loads(path.read_text())
@@ -360,9 +369,28 @@ def load_config(path: str | Path, algo: str | None = None, seed: int | None = No
     except tomllib.TOMLDecodeError as error:
         raise AgentConfigError(f"config file {path} is not valid TOML: {error}") from error
     try:
-        return config_from_dict(values, algo=algo, seed=seed)
+        return config_from_dict(_files_relative_to(values, path.resolve().parent), algo=algo, seed=seed)
     except AgentConfigError as error:
         raise AgentConfigError(f"{path}: {error}") from error
+
+
+def _files_relative_to(values: Mapping[str, Any], folder: Path) -> Mapping[str, Any]:
+    """``values`` with each relative file name in ``[env] kwargs`` made absolute under ``folder``.
+
+    Names without a file suffix (a shipped scenario's name, ``car_following``) are left alone.
+    """
+    env = values.get("env")
+    if not isinstance(env, Mapping) or not isinstance(env.get("kwargs"), Mapping):
+        return values
+    kwargs = env["kwargs"]
+
+    def resolve(value: Any) -> Any:
+        if not isinstance(value, str) or Path(value).suffix.lower() not in FILE_SUFFIXES:
+            return value
+        file = Path(value).expanduser()
+        return value if file.is_absolute() else str((folder / file).resolve())
+
+    return {**values, "env": {**env, "kwargs": {key: resolve(value) for key, value in kwargs.items()}}}
 
 
 def config_to_dict(cfg: RunConfig) -> dict[str, Any]:
