@@ -30,11 +30,12 @@ def _number(value: float | int) -> str:
 def _common_header(root: ET.Element, spec: ModelSpec, extra_units: tuple[str, ...] = ()) -> None:
     """UnitDefinitions, LogCategories and DefaultExperiment, in the order both schemas require."""
     definitions = {**{name: UNITS[name] for name in extra_units}, **spec.unit_definitions}
-    units = ET.SubElement(root, "UnitDefinitions")
-    for name in sorted(definitions):
-        unit = ET.SubElement(units, "Unit", name=name)
-        if definitions[name]:  # an empty definition: a unit without SI conversion (FMI allows it)
-            ET.SubElement(unit, "BaseUnit", {k: _number(v) for k, v in definitions[name].items()})
+    if definitions:  # the schema wants at least one Unit inside UnitDefinitions
+        units = ET.SubElement(root, "UnitDefinitions")
+        for name in sorted(definitions):
+            unit = ET.SubElement(units, "Unit", name=name)
+            if definitions[name]:  # an empty definition: a unit without SI conversion (FMI allows it)
+                ET.SubElement(unit, "BaseUnit", {k: _number(v) for k, v in definitions[name].items()})
     categories = ET.SubElement(root, "LogCategories")
     for name, description in LOG_CATEGORIES.items():
         ET.SubElement(categories, "Category", name=name, description=description)
