@@ -144,16 +144,25 @@ static void clear_samples(ModelData *m) {{
     m->samples = 0;
 }}
 
-static int nan_input(FwInstance *inst, const char *where, const char *name) {{
+/* Where a sample was refused, for log messages (formatted only then: snprintf costs ~1 us). */
+typedef struct {{ double t; int initialising; char text[64]; }} Where;
+
+static const char *where_text(Where *w) {{
+    if (w->initialising) return "initialisation";
+    snprintf(w->text, sizeof w->text, "doStep at t = %.17g s", w->t);
+    return w->text;
+}}
+
+static int nan_input(FwInstance *inst, Where *where, const char *name) {{
     fw_log(inst, FW_ERROR,
            "%s: input \\"%s\\" is NaN. The pSTL monitor refuses NaN (docs/pstl.md, NaN policy): no sample was "
            "taken; fix the source, or drop or fill the sample before it reaches the monitor.",
-           where, name);
+           where_text(where), name);
     return 0;
 }}
 
 /* Checks the measured inputs, computes the derived signals and fills the kernel's input row. */
-static int fill_row(FwInstance *inst, ModelData *m, const char *where, double row[N_INPUTS]) {{
+static int fill_row(FwInstance *inst, ModelData *m, Where *where, double row[N_INPUTS]) {{
 {nan_checks}
 {derived_lines}
 {row}
@@ -162,7 +171,7 @@ static int fill_row(FwInstance *inst, ModelData *m, const char *where, double ro
 }}
 
 /* One sample through the kernel; on NaN it logs the signal or atom and changes no state. */
-static FwStatus take_sample(FwInstance *inst, ModelData *m, const char *where, const double row[N_INPUTS]) {{
+static FwStatus take_sample(FwInstance *inst, ModelData *m, Where *where, const double row[N_INPUTS]) {{
     int64_t err[3] = {{0, 0, 0}};
     pstl_ctx c;
     double rho;
@@ -175,10 +184,11 @@ static FwStatus take_sample(FwInstance *inst, ModelData *m, const char *where, c
         if (err[0] == 1)
             fw_log(inst, FW_ERROR,
                    "%s: %s \\"%s\\" is NaN. The pSTL monitor refuses NaN (docs/pstl.md, NaN policy): no sample "
-                   "was taken.", where, SIGNAL_IS_DERIVED[err[2]] ? "derived signal" : "input", SIGNAL_NAMES[err[2]]);
+                   "was taken.", where_text(where), SIGNAL_IS_DERIVED[err[2]] ? "derived signal" : "input",
+                   SIGNAL_NAMES[err[2]]);
         else
             fw_log(inst, FW_ERROR,
-                   "%s: atom %s evaluates to NaN (e.g. inf - inf or 0/0); no sample was taken.", where,
+                   "%s: atom %s evaluates to NaN (e.g. inf - inf or 0/0); no sample was taken.", where_text(where),
                    ATOMS[err[2]]);
         return FW_ERROR;
     }}
@@ -191,11 +201,12 @@ static FwStatus take_sample(FwInstance *inst, ModelData *m, const char *where, c
 
 FwStatus model_initialize(FwInstance *inst, ModelData *m) {{
     double row[N_INPUTS];
+    Where where = {{0.0, 1, ""}};
     int ok = {param_check};
     if (!ok) return FW_ERROR;
     clear_samples(m);
-    if (!fill_row(inst, m, "initialisation", row)) return FW_ERROR;
-    if (take_sample(inst, m, "initialisation", row) > FW_WARNING) return FW_ERROR;
+    if (!fill_row(inst, m, &where, row)) return FW_ERROR;
+    if (take_sample(inst, m, &where, row) > FW_WARNING) return FW_ERROR;
     /* FMI timing: the initial outputs preview the initial inputs; doStep(t0, h) takes that sample. */
     if (!m->inputs_at_step_end) clear_samples(m);
     return FW_OK;
@@ -203,19 +214,18 @@ FwStatus model_initialize(FwInstance *inst, ModelData *m) {{
 
 FwStatus model_do_step(FwInstance *inst, ModelData *m, double t, double h) {{
     double row[N_INPUTS];
-    char where[64];
+    Where where = {{t, 0, ""}};
     double k = floor(h / DT + 0.5);
-    snprintf(where, sizeof where, "doStep at t = %.17g s", t);
     if (k < 1.0 || k > MAX_MULTIPLE || fabs(h - k * DT) > 1e-9 * h) {{
         fw_log(inst, FW_ERROR,
                "%s: communication step size %.17g s is not the monitor's sampling step dt = %.17g s{allowed}. "
                "Step this FMU by dt (its DefaultExperiment stepSize).",
-               where, h, DT);
+               where_text(&where), h, DT);
         return FW_ERROR;
     }}
-    if (!fill_row(inst, m, where, row)) return FW_ERROR;
+    if (!fill_row(inst, m, &where, row)) return FW_ERROR;
     for (; k > 0.0; k -= 1.0)
-        if (take_sample(inst, m, where, row) > FW_WARNING) return FW_ERROR;
+        if (take_sample(inst, m, &where, row) > FW_WARNING) return FW_ERROR;
     return FW_OK;
 }}
 """

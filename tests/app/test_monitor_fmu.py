@@ -426,3 +426,8 @@ def test_cli_exports_both_versions_and_is_incremental(tmp_path, capsys):
     assert main(args) == 0
     assert capsys.readouterr().out.count("up-to-date") == 2
     assert validate_fmu(str(tmp_path / "fmi3" / "Speed.fmu")) == []
+
+
+def test_fmu_without_units_or_derived_signals_validates(tmp_path):
+    builds = export_monitor_fmu(ExportConfig("historically[0, 0.3](a > b)", DT, tmp_path / "Plain.fmu")).builds
+    assert [validate_fmu(str(b.path)) for b in builds] == [[], []]
