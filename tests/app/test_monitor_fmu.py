@@ -431,3 +431,48 @@ def test_cli_exports_both_versions_and_is_incremental(tmp_path, capsys):
 def test_fmu_without_units_or_derived_signals_validates(tmp_path):
     builds = export_monitor_fmu(ExportConfig("historically[0, 0.3](a > b)", DT, tmp_path / "Plain.fmu")).builds
     assert [validate_fmu(str(b.path)) for b in builds] == [[], []]
+
+
+@pytest.mark.parametrize("variant", ["derived", "paper"])
+def test_casadi_safe_distances_in_c_equal_the_online_ones(tmp_path, scenario_variant, driven, variant):
+    spec = "(d_f > d_f_safe) and (d_b > d_b_safe)"  # no window: every sample compares the distances
+    config = ExportConfig(
+        spec, DT, tmp_path / "Gaps.fmu", safe_distances=variant, scenario=str(scenario_variant), fmi_versions=(2,)
+    )
+    fmu = driven(export_monitor_fmu(config).builds[0].path)
+    params = SafeDistanceParams.from_scenario(load_scenario(scenario_variant))
+    online = OnlineMonitor(spec, DT, derived=safe_distance_signals(params, variant))
+    rng = np.random.default_rng(5)
+    got, expected = [], []
+    for _ in range(400):
+        sample = dict(zip(("d_b", "d_f", "v", "v_b", "v_f"), rng.uniform([0, 0, 0, 0, 0], [60, 60, 20, 20, 20])))
+        fmu.set(sample)
+        fmu.step()
+        got.append(fmu.rho())
+        expected.append(online.update(sample))
+    assert np.array_equal(got, expected)
+    assert min(expected) < 0 < max(expected)
+
+
+def test_fmu_state_restores_the_windows(mixed, driven):
+    fmu = driven(mixed[2])
+    trace = _trace(40, seed=11)
+    rows = [{name: float(trace[name][k]) for name in MIXED_INPUTS} for k in range(40)]
+    for row in rows[:20]:
+        fmu.set(row)
+        fmu.step()
+    state = fmu.fmu.getFMUstate()
+    first = []
+    for row in rows[20:]:
+        fmu.set(row)
+        fmu.step()
+        first.append(fmu.rho())
+    fmu.fmu.setFMUstate(state)
+    fmu.time = 20 * DT
+    again = []
+    for row in rows[20:]:
+        fmu.set(row)
+        fmu.step()
+        again.append(fmu.rho())
+    fmu.fmu.freeFMUstate(state)
+    assert again == first and len(set(first)) > 3
