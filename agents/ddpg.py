@@ -12,6 +12,7 @@ and reward scaling for the critic.
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -31,7 +32,7 @@ class UpdateResult(NamedTuple):
     td_errors: np.ndarray  # (B,) Q(s, a) - y of the first critic, for the buffer's priorities
 
 
-def clip_gradients(parameters: list[torch.Tensor], max_norm: float) -> None:
+def clip_gradients(parameters: Sequence[torch.Tensor], max_norm: float) -> None:
     """Scale the gradients so that their global L2 norm is at most ``max_norm``.
 
     What ``torch.nn.utils.clip_grad_norm_`` does, in three fused calls: its bookkeeping costs
