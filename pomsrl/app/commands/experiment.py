@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pomsrl.app.experiments.executors import Executor
 
 
 def _floats(text: str) -> tuple[float, ...]:
@@ -44,6 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     disturbance.add_argument("--controller", default="idm", help="baseline ego controller (idm or constant)")
     disturbance.add_argument("--out", type=Path, default=Path("runs/disturbance"), help="study folder")
+    _executor_arguments(disturbance)
     disturbance.set_defaults(handler=_disturbance)
 
     compare = kinds.add_parser("compare", help="train every algorithm over the same seeds and compare them")
@@ -53,9 +59,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     compare.add_argument("--seeds", type=_seeds, default=tuple(range(5)), help="seed count or list (default 5)")
     compare.add_argument("--episodes", type=int, default=60, help="training episodes per run (default 60)")
     compare.add_argument(
-        "--config", type=Path, default=None, help="shared training config (default configs/car_following.toml)"
+        "--config", type=Path, default=None, help="shared training config (default: the shipped car_following)"
     )
-    compare.add_argument("--jobs", type=int, default=0, help="parallel runs (default: CPU cores)")
+    compare.add_argument("--jobs", type=int, default=0, help="parallel runs of the local executor (default: CPU cores)")
+    _executor_arguments(compare)
     compare.add_argument("--aggregate-only", action="store_true", help="only rebuild the report from the run folders")
     compare.add_argument("--out", type=Path, default=Path("runs/compare"), help="comparison folder")
     compare.set_defaults(handler=_compare)
@@ -65,6 +72,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     report.add_argument("--compare", type=Path, default=Path("runs/compare"), help="comparison folder")
     report.add_argument("--out", type=Path, default=Path("docs/results.md"), help="markdown file to write")
     report.set_defaults(handler=_report)
+
+
+def _executor_arguments(parser: argparse.ArgumentParser) -> None:
+    from pomsrl.app.experiments.executors import EXECUTORS
+
+    parser.add_argument(
+        "--executor",
+        default="local",
+        choices=EXECUTORS,
+        help="where the runs execute: this machine (default) or a Ray cluster (pip install 'pomsrl[ray]')",
+    )
+    parser.add_argument(
+        "--address",
+        default=None,
+        help="Ray cluster address HOST:PORT of its head (`ray start --head`); default: a local Ray",
+    )
+
+
+def _make_executor(args: argparse.Namespace, jobs: int) -> Executor:
+    from pomsrl.app.experiments.executors import make_executor
+
+    return make_executor(args.executor, jobs, args.address)
 
 
 def _disturbance(args: argparse.Namespace) -> int:
@@ -77,7 +106,8 @@ def _disturbance(args: argparse.Namespace) -> int:
         monitor_knows_eps=not args.monitor_ignores_eps,
         controller=args.controller,
     )
-    rows = run_disturbance_study(config, args.out)
+    executor = None if args.executor == "local" else _make_executor(args, 1)
+    rows = run_disturbance_study(config, args.out, executor=executor)
     print(
         f"{'eps':>6}  {'violating':>9}  {'first violation [s] (95% CI)':>30}  {'min rho [m] (95% CI)':>28}  collisions"
     )
@@ -99,7 +129,7 @@ def _compare(args: argparse.Namespace) -> int:
         algos=algos, seeds=args.seeds, episodes=args.episodes, config=str(args.config or DEFAULT_CONFIG), jobs=args.jobs
     )
     if not args.aggregate_only:
-        run_comparison(config, args.out)
+        run_comparison(config, args.out, _make_executor(args, args.jobs or os.cpu_count() or 1))
     summary = write_report(args.out, algos, args.seeds)
     for row in summary["rows"]:
         print(

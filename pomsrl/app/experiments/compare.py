@@ -1,30 +1,34 @@
 """The algorithm comparison (the paper's Fig. 8): every algorithm over the same seeds.
 
 Each (algorithm, seed) is one ``pomsrl train`` run in its own process and run folder
-(``OUT/<algo>/seed-<n>/``), at most ``jobs`` at a time, each with one torch thread. The
+(``OUT/<algo>/seed-<n>/``), each with one torch thread, run by an executor
+(:mod:`pomsrl.app.experiments.executors`: this machine's cores, or a Ray cluster). The
 comparison is resumable: a finished run (``done.json``) is skipped, an interrupted one
 continues from its last checkpoint (``pomsrl train --resume``), and the aggregation
-(:mod:`pomsrl.experiments.aggregate`) reads only the run folders, so it can be redone alone.
+(:mod:`pomsrl.app.experiments.aggregate`) reads only the run folders, so it can be redone alone.
 """
 
 from __future__ import annotations
 
+import ctypes
 import json
 import logging
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
 import tomllib
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import tomli_w
 
 from pomsrl.app.experiments.errors import ExperimentError
+from pomsrl.app.experiments.executors import Executor, LocalExecutor, Task
 from pomsrl.app.experiments.provenance import commit
 from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, config_file
 
@@ -75,6 +79,13 @@ def prepare_config(cfg: CompareConfig, out: Path) -> Path:
     return path
 
 
+_LIBC = ctypes.CDLL(None, use_errno=True)
+"""libc, loaded before any fork: the child may only make the prctl call itself."""
+
+RESULT_FILES = ("config.toml", "metrics.jsonl", "train.csv", "eval.csv", "test.csv", DONE)
+"""What a finished run sends back to the driver: everything the aggregation reads (a few hundred kB)."""
+
+
 def _train_command(config: Path, algo: str, seed: int, folder: Path) -> list[str]:
     if (folder / "checkpoint.pt").exists():
         return [sys.executable, "-m", "pomsrl", "train", "--resume", str(folder), "--no-progress"]
@@ -97,27 +108,58 @@ def _train_command(config: Path, algo: str, seed: int, folder: Path) -> list[str
     ]
 
 
-def _run_one(config: Path, algo: str, seed: int, folder: Path) -> dict:
-    command = _train_command(config, algo, seed, folder)
+def _die_with_parent() -> None:
+    """In the child before exec: get SIGKILL when the process that started it dies (Linux).
+
+    A run killed with its executor's worker (a Ray node lost, a kill -9) must not go on writing
+    into the run folder while the rescheduled task resumes from the checkpoint.
+    """
+    _LIBC.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+
+def train_run(config_text: str, algo: str, seed: int, folder: str) -> dict[str, Any]:
+    """Train (or resume) one (algo, seed) run into ``folder``; the body of a compare task.
+
+    Runs ``pomsrl train`` as a child process on one torch thread, wherever the executor put
+    this task, and returns the run's record and its small result files (:data:`RESULT_FILES`),
+    so that the driver gets them also when the nodes share no folder.
+    """
+    run = Path(folder)
+    run.parent.mkdir(parents=True, exist_ok=True)
+    config = run.parent.parent / "train_config.toml"
+    if not config.exists() or config.read_text() != config_text:
+        config.write_text(config_text)
+    log_path = run.parent / f"seed-{seed}.log"
     environment = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    folder.parent.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    with (folder.parent / f"seed-{seed}.log").open("a") as log:
-        finished = subprocess.run(command, stdout=log, stderr=subprocess.STDOUT, env=environment)
+    with log_path.open("a") as log:
+        finished = subprocess.run(
+            _train_command(config, algo, seed, run),
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            env=environment,
+            preexec_fn=_die_with_parent,
+            check=False,
+        )
     wall = time.perf_counter() - start
     if finished.returncode != 0:
+        tail = log_path.read_text(errors="replace").strip().splitlines()[-1:] or [""]
         raise ExperimentError(
-            f"{algo} seed {seed} failed (exit {finished.returncode}); see {folder.parent / f'seed-{seed}.log'}; "
+            f"{algo} seed {seed} failed (exit {finished.returncode}): {tail[0]}; see {log_path}; "
             "rerun the same command to resume it"
         )
-    previous = json.loads((folder / DONE).read_text())["wall_s"] if (folder / DONE).exists() else 0.0
+    previous = json.loads((run / DONE).read_text())["wall_s"] if (run / DONE).exists() else 0.0
     record = {"algo": algo, "seed": seed, "wall_s": previous + wall}
-    (folder / DONE).write_text(json.dumps(record))
-    return record
+    (run / DONE).write_text(json.dumps(record))
+    files = {name: (run / name).read_bytes() for name in RESULT_FILES if (run / name).exists()}
+    return {"record": record, "files": files}
 
 
-def run_comparison(cfg: CompareConfig, out: Path, report: Callable[[str], None] = print) -> None:
-    """Train every missing (algo, seed) run, in parallel processes; resumes interrupted ones."""
+def run_comparison(
+    cfg: CompareConfig, out: Path, executor: Executor | None = None, report: Callable[[str], None] = print
+) -> None:
+    """Train every missing (algo, seed) run on ``executor`` (default: local processes); resumes
+    interrupted ones. Failed runs are reported with their logs after the others finished."""
     from pomsrl.agents.config import ALGORITHMS as KNOWN
 
     unknown = [a for a in cfg.algos if a not in KNOWN]
@@ -128,25 +170,30 @@ def run_comparison(cfg: CompareConfig, out: Path, report: Callable[[str], None] 
     out.mkdir(parents=True, exist_ok=True)
 
     (out / "compare.json").write_text(json.dumps({**asdict(cfg), "commit": commit()}, indent=2))
-    config = prepare_config(cfg, out)
+    config_text = prepare_config(cfg, out).read_text()
     pending = [(a, s) for a in cfg.algos for s in cfg.seeds if not (run_dir(out, a, s) / DONE).exists()]
-    done = len(cfg.algos) * len(cfg.seeds) - len(pending)
-    report(f"{done} runs already finished, {len(pending)} to train in {out}")
-    jobs = cfg.jobs or os.cpu_count() or 1
+    total = len(cfg.algos) * len(cfg.seeds)
+    report(f"{total - len(pending)} runs already finished, {len(pending)} to train in {out}")
+    executor = executor or LocalExecutor(cfg.jobs or os.cpu_count() or 1)
+    tasks = [
+        Task(
+            f"{algo} seed {seed}",
+            train_run,
+            (config_text, algo, seed, str(run_dir(out, algo, seed).resolve())),
+            str(run_dir(out, algo, seed).parent / f"seed-{seed}.log"),
+        )
+        for algo, seed in pending
+    ]
     failures = []
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
-        futures = {pool.submit(_run_one, config, a, s, run_dir(out, a, s)): (a, s) for a, s in pending}
-        for future in as_completed(futures):
-            algo, seed = futures[future]
-            try:
-                record = future.result()
-                done += 1
-                report(
-                    f"[{done}/{len(cfg.algos) * len(cfg.seeds)}] {algo} seed {seed} "
-                    f"finished in {record['wall_s']:.0f} s"
-                )
-            except ExperimentError as error:
-                failures.append(str(error))
-                report(f"failed: {error}")
+    for outcome in executor.run(tasks, report):
+        if not outcome.ok:
+            failures.append(f"{outcome.task.name}: {outcome.error}")
+            continue
+        algo, seed = outcome.value["record"]["algo"], outcome.value["record"]["seed"]
+        folder = run_dir(out, algo, seed)
+        folder.mkdir(parents=True, exist_ok=True)
+        for name, data in outcome.value["files"].items():
+            if not (folder / name).exists() or (folder / name).read_bytes() != data:
+                (folder / name).write_bytes(data)
     if failures:
         raise ExperimentError(f"{len(failures)} run(s) failed:\n" + "\n".join(failures))

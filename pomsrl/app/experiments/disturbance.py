@@ -18,7 +18,7 @@ from __future__ import annotations
 import csv
 import json
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -28,6 +28,7 @@ import numpy as np
 from pomsrl.app.experiments.stats import mean_ci
 
 if TYPE_CHECKING:
+    from pomsrl.app.experiments.executors import Executor
     from pomsrl.cosim.controller import Controller
     from pomsrl.cosim.master import CoSimulation
     from pomsrl.monitor import DerivedSignal, Formula
@@ -110,18 +111,21 @@ def run_episode(
     )
 
 
-def run_disturbance_study(config: DisturbanceConfig, out_dir: Path, progress: bool = True) -> list[dict]:
-    """Run every (eps, seed) episode, write figures, table and traces; return the table rows."""
-    from tqdm import tqdm
+def run_disturbance_study(
+    config: DisturbanceConfig,
+    out_dir: Path,
+    progress: bool = True,
+    executor: Executor | None = None,
+    report: Callable[[str], None] = print,
+) -> list[dict]:
+    """Run every (eps, seed) episode, write figures, table and traces; return the table rows.
 
+    Without an executor the episodes run here, one after the other; with one (``--executor
+    ray``), each eps is a task. Episodes are deterministic, so both give the same numbers.
+    """
+    from pomsrl.app.experiments.executors import Task
     from pomsrl.app.experiments.provenance import commit
-    from pomsrl.carfollowing.controllers import make_controller
-    from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, PAPER_SPEC, spec_text
-    from pomsrl.carfollowing.safety import SafeDistanceParams, safe_distance_signals
     from pomsrl.cosim.errors import ScenarioError
-    from pomsrl.cosim.master import CoSimulation
-    from pomsrl.cosim.scenario import load_scenario
-    from pomsrl.monitor import parse
 
     if config.disturb not in DISTURBED:
         raise ScenarioError(f"--disturb {config.disturb!r}: choose one of {', '.join(DISTURBED)}")
@@ -129,17 +133,19 @@ def run_disturbance_study(config: DisturbanceConfig, out_dir: Path, progress: bo
         raise ScenarioError(f"disturbance bounds must be >= 0, got {list(config.eps)}")
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "config.json").write_text(json.dumps({**asdict(config), "commit": commit()}, indent=2))
-    scenario = load_scenario(config.scenario or DEFAULT_SCENARIO)
-    formula = parse(spec_text(config.spec) if config.spec else PAPER_SPEC)
-    controller = make_controller(config.controller, tuple(scenario.signals))
-    disturbed = DISTURBED[config.disturb]
-    results: list[EpisodeResult] = []
-    with CoSimulation(scenario) as sim:
-        jobs = [(eps, seed) for eps in config.eps for seed in config.seeds]
-        for eps, seed in tqdm(jobs, desc="disturbance study", disable=not progress, unit="episode"):
-            bounds = {name: eps for name in disturbed} if config.monitor_knows_eps else {}
-            derived = safe_distance_signals(SafeDistanceParams.from_scenario(scenario, bounds))
-            results.append(run_episode(sim, controller, formula, derived, scenario.dt, eps, seed, disturbed))
+    jobs = [(eps, seed) for eps in config.eps for seed in config.seeds]
+    if executor is None:
+        results = run_episodes(config, jobs, progress)
+    else:
+        tasks = [
+            Task(f"eps {eps:g}", run_episodes, (config, [(eps, seed) for seed in config.seeds], False))
+            for eps in config.eps
+        ]
+        outcomes = executor.run(tasks, report)
+        failed = [f"{o.task.name}: {o.error}" for o in outcomes if not o.ok]
+        if failed:
+            raise ScenarioError("disturbance episodes failed:\n" + "\n".join(failed))
+        results = [result for outcome in outcomes for result in outcome.value]
     rows = summarise(results, config)
     _write_table(rows, out_dir / "table.csv")
     (out_dir / "summary.json").write_text(
@@ -155,6 +161,30 @@ def run_disturbance_study(config: DisturbanceConfig, out_dir: Path, progress: bo
     plot_gaps(shown, out_dir / "fig6_gaps.png")
     plot_monitoring(shown, out_dir / "fig7_monitoring.png")
     return rows
+
+
+def run_episodes(config: DisturbanceConfig, jobs: Sequence[tuple[float, int]], progress: bool) -> list[EpisodeResult]:
+    """The episodes of ``jobs`` ((eps, seed) pairs), in one co-simulation (one task of the study)."""
+    from tqdm import tqdm
+
+    from pomsrl.carfollowing.controllers import make_controller
+    from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, PAPER_SPEC, spec_text
+    from pomsrl.carfollowing.safety import SafeDistanceParams, safe_distance_signals
+    from pomsrl.cosim.master import CoSimulation
+    from pomsrl.cosim.scenario import load_scenario
+    from pomsrl.monitor import parse
+
+    scenario = load_scenario(config.scenario or DEFAULT_SCENARIO)
+    formula = parse(spec_text(config.spec) if config.spec else PAPER_SPEC)
+    controller = make_controller(config.controller, tuple(scenario.signals))
+    disturbed = DISTURBED[config.disturb]
+    results: list[EpisodeResult] = []
+    with CoSimulation(scenario) as sim:
+        for eps, seed in tqdm(jobs, desc="disturbance study", disable=not progress, unit="episode"):
+            bounds = {name: eps for name in disturbed} if config.monitor_knows_eps else {}
+            derived = safe_distance_signals(SafeDistanceParams.from_scenario(scenario, bounds))
+            results.append(run_episode(sim, controller, formula, derived, scenario.dt, eps, seed, disturbed))
+    return results
 
 
 def summarise(results: Sequence[EpisodeResult], config: DisturbanceConfig) -> list[dict]:

@@ -1,0 +1,185 @@
+"""The comparison on a real two-node Ray cluster: the same numbers as the local executor, and a
+killed worker survived.
+
+The cluster is a head and a second node, each ``ray start`` in a network namespace of its own
+(test hosts joined by a veth pair: Ray binds to a host's addresses, not only to loopback), one
+CPU each. The driver runs in the head's namespace. Skipped with the reason when Ray (the
+``ray`` extra) or network namespaces (root, iproute2) are missing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("ray", reason="the Ray executor is an optional extra: pip install 'pomsrl[ray]'")
+
+RAY = str(Path(sys.executable).parent / "ray")
+CONFIG = """
+seed = 0
+[env]
+id = "pomsrl.carfollowing:pomsrl/CarFollowing-v0"
+[agent]
+actor_hidden = [16, 16]
+critic_hidden = [16, 16]
+batch_size = 32
+[train]
+learning_starts = 200
+eval_episodes = 2
+checkpoint_every = 300
+"""
+
+
+def _ip(*arguments: str) -> None:
+    subprocess.run(["ip", *arguments], check=True, capture_output=True, text=True, timeout=10)
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, str]]:
+    """A head node and a worker node in two namespaces; yields (head namespace, head address)."""
+    tag = f"{os.getpid() % 10000}{random.randrange(100)}"
+    head, worker = f"rayH{tag}", f"rayW{tag}"
+    subnet = f"10.{random.randrange(100, 250)}.{random.randrange(1, 250)}"
+    try:
+        _ip("netns", "add", head)
+    except (OSError, subprocess.CalledProcessError) as error:
+        pytest.skip(f"network namespaces unavailable (needs root and iproute2): {getattr(error, 'stderr', error)}")
+    temp = tmp_path_factory.mktemp("ray")
+    try:
+        _ip("netns", "add", worker)
+        _ip("link", "add", f"rh{tag}", "type", "veth", "peer", "name", f"rw{tag}")
+        for namespace, device, address in ((head, f"rh{tag}", f"{subnet}.1"), (worker, f"rw{tag}", f"{subnet}.2")):
+            _ip("link", "set", device, "netns", namespace)
+            _ip("-n", namespace, "addr", "add", f"{address}/24", "dev", device)
+            _ip("-n", namespace, "link", "set", device, "up")
+            _ip("-n", namespace, "link", "set", "lo", "up")
+        common = ["--num-cpus", "1", "--disable-usage-stats", "--object-store-memory", "80000000"]
+        for namespace, arguments in (
+            (
+                head,
+                [
+                    "--head",
+                    "--port",
+                    "6379",
+                    "--node-ip-address",
+                    f"{subnet}.1",
+                    "--include-dashboard=false",
+                    "--temp-dir",
+                    str(temp),
+                ],
+            ),
+            (worker, ["--address", f"{subnet}.1:6379", "--node-ip-address", f"{subnet}.2"]),
+        ):
+            started = subprocess.run(
+                ["ip", "netns", "exec", namespace, RAY, "start", *arguments, *common],
+                capture_output=True,
+                text=True,
+                timeout=120,
+            )
+            assert started.returncode == 0, started.stderr[-2000:]
+        yield head, f"{subnet}.1:6379"
+    finally:
+        subprocess.run([RAY, "stop", "--force"], capture_output=True, timeout=120)
+        for namespace in (head, worker):
+            subprocess.run(["ip", "netns", "del", namespace], capture_output=True, timeout=10)
+
+
+def _compare(
+    out: Path, config: Path, *extra: str, namespace: str | None = None, background: bool = False
+) -> subprocess.Popen | subprocess.CompletedProcess:
+    command = [
+        sys.executable,
+        "-m",
+        "pomsrl",
+        "experiment",
+        "compare",
+        "--algos",
+        "ddpg,rrs-sddpg",
+        "--seeds",
+        "1",
+        "--config",
+        str(config),
+        "--out",
+        str(out),
+        *extra,
+    ]
+    if namespace:
+        command = ["ip", "netns", "exec", namespace, *command]
+    environment = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    if background:
+        return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=environment)
+    return subprocess.run(command, capture_output=True, text=True, timeout=600, env=environment)
+
+
+def _rows(out: Path, algo: str) -> list[dict]:
+    return [json.loads(line) for line in (out / algo / "seed-0" / "metrics.jsonl").read_text().splitlines()]
+
+
+@pytest.fixture(scope="module")
+def config(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("config") / "tiny.toml"
+    path.write_text(CONFIG)
+    return path
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory, config: Path) -> Path:
+    """The same small sweep on the local executor."""
+    out = tmp_path_factory.mktemp("local")
+    done = _compare(out, config, "--episodes", "4")
+    assert done.returncode == 0, done.stdout + done.stderr
+    return out
+
+
+def test_a_sweep_on_ray_equals_the_local_executor(cluster, config, reference, tmp_path) -> None:
+    namespace, address = cluster
+    done = _compare(tmp_path, config, "--episodes", "4", "--executor", "ray", "--address", address, namespace=namespace)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "2/2 done, 0 running, 0 queued, 0 failed" in done.stdout
+    for algo in ("ddpg", "rrs-sddpg"):
+        assert _rows(tmp_path, algo) == _rows(reference, algo)  # number for number, every episode and the test
+
+
+def test_a_killed_worker_is_rescheduled_and_the_run_finishes_with_the_same_numbers(
+    cluster, config, reference, tmp_path
+) -> None:
+    namespace, address = cluster
+    driver = _compare(
+        tmp_path,
+        config,
+        "--episodes",
+        "4",
+        "--executor",
+        "ray",
+        "--address",
+        address,
+        namespace=namespace,
+        background=True,
+    )
+    try:
+        checkpoint = tmp_path / "ddpg" / "seed-0" / "checkpoint.pt"
+        deadline = time.monotonic() + 300
+        while not checkpoint.exists():
+            assert driver.poll() is None, driver.stdout.read() if driver.stdout else ""
+            assert time.monotonic() < deadline, "no checkpoint within 300 s"
+            time.sleep(0.2)
+        workers = subprocess.run(["pgrep", "-f", "ray::_timed_value"], capture_output=True, text=True).stdout.split()
+        assert workers, "no Ray worker is running a task"
+        for pid in workers:
+            os.kill(int(pid), signal.SIGKILL)
+        output, _ = driver.communicate(timeout=600)
+    finally:
+        driver.kill()
+    assert driver.returncode == 0, output
+    assert "2/2 done, 0 running, 0 queued, 0 failed" in output and "FAILED" not in output
+    for algo in ("ddpg", "rrs-sddpg"):
+        assert _rows(tmp_path, algo) == _rows(reference, algo)
