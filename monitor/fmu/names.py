@@ -51,9 +51,9 @@ def name_problem(name: object) -> str | None:
 def check_name(name: object, what: str) -> str:
     """``name`` if valid, else :class:`ExportError` naming ``what`` and the rule it breaks."""
     problem = name_problem(name)
-    if problem is not None:
+    if problem is not None or not isinstance(name, str):
         raise ExportError(f"{what} {name!r} cannot be an FMI variable of the monitor FMU: {problem}; rename it")
-    return name  # type: ignore[return-value]
+    return name
 
 
 def check_model_identifier(name: object) -> str:

@@ -88,7 +88,7 @@ def test_fmpy_validation_finds_no_problems(safety, mixed, version):
 def test_description_carries_formula_horizon_version_units_and_parameters(safety, scenario_variant, version):
     md = read_model_description(str(safety[version]))
     variables = {v.name: v for v in md.modelVariables}
-    assert DEFAULT_SPEC.strip() in md.description and "horizon 4.0 s = 40 steps" in md.description
+    assert DEFAULT_SPEC.strip() in md.description and "horizon 4 s = 40 steps" in md.description
     assert md.generationTool.startswith(f"pomsrl {__version__}")
     assert md.coSimulation.canHandleVariableCommunicationStepSize is False
     assert md.defaultExperiment.stepSize == str(DT) or float(md.defaultExperiment.stepSize) == DT
@@ -109,7 +109,7 @@ def test_description_carries_formula_horizon_version_units_and_parameters(safety
     annotation = root.find(path)
     assert annotation is not None
     assert annotation.get("formula") == DEFAULT_SPEC
-    assert annotation.get("horizon") == "4.0" and annotation.get("horizon_steps") == "40"
+    assert annotation.get("horizon") == "4" and annotation.get("horizon_steps") == "40"
     assert annotation.get("pomsrl_version") == __version__
 
 
@@ -162,10 +162,19 @@ class Driven:
             instanceName="monitor",
         )
         if self.version == 2:
-            from fmpy.fmi2 import FMU2Slave
+            from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+            from fmpy.fmi2 import defaultCallbacks as default
 
+            # Our own callbacks, kept alive here: fmpy's default logger goes through a process-wide
+            # native proxy that other FMU users in the same process re-point (and may free).
+            self._callbacks = fmi2CallbackFunctions()
+            self._callbacks.logger = fmi2CallbackLoggerTYPE(
+                lambda env, name, status, category, message: self.messages.append(message.decode())
+            )
+            self._callbacks.allocateMemory = default.allocateMemory
+            self._callbacks.freeMemory = default.freeMemory
             self.fmu = FMU2Slave(**kwargs)
-            self.fmu.instantiate(loggingOn=False)
+            self.fmu.instantiate(callbacks=self._callbacks)
             self.fmu.setupExperiment(startTime=0.0)
             self.fmu.enterInitializationMode()
         else:
@@ -210,13 +219,12 @@ def driven(tmp_path: Path):
         fmu.fmu.freeInstance()
 
 
-def _messages(fmu: Driven, capfd: pytest.CaptureFixture[str]) -> str:
-    """FMI 3 messages come through the callback; fmpy's FMI 2 default logger prints them."""
-    return "\n".join(fmu.messages) + capfd.readouterr().out
+def _messages(fmu: Driven) -> str:
+    return "\n".join(fmu.messages)
 
 
 @pytest.mark.parametrize("version", [2, 3])
-def test_wrong_step_size_is_an_error_naming_both_steps(mixed, driven, capfd, version):
+def test_wrong_step_size_is_an_error_naming_both_steps(mixed, driven, version):
     from fmpy.fmi1 import FMICallException
 
     fmu = driven(mixed[version])
@@ -224,13 +232,13 @@ def test_wrong_step_size_is_an_error_naming_both_steps(mixed, driven, capfd, ver
     with pytest.raises(FMICallException) as caught:
         fmu.step(0.05)
     assert caught.value.status == 3  # Error
-    text = _messages(fmu, capfd)
+    text = _messages(fmu)
     assert "communication step size 0.050000000000000003 s" in text and "dt = 0.10000000000000001 s" in text
     assert "k = 2..2" in text
 
 
 @pytest.mark.parametrize("version", [2, 3])
-def test_nan_input_is_an_error_naming_the_signal(mixed, driven, capfd, version):
+def test_nan_input_is_an_error_naming_the_signal(mixed, driven, version):
     from fmpy.fmi1 import FMICallException
 
     fmu = driven(mixed[version])
@@ -238,17 +246,17 @@ def test_nan_input_is_an_error_naming_the_signal(mixed, driven, capfd, version):
     with pytest.raises(FMICallException) as caught:
         fmu.step()
     assert caught.value.status == 3
-    assert 'input "d_f" is NaN' in _messages(fmu, capfd)
+    assert 'input "d_f" is NaN' in _messages(fmu)
 
 
-def test_atom_that_evaluates_to_nan_is_named(mixed, driven, capfd):
+def test_atom_that_evaluates_to_nan_is_named(mixed, driven):
     from fmpy.fmi1 import FMICallException
 
     fmu = driven(mixed[2])
     fmu.set({"d_b": 1.0, "d_f": float("inf"), "v": float("inf"), "x": 1.0})  # inf - inf
     with pytest.raises(FMICallException):
         fmu.step()
-    assert "atom (d_f > d_f_safe) evaluates to NaN" in _messages(fmu, capfd)
+    assert "atom (d_f > d_f_safe) evaluates to NaN" in _messages(fmu)
 
 
 @pytest.mark.parametrize("version", [2, 3])
@@ -428,9 +436,11 @@ def test_cli_exports_both_versions_and_is_incremental(tmp_path, capsys):
     assert validate_fmu(str(tmp_path / "fmi3" / "Speed.fmu")) == []
 
 
-def test_fmu_without_units_or_derived_signals_validates(tmp_path):
+def test_fmu_without_units_derived_signals_or_inputs_validates_and_runs(tmp_path):
     builds = export_monitor_fmu(ExportConfig("historically[0, 0.3](a > b)", DT, tmp_path / "Plain.fmu")).builds
     assert [validate_fmu(str(b.path)) for b in builds] == [[], []]
+    constant = export_monitor_fmu(ExportConfig("1 > 0", DT, tmp_path / "Const.fmu", fmi_versions=(2,))).builds[0]
+    assert list(simulate_fmu(str(constant.path), stop_time=0.3, output=["rho"])["rho"]) == [1.0] * 4
 
 
 @pytest.mark.parametrize("variant", ["derived", "paper"])
