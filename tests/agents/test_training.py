@@ -246,3 +246,41 @@ def test_a_nan_rho_is_a_step_without_robustness():
     assert read_rho({}, "rho", False, "env") is None
     with pytest.raises(MissingRobustnessError):
         read_rho({}, "rho", True, "env")
+
+
+def test_a_checkpoint_that_would_run_code_is_refused_and_nothing_runs(tmp_path):
+    """A crafted checkpoint.pt (a pickle whose object is os.system) must not execute on evaluate/resume."""
+    train(tiny(train={"total_steps": 200}), tmp_path / "run")
+    marker = tmp_path / "pwned"
+
+    class Exploit:
+        def __reduce__(self):
+            return (os.system, (f"touch {marker}",))
+
+    torch.save({"format": 2, "payload": Exploit()}, tmp_path / "run" / "checkpoint.pt")
+    with pytest.raises(
+        CheckpointError,
+        match=r"was refused: it asks to build objects other than tensors and plain data \(it names posix.system\)"
+    ):
+        resume(tmp_path / "run")
+    assert not marker.exists()
+    (tmp_path / "run" / "best.pt").write_bytes((tmp_path / "run" / "checkpoint.pt").read_bytes())
+    with pytest.raises(CheckpointError, match="was refused"):
+        load_checkpoint(tmp_path / "run", "best.pt")
+    assert not marker.exists()
+
+
+def test_checkpoints_keep_numpy_state_exactly(tmp_path):
+    from pomsrl.agents.checkpoint import from_plain, to_plain
+
+    state = {"a": np.arange(5, dtype=np.uint32), "b": (np.float64(1.5), [np.zeros((2, 3), dtype=bool)]), "c": None}
+    back = from_plain(torch.load(_saved(tmp_path, to_plain(state)), weights_only=True))
+    np.testing.assert_array_equal(back["a"], state["a"])
+    assert back["a"].dtype == np.uint32 and back["b"][0] == 1.5 and back["b"][1][0].dtype == bool
+    assert isinstance(back["b"], tuple) and back["c"] is None
+
+
+def _saved(folder: Path, value) -> Path:
+    path = folder / "state.pt"
+    torch.save(value, path)
+    return path
