@@ -31,6 +31,7 @@ from typing import Any
 
 from pomsrl.cosim.errors import ScenarioError
 from pomsrl.cosim.expressions import Expression, VariableRef, parse_expression
+from pomsrl.cosim.ssp import read_ssp_table
 from pomsrl.paths import resolve_fmu_location
 
 StartValue = float | int | bool
@@ -196,9 +197,8 @@ def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario TOML file, or an SSP 1.0 system (``.ssp``, :mod:`pomsrl.cosim.ssp`)."""
     path = Path(path)
     if path.suffix.lower() == ".ssp":
-        from pomsrl.cosim.ssp import read_ssp
-
-        return read_ssp(path)
+        raw, folder = read_ssp_table(path)
+        return scenario_from_dict(raw, base_dir=folder, name=path.stem, path=path)
     if not path.is_file():
         raise ScenarioError(f"scenario file {path} does not exist")
     try:

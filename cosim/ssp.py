@@ -36,7 +36,6 @@ from pathlib import Path
 from typing import Any
 
 from pomsrl.cosim.errors import ScenarioError
-from pomsrl.cosim.scenario import Scenario, scenario_from_dict
 from pomsrl.paths import cache_dir
 
 logger = logging.getLogger(__name__)
@@ -61,10 +60,12 @@ DEFAULT_DT = 0.1
 _IDENTIFIER_UNSAFE = re.compile(r"[^A-Za-z0-9_]")
 
 
-def read_ssp(path: str | Path) -> Scenario:
-    """Read and validate an SSP 1.0 archive into a scenario; its FMUs are extracted to the cache.
+def read_ssp_table(path: str | Path) -> tuple[dict[str, Any], Path]:
+    """Read and validate an SSP 1.0 archive: its scenario table and the folder its files are in.
 
-    Raises :class:`~pomsrl.cosim.errors.ScenarioError` naming the SSD element at fault.
+    The FMUs are extracted to the cache once; :func:`pomsrl.cosim.scenario.load_scenario`
+    turns the table into a scenario (relative FMU paths resolve against the folder). Raises
+    :class:`~pomsrl.cosim.errors.ScenarioError` naming the SSD element at fault.
     """
     path = Path(path)
     if not path.is_file():
@@ -77,9 +78,7 @@ def read_ssp(path: str | Path) -> Scenario:
     ssd = _read_ssd(path)
     root = _ssd_root(path)
     folder = _extract(path)
-    where = f"{path} ({SSD_NAME})"
-    raw = _scenario_table(ssd, root, folder, where)
-    return scenario_from_dict(raw, base_dir=folder, name=path.stem, path=path)
+    return _scenario_table(ssd, root, folder, f"{path} ({SSD_NAME})"), folder
 
 
 def _read_ssd(path: Path) -> Any:

@@ -10,7 +10,7 @@ with at most a gain and an offset (an ``ssc:LinearTransformation``), the stop ti
 size in the OSP annotation libcosim reads. Everything else (actions, signals, termination,
 randomised start values, connections whose source is an expression or that clamp, the step
 order) goes into an ``org.pomsrl.scenario`` annotation (TOML text), which
-:func:`pomsrl.cosim.ssp.read_ssp` reads back so that the round trip reproduces the scenario
+:func:`pomsrl.cosim.scenario.load_scenario` reads back so that the round trip reproduces the scenario
 exactly. :func:`export_ssp` returns one note per thing other tools will not see.
 """
 
