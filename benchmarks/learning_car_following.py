@@ -151,6 +151,19 @@ def _run(algo: str, seed: int, steps: int, out: Path) -> dict[str, Any]:
     return {"algo": algo, "seed": seed, "test": test, "wall_s": _wall_of(done.stdout)}
 
 
+def _from_compare(out: Path, algo: str, seed: int) -> dict[str, Any]:
+    """A finished run of a comparison folder (``OUT/<algo>/seed-<n>``): its test row and wall time."""
+    folder = out / algo / f"seed-{seed}"
+    rows = [json.loads(line) for line in (folder / "metrics.jsonl").read_text().splitlines()]
+    test = next(row for row in rows if row["kind"] == "test")
+    return {
+        "algo": algo,
+        "seed": seed,
+        "test": test,
+        "wall_s": json.loads((folder / "done.json").read_text())["wall_s"],
+    }
+
+
 def _wall_of(stdout: str) -> float:
     """The wall time ``pomsrl train`` prints ("..., 512 s")."""
     first = stdout.splitlines()[0]
@@ -193,15 +206,30 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", type=Path, default=RESULTS_DIR / "learning_car_following")
+    parser.add_argument(
+        "--runs-from",
+        type=Path,
+        default=None,
+        metavar="COMPARE_OUT",
+        help="take our agents' runs from a finished `pomsrl experiment compare` folder with the same "
+        "budget instead of training them again (they are deterministic per seed)",
+    )
     parser.add_argument("--worker", choices=("sb3-sac", "sb3-td3"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv if argv is not None else [])
     if args.worker:
         _sb3_worker(args.worker, args.seeds[0], args.steps, args.out)
         return
     _config(args.out, args.steps)
-    jobs = [(algo, seed) for seed in args.seeds for algo in args.algos]
+    reused = (
+        []
+        if args.runs_from is None
+        else [_from_compare(args.runs_from, a, s) for a in args.algos if not a.startswith("sb3-") for s in args.seeds]
+    )
+    jobs = [
+        (algo, seed) for seed in args.seeds for algo in args.algos if args.runs_from is None or algo.startswith("sb3-")
+    ]
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        results = list(pool.map(lambda job: _run(job[0], job[1], args.steps, args.out), jobs))
+        results = reused + list(pool.map(lambda job: _run(job[0], job[1], args.steps, args.out), jobs))
     from pomsrl.carfollowing.baselines import baseline_policy
 
     envs = _env(N_ENVS)
