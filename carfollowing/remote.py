@@ -66,6 +66,8 @@ class RemoteConfig:
     """Longest wait at start for the cosim and a monitor to appear."""
     monitor_wait_s: float = 0.0
     """0: a lost monitor raises MonitorUnavailable. > 0: the episode ends, reset waits this long."""
+    credentials: str | None = None
+    """Zenoh credentials file of the run (pomsrl.transport.auth); None = the per-user default, "none" = off."""
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> RemoteConfig:
@@ -127,7 +129,9 @@ class RemoteBackend:
         self._episode = random.SystemRandom().randrange(1, 2**31)
         self._step = 0
         self._signals: tuple[float, ...] = ()
-        self.session = open_session(ZenohSettings(config.config, config.listen, config.connect))
+        self.session = open_session(
+            ZenohSettings(config.config, config.listen, config.connect, "agent", config.credentials)
+        )
         try:
             self._declare()
             self._wait_for_peers(config.connect_timeout_s)

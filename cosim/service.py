@@ -231,7 +231,7 @@ def supervise(config: CosimServiceConfig, log_level: int = logging.WARNING) -> i
     progress[0] = -1
     # The supervisor's own session is opened first and stays up, so the peers learn its locator
     # (gossip) while all is well and a crash report reaches them at once.
-    with open_session(_supervisor_settings(config.zenoh)) as session:
+    with open_session(_supervisor_settings(replace(config.zenoh, role="cosim"))) as session:
         child = context.Process(target=_serve_child, args=(config, progress, log_level), name="pomsrl-cosim")
         child.start()
 
@@ -318,7 +318,9 @@ def serve(
         sims = [stack.enter_context(CoSimulation(scenario)) for _ in range(config.envs)]
         for sim in sims:
             sim.progress = progress
-        loop = ServiceLoop(open_session(config.zenoh), lambda key, payload: service.handle(key, payload))
+        loop = ServiceLoop(
+            open_session(replace(config.zenoh, role="cosim")), lambda key, payload: service.handle(key, payload)
+        )
         service = CosimService(sims, keys, loop, progress)
         loop.subscribe(keys.action)
         token = loop.session.liveliness().declare_token(keys.cosim_token)  # noqa: F841 (lives with the session)

@@ -30,7 +30,7 @@ import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -350,7 +350,8 @@ class _DelayedSender:
 
 def serve(config: MonitorServiceConfig, ready: Callable[[], None] | None = None) -> None:
     """Run the monitor service until SIGTERM/SIGINT or the lifetime ends."""
-    loop = ServiceLoop(open_session(config.zenoh), lambda key, payload: service.handle(key, payload))
+    settings = replace(config.zenoh, role="monitor")
+    loop = ServiceLoop(open_session(settings), lambda key, payload: service.handle(key, payload))
     service = MonitorService(config, loop)
     zid = str(loop.session.zid())
     info = json.dumps(service.config.describe()).encode()

@@ -11,6 +11,10 @@ services with SIGTERM. Files written (docs/protocol.md, "The demo"):
 - ``summary.json`` — totals, step latency, dropped stale replies, how each service stopped;
 - ``logs/monitor.log``, ``logs/cosim.log`` — the services' own logs.
 
+The three processes authenticate with a credentials file made for this demo only
+(:mod:`pomsrl.transport.auth`), in a private temporary folder removed at the end: no other
+user's process can connect to them, and no process outside the demo can drive its run.
+
 Rows are written as episodes finish, so a failure (a service lost mid-run) keeps what was
 recorded so far, and the summary names the error.
 """
@@ -21,6 +25,7 @@ import csv
 import json
 import logging
 import shutil
+import tempfile
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
@@ -66,7 +71,7 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
     from pomsrl.carfollowing.defaults import policy_folder
     from pomsrl.carfollowing.env import CarFollowingConfig, CarFollowingEnv
     from pomsrl.carfollowing.remote import RemoteBackend
-    from pomsrl.transport import launch
+    from pomsrl.transport import auth, launch
     from pomsrl.transport.errors import TransportError
 
     if config.policy not in POLICIES:
@@ -77,7 +82,9 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
     (out / "logs").mkdir(parents=True, exist_ok=True)
     trained = _load_trained(policy_folder(config.agent)) if config.agent else None
     env_config = CarFollowingConfig(**{**(trained.env_kwargs if trained else {}), **config.env})
-    lifetime = ["--lifetime", str(config.lifetime_s)]
+    private = Path(tempfile.mkdtemp(prefix="pomsrl-demo-"))  # 0700: this user's processes only
+    credentials = str(auth.create(private / "zenoh-users.txt"))
+    lifetime = ["--lifetime", str(config.lifetime_s), "--credentials", credentials]
     started = time.monotonic()
     services: list[launch.ServiceProcess] = []
     summary: dict[str, Any] = {"episodes": [], "error": None}
@@ -102,7 +109,7 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
             )
         )
         summary["startup_s"] = time.monotonic() - started
-        zenoh = {"run": config.run, "connect": [s.endpoint for s in services]}
+        zenoh = {"run": config.run, "connect": [s.endpoint for s in services], "credentials": credentials}
         env = CarFollowingEnv(env_config, zenoh=zenoh)
         resolved = {"demo": {k: v for k, v in asdict(config).items() if k != "env"}, "env": _plain(asdict(env.config))}
         (out / "config.toml").write_text(tomli_w.dumps(resolved))
@@ -140,6 +147,7 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
             code = launch.stop(service)
             summary["services"][service.name] = {"exit_code": code, "stop_s": service.stop_seconds}
             shutil.copy(service.log_path, out / "logs" / f"{service.name}.log")
+        shutil.rmtree(private, ignore_errors=True)
         summary["wall_s"] = time.monotonic() - started
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary

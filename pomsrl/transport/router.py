@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
+from dataclasses import replace
 
 from pomsrl.transport.service import ServiceLoop
 from pomsrl.transport.session import ZenohSettings, build_config
@@ -16,6 +17,6 @@ def serve(settings: ZenohSettings, lifetime_s: float | None = None, ready: Calla
     """Route until SIGTERM/SIGINT or the lifetime ends."""
     import zenoh
 
-    config = build_config(settings)
+    config = build_config(replace(settings, role="router"))
     config.insert_json5("mode", json.dumps("router"))
     ServiceLoop(zenoh.open(config), lambda key, payload: None).run(lifetime_s=lifetime_s, ready=ready)

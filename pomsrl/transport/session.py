@@ -5,6 +5,8 @@ listens on every interface, and the default 10 s lease hides a frozen peer for 1
 session starts from ``configs/zenoh/default.json5`` (peer mode, multicast scouting off, 1 s
 lease) or the user's file, command-line endpoints replace the file's, and when nothing says
 where to listen the session listens on ``tcp/127.0.0.1:0`` (loopback, a free port) only.
+Every session authenticates with its role's credentials and enforces the access rules of
+:mod:`pomsrl.transport.auth`.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from pomsrl.transport import auth
 from pomsrl.transport.errors import ZenohConfigError
 
 if TYPE_CHECKING:
@@ -38,6 +41,10 @@ class ZenohSettings:
     """Listen endpoints (replace the file's); none anywhere = tcp/127.0.0.1:0."""
     connect: tuple[str, ...] = ()
     """Endpoints of other processes to connect to (replace the file's when given)."""
+    role: str = "agent"
+    """Who this process is to the others (:data:`pomsrl.transport.auth.ROLES`)."""
+    credentials: str | None = None
+    """Credentials file (:mod:`pomsrl.transport.auth`); None = the per-user default, "none" = off."""
 
 
 def check_endpoints(what: str, endpoints: Sequence[str]) -> tuple[str, ...]:
@@ -67,6 +74,7 @@ def build_config(settings: ZenohSettings) -> zenoh.Config:
             config.insert_json5(key, json.dumps(list(check_endpoints(key.split("/")[0], endpoints))))
     if not json.loads(config.get_json("listen/endpoints") or "[]"):
         config.insert_json5("listen/endpoints", json.dumps([LOOPBACK_ANY_PORT]))
+    auth.apply(config, settings.role, settings.credentials)
     return config
 
 
@@ -106,8 +114,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=[],
         help="endpoint of another pomsrl process or router (repeatable)",
     )
+    parser.add_argument(
+        "--credentials",
+        metavar="FILE",
+        default=None,
+        help="Zenoh user/password file shared by the processes of a run (default: created in the per-user "
+        "cache, readable by you only; 'none' = no authentication)",
+    )
 
 
-def settings_from_args(args: argparse.Namespace) -> ZenohSettings:
-    """Settings from the options :func:`add_arguments` added."""
-    return ZenohSettings(args.zenoh, tuple(args.listen), tuple(args.connect))
+def settings_from_args(args: argparse.Namespace, role: str) -> ZenohSettings:
+    """Settings of a process of ``role`` from the options :func:`add_arguments` added."""
+    return ZenohSettings(args.zenoh, tuple(args.listen), tuple(args.connect), role, args.credentials)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import zenoh
 from conftest import loopback, new_run, remote_env, start_monitor
 
 from pomsrl.carfollowing.env import CarFollowingEnv
@@ -33,7 +34,8 @@ def test_default_session_listens_on_loopback_only_with_a_short_lease():
 def test_command_line_endpoints_replace_the_files():
     config = build_config(ZenohSettings(str(CONFIG_DIR / "multi_host.json5"), ("tcp/10.0.0.5:7000",), ()))
     assert setting(config, "listen/endpoints") == ["tcp/10.0.0.5:7000"]
-    assert setting(config, "connect/endpoints") == ["tcp/192.168.1.10:7447"]
+    assert setting(config, "connect/endpoints") == ["tls/192.168.1.10:7447"]
+    assert setting(config, "transport/link/tls/enable_mtls") is True
 
 
 @pytest.mark.parametrize(
@@ -100,7 +102,7 @@ def _certificates(folder: Path) -> None:
     )
 
 
-def test_an_episode_over_tls_matches_in_process(tmp_path):
+def test_an_episode_over_mutual_tls_matches_in_process(tmp_path):
     certs = tmp_path / "certs"
     certs.mkdir()
     _certificates(certs)
@@ -140,6 +142,17 @@ def test_an_episode_over_tls_matches_in_process(tmp_path):
         finally:
             remote.close()
             local.close()
+        # mutual TLS: a session whose certificate another CA signed is refused, password or not
+        stranger = tmp_path / "stranger"
+        stranger.mkdir()
+        _certificates(stranger)
+        (stranger / "tls.json5").write_text((CONFIG_DIR / "tls.json5").read_text().replace('"certs/', f'"{stranger}/'))
+        settings = ZenohSettings(str(stranger / "tls.json5"), (), (monitor.endpoint,), "agent")
+        config = build_config(settings)
+        config.insert_json5("mode", '"client"')
+        config.insert_json5("listen/endpoints", "[]")
+        with pytest.raises(zenoh.ZError):
+            zenoh.open(config)
     finally:
         if cosim is not None:
             launch.stop(cosim)

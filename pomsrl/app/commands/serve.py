@@ -105,7 +105,7 @@ def _serve_cosim(args: argparse.Namespace) -> int:
     scenario = scenario_file(args.scenario)
     ensure_built(instance.fmu for instance in load_scenario(scenario).instances.values())
     config = CosimServiceConfig(
-        str(scenario), args.run, args.worker, settings_from_args(args), args.lifetime, args.envs
+        str(scenario), args.run, args.worker, settings_from_args(args, "cosim"), args.lifetime, args.envs
     )
     return supervise(config, logging.getLogger().level)
 
@@ -143,7 +143,7 @@ def _serve_monitor(args: argparse.Namespace) -> int:
     config = MonitorServiceConfig(
         spec=args.spec,
         derived=tuple(derived),
-        zenoh=settings_from_args(args),
+        zenoh=settings_from_args(args, "monitor"),
         max_workers=args.max_workers,
         lifetime_s=args.lifetime,
         faults=FaultInjection(args.inject_delay, args.inject_stale),
