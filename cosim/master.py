@@ -44,6 +44,7 @@ from pomsrl.cosim.scenario import (
     StartValue,
     referenced_variables,
 )
+from pomsrl.cosim.start_values import value_problem
 
 logger = logging.getLogger(__name__)
 
@@ -194,12 +195,16 @@ class CoSimulation:
                 )
                 values[item.target.instance][item.target.variable] = drawn
         for key, value in (overrides or {}).items():
-            instance, _, variable = key.partition(".")
+            instance, _, variable = key.partition(".") if isinstance(key, str) else ("", "", "")
             if instance not in values or not variable:
                 raise ScenarioError(
                     f"start value override {key!r}: write it as instance.variable "
                     f"with an instance of {', '.join(values)}"
                 )
+            where = f"start value override {key}"
+            problem = value_problem(self.instances[instance].start_variable(variable, where=where), value)
+            if problem is not None:
+                raise ScenarioError(f"{where} = {value!r} refused: {problem}")
             values[instance][variable] = value
         return values
 

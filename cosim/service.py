@@ -14,6 +14,7 @@ import ctypes
 import faulthandler
 import json
 import logging
+import math
 import os
 import sys
 from collections.abc import Callable
@@ -24,7 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pomsrl.cosim.errors import CosimError, FMUStepError
+from pomsrl.cosim.errors import CosimError, FMUStepError, ScenarioError
 from pomsrl.cosim.master import CoSimulation
 from pomsrl.cosim.scenario import load_scenario
 from pomsrl.errors import PomsrlError
@@ -108,6 +109,10 @@ class CosimService:
         self._errors.put(protocol.encode(error_reply(protocol.Source.COSIM, payload, text)))
 
     def _reset(self, message: protocol.Reset) -> protocol.EpisodeStart:
+        try:  # refused before anything changes: a bad RESET leaves the running episode as it was
+            self.sim.start_values(message.seed, message.overrides)
+        except ScenarioError as error:
+            raise ProtocolError(f"RESET of episode {message.episode}: {error}") from None
         self.running = False
         signals = self.sim.reset(message.seed, message.overrides)
         self.episode, self.running = message.episode, True
@@ -132,6 +137,9 @@ class CosimService:
                 f"{len(message.values)} action values, the scenario has "
                 f"{len(self.sim.action_names)} ({', '.join(self.sim.action_names)})"
             )
+        bad = [name for name, value in zip(self.sim.action_names, message.values) if not math.isfinite(value)]
+        if bad:
+            raise ProtocolError(f"action {', '.join(bad)} is not finite ({message.values!r}): nothing was applied")
         try:
             signals = self.sim.step(message.values)
         except FMUStepError as failure:
@@ -186,6 +194,8 @@ class _Batch:
         expected = (len(self.sims), len(self.sims[0].action_names))
         if message.actions.shape != expected:
             raise ProtocolError(f"batch actions of shape {message.actions.shape}, this worker takes {expected}")
+        if not np.isfinite(message.actions).all():
+            raise ProtocolError("batch actions hold NaN or infinite values: nothing was applied")
         for i in np.flatnonzero(self.status == protocol.Status.RUNNING):
             sim = self.sims[i]
             try:

@@ -13,6 +13,7 @@ instead.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from typing import Any
 
@@ -78,3 +79,41 @@ def settable_names(variables: Iterable[Any]) -> str:
 
 def _article(word: str) -> str:
     return "an" if word[:1] in "aeiou" else "a"
+
+
+_NUMBER_TYPES = {"Real": "a number", "Float64": "a number", "Integer": "an integer", "Int32": "an integer"}
+
+
+def value_problem(variable: Any, value: object) -> str | None:
+    """Why ``value`` cannot be the start value of ``variable`` (a phrase), or None if it can.
+
+    Why: a start value arrives from the network too (a RESET's overrides), and an FMU given a
+    string, an infinity or ``v0 = 1e300`` computes nonsense without an error. So the value must
+    have the variable's type, be finite, and lie within the ``min``/``max`` it declares.
+    """
+    kind = variable.type
+    if kind == "Boolean":
+        return None if isinstance(value, bool) else f"a Boolean takes true or false, got {value!r}"
+    if kind in ("Enumeration", "Integer", "Int32"):
+        if isinstance(value, bool) or not isinstance(value, int):
+            return f"an {kind} takes an integer, got {value!r}"
+        if not -(2**31) <= value < 2**31:
+            return f"{value!r} does not fit a 32-bit integer"
+    elif kind in _NUMBER_TYPES:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return f"a {kind} takes a number, got {value!r}"
+        try:
+            finite = math.isfinite(value)
+        except OverflowError:  # an integer beyond the doubles
+            finite = False
+        if not finite:
+            return f"the value {value!r} is not finite" if isinstance(value, float) else "the value is beyond 1e308"
+    else:
+        return None  # other types are refused where their setter is looked up
+    for bound, text in (("min", variable.min), ("max", variable.max)):
+        if text in (None, ""):
+            continue
+        limit = float(text)
+        if (bound == "min" and value < limit) or (bound == "max" and value > limit):
+            return f"{value!r} lies outside [{variable.min}, {variable.max}], the range the FMU declares (min/max)"
+    return None

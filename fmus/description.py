@@ -110,6 +110,7 @@ def fmi2_model_description(spec: ModelSpec, guid: str) -> str:
         typed: dict[str, str] = {}
         if variable.start is not None:
             typed["start"] = _start_text(variable)
+        typed.update(_bound_attributes(variable))
         if variable.unit:
             typed["unit"] = variable.unit
         ET.SubElement(scalar, variable.type, typed)
@@ -122,6 +123,11 @@ def fmi2_model_description(spec: ModelSpec, guid: str) -> str:
     for variable in spec.outputs:
         ET.SubElement(initial, "Unknown", index=str(variable.value_reference))
     return _serialize(root)
+
+
+def _bound_attributes(variable: Variable) -> dict[str, str]:
+    """The declared ``min``/``max`` as XML attributes (absent when not declared)."""
+    return {key: repr(value) for key, value in (("min", variable.min), ("max", variable.max)) if value is not None}
 
 
 def fmi3_model_description(spec: ModelSpec, token: str) -> str:
@@ -161,6 +167,7 @@ def fmi3_model_description(spec: ModelSpec, token: str) -> str:
         attributes = _attributes(variable)
         if variable.start is not None:
             attributes["start"] = _start_text(variable)
+        attributes.update(_bound_attributes(variable))
         if variable.unit:
             attributes["unit"] = variable.unit
         ET.SubElement(variables, _FMI3_TYPES[variable.type], attributes)

@@ -39,7 +39,7 @@ VARIABILITIES = {
     "output": ("continuous", "discrete"),
 }
 C_TYPES = ("double", "int32_t", "int64_t", "uint64_t")
-VARIABLE_KEYS = {"name", "causality", "variability", "type", "unit", "start", "description"}
+VARIABLE_KEYS = {"name", "causality", "variability", "type", "unit", "start", "min", "max", "description"}
 INTERNAL_KEYS = {"name", "ctype", "length", "description"}
 MODEL_KEYS = {
     "description",
@@ -74,6 +74,10 @@ class Variable:
     unit: str | None = None
     start: float | int | None = None
     description: str = ""
+    min: float | int | None = None
+    """Declared lower bound (FMI ``min``): an importer refuses start values below it."""
+    max: float | int | None = None
+    """Declared upper bound (FMI ``max``)."""
 
     @property
     def c_type(self) -> str:
@@ -218,6 +222,7 @@ def _parse_variable(entry: object, where: str, vr: int, units: Mapping[str, obje
         raise FMUBuildError(f"{where}: start {start!r} of a Real must be a finite number")
     if type_ == "Real" and start is not None:
         start = float(start)
+    bounds = _bounds(entry, type_, start, where)
     return Variable(
         name=name,
         causality=causality,
@@ -227,7 +232,28 @@ def _parse_variable(entry: object, where: str, vr: int, units: Mapping[str, obje
         unit=unit,
         start=start,
         description=str(entry.get("description", "")),
+        min=bounds[0],
+        max=bounds[1],
     )
+
+
+def _bounds(entry: dict, type_: str, start: float | int | None, where: str) -> tuple[float | None, float | None]:
+    """The optional ``min``/``max`` of a Real or Integer, checked against each other and the start."""
+    bounds = []
+    for key in ("min", "max"):
+        value = entry.get(key)
+        numeric = isinstance(value, int | float) and not isinstance(value, bool)
+        if value is not None and (type_ == "Boolean" or not numeric or not math.isfinite(value)):
+            raise FMUBuildError(f"{where}: {key} {value!r} must be a finite number (and only Real/Integer take one)")
+        bounds.append(None if value is None else value)
+    low, high = bounds
+    if low is not None and high is not None and low > high:
+        raise FMUBuildError(f"{where}: min {low!r} is above max {high!r}")
+    if start is None or isinstance(start, bool):
+        return low, high
+    if (low is not None and start < low) or (high is not None and start > high):
+        raise FMUBuildError(f"{where}: start {start!r} lies outside [min, max] = [{low}, {high}]")
+    return low, high
 
 
 def _parse_internal(entry: object, where: str) -> InternalField:

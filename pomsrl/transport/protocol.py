@@ -23,6 +23,7 @@ from __future__ import annotations
 import enum
 import functools
 import json
+import math
 import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -43,6 +44,9 @@ _START = struct.Struct("<dH")
 _SOURCE = struct.Struct("<B")
 MAX_VALUES = 4096
 """Upper bound of a value array; a larger count is refused as corrupt."""
+MAX_OVERRIDES = 256
+"""Upper bound of the start-value overrides of one RESET."""
+_MAX_NAME = 256
 
 
 class Kind(enum.IntEnum):
@@ -91,7 +95,8 @@ class Reset:
     episode: int
     seed: int | None
     overrides: Mapping[str, float | int | bool] = field(default_factory=dict)
-    """Start values ``{"instance.variable": value}`` (the cosim's StartValue; decode does not check the types)."""
+    """Start values ``{"instance.variable": value}``: decode admits at most MAX_OVERRIDES finite
+    numbers or booleans; the cosim checks each against its variable's type and min/max."""
     step: int = 0
 
 
@@ -319,7 +324,7 @@ def decode(data: bytes) -> Message:
     elif kind is Kind.RESET:
         has_seed, seed = reader.unpack(_RESET, "seed")
         text = reader.text("overrides")
-        overrides = reader.json_object(text, "overrides") if text else {}
+        overrides = _overrides(reader, reader.json_object(text, "overrides")) if text else {}
         message = Reset(episode, seed if has_seed else None, overrides, step)
     elif kind is Kind.EPISODE_START:
         time, n = reader.unpack(_START, "time, count")
@@ -359,6 +364,18 @@ def decode(data: bytes) -> Message:
         message = Error(episode, step, source, reader.text("text"))
     reader.done()
     return message
+
+
+def _overrides(reader: _Reader, table: dict[str, Any]) -> dict[str, float | int | bool]:
+    """The overrides of a RESET: bounded in number and name length, values finite numbers or booleans."""
+    if len(table) > MAX_OVERRIDES:
+        raise reader.error(f"overrides: {len(table)} entries, at most {MAX_OVERRIDES}")
+    for name, value in table.items():
+        if len(name) > _MAX_NAME:
+            raise reader.error(f"overrides: a name of {len(name)} characters, at most {_MAX_NAME}")
+        if not isinstance(value, int | float) or (isinstance(value, float) and not math.isfinite(value)):
+            raise reader.error(f"overrides: {name!r} = {value!r} is not a finite number or a boolean (JSON true/false)")
+    return table
 
 
 @functools.lru_cache(maxsize=64)

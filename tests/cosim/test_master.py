@@ -163,5 +163,5 @@ def test_refused_start_value_after_an_episode_reports_time_zero(tmp_path: Path) 
         for _ in range(15):
             sim.step([0.0, 0.0])
         with pytest.raises(FMUStepError, match=r"instance 'ego'.* at t=0 s") as caught:
-            sim.reset(overrides={"ego.wheelbase": -1.0})
+            sim.reset(overrides={"ego.wheelbase": 0.0})  # within min/max, refused by the FMU (> 0)
     assert caught.value.time == 0.0
