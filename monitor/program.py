@@ -22,12 +22,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from pomsrl.monitor import syntax as s
+from pomsrl.monitor.errors import SpecError
 from pomsrl.monitor.formula import Formula, check_dt, to_steps
 
 (CONST, LOAD, ADD, SUB, MUL, DIV, NEG, CHECK, MIN, MAX, DELAY, ONCE_W, HIST_W, ONCE_U, HIST_U, SINCE_W, SINCE_U) = (
     range(17)
 )
 _ARITHMETIC = {"+": ADD, "-": SUB, "*": MUL, "/": DIV}
+
+MAX_STATE_SAMPLES = 10**6
+"""Most past samples one monitor may keep (all windows and delays together, ~16 bytes each:
+about 16 MB). Why: a window's state grows as its length over dt, and a tiny dt from the
+network (an EPISODE_START with dt = 2e-7 for a 2 s window: 10^7 samples, 300-540 MB) must be
+refused before anything is allocated. At dt = 0.1 s this allows windows of 10^5 s."""
 
 
 @dataclass(frozen=True)
@@ -70,6 +77,8 @@ class _Lowering:
         self.dstate: list[float] = []
         self.istate: list[int] = []
         self.n_slots = 0
+        self.span: s.Span = (0, 0)
+        """Where in the text the temporal operator being lowered is (for errors)."""
 
     def emit(
         self, op: int, x: int = 0, y: int = 0, p: int = 0, doff: int = 0, ioff: int = 0, key: object = None
@@ -82,6 +91,18 @@ class _Lowering:
         if key is not None:
             self.memo[key] = dst
         return dst
+
+    def reserve(self, samples: int, span: s.Span) -> None:
+        """Refuse, before allocating, a state beyond :data:`MAX_STATE_SAMPLES` in all."""
+        total = len(self.dstate) + samples
+        if total > MAX_STATE_SAMPLES:
+            raise SpecError(
+                f"at dt = {self.dt:g} s the monitor would keep {total} past samples, more than the "
+                f"limit of {MAX_STATE_SAMPLES} (about 16 MB)",
+                self.formula.text,
+                *span,
+                hint="use a larger dt or shorter intervals",
+            )
 
     def state(self, floats: list[float], ints: list[int]) -> tuple[int, int]:
         offsets = (len(self.dstate), len(self.istate))
@@ -138,6 +159,7 @@ class _Lowering:
     def steps(self, interval: s.Interval | None) -> tuple[int, int | None]:
         if interval is None:
             return 0, None
+        self.span = interval.span
         low = to_steps(interval.low, self.dt, self.formula.text, interval.span)
         high = to_steps(interval.high, self.dt, self.formula.text, interval.span) if interval.bounded else None
         return low, high
@@ -145,6 +167,7 @@ class _Lowering:
     def delay(self, x: int, steps: int, fill: float) -> int:
         if steps == 0:
             return x
+        self.reserve(steps, self.span)
         doff, ioff = self.state([fill] * steps, [0])
         return self.emit(DELAY, x, p=steps, doff=doff, ioff=ioff, key=("delay", x, steps, fill))
 
@@ -154,6 +177,7 @@ class _Lowering:
             return self.emit(ONCE_U if maximum else HIST_U, x, doff=doff, ioff=ioff, key=("window", x, None, maximum))
         if width == 1:
             return x
+        self.reserve(width, self.span)
         doff, ioff = self.state([0.0] * width, [0, 0, 0] + [0] * width)
         return self.emit(
             ONCE_W if maximum else HIST_W, x, p=width, doff=doff, ioff=ioff, key=("window", x, width, maximum)
@@ -198,6 +222,7 @@ class _Lowering:
             core = self.emit(SINCE_U, phi, psi, doff=doff, key=("since", phi, psi, None))
         else:
             width = high - low + 1
+            self.reserve(width, self.span)
             doff, ioff = self.state([0.0] * width, [0, 0, 0] + [0] * width)
             core = self.emit(SINCE_W, phi, psi, p=width, doff=doff, ioff=ioff, key=("since", phi, psi, width))
         if low == 0:

@@ -22,6 +22,7 @@ reply (a step already answered, with a wrong value) that a correct client must i
 
 from __future__ import annotations
 
+import gc
 import heapq
 import json
 import logging
@@ -37,6 +38,8 @@ import numpy as np
 
 from pomsrl.monitor import BatchMonitor, DerivedSignal, OnlineMonitor, parse
 from pomsrl.monitor.errors import MonitorError
+from pomsrl.monitor.program import lower
+from pomsrl.monitor.resolve import resolve
 from pomsrl.transport import protocol
 from pomsrl.transport.errors import ProtocolError, TransportError
 from pomsrl.transport.keys import ALL_SIGNALS, Keys, monitor_token
@@ -71,6 +74,9 @@ class MonitorServiceConfig:
     zenoh: ZenohSettings = field(default_factory=ZenohSettings)
     max_workers: int = 4096
     """Bound on live episode states; the least recently used is dropped beyond it."""
+    max_state_mb: float = 64.0
+    """Bound on the memory of all live and pooled monitor states together (the least recently
+    used live state is dropped beyond it); one state is bounded by MAX_STATE_SAMPLES anyway."""
     lifetime_s: float | None = None
     faults: FaultInjection = field(default_factory=FaultInjection)
 
@@ -95,6 +101,17 @@ def describe_monitor(spec: str, derived: tuple[DerivedSignal, ...] | list[Derive
             for s in sorted(derived, key=lambda s: s.name)
         ],
     }
+
+
+POOL_SIZE = 16
+"""Most finished monitor states kept for reuse (per kind: single and batched)."""
+
+
+def _state_bytes(monitor: OnlineMonitor | BatchMonitor) -> int:
+    """The memory a monitor's state arrays take (what grows with the windows over dt)."""
+    kernel, program = monitor._kernel, monitor.program
+    arrays = (kernel.dstate, kernel.istate, kernel.slots, kernel.inputs, program.dstate_init, program.istate_init)
+    return sum(array.nbytes for array in arrays)
 
 
 @dataclass
@@ -125,8 +142,13 @@ class MonitorService:
         self.derived = list(config.derived)
         self.episodes: OrderedDict[tuple[str, str], _Episode] = OrderedDict()
         self.batches: OrderedDict[tuple[str, str], _BatchEpisode] = OrderedDict()
-        self._free_batches: dict[tuple[float, int], list[BatchMonitor]] = {}
-        self._free: dict[float, list[OnlineMonitor]] = {}
+        self._free_batches: OrderedDict[tuple[float, int], list[BatchMonitor]] = OrderedDict()
+        self._free: OrderedDict[float, list[OnlineMonitor]] = OrderedDict()
+        self._resolved = resolve(self.formula, self.derived)
+        self.measured = self._resolved.measured
+        """Signals every episode start must name (known before any monitor is built)."""
+        self.state_bytes = 0
+        """Memory of the live and pooled monitor states (bounded by max_state_mb)."""
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._sender = _DelayedSender(self._put, config.faults) if config.faults.delay_max_s > 0 else None
 
@@ -164,9 +186,15 @@ class MonitorService:
     def _answer(self, keys: Keys, message: protocol.Message) -> protocol.Robustness | protocol.BatchRobustness | None:
         worker = (keys.run, keys.worker)
         if isinstance(message, protocol.EpisodeStart):
+            started = self._start(message)  # a refused start leaves the worker's episode as it was
+            try:
+                reply = self._first(started, message)
+            except BaseException:
+                self._release(started.monitor)
+                raise
             self._drop(worker)
-            started = self._start(worker, message)
-            return self._update(worker, started, message.episode, 0, message.signals, protocol.Status.RUNNING)
+            self._keep(worker, started)
+            return reply
         if isinstance(message, protocol.BatchStep):
             return self._batch(worker, message)
         if not isinstance(message, protocol.StepResult):
@@ -190,26 +218,66 @@ class MonitorService:
             return None
         return self._update(worker, state, message.episode, message.step, message.signals, message.status)
 
-    def _start(self, worker: tuple[str, str], message: protocol.EpisodeStart) -> _Episode:
-        pool = self._free.setdefault(message.dt, [])
-        monitor = pool.pop() if pool else OnlineMonitor(self.formula, message.dt, derived=self.derived)
-        names = tuple(monitor.signals)
-        missing = [name for name in names if name not in message.signal_names]
+    def _start(self, message: protocol.EpisodeStart) -> _Episode:
+        """A monitor state for ``message``, checked before anything is built or changed."""
+        missing = [name for name in self.measured if name not in message.signal_names]
         if missing:
-            pool.append(monitor)
             raise ProtocolError(
                 f"episode start lacks the signal(s) {', '.join(missing)} the spec needs "
                 f"(it has {', '.join(message.signal_names)})"
             )
+        pool = self._free.get(message.dt)
+        if pool:
+            monitor = pool.pop()
+        else:
+            monitor = OnlineMonitor(self.formula, message.dt, derived=self.derived)  # SpecError beyond the limit
+            self.state_bytes += _state_bytes(monitor)
         monitor.reset()
+        names = tuple(monitor.signals)
         index = tuple(message.signal_names.index(name) for name in names)
-        state = _Episode(message.episode, 0, monitor, index, names)
+        return _Episode(message.episode, 0, monitor, index, names)
+
+    def _first(self, state: _Episode, message: protocol.EpisodeStart) -> protocol.Robustness:
+        """ROBUSTNESS of the first sample of a new episode (not yet kept)."""
+        rho = state.monitor.update({name: message.signals[i] for name, i in zip(state.names, state.index)})
+        state.next_step = 1
+        return protocol.Robustness(message.episode, 0, rho)
+
+    def _keep(self, worker: tuple[str, str], state: _Episode) -> None:
+        """Make ``state`` the worker's episode; drop the least recently used beyond the bounds."""
         self.episodes[worker] = state
-        if len(self.episodes) > self.config.max_workers:
+        limit = self.config.max_state_mb * 2**20
+        while self._free and self.state_bytes > limit:  # pooled states go first
+            _, pool = self._free.popitem(last=False)
+            self.state_bytes -= sum(_state_bytes(m) for m in pool)
+        while len(self.episodes) > 1 and (len(self.episodes) > self.config.max_workers or self.state_bytes > limit):
             oldest = next(iter(self.episodes))
-            logger.warning("more than %d live episodes: dropping the state of %s/%s", self.config.max_workers, *oldest)
-            self._drop(oldest)
-        return state
+            logger.warning(
+                "more than %d live episodes or %.0f MB of monitor state: dropping the state of %s/%s",
+                self.config.max_workers,
+                self.config.max_state_mb,
+                *oldest,
+            )
+            self._discard(self.episodes.pop(oldest).monitor)
+
+    def _release(self, monitor: OnlineMonitor) -> None:
+        """Back to the pool (at most POOL_SIZE monitors in all; the oldest dt goes first)."""
+        self._free.setdefault(monitor.dt, []).append(monitor)
+        self._free.move_to_end(monitor.dt)
+        while sum(len(pool) for pool in self._free.values()) > POOL_SIZE:
+            dt, pool = next(iter(self._free.items()))
+            self._discard(pool.pop(0))
+            if not pool:
+                del self._free[dt]
+
+    def _discard(self, monitor: OnlineMonitor | BatchMonitor) -> None:
+        size = _state_bytes(monitor)
+        self.state_bytes -= size
+        if size > 2**20:
+            # a monitor refers to itself (its bound kernel call), so only the cycle collector
+            # frees it; without this, evicted megabytes would wait for the next collection
+            del monitor
+            gc.collect()
 
     def _update(
         self,
@@ -233,21 +301,26 @@ class MonitorService:
         """A batch: one BatchMonitor per worker, environments that ended get NaN."""
         n = message.signals.shape[0]
         if message.step == 0:
-            self._drop_batch(worker)
             names = message.metadata.get("signals")
             dt = message.metadata.get("dt")
             if (
                 not isinstance(names, list)
                 or len(names) != message.signals.shape[1]
+                or not all(isinstance(name, str) for name in names)
+                or isinstance(dt, bool)
                 or not isinstance(dt, (int, float))
             ):
                 raise ProtocolError("BATCH_STEP 0 needs metadata with one name per signal column and dt")
-            pool = self._free_batches.setdefault((float(dt), n), [])
-            monitor = pool.pop() if pool else BatchMonitor(self.formula, float(dt), n, derived=self.derived)
-            missing = [name for name in monitor.signals if name not in names]
+            missing = [name for name in self.measured if name not in names]
             if missing:
-                pool.append(monitor)
                 raise ProtocolError(f"batch start lacks the signal(s) {', '.join(missing)} the spec needs")
+            pool = self._free_batches.get((float(dt), n))
+            if pool:
+                monitor = pool.pop()
+            else:
+                self._check_batch_size(float(dt), n)
+                monitor = BatchMonitor(self.formula, float(dt), n, derived=self.derived)
+                self.state_bytes += _state_bytes(monitor)
             monitor.reset()
             state = _BatchEpisode(
                 message.episode,
@@ -257,9 +330,18 @@ class MonitorService:
                 np.zeros(n, dtype=bool),
                 len(names),
             )
+            try:
+                reply = self._batch_update(state, message)
+            except BaseException:
+                self._free_batches.setdefault((monitor.dt, n), []).append(monitor)
+                raise
+            self._drop_batch(worker)
             self.batches[worker] = state
             if len(self.batches) > self.config.max_workers:
                 self._drop_batch(next(iter(self.batches)))
+            if state.ended.all():
+                self._drop_batch(worker)
+            return reply
         else:
             found = self.batches.get(worker)
             if found is None or found.episode != message.episode:
@@ -274,25 +356,48 @@ class MonitorService:
                     f"or misshapen: expected step {state.next_step}, signals "
                     f"({state.monitor.n}, {state.width})"
                 )
+        reply = self._batch_update(state, message)
+        self.batches.move_to_end(worker)
+        if state.ended.all():
+            self._drop_batch(worker)
+        return reply
+
+    def _batch_update(self, state: _BatchEpisode, message: protocol.BatchStep) -> protocol.BatchRobustness:
         rho = state.monitor.update({name: message.signals[:, column] for name, column in state.columns.items()}).copy()
         rho[state.ended] = np.nan
         state.ended |= message.status != protocol.Status.RUNNING
         rho[message.status == protocol.Status.FAILED] = np.nan
         state.next_step = message.step + 1
-        self.batches.move_to_end(worker)
-        if state.ended.all():
-            self._drop_batch(worker)
         return protocol.BatchRobustness(message.episode, message.step, rho)
+
+    def _check_batch_size(self, dt: float, n: int) -> None:
+        """Refuse a batch whose states would exceed the memory bound, before building it."""
+        program = lower(self._resolved.formula, dt)  # SpecError beyond MAX_STATE_SAMPLES per environment
+        needed = n * (program.dstate_init.nbytes + program.istate_init.nbytes)
+        if needed > self.config.max_state_mb * 2**20:
+            raise ProtocolError(
+                f"a batch of {n} environments at dt = {dt:g} s needs {needed / 2**20:.0f} MB of monitor "
+                f"state, more than --max-state-mb {self.config.max_state_mb:g}: use fewer environments "
+                "per worker or a larger dt"
+            )
 
     def _drop_batch(self, worker: tuple[str, str]) -> None:
         state = self.batches.pop(worker, None)
-        if state is not None:
-            self._free_batches.setdefault((state.monitor.dt, state.monitor.n), []).append(state.monitor)
+        if state is None:
+            return
+        key = (state.monitor.dt, state.monitor.n)
+        self._free_batches.setdefault(key, []).append(state.monitor)
+        self._free_batches.move_to_end(key)
+        while sum(len(pool) for pool in self._free_batches.values()) > POOL_SIZE:
+            oldest, pool = next(iter(self._free_batches.items()))
+            self._discard(pool.pop(0))
+            if not pool:
+                del self._free_batches[oldest]
 
     def _drop(self, worker: tuple[str, str]) -> None:
         state = self.episodes.pop(worker, None)
         if state is not None:
-            self._free.setdefault(state.monitor.dt, []).append(state.monitor)
+            self._release(state.monitor)
 
     def _put(self, key: str, data: bytes) -> None:
         publisher = self._publishers.get(key)

@@ -243,5 +243,7 @@ def _evaluate_arrays(batch: Callable[..., None], values: Sequence, name: str) ->
             f"{name} takes numbers or numeric arrays that broadcast together; got ({shown}): {error}"
         ) from error
     out = np.empty(arrays[0].shape, dtype=float)
-    batch(*(np.ascontiguousarray(a) for a in arrays), out)
+    # fresh native copies: a strided view of a wire buffer exports the format "=d", not "d",
+    # which the C side refuses (found by tests/zenoh/test_fuzz_services.py on BATCH_STEP columns)
+    batch(*(np.array(a, dtype=np.float64, order="C") for a in arrays), out)
     return out

@@ -31,7 +31,10 @@ class Listener:
 
     def __init__(self, keys: Keys, *services: launch.ServiceProcess) -> None:
         self.keys = keys
-        self.session = open_session(ZenohSettings(connect=tuple(s.endpoint for s in services)))
+        endpoints = tuple(s.endpoint for s in services)
+        self.session = open_session(ZenohSettings(connect=endpoints, role="agent"))
+        # the access rules let only a cosim publish signals (tests/zenoh/test_auth.py)
+        self.as_cosim = open_session(ZenohSettings(connect=endpoints, role="cosim"))
         self.errors: list[protocol.Error] = []
         self.arrived = threading.Event()
         self.subscriber = self.session.declare_subscriber(keys.error, self._on_error)
@@ -44,12 +47,13 @@ class Listener:
     def provoke(self, key: str, data: bytes) -> protocol.Error:
         self.arrived.clear()
         count = len(self.errors)
-        self.session.put(key, data)
+        (self.as_cosim if key.endswith("/signals") else self.session).put(key, data)
         assert self.arrived.wait(5.0), f"no ERROR came back for {data!r} on {key}"
         return self.errors[count]
 
     def close(self) -> None:
         self.session.close()
+        self.as_cosim.close()
 
 
 def test_bad_messages_are_dropped_answered_and_the_services_keep_serving(monitor, cosim):

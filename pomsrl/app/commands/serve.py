@@ -69,6 +69,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     serve.add_argument("--max-workers", type=int, default=4096, help="bound on live episode states")
     serve.add_argument(
+        "--max-state-mb",
+        type=float,
+        default=64.0,
+        help="bound on the memory of all episode states (least recently used dropped beyond it; default: 64)",
+    )
+    serve.add_argument(
         "--inject-delay",
         type=float,
         default=0.0,
@@ -145,6 +151,7 @@ def _serve_monitor(args: argparse.Namespace) -> int:
         derived=tuple(derived),
         zenoh=settings_from_args(args, "monitor"),
         max_workers=args.max_workers,
+        max_state_mb=args.max_state_mb,
         lifetime_s=args.lifetime,
         faults=FaultInjection(args.inject_delay, args.inject_stale),
     )
