@@ -1,6 +1,7 @@
 # The two commands of the README:
 #   make run   set everything up, build the FMUs, train a short pom-sddpg run on the default
-#              scenario, then drive it over the three Zenoh processes (pomsrl demo)
+#              scenario, score the shipped trained policy against the IDM and stop baselines,
+#              then let it drive over the three Zenoh processes (pomsrl demo)
 #   make test  set everything up, build the FMUs, lint and type-check, run the test suite,
 #              then build the wheel and smoke-test it in a fresh venv outside the checkout
 # Both are idempotent: a second call only re-runs what changed.
@@ -18,7 +19,8 @@ TYPECHECK := build/typecheck
 run: setup
 	rm -rf $(OUT)
 	$(BIN)/pomsrl train --config quickstart --out $(OUT)/train
-	$(BIN)/pomsrl demo --agent $(OUT)/train --out $(OUT)/zenoh
+	$(BIN)/pomsrl evaluate pom-sddpg --baseline idm --baseline stop --out $(OUT)/evaluate
+	$(BIN)/pomsrl demo --agent pom-sddpg --out $(OUT)/zenoh
 
 test: setup lint pytest wheel-smoke
 
