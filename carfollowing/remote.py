@@ -20,6 +20,7 @@ import logging
 import random
 import threading
 import time
+import weakref
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
@@ -132,11 +133,18 @@ class RemoteBackend:
         self.session = open_session(
             ZenohSettings(config.config, config.listen, config.connect, "agent", config.credentials)
         )
+        # Closed at the latest when the interpreter exits: a Zenoh session still open then hangs
+        # the process forever (its callback threads are non-daemon Python threads, which the
+        # interpreter joins before atexit handlers run); seen when a script forgot env.close(),
+        # or left through an uncaught CosimUnavailable.
+        self._finalizer = weakref.finalize(self, _close_session, self.session)
+        _OPEN.difference_update([f for f in _OPEN if not f.alive])
+        _OPEN.add(self._finalizer)
         try:
             self._declare()
             self._wait_for_peers(config.connect_timeout_s)
         except BaseException:
-            self.session.close()
+            self.close()
             raise
 
     # -- set-up ----------------------------------------------------------------------------
@@ -369,8 +377,7 @@ class RemoteBackend:
         return dict(zip(self.signal_names, self._signals))
 
     def close(self) -> None:
-        if not self.session.is_closed():
-            self.session.close()
+        self._finalizer()
 
 
 class BatchRemote(RemoteBackend):
@@ -400,6 +407,25 @@ class BatchRemote(RemoteBackend):
         if not isinstance(reply, protocol.BatchStep):
             raise ProtocolError(f"the cosim answered a batch request with {type(reply).__name__}, expected BATCH_STEP")
         return reply
+
+
+def _close_session(session: zenoh.Session) -> None:
+    """Close ``session`` unless it is closed already (RemoteBackend's finaliser, also at exit)."""
+    if not session.is_closed():
+        session.close()
+
+
+_OPEN: set[weakref.finalize] = set()
+"""Finalisers of the sessions (still) open, closed by :func:`_close_all` as the interpreter exits."""
+
+
+def _close_all() -> None:
+    for finalizer in list(_OPEN):
+        finalizer()
+
+
+# before the interpreter joins non-daemon threads (plain atexit would run after, too late)
+threading._register_atexit(_close_all)  # type: ignore[attr-defined]
 
 
 def _single_rho(rho: float | np.ndarray, request: str) -> float:
