@@ -342,6 +342,54 @@ def _extract(name: str, path: Path, unzip_root: Path, identifier: str, version: 
     return target
 
 
+_LOG_MARKER = ctypes.c_int(0)
+"""Its address is the componentEnvironment of pomsrl's FMI 2 callbacks: how the logger tells
+pomsrl's instances from those of other code in the process."""
+_FMI2_CALLBACKS: Any = None
+
+
+def _fmi2_callbacks() -> Any:
+    """The one FMI 2 callbacks structure of the process, made and registered once, never freed.
+
+    Why once: FMI 2 loggers are variadic, so fmpy formats messages in a native proxy
+    (``fmpy.logging.addLoggerProxy``) that forwards to *one process-wide* Python function, the
+    last one registered. pomsrl used to register a new per-instance function for every
+    instance and let it be freed with the instance; fmpy's own default callbacks (and every
+    instance made since) then called freed memory, and the next FMU that logged crashed
+    Python (issue 12). Now the one function registered stays alive for the whole process and
+    routes by componentEnvironment: pomsrl's instances to Python logging
+    (``pomsrl.cosim.fmu.<instance>``), any other FMU to fmpy's ``printLogMessage`` as before.
+    """
+    global _FMI2_CALLBACKS
+    if _FMI2_CALLBACKS is None:
+        from fmpy.fmi1 import calloc, free
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+            printLogMessage,
+        )
+        from fmpy.logging import addLoggerProxy
+
+        marker = ctypes.addressof(_LOG_MARKER)
+
+        def route(env: int | None, instance: bytes | None, status: int, category: bytes, message: bytes) -> None:
+            if env == marker:
+                _fmu_log((instance or b"?").decode("utf-8", "replace"), status, category, message)
+            else:
+                printLogMessage(env, instance, status, category, message)
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(route)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        callbacks.componentEnvironment = marker
+        addLoggerProxy(ctypes.byref(callbacks))
+        _FMI2_CALLBACKS = callbacks
+    return _FMI2_CALLBACKS
+
+
 class _Fmi2Api:
     """The FMI 2.0 calls the master needs, on fmpy's ``FMU2Slave``."""
 
@@ -359,26 +407,11 @@ class _Fmi2Api:
         self.dll = self.slave.dll
 
     def instantiate(self) -> None:
-        from fmpy.fmi1 import calloc, free
-        from fmpy.fmi2 import (
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
-        )
-        from fmpy.logging import addLoggerProxy
-
         name = self.fmu.name
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(
-            lambda env, instance, status, category, message: _fmu_log(name, status, category, message)
-        )
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(ctypes.byref(callbacks))
         try:
             self.slave.instantiate(
-                callbacks=callbacks, loggingOn=logging.getLogger(f"pomsrl.cosim.fmu.{name}").isEnabledFor(logging.DEBUG)
+                callbacks=_fmi2_callbacks(),
+                loggingOn=logging.getLogger(f"pomsrl.cosim.fmu.{name}").isEnabledFor(logging.DEBUG),
             )
         except Exception as error:
             raise FMULoadError(f"instance {name!r}: fmi2Instantiate failed for {self.fmu.path}: {error}") from error
