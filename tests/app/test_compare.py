@@ -57,6 +57,17 @@ def test_a_second_call_trains_nothing(comparison) -> None:
     messages: list[str] = []
     run_comparison(cfg, out, report=messages.append)
     assert messages == ["4 runs already finished, 0 to train in " + str(out)]
+    record = json.loads((out / "compare.json").read_text())
+    assert record["commits"] == [record["commit"]] and record["executor"] == "local"
+
+
+def test_a_resumed_sweep_keeps_the_commits_it_ran_at(tmp_path: Path) -> None:
+    from pomsrl.app.experiments.compare import write_compare_record
+
+    (tmp_path / "compare.json").write_text(json.dumps({"commit": "0ld", "commits": ["0ld"]}))
+    write_compare_record(CompareConfig(algos=("ddpg",)), tmp_path)
+    record = json.loads((tmp_path / "compare.json").read_text())
+    assert record["commits"][0] == "0ld" and record["commits"][-1] == record["commit"] != "0ld"
 
 
 def test_report_has_table_tests_conclusion_and_figures(comparison) -> None:
@@ -133,6 +144,8 @@ def test_results_page_is_assembled_from_the_summaries(comparison, tmp_path: Path
     assert "pomsrl experiment compare --algos ddpg,rrs-sddpg --seeds 0,1 --episodes 2" in page
     assert "### Conclusion" in page and "RRS-SDDPG becomes stable sooner" in page
     assert "- Robustness shrinks as eps grows: **" in page
+    assert "4 runs of 2 episodes through the `local` executor" in page and "CPU-hours" in page
+    assert "--executor ray --address HEAD:6379" in page
     for figure in ("disturbance_fig7_monitoring.png", "compare_fig8_returns.png"):
         assert f"results/{figure}" in page and (tmp_path / "docs" / "results" / figure).exists()
 

@@ -126,7 +126,12 @@ def _compare(args: argparse.Namespace) -> int:
 
     algos = tuple(a.strip() for a in args.algos.split(",") if a.strip())
     config = CompareConfig(
-        algos=algos, seeds=args.seeds, episodes=args.episodes, config=str(args.config or DEFAULT_CONFIG), jobs=args.jobs
+        algos=algos,
+        seeds=args.seeds,
+        episodes=args.episodes,
+        config=str(args.config or DEFAULT_CONFIG),
+        jobs=args.jobs,
+        executor=args.executor,
     )
     if not args.aggregate_only:
         run_comparison(config, args.out, _make_executor(args, args.jobs or os.cpu_count() or 1))

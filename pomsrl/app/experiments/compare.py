@@ -50,7 +50,9 @@ class CompareConfig:
     config: str = str(DEFAULT_CONFIG)
     """Shared training config; each algorithm adds its own defaults on top."""
     jobs: int = 0
-    """Runs in parallel; 0 = the number of CPU cores."""
+    """Runs in parallel on the local executor; 0 = the number of CPU cores."""
+    executor: str = "local"
+    """Where the runs executed: "local" or "ray" (recorded in compare.json and the report)."""
 
 
 def run_dir(out: Path, algo: str, seed: int) -> Path:
@@ -155,6 +157,15 @@ def train_run(config_text: str, algo: str, seed: int, folder: str) -> dict[str, 
     return {"record": record, "files": files}
 
 
+def write_compare_record(cfg: CompareConfig, out: Path) -> None:
+    """Write ``OUT/compare.json``: the configuration and the commit now, plus every commit an earlier
+    call on this folder ran at (a resumed sweep may mix code versions; the report says so)."""
+    record_path = out / "compare.json"
+    earlier = json.loads(record_path.read_text()).get("commits", []) if record_path.exists() else []
+    commits = [*earlier, commit()] if commit() not in earlier else earlier
+    record_path.write_text(json.dumps({**asdict(cfg), "commit": commit(), "commits": commits}, indent=2))
+
+
 def run_comparison(
     cfg: CompareConfig, out: Path, executor: Executor | None = None, report: Callable[[str], None] = print
 ) -> None:
@@ -169,7 +180,7 @@ def run_comparison(
         raise ExperimentError(f"--episodes must be at least 2, got {cfg.episodes}")
     out.mkdir(parents=True, exist_ok=True)
 
-    (out / "compare.json").write_text(json.dumps({**asdict(cfg), "commit": commit()}, indent=2))
+    write_compare_record(cfg, out)
     config_text = prepare_config(cfg, out).read_text()
     pending = [(a, s) for a in cfg.algos for s in cfg.seeds if not (run_dir(out, a, s) / DONE).exists()]
     total = len(cfg.algos) * len(cfg.seeds)
