@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pomsrl.cosim import watch
 from pomsrl.cosim.errors import FMUStepError, ScenarioError
 from pomsrl.cosim.expressions import VariableRef, compile_tuple
 from pomsrl.cosim.fmu import STATUS_NAMES, WARNING, FMUInstance, HotCalls, default_unzip_root
@@ -102,8 +103,14 @@ class CoSimulation:
         self.signals: tuple[float, ...] = ()
         self.terminated_by: str | None = None
         self.progress: ctypes.Array[ctypes.c_int64] | None = None
-        """Optional shared int array: element 0 is set to the declaration index of the instance
-        before its FMI calls, so a supervisor can name the FMU if one kills the process."""
+        """Optional shared int array (:mod:`pomsrl.cosim.watch`): element 0 is set to the slot of the
+        instance (``slot_base`` + its declaration index) before its FMI calls and to -1 after
+        them, element 2 to the step reached and element 3 counts steps, so a supervisor can name
+        the FMU that killed the process or stopped returning."""
+        self.slot_base = 0
+        watched = watch.attach(self)  # set when a supervisor watches this process (pomsrl simulate/train)
+        if watched is not None:
+            self.progress, self.slot_base = watched
 
     # -- set-up --------------------------------------------------------------------------
 
@@ -225,9 +232,10 @@ class CoSimulation:
         self.time = 0.0  # errors during initialisation report t = 0, not the last episode's end
         self.step_index = 0
         progress = self.progress
+        base = self.slot_base
         for index, (name, instance) in enumerate(self.instances.items()):
             if progress is not None:
-                progress[0] = index
+                progress[0] = base + index
             instance.start(start_values[name], 0.0, stop_time)
         values = self._values
         for index in range(len(self.action_names)):
@@ -242,7 +250,7 @@ class CoSimulation:
             previous = snapshot
         for plan in self._plans:
             if progress is not None:
-                progress[0] = plan.index
+                progress[0] = base + plan.index
             calls = plan.calls
             if plan.feed is not None:
                 plan.inputs[0 : plan.n_inputs] = plan.feed(values)
@@ -250,6 +258,9 @@ class CoSimulation:
             self.instances[plan.name].finish_initialization(0.0)
             if calls.has_outputs:
                 self._check(plan.name, "get outputs after initialisation", calls.get_function(*calls.get_args))
+        if progress is not None:
+            progress[0], progress[2] = -1, 0
+            progress[3] += 1
         self.terminated_by = None
         self.signals = self._evaluate_signals()
         return self.signals
@@ -258,7 +269,7 @@ class CoSimulation:
         """Set one instance's inputs from the buffer and read its outputs back (initialisation mode)."""
         calls = plan.calls
         if self.progress is not None:
-            self.progress[0] = plan.index
+            self.progress[0] = self.slot_base + plan.index
         if plan.feed is not None:
             plan.inputs[0 : plan.n_inputs] = plan.feed(self._values)
             self._check(plan.name, f"set inputs at {when}", calls.set_function(*calls.set_args))
@@ -283,12 +294,13 @@ class CoSimulation:
         t = self.step_index * self.dt
         communication_point = ctypes.c_double(t)
         progress = self.progress
+        base = self.slot_base
         # Jacobi: every instance's inputs from the values at t_k, before any instance steps
         fed = [None if plan.feed is None else plan.feed(values) for plan in self._plans] if self._jacobi else None
         for position, plan in enumerate(self._plans):
             calls = plan.calls
             if progress is not None:
-                progress[0] = plan.index
+                progress[0] = base + plan.index
             if plan.feed is not None:
                 plan.inputs[0 : plan.n_inputs] = plan.feed(values) if fed is None else fed[position]
                 if calls.set_function(*calls.set_args) > WARNING:
@@ -300,6 +312,9 @@ class CoSimulation:
             if calls.has_outputs and calls.get_function(*calls.get_args) > WARNING:
                 self._fail(plan.name, "fmiGetReal of the outputs", t)
         self.step_index += 1
+        if progress is not None:  # outside any FMU call: a supervisor's watchdog ignores the time from here
+            progress[0], progress[2] = -1, self.step_index
+            progress[3] += 1
         self.time = self.step_index * self.dt
         self.signals = self._evaluate_signals()
         for name, value in zip(self._termination, self._termination_function(values)):
@@ -339,6 +354,8 @@ class CoSimulation:
             self._fail(instance, what, self.time, status)
 
     def _fail(self, instance: str, what: str, time: float, status: int | None = None) -> None:
+        if self.progress is not None:  # the call returned: a watchdog must not count the time from here
+            self.progress[0] = -1
         hint = ""
         if self.step_index == 0 and "doStep" in what:
             hint = (

@@ -7,6 +7,7 @@ per step; a run that ends early (collision, failed FMU) keeps exactly the rows i
 from __future__ import annotations
 
 import csv
+import json
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -16,10 +17,20 @@ import numpy as np
 class Recorder:
     """Rows of ``time, actions..., signals...``; column names fixed at construction."""
 
-    def __init__(self, action_names: Sequence[str], signal_names: Sequence[str], capacity: int) -> None:
+    def __init__(
+        self, action_names: Sequence[str], signal_names: Sequence[str], capacity: int, spill: Path | None = None
+    ) -> None:
         self.columns = ("time", *action_names, *signal_names)
         self._n_actions = len(action_names)
-        self._rows = np.full((capacity, len(self.columns)), np.nan)
+        self.spill = spill
+        if spill is None:
+            self._rows = np.full((capacity, len(self.columns)), np.nan)
+        else:  # rows land in the page cache as they are written: they outlive a crash of this process
+            spill.with_suffix(".json").write_text(json.dumps(self.columns))
+            mapped = np.lib.format.open_memmap(spill, mode="w+", dtype=float, shape=(capacity, len(self.columns)))
+            mapped[:] = np.nan
+            # a plain array over the same pages: indexing a np.memmap builds a memmap object per row (~8 us)
+            self._rows = mapped.view(np.ndarray)
         self._count = 0
 
     def __len__(self) -> int:
@@ -52,6 +63,36 @@ class Recorder:
             writer.writerows(self._rows[: self._count].tolist())
         np.savez(npz_path, **self.as_dict())  # type: ignore[arg-type]  # numpy's stub matches **arrays against allow_pickle: bool
         return csv_path, npz_path
+
+    def discard_spill(self) -> None:
+        """Remove the spill file once the trajectory is saved the normal way."""
+        if self.spill is not None:
+            rows = self._rows
+            self._rows = np.array(rows)  # off the mapping before the file goes
+            del rows
+            self.spill.unlink(missing_ok=True)
+            self.spill.with_suffix(".json").unlink(missing_ok=True)
+            self.spill = None
+
+
+def recover(spill: Path, out_dir: Path) -> int:
+    """Write ``trajectory.csv``/``.npz`` from the spill file of a process that died; returns the rows.
+
+    The rows recorded are those whose time is set (a row is written whole before the next step).
+    """
+    if not spill.exists():
+        return 0
+    columns = json.loads(spill.with_suffix(".json").read_text())
+    rows = np.load(spill, mmap_mode="r")
+    count = int(np.argmax(np.isnan(rows[:, 0]))) if np.isnan(rows[:, 0]).any() else len(rows)
+    recorder = Recorder((), columns[1:], 0)  # the same column names; never appended to
+    recorder._rows = np.array(rows[:count])
+    recorder._count = count
+    recorder.save(out_dir)
+    del rows
+    spill.unlink(missing_ok=True)
+    spill.with_suffix(".json").unlink(missing_ok=True)
+    return count
 
 
 def load_trajectory(path: Path) -> dict[str, np.ndarray]:

@@ -72,6 +72,9 @@ def run_episode(
     return None
 
 
+SPILL = ".trajectory.npy"
+"""The memory-mapped recording of a running simulation (see :func:`simulate`)."""
+
 Plot = Callable[[Mapping[str, np.ndarray], Path, str], Path]
 """Draws a recorded trajectory (columns by name) into a file and returns its path."""
 
@@ -84,20 +87,25 @@ def simulate(
     seed: int,
     out_dir: Path,
     plot: Plot | None = None,
+    spill: bool = False,
 ) -> SimulationResult:
     """Run one episode (until stop time, a termination condition, or an FMU failure).
 
     :param plot: draws the trajectory; default :func:`~pomsrl.cosim.plots.plot_signals` into
         ``signals.png``.
+    :param spill: record into ``out_dir/SPILL`` (memory-mapped) as the episode goes, so that a
+        supervisor can write the trajectory out if an FMU kills or hangs this process
+        (:func:`~pomsrl.cosim.recording.recover`); removed at a normal end.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     with CoSimulation(scenario) as sim:
         start_values = sim.start_values(seed)
         _write_config(out_dir / "config.toml", scenario, controller_name, seed, start_values)
-        recorder = Recorder(sim.action_names, sim.signal_names, scenario.steps + 1)
+        recorder = Recorder(sim.action_names, sim.signal_names, scenario.steps + 1, out_dir / SPILL if spill else None)
         error = run_episode(sim, controller, seed, recorder)
         terminated_by = sim.terminated_by
     recorder.save(out_dir)
+    recorder.discard_spill()
     columns = recorder.as_dict()
     title = f"{scenario.name}, seed {seed}, {controller_name}"
     if plot is None:

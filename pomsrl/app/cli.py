@@ -10,8 +10,10 @@ message on stderr and exit status 1.
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import importlib
 import logging
+import os
 import sys
 from collections.abc import Sequence
 
@@ -43,6 +45,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pomsrl`` console script; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # a supervised command re-runs itself with them
+    from pomsrl.cosim import watch
+
+    if os.environ.get(watch.ENV) and not faulthandler.is_enabled() and sys.__stderr__ is not None:
+        faulthandler.enable(sys.__stderr__)  # a supervised child: an FMU crash leaves its Python stack
     level = {0: logging.WARNING, 1: logging.INFO}.get(args.verbose, logging.DEBUG)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     try:

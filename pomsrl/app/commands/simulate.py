@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -31,10 +32,45 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     simulate.add_argument("--seed", type=int, default=0, help="episode seed (randomised start values)")
     simulate.add_argument("--out", type=Path, default=None, help="run folder (default: runs/simulate-<time>)")
+    add_step_timeout(simulate)
     simulate.set_defaults(handler=_simulate)
 
 
+def add_step_timeout(parser: argparse.ArgumentParser) -> None:
+    """The watchdog's ``--step-timeout`` (pomsrl.app.supervise)."""
+    from pomsrl.app.supervise import DEFAULT_STEP_TIMEOUT_S
+
+    parser.add_argument(
+        "--step-timeout",
+        type=float,
+        default=DEFAULT_STEP_TIMEOUT_S,
+        metavar="S",
+        help="stop with an error naming the FMU when one FMI call takes longer than S seconds of wall "
+        f"clock; a crashing FMU is reported too (a supervising process; default: {DEFAULT_STEP_TIMEOUT_S:g}; "
+        "0 = no supervisor)",
+    )
+
+
+def _supervised(args: argparse.Namespace, out_dir: Path) -> int:
+    """Run this command in a watched child (pomsrl.app.supervise); keep the trajectory if it dies."""
+    import json
+
+    from pomsrl.app import supervise
+    from pomsrl.cosim.recording import recover
+    from pomsrl.cosim.simulate import SPILL
+
+    def keep_trajectory(error: str) -> None:
+        rows = recover(out_dir / SPILL, out_dir)
+        (out_dir / "summary.json").write_text(
+            json.dumps({"out_dir": str(out_dir), "steps": max(rows - 1, 0), "error": error}, indent=2)
+        )
+        print(f"kept the trajectory so far ({rows} rows) in {out_dir}/trajectory.csv", file=sys.stderr)
+
+    return supervise.run("simulate", [*args.argv, "--out", str(out_dir)], args.step_timeout, keep_trajectory)
+
+
 def _simulate(args: argparse.Namespace) -> int:
+    from pomsrl.app import supervise
     from pomsrl.carfollowing.controllers import make_controller
     from pomsrl.carfollowing.defaults import scenario_file
     from pomsrl.carfollowing.plots import CAR_FOLLOWING_SIGNALS, plot_car_following
@@ -48,6 +84,8 @@ def _simulate(args: argparse.Namespace) -> int:
     name = args.controller if args.controller != AUTO else "idm" if car_following else "constant"
     controller = make_controller(name, tuple(scenario.signals), scenario.actions)
     out_dir = args.out or Path("runs") / f"simulate-{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    if args.step_timeout > 0 and not supervise.is_child():
+        return _supervised(args, out_dir)
     result = simulate(
         scenario,
         controller,
@@ -55,6 +93,7 @@ def _simulate(args: argparse.Namespace) -> int:
         seed=args.seed,
         out_dir=out_dir,
         plot=plot_car_following if car_following else None,
+        spill=supervise.is_child(),
     )
     ending = (
         f"terminated by {result.terminated_by}"

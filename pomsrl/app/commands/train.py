@@ -7,6 +7,7 @@ import json
 import time
 from pathlib import Path
 
+from pomsrl.app.commands.simulate import add_step_timeout
 from pomsrl.carfollowing.controllers import BASELINES
 
 
@@ -27,6 +28,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="continue the run in RUN_DIR from its last checkpoint (with its own config)",
     )
     train.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    add_step_timeout(train)
     train.set_defaults(handler=_train)
 
     evaluate = subparsers.add_parser(
@@ -78,12 +80,16 @@ def _train(args: argparse.Namespace) -> int:
             raise AgentConfigError(
                 f"--resume continues a run with the config it was started with; drop {', '.join(given)}"
             )
+        if _supervised(args, []):
+            return args.exit_status
         result = resume(args.resume)
     else:
         cfg = load_config(config_file(args.config or "car_following"), args.algo, args.seed)
         if args.no_progress:
             cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, progress=False))
         out = args.out or Path("runs") / f"{cfg.algo}-{time.strftime('%Y%m%d-%H%M%S')}"
+        if _supervised(args, ["--out", str(out)]):
+            return args.exit_status
         result = train(cfg, out)
     print(
         f"{result.run_dir}: {result.episodes} episodes, {result.steps} steps, {result.updates} updates, "
@@ -92,6 +98,17 @@ def _train(args: argparse.Namespace) -> int:
     print(f"best policy (validation at step {result.validation.get('step')}), on the held-out test seeds:")
     print("  " + format_summary(result.evaluation))
     return 0
+
+
+def _supervised(args: argparse.Namespace, extra: list[str]) -> bool:
+    """Run this command in a watched child (pomsrl.app.supervise) unless this is the child;
+    True when it ran there (its status is in ``args.exit_status``)."""
+    from pomsrl.app import supervise
+
+    if args.step_timeout <= 0 or supervise.is_child():
+        return False
+    args.exit_status = supervise.run("train", [*args.argv, *extra], args.step_timeout, lambda error: None)
+    return True
 
 
 def format_summary(summary: dict) -> str:
