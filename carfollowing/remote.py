@@ -43,6 +43,9 @@ logger = logging.getLogger(__name__)
 SETTLE_S = 0.2
 """A monitor seen for less than this is given the rest of it to learn our subscriptions."""
 
+SUPERVISOR_WAIT_S = 3.0
+"""How long a new client waits, once the cosim is seen, for the token of its supervisor."""
+
 CRASH_REPORT_WAIT_S = 2.0
 """How long a client waits, once the cosim's token is gone, for its supervisor's crash report."""
 
@@ -125,6 +128,8 @@ class RemoteBackend:
         self._rho: float | np.ndarray | None = None  # an array answers a batch request
         self._error: protocol.Error | None = None
         self._cosim_alive = False
+        self._supervisor_seen = False  # a cosim started by `pomsrl cosim serve` has a supervisor
+        self._supervisor_lost = False
         self._monitors: dict[str, float] = {}
         self._monitors_checked_at = 0.0  # when the monitors' descriptions were last checked
         self._episode = random.SystemRandom().randrange(1, 2**31)
@@ -158,6 +163,7 @@ class RemoteBackend:
             session.declare_subscriber(keys.robustness, self._on_robustness),
             session.declare_subscriber(keys.error, self._on_error),
             session.liveliness().declare_subscriber(keys.cosim_token, self._on_cosim_token, history=True),
+            session.liveliness().declare_subscriber(keys.supervisor_token, self._on_supervisor_token, history=True),
             session.liveliness().declare_subscriber(MONITOR_TOKENS, self._on_monitor_token, history=True),
             session.liveliness().declare_token(keys.agent_token),
         ]
@@ -168,6 +174,12 @@ class RemoteBackend:
     def _wait_for_peers(self, timeout: float) -> None:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and not (self._cosim_alive and self._monitors):
+            time.sleep(0.01)
+        # pomsrl's cosim has a supervisor that reports crashes and freezes; its link to this process
+        # forms through gossip, shortly after the cosim's: wait a little for it (a cosim without one,
+        # e.g. a third party's, just costs this wait once)
+        supervisor_deadline = min(deadline, time.monotonic() + SUPERVISOR_WAIT_S)
+        while self._cosim_alive and not self._supervisor_seen and time.monotonic() < supervisor_deadline:
             time.sleep(0.01)
         where = (
             f"run {self.keys.run} worker {self.keys.worker} (connect endpoints {list(self.config.connect) or 'none'})"
@@ -238,16 +250,42 @@ class RemoteBackend:
 
     def _on_error(self, sample: zenoh.Sample) -> None:
         with self._lock:
-            message = self._match(sample.payload.to_bytes(), "error")
+            data = sample.payload.to_bytes()
+            message = self._supervisor_report(data) or self._match(data, "error")
             if isinstance(message, protocol.Error):
                 self._error = message
                 self._done.set()
+
+    def _supervisor_report(self, data: bytes) -> protocol.Error | None:
+        """A report that the cosim is gone, for the current episode whatever its step: the
+        supervisor knows the last step its child took, not the one this process waits for."""
+        try:
+            message = protocol.decode(data)
+        except ProtocolError:
+            return None
+        if (
+            isinstance(message, protocol.Error)
+            and message.source is protocol.Source.COSIM
+            and message.text.startswith(protocol.SUPERVISOR_REPORTS)
+            and message.episode == self._expect[0]
+        ):
+            return message
+        return None
 
     def _on_cosim_token(self, sample: zenoh.Sample) -> None:
         import zenoh
 
         with self._lock:
             self._cosim_alive = sample.kind == zenoh.SampleKind.PUT
+            self._done.set()
+
+    def _on_supervisor_token(self, sample: zenoh.Sample) -> None:
+        import zenoh
+
+        with self._lock:
+            alive = sample.kind == zenoh.SampleKind.PUT
+            self._supervisor_lost = self._supervisor_seen and not alive
+            self._supervisor_seen = self._supervisor_seen or alive
             self._done.set()
 
     def _on_monitor_token(self, sample: zenoh.Sample) -> None:
@@ -289,9 +327,14 @@ class RemoteBackend:
                 if error is not None:
                     if error.source is protocol.Source.MONITOR:
                         raise MonitorUnavailable(f"{where}: {error.text}")
-                    if error.text.startswith(protocol.CRASH_REPORT_PREFIX):  # the cosim supervisor's report
+                    if error.text.startswith(protocol.SUPERVISOR_REPORTS):  # the cosim supervisor's report
                         raise CosimUnavailable(f"{where}: {error.text}")
                     raise RemoteRefused(f"{where}: {error.text}")
+                if self._supervisor_lost:
+                    raise CosimUnavailable(
+                        f"{where}: the supervisor of the cosim process is gone or frozen (its liveliness token "
+                        "disappeared), so an FMU crash could no longer be reported; restart `pomsrl cosim serve`"
+                    )
                 if reply is not None and (
                     rho is not None or isinstance(reply, protocol.StepResult) and reply.status is protocol.Status.FAILED
                 ):
@@ -316,7 +359,7 @@ class RemoteBackend:
         while time.monotonic() < deadline:
             with self._lock:
                 error = self._error
-            if error is not None and error.text.startswith(protocol.CRASH_REPORT_PREFIX):
+            if error is not None and error.text.startswith(protocol.SUPERVISOR_REPORTS):
                 return error.text
             self._done.wait(0.02)
         return "the cosim process is gone (its liveliness token disappeared: crashed or stopped) before it answered"

@@ -15,16 +15,21 @@ import faulthandler
 import json
 import logging
 import math
+import multiprocessing.process
 import os
+import signal
 import sys
+import time
 from collections.abc import Callable
 from contextlib import ExitStack, suppress
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pomsrl.cosim import watch
 from pomsrl.cosim.errors import CosimError, FMUStepError, ScenarioError
 from pomsrl.cosim.master import CoSimulation
 from pomsrl.cosim.scenario import load_scenario
@@ -53,6 +58,8 @@ class CosimServiceConfig:
     """Stop after this many seconds (tests, demos); None = until SIGTERM/SIGINT."""
     envs: int = 1
     """Environments of this worker: BATCH_* messages step all of them at once; RESET/ACTION use the first."""
+    step_timeout_s: float = 10.0
+    """Longest wall-clock time one FMI call may take before the supervisor kills the child and reports it."""
 
 
 class CosimService:
@@ -219,15 +226,22 @@ CRASH_REPORT_S = 0.5
 def supervise(config: CosimServiceConfig, log_level: int = logging.WARNING) -> int:
     """Run :func:`serve` in a spawned child process and report how it ended; returns an exit code.
 
-    An FMU is native code: if it crashes (a segfault) it takes its process with it, and the
-    Python code in that process can say nothing. The child therefore marks, in shared memory,
-    the instance whose FMI calls it is about to make and the (episode, step) it serves; when the
-    child dies from a signal, this parent opens its own Zenoh session and publishes an ERROR for
-    that (episode, step) naming the instance, so the agent's error says which FMU crashed.
-    SIGTERM and SIGINT are forwarded to the child, which shuts down as usual.
+    An FMU is native code: if it crashes (a segfault) it takes its process with it, and if it
+    hangs no Python code can interrupt it. The child therefore marks, in shared memory, the
+    instance whose FMI calls it is making and the (episode, step) it serves
+    (:mod:`pomsrl.cosim.watch`), and this parent watches it every :data:`WATCH_S`:
+
+    - the child died from a signal: an ERROR for that (episode, step) names the instance;
+    - an FMI call has not returned after ``step_timeout_s``: the child is killed, and the ERROR
+      names the instance and the limit;
+    - the child is stopped (SIGSTOP, a debugger): reported at once, and the child is killed;
+    - SIGTERM/SIGINT, or the lifetime: passed to the child, which gets :data:`STOP_GRACE_S` to
+      stop (an FMU that hangs cannot keep it: it is killed then) — so the service always ends.
+
+    The parent also holds a liveliness token (``.../alive/cosim/supervisor``): an agent sees a
+    frozen or killed supervisor within the lease, as it sees a frozen child.
     """
     import multiprocessing
-    import signal
 
     from pomsrl.transport.session import build_config
 
@@ -237,29 +251,109 @@ def supervise(config: CosimServiceConfig, log_level: int = logging.WARNING) -> i
     if config.envs < 1:
         raise CosimError(f"--envs must be >= 1, got {config.envs}")
     context = multiprocessing.get_context("spawn")  # fork would copy Zenoh's threads (DESIGN.md)
-    progress = context.RawArray(ctypes.c_int64, 3)  # instance index, episode, step
+    progress = context.RawArray(ctypes.c_int64, watch.HEADER)  # slot (instance), episode, step, heartbeat
     progress[0] = -1
+    keys = Keys(config.run, config.worker)
     # The supervisor's own session is opened first and stays up, so the peers learn its locator
     # (gossip) while all is well and a crash report reaches them at once.
     with open_session(_supervisor_settings(replace(config.zenoh, role="cosim"))) as session:
+        token = session.liveliness().declare_token(keys.supervisor_token)  # noqa: F841 (lives with the session)
         child = context.Process(target=_serve_child, args=(config, progress, log_level), name="pomsrl-cosim")
         child.start()
+        stop_at: list[float] = []
 
         def forward(number: int, _frame: FrameType | None) -> None:
+            stop_at.append(time.monotonic())
             if child.is_alive() and child.pid is not None:
                 os.kill(child.pid, number)
 
         previous = {number: signal.signal(number, forward) for number in (signal.SIGTERM, signal.SIGINT)}
         try:
-            child.join()
+            trouble = _wait_child(child, progress, config, stop_at)
         finally:
             for number, handler in previous.items():
                 signal.signal(number, handler)
         code = child.exitcode if child.exitcode is not None else 1
-        if code < 0 and -code not in (signal.SIGTERM, signal.SIGINT):
+        if trouble is not None:
+            _report(session, config, progress, trouble)
+            return 1
+        if code < 0 and -code not in (signal.SIGTERM, signal.SIGINT) and not stop_at:
             _report_crash(session, config, progress, signal.Signals(-code).name)
             return 128 - code
-    return code
+    return 0 if stop_at and code in (-signal.SIGKILL, -signal.SIGTERM) else code
+
+
+WATCH_S = 0.05
+"""How often the supervisor looks at its child."""
+STOP_GRACE_S = 2.0
+"""How long the child gets to stop after SIGTERM/SIGINT or the lifetime before it is killed."""
+LIFETIME_SLACK_S = 5.0
+"""The child counts its lifetime from when it is up (FMUs loaded); the supervisor allows this much more."""
+
+
+def _wait_child(
+    child: multiprocessing.process.BaseProcess,
+    progress: ctypes.Array[ctypes.c_int64],
+    config: CosimServiceConfig,
+    stop_at: list[float],
+) -> str | None:
+    """Wait for the child to end; kill it when it hangs in an FMU or is stopped (returns why)."""
+    started = time.monotonic()
+    last, since = (progress[0], progress[3]), started
+    while child.exitcode is None:
+        child.join(WATCH_S)
+        now = time.monotonic()
+        if config.lifetime_s is not None and not stop_at and now - started > config.lifetime_s + LIFETIME_SLACK_S:
+            stop_at.append(now)  # the child stops itself at its lifetime; this is the backstop
+        if stop_at and now - stop_at[0] > STOP_GRACE_S and child.exitcode is None:
+            logger.warning("the cosim child did not stop within %.0f s: killing it", STOP_GRACE_S)
+            child.kill()
+            child.join()
+            return None
+        if child.pid is not None and _stopped(child.pid):
+            child.kill()
+            child.join()
+            return f"{protocol.FROZEN_REPORT_PREFIX} (stopped by a signal, e.g. SIGSTOP), so it was killed"
+        state = (progress[0], progress[3])
+        if state != last or state[0] < 0:
+            last, since = state, now
+        elif now - since > config.step_timeout_s:
+            child.kill()
+            child.join()
+            return (
+                f"{protocol.CRASH_REPORT_PREFIX}: it was killed because {_instance(config, state[0])} did not "
+                f"return from an FMI call within --step-timeout {config.step_timeout_s:g} s (the FMU hangs)"
+            )
+    return None
+
+
+def _stopped(pid: int) -> bool:
+    """Whether the process is stopped (state T or t in /proc; Linux), i.e. frozen."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[-1].split()[0] in ("T", "t")
+
+
+def _instance(config: CosimServiceConfig, index: int) -> str:
+    names = list(load_scenario(config.scenario).instances.items())
+    if 0 <= index < len(names):
+        name, instance = names[index]
+        return f"instance {name!r} ({instance.fmu.name})"
+    return "an FMU"
+
+
+def _report(
+    session: zenoh.Session, config: CosimServiceConfig, progress: ctypes.Array[ctypes.c_int64], text: str
+) -> None:
+    """Publish an ERROR that tells the agent of the worker why the cosim is gone."""
+    episode, step = int(progress[1]), int(progress[2])
+    text = f"{text}, during episode {episode} step {step}; restart the cosim to continue"
+    logger.error("%s", text)
+    keys = Keys(config.run, config.worker)
+    session.put(keys.error, protocol.encode(protocol.Error(episode, step, protocol.Source.COSIM, text)))
+    time.sleep(CRASH_REPORT_S)  # let it be delivered before the session closes
 
 
 def _supervisor_settings(settings: ZenohSettings) -> ZenohSettings:
@@ -271,7 +365,6 @@ def _supervisor_settings(settings: ZenohSettings) -> ZenohSettings:
 
 def _serve_child(config: CosimServiceConfig, progress: ctypes.Array[ctypes.c_int64], log_level: int) -> None:
     """The child of :func:`supervise`: the real service, dying with its parent."""
-    import signal
 
     logging.basicConfig(level=log_level, format="%(levelname)s %(name)s: %(message)s")
     with suppress(OSError, AttributeError):  # Linux: SIGTERM when the supervisor dies, so no orphan keeps serving
@@ -288,7 +381,6 @@ def _report_crash(
     session: zenoh.Session, config: CosimServiceConfig, progress: ctypes.Array[ctypes.c_int64], signal_name: str
 ) -> None:
     """Publish the ERROR that names the instance the dead child was stepping."""
-    import time
 
     scenario = load_scenario(config.scenario)
     names = list(scenario.instances)

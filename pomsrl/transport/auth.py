@@ -61,7 +61,11 @@ ROLE_WRITES: dict[str, tuple[str, ...]] = {
 """Keys each role may put (a router forwards for the others and is not restricted)."""
 
 _WRITABLE = ("pomsrl/*/*/action", "pomsrl/*/*/signals", "pomsrl/*/*/robustness", "pomsrl/*/*/error")
-_TOKENS = {"agent": "pomsrl/*/*/alive/agent", "cosim": "pomsrl/*/*/alive/cosim", "monitor": "pomsrl/_service/monitor/*"}
+_TOKENS = {
+    "agent": "pomsrl/*/*/alive/agent",
+    "cosim": "pomsrl/*/*/alive/cosim/**",
+    "monitor": "pomsrl/_service/monitor/*",
+}
 _QUERYABLE = "pomsrl/_service/monitor/*/info"
 
 

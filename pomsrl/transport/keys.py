@@ -48,6 +48,8 @@ class Keys:
         """any -> the sender: ERROR, a message that was dropped and why."""
         self.cosim_token = f"{base}/alive/cosim"
         """Liveliness token of the cosim process serving this worker."""
+        self.supervisor_token = f"{base}/alive/cosim/supervisor"
+        """Liveliness token of the supervisor of that cosim process (it reports the child's crashes)."""
         self.agent_token = f"{base}/alive/agent"
         """Liveliness token of the agent (client) of this worker."""
 

@@ -66,6 +66,10 @@ class Kind(enum.IntEnum):
 
 CRASH_REPORT_PREFIX = "the cosim process died"
 """How an ERROR from the cosim supervisor starts: the cosim process was killed, e.g. by an FMU crash."""
+FROZEN_REPORT_PREFIX = "the cosim process froze"
+"""How the supervisor's ERROR starts when its child was stopped (it is killed then)."""
+SUPERVISOR_REPORTS = (CRASH_REPORT_PREFIX, FROZEN_REPORT_PREFIX)
+"""Every ERROR that starts with one of these means: the cosim of the worker is gone."""
 
 
 class Source(enum.IntEnum):

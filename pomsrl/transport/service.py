@@ -16,6 +16,7 @@ Zenoh's own transmission queues are bounded; with BLOCK congestion control a pub
 from __future__ import annotations
 
 import logging
+import os
 import signal
 import threading
 import time
@@ -32,6 +33,10 @@ logger = logging.getLogger(__name__)
 
 POLL_S = 0.1
 """How often the loop checks for a stop request while idle."""
+STUCK_S = 1.0
+"""How long a stopping service waits for the message being handled."""
+STUCK_EXIT = 3
+"""Exit status of a service that stopped while a handler was stuck."""
 
 
 class ServiceLoop:
@@ -86,9 +91,19 @@ class ServiceLoop:
             self._stop.set()
             for number, handler in previous.items():
                 signal.signal(number, handler)
-            with self._lock:  # let a message being handled finish
+            # let a message being handled finish, but not forever: a handler stuck in native code
+            # (an FMU that never returns) must not keep the service from stopping
+            if not self._lock.acquire(timeout=STUCK_S):
+                logger.error(
+                    "a message handler has been busy for over %.0f s (stuck in native code?): exiting without it",
+                    STUCK_S,
+                )
+                os._exit(STUCK_EXIT)
+            try:
                 for subscriber in self._subscribers:
                     subscriber.undeclare()
+            finally:
+                self._lock.release()
             self.session.close()
 
 

@@ -201,7 +201,9 @@ def test_crashed_cosim_is_reported_and_the_monitor_keeps_serving_other_runs(moni
         env.reset(seed=5)
         env.step(ACTION)
         os.kill(doomed.process.pid, signal.SIGSEGV)  # what a segfaulting FMU does to its process
-        with pytest.raises(CosimUnavailable, match=f"run {run} worker 0: the cosim process is gone"):
+        # the supervisor itself is killed here: its token or the child's goes first
+        gone = f"run {run} worker 0: the (cosim process|supervisor of the cosim process) is gone"
+        with pytest.raises(CosimUnavailable, match=gone):
             for _ in range(100):
                 env.step(ACTION)
         assert doomed.process.wait(5) == -signal.SIGSEGV

@@ -33,6 +33,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     serve.add_argument("--run", default="default", help="run name: the key prefix pomsrl/<run>/ (default: default)")
     serve.add_argument("--worker", default="0", help="worker name within the run (default: 0)")
+    serve.add_argument(
+        "--step-timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="kill the FMU process and report the instance when one FMI call takes longer than S seconds (default: 10)",
+    )
     _add_lifetime(serve)
     serve.set_defaults(handler=_serve_cosim)
 
@@ -111,7 +118,13 @@ def _serve_cosim(args: argparse.Namespace) -> int:
     scenario = scenario_file(args.scenario)
     ensure_built(instance.fmu for instance in load_scenario(scenario).instances.values())
     config = CosimServiceConfig(
-        str(scenario), args.run, args.worker, settings_from_args(args, "cosim"), args.lifetime, args.envs
+        str(scenario),
+        args.run,
+        args.worker,
+        settings_from_args(args, "cosim"),
+        args.lifetime,
+        args.envs,
+        args.step_timeout,
     )
     return supervise(config, logging.getLogger().level)
 
