@@ -33,7 +33,7 @@ import weakref
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from pomsrl.cosim import watch
 from pomsrl.cosim.errors import FMUStepError, ScenarioError
@@ -317,14 +317,21 @@ class CoSimulation:
             progress[3] += 1
         self.time = self.step_index * self.dt
         self.signals = self._evaluate_signals()
-        for name, value in zip(self._termination, self._termination_function(values)):
+        try:
+            ends = self._termination_function(values)
+        except (ArithmeticError, ValueError) as error:
+            self._expression_failed(self.scenario.termination, "termination condition", error)
+        for name, value in zip(self._termination, ends):
             if value <= 0.0:
                 self.terminated_by = name
                 break
         return self.signals
 
     def _evaluate_signals(self) -> tuple[float, ...]:
-        signals = self._signal_function(self._values)
+        try:
+            signals = self._signal_function(self._values)
+        except (ArithmeticError, ValueError) as error:  # 1/0, overflow, a math domain error
+            self._expression_failed(self.scenario.signals, "signal", error)
         # one check per step (inf - inf is nan), then per value: not just a sum that overflowed
         if not math.isfinite(sum(signals)) and not all(math.isfinite(value) for value in signals):
             self._non_finite(signals)
@@ -368,6 +375,24 @@ class CoSimulation:
             f"at t={time:g} s{hint}; the episode ends here (run with -v to see the FMU's log)",
             instance=instance,
             time=time,
+        )
+
+    def _expression_failed(self, expressions: Mapping[str, Any], kind: str, error: Exception) -> NoReturn:
+        """Name the scenario expression that raised (each one evaluated alone, on the error path only)."""
+        for name, expression in expressions.items():
+            try:
+                compile_tuple([expression.source(self._slots)], kind)(self._values)
+            except (ArithmeticError, ValueError) as failure:
+                values = ", ".join(f"{ref}={self._values[self._slots[ref]]!r}" for ref in expression.references)
+                raise NonFiniteSignal(
+                    f"{kind} {name!r} = {expression.text} cannot be evaluated at t={self.time:g} s: "
+                    f"{type(failure).__name__}: {failure} (with {values or 'no variables'}); "
+                    "fix the expression in the scenario (e.g. guard a division)",
+                    instance=expression.references[0].instance if expression.references else "?",
+                    time=self.time,
+                ) from None
+        raise NonFiniteSignal(
+            f"a {kind} cannot be evaluated at t={self.time:g} s: {error}", instance="?", time=self.time
         )
 
     def _non_finite(self, signals: Sequence[float]) -> None:

@@ -220,6 +220,7 @@ def scenario_from_dict(
     _check_keys(simulation, {"dt", "stop_time", "order"}, f"{where} [simulation]")
     dt = _positive(simulation, "dt", f"{where} [simulation]", default=0.1)
     stop_time = _positive(simulation, "stop_time", f"{where} [simulation]", default=30.0)
+    _check_steps(dt, stop_time, f"{where} [simulation]")
     order = simulation.get("order", "gauss-seidel")
     if order not in ORDERS:
         raise ScenarioError(
@@ -268,9 +269,33 @@ def _table(raw: Mapping[str, Any], key: str, where: str, *, required: bool = Fal
 
 def _positive(table: Mapping[str, Any], key: str, where: str, *, default: float) -> float:
     value = table.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-        raise ScenarioError(f"{where}: {key} must be a positive number of seconds, got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (value > 0 and math.isfinite(value)):
+        raise ScenarioError(f"{where}: {key} must be a positive, finite number of seconds, got {value!r}")
     return float(value)
+
+
+MAX_STEPS = 10**8
+"""Most communication steps of one episode (10^8 steps at ~20 us: over half an hour)."""
+
+
+def _check_steps(dt: float, stop_time: float, where: str) -> None:
+    """An episode is a whole number (>= 1, <= MAX_STEPS) of steps dt: nothing is cut or never run."""
+    ratio = stop_time / dt
+    if not math.isfinite(ratio) or ratio > MAX_STEPS:
+        raise ScenarioError(
+            f"{where}: stop_time {stop_time:g} s / dt {dt:g} s = {ratio:g} steps, more than {MAX_STEPS:g}; "
+            "use a larger dt or a shorter stop_time"
+        )
+    steps = round(ratio)
+    if steps < 1:
+        raise ScenarioError(
+            f"{where}: stop_time {stop_time:g} s is shorter than one step dt = {dt:g} s: the episode would have no step"
+        )
+    if abs(steps * dt - stop_time) > 1e-9 * max(1.0, stop_time):
+        raise ScenarioError(
+            f"{where}: stop_time {stop_time:g} s is not a multiple of dt = {dt:g} s (the last "
+            f"{stop_time - int(ratio) * dt:g} s would be cut); use e.g. stop_time = {steps * dt:g}"
+        )
 
 
 def _instances(table: Mapping[str, Any], base_dir: Path, where: str) -> dict[str, Instance]:

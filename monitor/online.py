@@ -29,12 +29,17 @@ from pomsrl.monitor.program import Program, lower
 from pomsrl.monitor.resolve import Derived, Resolved, resolve
 
 
-def _is_number(value: object) -> bool:
+def _number_problem(value: object) -> str | None:
+    """Why ``value`` cannot be a sample value (a phrase), or None if it can."""
+    if isinstance(value, (str, bytes)):
+        return f"must be a number, got {value!r}"
     try:
         float(value)  # type: ignore[arg-type]
+    except OverflowError:
+        return "is beyond the range of doubles (about 1.8e308)"
     except (TypeError, ValueError):
-        return False
-    return True
+        return f"must be a number, got {value!r}"
+    return None
 
 
 def _pointer(array: np.ndarray, kind: type) -> ctypes._Pointer:
@@ -181,22 +186,29 @@ class OnlineMonitor(_MonitorBase):
         Without opaque derived functions this method is replaced per instance by the C
         kernel's update, which behaves identically (same results, same errors).
         """
+        if not isinstance(sample, Mapping):
+            return self._refuse(sample)
         values: dict[str, float | np.ndarray] = dict(sample)
         try:
             for name, function, get, single in self._plan:
                 values[name] = function(get(values)) if single else function(*get(values))
-        except KeyError:
+        except (KeyError, TypeError, ValueError, OverflowError):
             return self._refuse(sample)
         return self._step_kernel(values)
 
     def _refuse(self, sample: Mapping[str, object]) -> NoReturn:
         """Raise the SignalError that explains why the kernel refused ``sample``."""
+        if not isinstance(sample, Mapping):
+            raise SignalError(
+                f"a sample is a mapping of signal name to value (e.g. a dict), got {type(sample).__name__}: "
+                f"{sample!r:.80}"
+            )
         if any(name not in sample for name in self.program.inputs):
             raise self._missing(sample)
         for name in self.program.inputs:
-            value = sample[name]
-            if isinstance(value, (str, bytes)) or not _is_number(value):
-                raise SignalError(f"signal {name!r} must be a number, got {value!r}")
+            problem = _number_problem(sample[name])
+            if problem is not None:
+                raise SignalError(f"signal {name!r} {problem}")
         raise self._kernel.error(np.array([self.step]), self.program.inputs, batched=False)
 
     def subformulas(self) -> dict[str, float]:
@@ -224,11 +236,24 @@ class BatchMonitor(_MonitorBase):
         self._identity = self._order == list(range(self._kernel.inputs.shape[1]))
 
     def reset(self, indices: Sequence[int] | np.ndarray | None = None) -> None:
-        """Reset all monitors, or only those at ``indices``."""
-        chosen = slice(None) if indices is None else np.asarray(indices, dtype=np.int64)
+        """Reset all monitors, or only those at ``indices`` (integers in [0, n))."""
+        chosen = slice(None) if indices is None else self._indices(indices)
         self._kernel.reset(chosen)
         self._steps[chosen] = 0
         self.robustness[chosen] = np.nan
+
+    def _indices(self, indices: Sequence[int] | np.ndarray) -> np.ndarray:
+        array = np.asarray(indices)
+        if array.dtype == bool and array.shape == (self.n,):
+            return np.flatnonzero(array)
+        if array.ndim > 1 or (array.size and not np.issubdtype(array.dtype, np.integer)):
+            raise SignalError(f"reset takes indices of monitors (integers in [0, {self.n})), got {indices!r}")
+        outside = array[(array < 0) | (array >= self.n)]
+        if outside.size:
+            raise SignalError(
+                f"reset: monitor index {int(outside[0])} does not exist; this batch has {self.n} (0..{self.n - 1})"
+            )
+        return array.astype(np.int64)
 
     @property
     def verdict(self) -> np.ndarray:
@@ -237,6 +262,8 @@ class BatchMonitor(_MonitorBase):
 
     def update(self, samples: Mapping[str, np.ndarray]) -> np.ndarray:
         """Take one sample per monitor (name -> array of shape ``(n,)``); return robustness."""
+        if not isinstance(samples, Mapping):
+            raise SignalError(f"samples are a mapping of signal name to array, got {type(samples).__name__}")
         try:
             values: dict[str, np.ndarray | float] = {name: samples[name] for name in self.signals}
         except KeyError:
@@ -247,7 +274,7 @@ class BatchMonitor(_MonitorBase):
         for name, column in self._columns.items():
             try:
                 inputs[:, column] = values[name]
-            except (ValueError, TypeError) as error:
+            except (ValueError, TypeError, OverflowError) as error:
                 raise SignalError(
                     f"signal {name!r} must be a number or an array of shape ({self.n},): {error}"
                 ) from None

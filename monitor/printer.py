@@ -24,7 +24,13 @@ def _interval(interval: s.Interval | None) -> str:
 
 
 def to_text(node: s.Node) -> str:
-    """The canonical text of ``node`` (recursion is safe: the parser bounds the depth)."""
+    """The canonical text of ``node`` (recursion is safe: the parser bounds the depth).
+
+    Prefix operators (not, once, historically, prev) bind tighter than every binary one, so
+    they are printed without parentheses of their own: the text nests exactly as deep as the
+    formula, and every formula the parser accepts prints to a text it accepts again (with
+    parentheses around each, 25 stacked prefixes printed 50 levels, beyond the parser's bound).
+    """
     if isinstance(node, s.Number):
         return _number(node.value)
     if isinstance(node, s.Signal):
@@ -38,18 +44,25 @@ def to_text(node: s.Node) -> str:
     if isinstance(node, s.Compare):
         return f"({to_text(node.left)} {node.op} {to_text(node.right)})"
     if isinstance(node, s.Not):
-        return f"(not {to_text(node.operand)})"
+        return f"not {_operand(node.operand)}"
     if isinstance(node, (s.And, s.Or, s.Implies)):
         return f"({to_text(node.left)} {_FORMULA_BINARY[type(node)]} {to_text(node.right)})"
     if isinstance(node, s.Once):
-        return f"(once{_interval(node.interval)} {to_text(node.operand)})"
+        return f"once{_interval(node.interval)} {_operand(node.operand)}"
     if isinstance(node, s.Historically):
-        return f"(historically{_interval(node.interval)} {to_text(node.operand)})"
+        return f"historically{_interval(node.interval)} {_operand(node.operand)}"
     if isinstance(node, s.Since):
         return f"({to_text(node.left)} since{_interval(node.interval)} {to_text(node.right)})"
     if isinstance(node, s.Prev):
-        return f"(prev {to_text(node.operand)})"
+        return f"prev {_operand(node.operand)}"
     raise TypeError(f"not a pSTL node: {node!r}")
+
+
+def _operand(node: s.Node) -> str:
+    """A prefix operator's operand: an atom without its parentheses (a prefix takes a whole
+    comparison), so the text nests no deeper than the formula."""
+    text = to_text(node)
+    return text[1:-1] if isinstance(node, s.Compare) else text
 
 
 def tree(node: s.Node, indent: str = "") -> str:

@@ -10,6 +10,7 @@ message on stderr and exit status 1.
 from __future__ import annotations
 
 import argparse
+import errno
 import faulthandler
 import importlib
 import logging
@@ -60,6 +61,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"pomsrl {args.command}: interrupted", file=sys.stderr)
         return 130
+    except OSError as error:  # a read-only or full output folder, a missing file: say which and why
+        if error.filename is None:
+            raise
+        print(f"pomsrl {args.command}: error: {describe_os_error(error)}", file=sys.stderr)
+        return 1
+
+
+def describe_os_error(error: OSError) -> str:
+    """What the system refused, on which file, and what to do (no traceback for a user's folder)."""
+    path = error.filename
+    reason = error.strerror or str(error)
+    hint = {
+        errno.EACCES: "the folder is not writable by you: choose another --out or fix its permissions",
+        errno.EROFS: "the file system is read-only: choose another --out",
+        errno.EPERM: "the folder is not writable by you: choose another --out or fix its permissions",
+        errno.ENOSPC: "the disk is full: free space or choose another --out",
+        errno.ENOENT: "check the path",
+    }.get(error.errno or 0, "check the path and its permissions")
+    return f"cannot use {path}: {reason}; {hint} (what was written before is kept)"
 
 
 if __name__ == "__main__":

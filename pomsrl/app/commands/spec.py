@@ -152,10 +152,13 @@ def _eval(args: argparse.Namespace) -> int:
     import numpy as np
 
     from pomsrl import monitor
-    from pomsrl.monitor.traces import infer_dt, load_trace, time_column
+    from pomsrl.monitor.formula import check_dt
+    from pomsrl.monitor.traces import check_time_column, infer_dt, load_trace, time_column
 
     trace = load_trace(args.trace)
-    dt = args.dt if args.dt is not None else infer_dt(trace)
+    dt = check_dt(args.dt) if args.dt is not None else infer_dt(trace)
+    if args.dt is not None and time_column(trace) is not None:
+        check_time_column(time_column(trace), dt)  # a time column that disagrees with --dt is refused
     derived = _derived_signals(args)
     known = [*trace, *(d.name for d in derived)]
     formula = monitor.parse(args.formula, signals=known, dt=dt)
