@@ -49,7 +49,8 @@ def test_eval_reports_uneven_time_and_unknown_signal(tmp_path, capsys):
     trace = tmp_path / "bad.csv"
     trace.write_text("time,x\n0,1\n0.1,2\n0.3,3\n")
     assert main(["spec", "eval", "x > 0", str(trace)]) == 1
-    assert "time column is not sampled every dt = 0.1 s: line 4 is 0.2 s after the one before" in capsys.readouterr().err
+    uneven = "time column is not sampled every dt = 0.1 s: line 4 is 0.2 s after the one before"
+    assert uneven in capsys.readouterr().err
     # --dt does not hide a time column that disagrees with it (issue 12)
     assert main(["spec", "eval", "x > 0", str(trace), "--dt", "0.1"]) == 1
     assert "time column is not sampled every dt = 0.1 s" in capsys.readouterr().err

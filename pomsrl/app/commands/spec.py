@@ -157,8 +157,9 @@ def _eval(args: argparse.Namespace) -> int:
 
     trace = load_trace(args.trace)
     dt = check_dt(args.dt) if args.dt is not None else infer_dt(trace)
-    if args.dt is not None and time_column(trace) is not None:
-        check_time_column(time_column(trace), dt)  # a time column that disagrees with --dt is refused
+    stamps = time_column(trace)
+    if args.dt is not None and stamps is not None:
+        check_time_column(stamps, dt)  # a time column that disagrees with --dt is refused
     derived = _derived_signals(args)
     known = [*trace, *(d.name for d in derived)]
     formula = monitor.parse(args.formula, signals=known, dt=dt)
