@@ -260,7 +260,7 @@ def test_a_checkpoint_that_would_run_code_is_refused_and_nothing_runs(tmp_path):
     torch.save({"format": 2, "payload": Exploit()}, tmp_path / "run" / "checkpoint.pt")
     with pytest.raises(
         CheckpointError,
-        match=r"was refused: it asks to build objects other than tensors and plain data \(it names posix.system\)"
+        match=r"was refused: it asks to build objects other than tensors and plain data \(it names posix.system\)",
     ):
         resume(tmp_path / "run")
     assert not marker.exists()
