@@ -47,6 +47,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)  # a supervised command re-runs itself with them
+    # simulate/train supervise themselves only as the process's own command line: a caller of
+    # main(argv) in Python (tests, notebooks) has registrations a fresh interpreter would lack
+    args.entry_point = argv is None
     from pomsrl.cosim import watch
 
     if os.environ.get(watch.ENV) and not faulthandler.is_enabled() and sys.__stderr__ is not None:

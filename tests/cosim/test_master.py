@@ -126,7 +126,7 @@ def test_simulate_command_reports_a_bad_scenario(tmp_path: Path, capsys: pytest.
     bad = tmp_path / "bad.toml"
     bad.write_text("[simulation]\ndt = -1\n[instances.a]\nfmu = 'x.fmu'\n")
     assert main(["simulate", str(bad)]) == 1
-    assert "dt must be a positive number of seconds, got -1" in capsys.readouterr().err
+    assert "dt must be a positive, finite number of seconds, got -1" in capsys.readouterr().err
 
 
 def test_closing_a_never_started_simulation_logs_no_fmu_error(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:

@@ -84,7 +84,7 @@ def _simulate(args: argparse.Namespace) -> int:
     name = args.controller if args.controller != AUTO else "idm" if car_following else "constant"
     controller = make_controller(name, tuple(scenario.signals), scenario.actions)
     out_dir = args.out or Path("runs") / f"simulate-{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    if args.step_timeout > 0 and not supervise.is_child():
+    if args.step_timeout > 0 and args.entry_point and not supervise.is_child():
         return _supervised(args, out_dir)
     result = simulate(
         scenario,

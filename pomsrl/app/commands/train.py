@@ -105,7 +105,7 @@ def _supervised(args: argparse.Namespace, extra: list[str]) -> bool:
     True when it ran there (its status is in ``args.exit_status``)."""
     from pomsrl.app import supervise
 
-    if args.step_timeout <= 0 or supervise.is_child():
+    if args.step_timeout <= 0 or not args.entry_point or supervise.is_child():
         return False
     args.exit_status = supervise.run("train", [*args.argv, *extra], args.step_timeout, lambda error: None)
     return True
