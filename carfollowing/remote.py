@@ -127,6 +127,7 @@ class RemoteBackend:
         self._reply: _Reply | None = None
         self._rho: float | np.ndarray | None = None  # an array answers a batch request
         self._error: protocol.Error | None = None
+        self._gone: protocol.Error | None = None  # a report that the cosim is gone outlives the request it came in
         self._cosim_alive = False
         self._supervisor_seen = False  # a cosim started by `pomsrl cosim serve` has a supervisor
         self._supervisor_lost = False
@@ -251,7 +252,9 @@ class RemoteBackend:
     def _on_error(self, sample: zenoh.Sample) -> None:
         with self._lock:
             data = sample.payload.to_bytes()
-            message = self._supervisor_report(data) or self._match(data, "error")
+            report = self._supervisor_report(data)
+            message = report or self._match(data, "error")
+            self._gone = report or self._gone
             if isinstance(message, protocol.Error):
                 self._error = message
                 self._done.set()
@@ -311,7 +314,7 @@ class RemoteBackend:
     def _exchange(self, request: protocol.Message) -> tuple[_Reply, float | np.ndarray]:
         with self._lock:
             self._expect = (request.episode, request.step)
-            self._reply, self._rho, self._error = None, None, None
+            self._reply, self._rho, self._error = None, None, self._gone
             self._done.clear()
         self._actions.put(protocol.encode(request))
         deadline = time.monotonic() + self.config.reply_timeout_s

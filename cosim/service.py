@@ -37,8 +37,9 @@ from pomsrl.errors import PomsrlError
 from pomsrl.transport import protocol
 from pomsrl.transport.errors import ProtocolError
 from pomsrl.transport.keys import Keys
+from pomsrl.transport.launch import free_port
 from pomsrl.transport.service import ServiceLoop, error_reply
-from pomsrl.transport.session import ZenohSettings, open_session
+from pomsrl.transport.session import LOOPBACK_ANY_PORT, ZenohSettings, open_session
 
 if TYPE_CHECKING:
     import zenoh
@@ -109,6 +110,22 @@ class CosimService:
             self._refuse(key, payload, f"internal error {type(error).__name__}: {error} (a bug: please report it)")
             return
         self._signals.put(protocol.encode(reply))
+
+    def check_supervisor(self, pid: int | None) -> None:
+        """Stop, telling the agent, when the supervising parent is stopped (frozen): it could no
+        longer report a crash, and its token's lease would take longer to tell the agent."""
+        if pid is None or not _stopped(pid):
+            return
+        episode, step = self.episode or 0, self.sim.step_index
+        text = (
+            f"{protocol.SUPERVISOR_FROZEN_PREFIX}: the supervisor (pid {pid}) of cosim {self.keys.run}/"
+            f"{self.keys.worker} is stopped, so an FMU crash could no longer be reported; this cosim stops "
+            "too; restart `pomsrl cosim serve`"
+        )
+        logger.error("%s", text)
+        self._errors.put(protocol.encode(protocol.Error(episode, step, protocol.Source.COSIM, text)))
+        time.sleep(CRASH_REPORT_S)
+        self.loop.stop()
 
     def _refuse(self, key: str, payload: bytes, reason: str) -> None:
         text = f"cosim {self.keys.run}/{self.keys.worker}: dropped a message on {key}: {reason}"
@@ -256,9 +273,11 @@ def supervise(config: CosimServiceConfig, log_level: int = logging.WARNING) -> i
     keys = Keys(config.run, config.worker)
     # The supervisor's own session is opened first and stays up, so the peers learn its locator
     # (gossip) while all is well and a crash report reaches them at once.
-    with open_session(_supervisor_settings(replace(config.zenoh, role="cosim"))) as session:
+    supervisor, child_settings = _supervisor_settings(replace(config.zenoh, role="cosim"))
+    with open_session(supervisor) as session:
         token = session.liveliness().declare_token(keys.supervisor_token)  # noqa: F841 (lives with the session)
-        child = context.Process(target=_serve_child, args=(config, progress, log_level), name="pomsrl-cosim")
+        child_config = replace(config, zenoh=child_settings)
+        child = context.Process(target=_serve_child, args=(child_config, progress, log_level), name="pomsrl-cosim")
         child.start()
         stop_at: list[float] = []
 
@@ -356,19 +375,26 @@ def _report(
     time.sleep(CRASH_REPORT_S)  # let it be delivered before the session closes
 
 
-def _supervisor_settings(settings: ZenohSettings) -> ZenohSettings:
-    """The child's settings with the listen ports left to the system (the child holds the given ones)
-    and the child's endpoints added to those the supervisor connects to."""
-    listen = tuple(endpoint.rsplit(":", 1)[0] + ":0" for endpoint in settings.listen)
-    return replace(settings, listen=listen, connect=settings.connect + settings.listen)
+def _supervisor_settings(settings: ZenohSettings) -> tuple[ZenohSettings, ZenohSettings]:
+    """The supervisor's settings and its child's.
+
+    The supervisor listens on a free port of the child's listen host and connects to the same
+    peers; the child connects to it. So the link between the two is up as soon as the child
+    is, and the child's peers (the agent) learn the supervisor from the child by gossip. (The
+    other way round -- the supervisor connecting to a child that is not listening yet -- left
+    the agent without the supervisor's link in about one start in five.)
+    """
+    host = settings.listen[0].rsplit(":", 1)[0] if settings.listen else LOOPBACK_ANY_PORT.rsplit(":", 1)[0]
+    own = f"{host}:{free_port(host.split('/', 1)[1].strip('[]'))}"
+    return replace(settings, listen=(own,)), replace(settings, connect=(*settings.connect, own))
 
 
 def _serve_child(config: CosimServiceConfig, progress: ctypes.Array[ctypes.c_int64], log_level: int) -> None:
     """The child of :func:`supervise`: the real service, dying with its parent."""
 
     logging.basicConfig(level=log_level, format="%(levelname)s %(name)s: %(message)s")
-    with suppress(OSError, AttributeError):  # Linux: SIGTERM when the supervisor dies, so no orphan keeps serving
-        ctypes.CDLL(None).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
+    with suppress(OSError, AttributeError):  # Linux: SIGKILL when the supervisor dies, so no orphan keeps serving
+        ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG: even while an FMU hangs
     ready = lambda: print(f"cosim ready: run {config.run} worker {config.worker}", flush=True)
     try:
         serve(config, ready=ready, progress=progress)
@@ -427,4 +453,5 @@ def serve(
         loop.subscribe(keys.action)
         token = loop.session.liveliness().declare_token(keys.cosim_token)  # noqa: F841 (lives with the session)
         logger.info("cosim serves %s for run %s worker %s", scenario.name, keys.run, keys.worker)
-        loop.run(lifetime_s=config.lifetime_s, ready=ready)
+        supervisor = os.getppid() if progress is not None else None
+        loop.run(lifetime_s=config.lifetime_s, ready=ready, tick=lambda: service.check_supervisor(supervisor))

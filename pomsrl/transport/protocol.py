@@ -68,7 +68,9 @@ CRASH_REPORT_PREFIX = "the cosim process died"
 """How an ERROR from the cosim supervisor starts: the cosim process was killed, e.g. by an FMU crash."""
 FROZEN_REPORT_PREFIX = "the cosim process froze"
 """How the supervisor's ERROR starts when its child was stopped (it is killed then)."""
-SUPERVISOR_REPORTS = (CRASH_REPORT_PREFIX, FROZEN_REPORT_PREFIX)
+SUPERVISOR_FROZEN_PREFIX = "the cosim supervisor froze"
+"""How the cosim child's ERROR starts when it found its supervisor stopped (it stops then)."""
+SUPERVISOR_REPORTS = (CRASH_REPORT_PREFIX, FROZEN_REPORT_PREFIX, SUPERVISOR_FROZEN_PREFIX)
 """Every ERROR that starts with one of these means: the cosim of the worker is gone."""
 
 

@@ -73,8 +73,17 @@ class ServiceLoop:
         """Ask the loop to finish (safe from signal handlers and other threads)."""
         self._stop.set()
 
-    def run(self, *, lifetime_s: float | None = None, ready: Callable[[], None] | None = None) -> None:
-        """Serve until stopped, SIGTERM/SIGINT arrives, or ``lifetime_s`` passes; then close the session."""
+    def run(
+        self,
+        *,
+        lifetime_s: float | None = None,
+        ready: Callable[[], None] | None = None,
+        tick: Callable[[], None] | None = None,
+    ) -> None:
+        """Serve until stopped, SIGTERM/SIGINT arrives, or ``lifetime_s`` passes; then close the session.
+
+        :param tick: called every POLL_S from the main thread (a service's own checks).
+        """
         previous = {}
         if threading.current_thread() is threading.main_thread():
             for number in (signal.SIGTERM, signal.SIGINT):
@@ -84,6 +93,8 @@ class ServiceLoop:
             if ready is not None:
                 ready()
             while not self._stop.wait(POLL_S):
+                if tick is not None:
+                    tick()
                 if deadline is not None and time.monotonic() > deadline:
                     logger.info("lifetime of %.1f s reached: stopping", lifetime_s)
                     break

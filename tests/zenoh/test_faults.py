@@ -47,8 +47,12 @@ class Listener:
     def provoke(self, key: str, data: bytes) -> protocol.Error:
         self.arrived.clear()
         count = len(self.errors)
-        (self.as_cosim if key.endswith("/signals") else self.session).put(key, data)
-        assert self.arrived.wait(5.0), f"no ERROR came back for {data!r} on {key}"
+        deadline = time.monotonic() + 10.0
+        while True:  # again until answered: under load a link may still be forming
+            (self.as_cosim if key.endswith("/signals") else self.session).put(key, data)
+            if self.arrived.wait(0.5) or time.monotonic() > deadline:
+                break
+        assert self.arrived.is_set(), f"no ERROR came back for {data!r} on {key}"
         return self.errors[count]
 
     def close(self) -> None:
