@@ -9,6 +9,7 @@ CPU each. The driver runs in the head's namespace. Skipped with the reason when 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import random
@@ -39,13 +40,39 @@ checkpoint_every = 300
 """
 
 
+def _stop_processes_in(namespaces: tuple[str, ...]) -> None:
+    """Stop every process of the test's cluster: those in its namespaces. (``ray stop`` would stop
+    every Ray node of this machine, a user's own sweep included.)"""
+    for number in (signal.SIGTERM, signal.SIGKILL):
+        for pid in _pids_in(namespaces):
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, number)
+        time.sleep(3 if number == signal.SIGTERM else 0)
+
+
+def _pids_in(namespaces: tuple[str, ...]) -> list[int]:
+    """The processes of the network namespaces: this test's cluster and nothing else of the machine."""
+    pids = []
+    for namespace in namespaces:
+        listed = subprocess.run(["ip", "netns", "pids", namespace], capture_output=True, text=True, timeout=10)
+        pids += [int(pid) for pid in listed.stdout.split()]
+    return pids
+
+
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
 def _ip(*arguments: str) -> None:
     subprocess.run(["ip", *arguments], check=True, capture_output=True, text=True, timeout=10)
 
 
 @pytest.fixture(scope="module")
-def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, str]]:
-    """A head node and a worker node in two namespaces; yields (head namespace, head address)."""
+def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, str, tuple[str, str]]]:
+    """A head node and a worker node in two namespaces; yields (head namespace, head address, both namespaces)."""
     tag = f"{os.getpid() % 10000}{random.randrange(100)}"
     head, worker = f"rayH{tag}", f"rayW{tag}"
     subnet = f"10.{random.randrange(100, 250)}.{random.randrange(1, 250)}"
@@ -86,9 +113,9 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, str
                 timeout=120,
             )
             assert started.returncode == 0, started.stderr[-2000:]
-        yield head, f"{subnet}.1:6379"
+        yield head, f"{subnet}.1:6379", (head, worker)
     finally:
-        subprocess.run([RAY, "stop", "--force"], capture_output=True, timeout=120)
+        _stop_processes_in((head, worker))
         for namespace in (head, worker):
             subprocess.run(["ip", "netns", "del", namespace], capture_output=True, timeout=10)
 
@@ -141,7 +168,7 @@ def reference(tmp_path_factory: pytest.TempPathFactory, config: Path) -> Path:
 
 
 def test_a_sweep_on_ray_equals_the_local_executor(cluster, config, reference, tmp_path) -> None:
-    namespace, address = cluster
+    namespace, address, _ = cluster
     done = _compare(tmp_path, config, "--episodes", "4", "--executor", "ray", "--address", address, namespace=namespace)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "2/2 done, 0 running, 0 queued, 0 failed" in done.stdout
@@ -152,7 +179,7 @@ def test_a_sweep_on_ray_equals_the_local_executor(cluster, config, reference, tm
 def test_a_killed_worker_is_rescheduled_and_the_run_finishes_with_the_same_numbers(
     cluster, config, reference, tmp_path
 ) -> None:
-    namespace, address = cluster
+    namespace, address, namespaces = cluster
     driver = _compare(
         tmp_path,
         config,
@@ -172,7 +199,7 @@ def test_a_killed_worker_is_rescheduled_and_the_run_finishes_with_the_same_numbe
             assert driver.poll() is None, driver.stdout.read() if driver.stdout else ""
             assert time.monotonic() < deadline, "no checkpoint within 300 s"
             time.sleep(0.2)
-        workers = subprocess.run(["pgrep", "-f", "ray::_timed_value"], capture_output=True, text=True).stdout.split()
+        workers = [pid for pid in _pids_in(namespaces) if b"ray::_timed_value" in _cmdline(pid)]
         assert workers, "no Ray worker is running a task"
         for pid in workers:
             os.kill(int(pid), signal.SIGKILL)
