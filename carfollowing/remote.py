@@ -415,6 +415,13 @@ class RemoteBackend:
         return self._episode
 
     @property
+    def supervisor_linked(self) -> bool:
+        """True while this process sees the cosim's supervisor, i.e. a crash or freeze of the cosim
+        would be reported here by name (without it, only as "the cosim process is gone")."""
+        with self._lock:
+            return self._supervisor_seen and not self._supervisor_lost
+
+    @property
     def waits_for_monitor(self) -> bool:
         """True when a lost monitor should end the episode instead of raising."""
         return self.config.monitor_wait_s > 0

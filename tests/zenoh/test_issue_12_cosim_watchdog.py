@@ -135,6 +135,10 @@ def test_a_frozen_child_or_supervisor_is_noticed_within_the_lease_and_margin(mon
     try:
         env.reset(seed=2)
         env.step(np.zeros(2, dtype=np.float32))
+        deadline = time.monotonic() + 20  # this measures detection, not how fast the link forms under load
+        while not env.backend.supervisor_linked and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert env.backend.supervisor_linked, "no link to the cosim's supervisor"
         os.kill(pid, signal.SIGSTOP)
         stopped = time.monotonic()
         with pytest.raises(CosimUnavailable) as caught:
