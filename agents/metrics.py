@@ -17,6 +17,9 @@ from pathlib import Path
 from typing import Any
 
 KINDS = ("train", "eval", "test")
+TIMING_NAME = "timing.json"
+"""Written when a run finishes: its training wall time over every process that trained it, kept
+apart from the metrics, which are deterministic per seed."""
 
 
 class MetricsLog:
@@ -67,3 +70,15 @@ class MetricsLog:
 
     def close(self) -> None:
         self.tensorboard.close()
+
+
+def write_timing(run_dir: Path, train_s: float, steps: int) -> None:
+    """Record how long the run took to train (a sweep's cost per run reads it)."""
+    (run_dir / TIMING_NAME).write_text(json.dumps({"train_s": train_s, "steps": steps}))
+
+
+def training_seconds(run_dir: Path) -> float | None:
+    """The run's recorded training wall time; None for a run that has not finished (or was
+    trained before runs recorded it)."""
+    path = run_dir / TIMING_NAME
+    return float(json.loads(path.read_text())["train_s"]) if path.exists() else None

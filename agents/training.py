@@ -45,7 +45,7 @@ from pomsrl.agents.errors import AgentConfigError, CheckpointError, TrainingDive
 from pomsrl.agents.evaluation import evaluate_policy, summarise
 from pomsrl.agents.gym_setup import ActionScaler, boxes, make_env, make_vector_env
 from pomsrl.agents.history import RollingHistory, resolve_history
-from pomsrl.agents.metrics import MetricsLog
+from pomsrl.agents.metrics import MetricsLog, write_timing
 from pomsrl.agents.noise import NOISES
 from pomsrl.agents.replay import make_buffer
 from pomsrl.agents.seeding import (
@@ -76,6 +76,7 @@ class TrainResult:
     validation: dict[str, float]
     evaluation: dict[str, float]
     wall_s: float
+    """Training wall time, summed over the process that started the run and those that resumed it."""
 
 
 @dataclass
@@ -162,6 +163,8 @@ class Trainer:
         self.shield_interventions = 0
         self.best_score = -math.inf
         self.best_evaluation: dict[str, float] = {}
+        self.train_s = 0.0  # wall time of the processes that trained this run before this one
+        self._process_started = time.monotonic()
         self.losses = {"critic": 0.0, "actor": 0.0, "critic_n": 0, "actor_n": 0}
         self._eval_envs: list[Any] = []
 
@@ -393,6 +396,7 @@ class Trainer:
                     "episodes_done": self.episodes_done,
                     "shield_interventions": self.shield_interventions,
                     "best_score": self.best_score,
+                    "train_s": self.elapsed_s(),
                 },
                 "best_evaluation": self.best_evaluation,
             },
@@ -414,6 +418,8 @@ class Trainer:
         self.episodes_done = int(counters["episodes_done"])
         self.shield_interventions = int(counters["shield_interventions"])
         self.best_score = float(counters["best_score"])
+        self.train_s = float(counters.get("train_s", 0.0))  # absent in checkpoints before 0.2.0's timing
+        self._process_started = time.monotonic()
         self.best_evaluation = payload["best_evaluation"]
         self.losses = dict(payload["losses"])
         self.running = [RunningEpisode.from_state(state) for state in payload["running"]]
@@ -460,7 +466,6 @@ class Trainer:
         """Train until train.total_steps, then choose the best policy and evaluate it on the test seeds."""
         from tqdm import tqdm
 
-        started = time.monotonic()
         train = self.cfg.train
         bar = tqdm(
             total=train.total_steps,
@@ -493,6 +498,8 @@ class Trainer:
         self.checkpoint()
         test = self._test(metrics)
         metrics.flush()
+        # apart from the metrics, which are deterministic per seed; a sweep reads its cost per run here
+        write_timing(self.run_dir, self.elapsed_s(), self.step)
         return TrainResult(
             self.run_dir,
             self.episodes_done,
@@ -501,8 +508,13 @@ class Trainer:
             self.shield_interventions,
             self.best_evaluation,
             test,
-            time.monotonic() - started,
+            self.elapsed_s(),
         )
+
+    def elapsed_s(self) -> float:
+        """Wall time spent training this run so far, summed over every process that resumed it
+        (a sweep's cost per run must not forget the part before a kill)."""
+        return self.train_s + time.monotonic() - self._process_started
 
     def _test(self, metrics: MetricsLog) -> dict[str, float]:
         """The best policy on the held-out test seeds (the run's reported result)."""

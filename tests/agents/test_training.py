@@ -18,7 +18,7 @@ from agent_helpers import same_rows, tiny
 from pomsrl.agents.checkpoint import load_checkpoint
 from pomsrl.agents.config import config_to_dict
 from pomsrl.agents.errors import CheckpointError, MissingRobustnessError, TrainingDivergedError
-from pomsrl.agents.metrics import MetricsLog
+from pomsrl.agents.metrics import MetricsLog, training_seconds
 from pomsrl.agents.seeding import eval_episode_seed, train_episode_seed
 from pomsrl.agents.training import Trainer, resume, train
 
@@ -139,9 +139,11 @@ def test_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path):
         assert child.wait(10) == -signal.SIGKILL
     finally:
         child.kill()
-    at_kill = load_checkpoint(killed)["counters"]["step"]
-    assert 400 <= at_kill < 1600  # really interrupted, after a checkpoint
+    at_kill = load_checkpoint(killed)["counters"]
+    assert 400 <= at_kill["step"] < 1600  # really interrupted, after a checkpoint
     resumed = resume(killed)
+    # the training time counts the killed process's part too (a sweep's cost per run)
+    assert 0 < at_kill["train_s"] < training_seconds(killed) <= resumed.wall_s
     reference = train(tiny("pom-sddpg", agent={"history": 3}, train={"total_steps": 1600}), tmp_path / "reference")
     assert resumed.episodes == reference.episodes == 8
     same_rows(_rows(killed), _rows(tmp_path / "reference"))

@@ -27,6 +27,7 @@ from typing import Any
 
 import tomli_w
 
+from pomsrl.agents.metrics import training_seconds
 from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.executors import Executor, LocalExecutor, Task
 from pomsrl.app.experiments.provenance import commit
@@ -150,8 +151,7 @@ def train_run(config_text: str, algo: str, seed: int, folder: str) -> dict[str, 
             f"{algo} seed {seed} failed (exit {finished.returncode}): {tail[0]}; see {log_path}; "
             "rerun the same command to resume it"
         )
-    previous = json.loads((run / DONE).read_text())["wall_s"] if (run / DONE).exists() else 0.0
-    record = {"algo": algo, "seed": seed, "wall_s": previous + wall}
+    record = {"algo": algo, "seed": seed, "wall_s": training_seconds(run) or wall}
     (run / DONE).write_text(json.dumps(record))
     files = {name: (run / name).read_bytes() for name in RESULT_FILES if (run / name).exists()}
     return {"record": record, "files": files}
