@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TypeGuard
 
+from pomsrl.fmi import C_KEYWORDS
 from pomsrl.fmus.errors import FMUBuildError
 
 # Units the models may use, with their SI base-unit exponents (FMI 2.0 spec, section 2.2.2).
@@ -53,13 +54,6 @@ MODEL_KEYS = {
     "variables",
     "internal",
 }
-_KEYWORD_TEXT = (
-    "auto break case char const continue default do double else enum extern float for goto if inline int long "
-    "register restrict return short signed sizeof static struct switch typedef union unsigned void volatile while "
-    "_Bool _Complex _Imaginary bool true false"
-)
-C_KEYWORDS = frozenset(_KEYWORD_TEXT.split(" "))
-"""C99 keywords (and stdbool's names): a variable is a field of the C struct ModelData."""
 
 
 @dataclass(frozen=True)

@@ -14,15 +14,10 @@ from __future__ import annotations
 
 import re
 
+from pomsrl.fmi import C_KEYWORDS
 from pomsrl.monitor.errors import ExportError
 
 _BNAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
-_KEYWORD_TEXT = (
-    "auto break case char const continue default do double else enum extern float for goto if inline int long "
-    "register restrict return short signed sizeof static struct switch typedef union unsigned void volatile while "
-    "_Bool _Complex _Imaginary bool true false"
-)
-C_KEYWORDS = frozenset(_KEYWORD_TEXT.split(" "))
 RESERVED = frozenset({"time"})
 """Names the framework gives its own variables."""
 
