@@ -20,7 +20,7 @@ __all__ = ["BASELINES", "baseline_policy"]
 
 def baseline_policy(name: str, env: CarFollowingEnv) -> Policy:
     """The controller ``name`` as a policy over (stacked) observations of ``env``."""
-    controller = make_controller(name, tuple(env.scenario.signals))
+    controller = make_controller(name, tuple(env.scenario.signals), env.scenario.actions)
     actions = [env.scenario.actions[action] for action in env.backend.action_names]
     names, scales = zip(*FEATURES)
 

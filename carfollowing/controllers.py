@@ -103,19 +103,14 @@ BASELINES = ("idm", "stop")
 """The controllers ``pomsrl evaluate --baseline`` scores an agent against."""
 
 
-def make_controller(
-    name: str, signal_names: tuple[str, ...], actions: Mapping[str, Action] | None = None
-) -> Controller:
-    """Build a baseline controller by name and check the scenario provides what it reads.
-
-    With the scenario's ``actions``, also check that each action it writes is declared in the
-    unit it writes (:func:`~pomsrl.cosim.controller.check_action_units`).
-    """
+def make_controller(name: str, signal_names: tuple[str, ...], actions: Mapping[str, Action]) -> Controller:
+    """Build a baseline controller by name and check the scenario provides what it reads, and
+    declares each action it writes in the unit it writes
+    (:func:`~pomsrl.cosim.controller.check_action_units`)."""
     if name not in CONTROLLERS:
         raise ScenarioError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
     baseline = CONTROLLERS[name]()
-    if actions is not None:
-        check_action_units(name, baseline.drives, actions)
+    check_action_units(name, baseline.drives, actions)
     controller: Controller = baseline
     missing = [s for s in controller.required_signals if s not in signal_names]
     if missing:

@@ -176,7 +176,7 @@ def run_episodes(config: DisturbanceConfig, jobs: Sequence[tuple[float, int]], p
 
     scenario = load_scenario(config.scenario or DEFAULT_SCENARIO)
     formula = parse(spec_text(config.spec) if config.spec else PAPER_SPEC)
-    controller = make_controller(config.controller, tuple(scenario.signals))
+    controller = make_controller(config.controller, tuple(scenario.signals), scenario.actions)
     disturbed = DISTURBED[config.disturb]
     results: list[EpisodeResult] = []
     with CoSimulation(scenario) as sim:
