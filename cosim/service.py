@@ -385,7 +385,7 @@ def _supervisor_settings(settings: ZenohSettings) -> tuple[ZenohSettings, ZenohS
     the agent without the supervisor's link in about one start in five.)
     """
     host = settings.listen[0].rsplit(":", 1)[0] if settings.listen else LOOPBACK_ANY_PORT.rsplit(":", 1)[0]
-    own = f"{host}:{free_port(host.split('/', 1)[1].strip('[]'))}"
+    own = f"{host}:{free_port(host.split('/', 1)[1])}"
     return replace(settings, listen=(own,)), replace(settings, connect=(*settings.connect, own))
 
 

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from conftest import LIFETIME, loopback, new_run, remote_env, start_cosim
 
+from pomsrl.cosim.service import _supervisor_settings
 from pomsrl.transport import launch, protocol
 from pomsrl.transport.errors import CosimUnavailable
 from pomsrl.transport.keys import Keys
@@ -155,3 +156,15 @@ def test_a_frozen_child_or_supervisor_is_noticed_within_the_lease_and_margin(mon
     assert expected in str(caught.value)
     print(f"frozen {frozen} noticed after {latency:.2f} s (lease {LEASE_S:g} s + margin {MARGIN_S:g} s)")
     assert latency < LEASE_S + MARGIN_S
+
+
+@pytest.mark.parametrize("host", ["tcp/127.0.0.1", "tcp/[::1]"])
+def test_the_child_connects_to_its_supervisors_own_listener(host):
+    """The link between the two is up when the child is (it was the supervisor connecting to a
+    child not yet listening, and the agent missed the supervisor in about 1 start in 5)."""
+    given = ZenohSettings(listen=(f"{host}:7447",), connect=("tcp/127.0.0.1:7448",))
+    supervisor, child = _supervisor_settings(given)
+    (own,) = supervisor.listen
+    assert own.startswith(f"{host}:") and own != f"{host}:7447"
+    assert supervisor.connect == given.connect  # the monitor and other peers, as the child
+    assert child.listen == given.listen and child.connect == (*given.connect, own)
