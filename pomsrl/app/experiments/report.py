@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import statistics
 from pathlib import Path
 
 from pomsrl.app.experiments.errors import ExperimentError
@@ -62,7 +63,10 @@ def full_scale(compare_dir: Path, compare_config: dict) -> list[str]:
     """How to run the paper's scale on a cluster, with this comparison's measured cost per run."""
     walls = [json.loads(done.read_text())["wall_s"] for done in sorted(compare_dir.glob("*/seed-*/done.json"))]
     episodes = compare_config["episodes"]
-    per_episode = sum(walls) / len(walls) / episodes if walls else float("nan")
+    # the median: robust to a run whose time is only partly known (resumed before runs counted
+    # the time of every process that trained them)
+    per_run = statistics.median(walls) if walls else float("nan")
+    per_episode = per_run / episodes
     total_h = per_episode * PAPER_EPISODES * PAPER_ALGOS * SEEDS_WANTED / 3600
     executor = compare_config.get("executor", "local")
     return [
@@ -70,7 +74,7 @@ def full_scale(compare_dir: Path, compare_config: dict) -> list[str]:
         "",
         f"The paper trains {PAPER_EPISODES} episodes per algorithm, once each, in CARLA. This comparison ran "
         f"{len(walls)} runs of {episodes} episodes through the `{executor}` executor at "
-        f"{sum(walls) / max(1, len(walls)) / 60:.1f} min per run on one core ({per_episode:.2f} s per episode of "
+        f"{per_run / 60:.1f} min per run (median) on one core ({per_episode:.2f} s per episode of "
         f"300 steps, training and validation included). {PAPER_ALGOS} algorithms x {SEEDS_WANTED} seeds x "
         f"{PAPER_EPISODES} episodes would take about **{total_h:.0f} CPU-hours**: {total_h / 2:.0f} h on this "
         f"2-core machine, {total_h / 20:.1f} h on a cluster with 20 free cores (one run per core).",
