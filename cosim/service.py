@@ -21,7 +21,7 @@ import signal
 import sys
 import time
 from collections.abc import Callable
-from contextlib import ExitStack, suppress
+from contextlib import ExitStack
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import FrameType
@@ -37,7 +37,7 @@ from pomsrl.errors import PomsrlError
 from pomsrl.transport import protocol
 from pomsrl.transport.errors import ProtocolError
 from pomsrl.transport.keys import Keys
-from pomsrl.transport.launch import free_port
+from pomsrl.transport.launch import die_with_parent, free_port
 from pomsrl.transport.service import ServiceLoop, error_reply
 from pomsrl.transport.session import LOOPBACK_ANY_PORT, ZenohSettings, open_session
 
@@ -393,8 +393,7 @@ def _serve_child(config: CosimServiceConfig, progress: ctypes.Array[ctypes.c_int
     """The child of :func:`supervise`: the real service, dying with its parent."""
 
     logging.basicConfig(level=log_level, format="%(levelname)s %(name)s: %(message)s")
-    with suppress(OSError, AttributeError):  # Linux: SIGKILL when the supervisor dies, so no orphan keeps serving
-        ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG: even while an FMU hangs
+    die_with_parent()  # no orphan keeps serving, even while an FMU hangs
     ready = lambda: print(f"cosim ready: run {config.run} worker {config.worker}", flush=True)
     try:
         serve(config, ready=ready, progress=progress)

@@ -23,8 +23,6 @@ watchdog counts only time inside FMU calls, so learning updates between steps ne
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
 import logging
 import os
 import shutil
@@ -40,6 +38,7 @@ from types import FrameType
 from typing import IO
 
 from pomsrl.cosim import watch
+from pomsrl.transport.launch import die_with_parent
 
 logger = logging.getLogger(__name__)
 
@@ -70,7 +69,7 @@ def run(command: str, argv: Sequence[str], step_timeout_s: float, on_failure: Ca
         stderr=subprocess.PIPE,
         text=True,
         errors="replace",
-        preexec_fn=_die_with_parent,  # only prctl; this process has no other threads yet
+        preexec_fn=die_with_parent,  # only prctl; this process has no other threads yet
     )
     # relayed line by line through this process's streams (so a caller that captures them sees the child's)
     relays = [_relay(child.stdout, lambda: sys.stdout), _relay(child.stderr, lambda: sys.stderr)]
@@ -107,13 +106,6 @@ def run(command: str, argv: Sequence[str], step_timeout_s: float, on_failure: Ca
         on_failure(error)
         print(f"pomsrl {command}: error: {error}", file=sys.stderr)
     return code if code >= 0 else 128 - code
-
-
-def _die_with_parent() -> None:
-    """In the child before exec: SIGKILL when this supervisor dies (Linux), so killing the command
-    (even with kill -9) kills the run, as it did when there was one process."""
-    with contextlib.suppress(OSError, AttributeError):
-        ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
 
 
 def _relay(stream: IO[str] | None, target: Callable[[], IO[str]]) -> threading.Thread:

@@ -9,6 +9,8 @@ period, so no process outlives its caller by much even when the caller is killed
 from __future__ import annotations
 
 import atexit
+import contextlib
+import ctypes
 import logging
 import os
 import signal
@@ -26,6 +28,21 @@ from pomsrl.transport.errors import TransportError
 logger = logging.getLogger(__name__)
 
 _RUNNING: set[subprocess.Popen] = set()
+
+
+_LIBC = ctypes.CDLL(None)
+"""libc, loaded before any fork: a child between fork and exec may only make the prctl call."""
+
+
+def die_with_parent() -> None:
+    """Get SIGKILL when the process that started this one dies (Linux; elsewhere nothing).
+
+    For a child doing work its parent owns (a supervised command, a sweep's run, the cosim's FMU
+    process): killing the parent, even with kill -9 or while an FMU hangs, must end it too, not
+    leave it writing into a run folder. Safe as ``preexec_fn`` (one libc call, libc loaded here).
+    """
+    with contextlib.suppress(AttributeError):  # no prctl outside Linux
+        _LIBC.prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
 
 
 def free_port(host: str = "127.0.0.1") -> int:

@@ -10,12 +10,10 @@ continues from its last checkpoint (``pomsrl train --resume``), and the aggregat
 
 from __future__ import annotations
 
-import ctypes
 import json
 import logging
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -32,6 +30,7 @@ from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.executors import Executor, LocalExecutor, Task
 from pomsrl.app.experiments.provenance import commit
 from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, config_file
+from pomsrl.transport.launch import die_with_parent
 
 logger = logging.getLogger(__name__)
 
@@ -82,9 +81,6 @@ def prepare_config(cfg: CompareConfig, out: Path) -> Path:
     return path
 
 
-_LIBC = ctypes.CDLL(None, use_errno=True)
-"""libc, loaded before any fork: the child may only make the prctl call itself."""
-
 RESULT_FILES = ("config.toml", "metrics.jsonl", "train.csv", "eval.csv", "test.csv", DONE)
 """What a finished run sends back to the driver: everything the aggregation reads (a few hundred kB)."""
 
@@ -111,15 +107,6 @@ def _train_command(config: Path, algo: str, seed: int, folder: Path) -> list[str
     ]
 
 
-def _die_with_parent() -> None:
-    """In the child before exec: get SIGKILL when the process that started it dies (Linux).
-
-    A run killed with its executor's worker (a Ray node lost, a kill -9) must not go on writing
-    into the run folder while the rescheduled task resumes from the checkpoint.
-    """
-    _LIBC.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-
-
 def train_run(config_text: str, algo: str, seed: int, folder: str) -> dict[str, Any]:
     """Train (or resume) one (algo, seed) run into ``folder``; the body of a compare task.
 
@@ -141,7 +128,7 @@ def train_run(config_text: str, algo: str, seed: int, folder: str) -> dict[str, 
             stdout=log,
             stderr=subprocess.STDOUT,
             env=environment,
-            preexec_fn=_die_with_parent,
+            preexec_fn=die_with_parent,  # a run killed with its worker must not write on
             check=False,
         )
     wall = time.perf_counter() - start
