@@ -380,13 +380,16 @@ def _supervisor_settings(settings: ZenohSettings) -> tuple[ZenohSettings, ZenohS
 
     The supervisor listens on a free port of the child's listen host and connects to the same
     peers; the child connects to it. So the link between the two is up as soon as the child
-    is, and the child's peers (the agent) learn the supervisor from the child by gossip. (The
-    other way round -- the supervisor connecting to a child that is not listening yet -- left
-    the agent without the supervisor's link in about one start in five.)
+    is, and the child's peers (the agent) learn the supervisor from the child by gossip and
+    open the link to it; the supervisor itself dials no gossiped peer, since two sides dialling
+    each other at once can end with no link. (The other way round -- the supervisor connecting
+    to a child that is not listening yet -- left the agent without the supervisor's link in
+    about one start in five.)
     """
     host = settings.listen[0].rsplit(":", 1)[0] if settings.listen else LOOPBACK_ANY_PORT.rsplit(":", 1)[0]
     own = f"{host}:{free_port(host.split('/', 1)[1])}"
-    return replace(settings, listen=(own,)), replace(settings, connect=(*settings.connect, own))
+    supervisor = replace(settings, listen=(own,), dials_gossiped_peers=False)
+    return supervisor, replace(settings, connect=(*settings.connect, own))
 
 
 def _serve_child(config: CosimServiceConfig, progress: ctypes.Array[ctypes.c_int64], log_level: int) -> None:

@@ -45,6 +45,10 @@ class ZenohSettings:
     """Who this process is to the others (:data:`pomsrl.transport.auth.ROLES`)."""
     credentials: str | None = None
     """Credentials file (:mod:`pomsrl.transport.auth`); None = the per-user default, "none" = off."""
+    dials_gossiped_peers: bool = True
+    """Whether this session opens links to the peers that gossip tells it of. The cosim supervisor
+    does not: when both sides of a gossiped pair dial at once, Zenoh may close both links (the
+    agent was left without the supervisor's link in 1 start of 20, under load)."""
 
 
 def check_endpoints(what: str, endpoints: Sequence[str]) -> tuple[str, ...]:
@@ -74,6 +78,8 @@ def build_config(settings: ZenohSettings) -> zenoh.Config:
             config.insert_json5(key, json.dumps(list(check_endpoints(key.split("/")[0], endpoints))))
     if not json.loads(config.get_json("listen/endpoints") or "[]"):
         config.insert_json5("listen/endpoints", json.dumps([LOOPBACK_ANY_PORT]))
+    if not settings.dials_gossiped_peers:
+        config.insert_json5("scouting/gossip/autoconnect", json.dumps({"router": [], "peer": []}))
     auth.apply(config, settings.role, settings.credentials)
     return config
 

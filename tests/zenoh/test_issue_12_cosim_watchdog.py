@@ -9,6 +9,7 @@ Latencies are printed (``pytest -s``) for the issue's closing note.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import sys
@@ -24,7 +25,7 @@ from pomsrl.cosim.service import _supervisor_settings
 from pomsrl.transport import launch, protocol
 from pomsrl.transport.errors import CosimUnavailable
 from pomsrl.transport.keys import Keys
-from pomsrl.transport.session import ZenohSettings, open_session
+from pomsrl.transport.session import ZenohSettings, build_config, open_session
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "cosim"))
 from faulty_fmu import faulty_scenario
@@ -168,3 +169,8 @@ def test_the_child_connects_to_its_supervisors_own_listener(host):
     assert own.startswith(f"{host}:") and own != f"{host}:7447"
     assert supervisor.connect == given.connect  # the monitor and other peers, as the child
     assert child.listen == given.listen and child.connect == (*given.connect, own)
+    # only the agent dials the supervisor: two sides dialling at once could leave no link
+    assert not supervisor.dials_gossiped_peers and child.dials_gossiped_peers
+    autoconnect = json.loads(build_config(supervisor).get_json("scouting/gossip/autoconnect"))
+    assert autoconnect == {"router": [], "peer": []}
+    assert json.loads(build_config(child).get_json("scouting/gossip/autoconnect") or "null") is None
