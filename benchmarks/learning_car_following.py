@@ -1,13 +1,14 @@
 """Learning on the car-following task: quality and wall time of our agents beside SB3's SAC and TD3.
 
-Every learner gets the same budget (``--steps`` environment steps over 4 environments, 2 updates
-per vector step, batch 256, 64x64 networks, learning from step 5000), keeps the policy that
-scores best on the validation seeds (evaluated every 10k steps), and that policy is scored on
-the same 20 held-out test episodes, with the same reward, next to the IDM controller and a car
-that stops in the lane. Our agents run as ``pomsrl train --config car_following``; SB3's in a
-worker process of this module. Runs go ``--jobs`` at a time (2: one per core), each on one
-torch thread. A run counts as *safe* when none of its 20 test episodes ended in a collision
-or off the road.
+Every learner gets the same budget and schedule, read from the shipped ``car_following`` config
+(``--steps`` environment steps over its ``n_envs`` environments, ``gradient_steps`` updates every
+``train_freq`` vector steps, its batch size, network sizes, gamma, exploration noise and
+``learning_starts``), keeps the policy that scores best on the validation seeds (evaluated every
+``eval_every`` steps), and that policy is scored on the same held-out test episodes, with the
+same reward, next to the IDM controller and a car that stops in the lane. Our agents run as
+``pomsrl train --config car_following``; SB3's in a worker process of this module. Runs go
+``--jobs`` at a time (2: one per core), each on one torch thread. A run counts as *safe* when
+none of its test episodes ended in a collision or off the road.
 
 Run: ``python -m benchmarks.learning_car_following`` (4 runs of 300k steps, about 30 minutes on 2
 cores); ``--steps 20000 --algos ddpg sb3-sac`` for a quick check; ``--seeds 0 1 2 3 4`` for the
@@ -31,9 +32,14 @@ import numpy as np
 from benchmarks.report import RESULTS_DIR, write_report
 
 ALGOS = ("ddpg", "pom-sddpg", "sb3-sac", "sb3-td3")
-N_ENVS, GRADIENT_STEPS, BATCH, LEARNING_STARTS, HIDDEN = 4, 2, 256, 5000, [64, 64]
-EVAL_EVERY, EVAL_EPISODES = 10_000, 20
-VALIDATION_SEED, TEST_SEED = 2_000_000, 1_000_000
+
+
+def _shipped() -> Any:
+    """The shipped ``car_following`` config (as ``ddpg``): the schedule every learner here shares."""
+    from pomsrl.agents.config import load_config
+    from pomsrl.carfollowing.defaults import config_file
+
+    return load_config(config_file("car_following"), algo="ddpg")
 
 
 def _env(n: int) -> list[Any]:
@@ -45,7 +51,8 @@ def _env(n: int) -> list[Any]:
 def _score(envs: list[Any], policy: Any, seed: int) -> dict[str, float]:
     from pomsrl.agents.evaluation import evaluate_policy, summarise
 
-    return summarise(evaluate_policy(envs, policy, history=1, episodes=EVAL_EPISODES, eval_seed=seed))
+    episodes = _shipped().train.eval_episodes
+    return summarise(evaluate_policy(envs, policy, history=1, episodes=episodes, eval_seed=seed))
 
 
 def _sb3_worker(algo: str, seed: int, steps: int, out: Path) -> None:
@@ -59,15 +66,17 @@ def _sb3_worker(algo: str, seed: int, steps: int, out: Path) -> None:
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     torch.set_num_threads(1)
-    envs = DummyVecEnv([lambda env=env: env for env in _env(N_ENVS)])
+    shipped = _shipped()
+    train, agent = shipped.train, shipped.agent
+    envs = DummyVecEnv([lambda env=env: env for env in _env(train.n_envs)])
     common = {
         "buffer_size": 200_000,
-        "learning_starts": LEARNING_STARTS,
-        "batch_size": BATCH,
-        "gamma": 0.99,
-        "train_freq": 1,
-        "gradient_steps": GRADIENT_STEPS,
-        "policy_kwargs": {"net_arch": HIDDEN},
+        "learning_starts": train.learning_starts,
+        "batch_size": agent.batch_size,
+        "gamma": agent.gamma,
+        "train_freq": train.train_freq,
+        "gradient_steps": train.gradient_steps,
+        "policy_kwargs": {"net_arch": list(agent.actor_hidden)},
         "seed": seed,
         "device": "cpu",
         "verbose": 0,
@@ -75,9 +84,9 @@ def _sb3_worker(algo: str, seed: int, steps: int, out: Path) -> None:
     if algo == "sb3-sac":
         model = SAC("MlpPolicy", envs, **common)
     else:
-        noise = NormalActionNoise(np.zeros(2), 0.2 * np.ones(2))
+        noise = NormalActionNoise(np.zeros(2), agent.noise_std * np.ones(2))
         model = TD3("MlpPolicy", envs, action_noise=noise, **common)
-    eval_envs = _env(N_ENVS)
+    eval_envs = _env(train.n_envs)
 
     def policy(observations: np.ndarray) -> np.ndarray:
         return model.predict(observations, deterministic=True)[0]
@@ -86,8 +95,8 @@ def _sb3_worker(algo: str, seed: int, steps: int, out: Path) -> None:
 
     class KeepBest(BaseCallback):
         def _on_step(self) -> bool:
-            if self.num_timesteps % EVAL_EVERY < N_ENVS:
-                validation = _score(eval_envs, policy, VALIDATION_SEED)
+            if self.num_timesteps % train.eval_every < train.n_envs:
+                validation = _score(eval_envs, policy, train.validation_seed)
                 if validation["return_mean"] > best["score"]:
                     best.update(
                         score=validation["return_mean"],
@@ -100,7 +109,7 @@ def _sb3_worker(algo: str, seed: int, steps: int, out: Path) -> None:
     model.learn(steps, callback=KeepBest())
     wall = time.perf_counter() - started
     model.policy.load_state_dict(best["state"])
-    test = _score(eval_envs, policy, TEST_SEED)
+    test = _score(eval_envs, policy, train.eval_seed)
     out.mkdir(parents=True, exist_ok=True)
     (out / "result.json").write_text(json.dumps({"test": test, "wall_s": wall, "best_step": best["step"]}))
 
@@ -232,8 +241,9 @@ def main(argv: list[str] | None = None) -> None:
         results = reused + list(pool.map(lambda job: _run(job[0], job[1], args.steps, args.out), jobs))
     from pomsrl.carfollowing.baselines import baseline_policy
 
-    envs = _env(N_ENVS)
-    rows = [_row(name, [_score(envs, baseline_policy(name, envs[0]), TEST_SEED)], []) for name in ("idm", "stop")]
+    train, agent = (shipped := _shipped()).train, shipped.agent
+    envs = _env(train.n_envs)
+    rows = [_row(name, [_score(envs, baseline_policy(name, envs[0]), train.eval_seed)], []) for name in ("idm", "stop")]
     for algo in args.algos:
         mine = [r for r in results if r["algo"] == algo]
         rows.append(_row(algo, [r["test"] for r in mine], [r["wall_s"] for r in mine]))
@@ -243,7 +253,13 @@ def main(argv: list[str] | None = None) -> None:
         steps=args.steps,
         seeds=args.seeds,
         runs=results,
-        schedule={"n_envs": N_ENVS, "gradient_steps": GRADIENT_STEPS, "batch": BATCH, "hidden": HIDDEN},
+        schedule={
+            "n_envs": train.n_envs,
+            "train_freq": train.train_freq,
+            "gradient_steps": train.gradient_steps,
+            "batch": agent.batch_size,
+            "hidden": list(agent.actor_hidden),
+        },
     )
 
 
