@@ -18,6 +18,7 @@ table of docs/agents.md.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import subprocess
@@ -34,6 +35,7 @@ from benchmarks.report import RESULTS_DIR, write_report
 ALGOS = ("ddpg", "pom-sddpg", "sb3-sac", "sb3-td3")
 
 
+@functools.cache
 def _shipped() -> Any:
     """The shipped ``car_following`` config (as ``ddpg``): the schedule every learner here shares."""
     from pomsrl.agents.config import load_config
