@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from benchmarks.report import write_report
-from pomsrl.agents.config import load_config
+from pomsrl.agents.config import AgentConfig, load_config
 from pomsrl.agents.ddpg import DDPG
 from pomsrl.agents.replay import ReplaySample
 from pomsrl.carfollowing.defaults import config_file
@@ -47,8 +47,7 @@ def _minibatch(size: int, obs_dim: int) -> ReplaySample:
     )
 
 
-def _ms_per_update(history: int, batch: int) -> float:
-    agent_config = load_config(config_file("car_following"), algo="ddpg").agent
+def _ms_per_update(agent_config: AgentConfig, history: int, batch: int) -> float:
     agent = DDPG(STATE * history, ACTIONS, dataclasses.replace(agent_config, batch_size=batch))
     sample = _minibatch(batch, STATE * history)
     for _ in range(WARM_UP):
@@ -60,6 +59,7 @@ def _ms_per_update(history: int, batch: int) -> float:
 
 
 def main() -> None:
+    agent_config = load_config(config_file("car_following"), algo="ddpg").agent
     before = torch.get_num_threads()
     rows = []
     try:
@@ -68,7 +68,7 @@ def main() -> None:
                 row: dict[str, object] = {"h": history, "batch": batch}
                 for threads in THREADS:
                     torch.set_num_threads(threads)
-                    row[f"ms/update, {threads} thread(s)"] = _ms_per_update(history, batch)
+                    row[f"ms/update, {threads} thread(s)"] = _ms_per_update(agent_config, history, batch)
                 rows.append(row)
     finally:
         torch.set_num_threads(before)

@@ -243,7 +243,8 @@ def main(argv: list[str] | None = None) -> None:
         results = reused + list(pool.map(lambda job: _run(job[0], job[1], args.steps, args.out), jobs))
     from pomsrl.carfollowing.baselines import baseline_policy
 
-    train, agent = (shipped := _shipped()).train, shipped.agent
+    shipped = _shipped()
+    train, agent = shipped.train, shipped.agent
     envs = _env(train.n_envs)
     rows = [_row(name, [_score(envs, baseline_policy(name, envs[0]), train.eval_seed)], []) for name in ("idm", "stop")]
     for algo in args.algos:
