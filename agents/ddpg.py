@@ -19,8 +19,10 @@ import numpy as np
 import torch
 
 from pomsrl.agents.config import AgentConfig
+from pomsrl.agents.errors import CheckpointError
 from pomsrl.agents.losses import CRITIC_LOSSES
-from pomsrl.agents.networks import Actor, Critic, soft_update
+from pomsrl.agents.networks import Actor, Critics, soft_update
+from pomsrl.agents.optim import Adam
 from pomsrl.agents.replay import ReplaySample
 
 
@@ -44,7 +46,7 @@ def clip_gradients(parameters: Sequence[torch.Tensor], max_norm: float) -> None:
 
 
 class DDPG:
-    """Actor, critic(s), their target copies and Adam optimisers.
+    """Actor, critic(s) (stacked, :class:`Critics`), their target copies and Adam optimisers.
 
     :param obs_dim: length of the (stacked) observation vector.
     :param action_dim: length of the action vector.
@@ -54,16 +56,13 @@ class DDPG:
     def __init__(self, obs_dim: int, action_dim: int, cfg: AgentConfig) -> None:
         self.cfg = cfg
         self.actor = Actor(obs_dim, action_dim, cfg.actor_hidden)
-        self.critics = torch.nn.ModuleList(
-            Critic(obs_dim, action_dim, cfg.critic_hidden) for _ in range(2 if cfg.twin_critics else 1)
-        )
+        self.critics = Critics(obs_dim, action_dim, cfg.critic_hidden, 2 if cfg.twin_critics else 1)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_targets = copy.deepcopy(self.critics).requires_grad_(False)
         self.actor_parameters = list(self.actor.parameters())
         self.critic_parameters = list(self.critics.parameters())
-        # fused: one kernel per optimiser step instead of ~5 per tensor (same Adam, ~3x cheaper).
-        self.actor_optimizer = torch.optim.Adam(self.actor_parameters, lr=cfg.actor_lr, fused=True)
-        self.critic_optimizer = torch.optim.Adam(self.critic_parameters, lr=cfg.critic_lr, fused=True)
+        self.actor_optimizer = Adam(self.actor_parameters, lr=cfg.actor_lr)
+        self.critic_optimizer = Adam(self.critic_parameters, lr=cfg.critic_lr)
         self._targets = [*self.actor_target.parameters(), *self.critic_targets.parameters()]
         self._sources = [*self.actor_parameters, *self.critic_parameters]
         self.loss = CRITIC_LOSSES[cfg.critic_loss]
@@ -95,13 +94,11 @@ class DDPG:
                     -cfg.target_noise_clip, cfg.target_noise_clip
                 )
                 next_actions = (next_actions + noise).clamp(-1.0, 1.0)
-            target_q = self.critic_targets[0](next_obs, next_actions)
-            for target in self.critic_targets[1:]:
-                target_q = torch.minimum(target_q, target(next_obs, next_actions))
+            target_q = self.critic_targets(next_obs, next_actions).amin(dim=0)
             y = rewards + cfg.gamma * not_done * target_q
-        td_errors = [critic(obs, actions) - y for critic in self.critics]
-        critic_loss = torch.stack([(weights * self.loss(td, cfg.huber_delta)).mean() for td in td_errors]).sum()
-        self.critic_optimizer.zero_grad(set_to_none=True)
+        td_errors = self.critics(obs, actions) - y  # (critics, B)
+        critic_loss = (weights * self.loss(td_errors, cfg.huber_delta)).mean(dim=1).sum()
+        self.critic_optimizer.zero_grad()
         critic_loss.backward()
         if cfg.grad_clip > 0:
             clip_gradients(self.critic_parameters, cfg.grad_clip)
@@ -113,10 +110,10 @@ class DDPG:
             # Actor: ascend Q(s, mu(s)). Gradients flow through the critic but only the actor's are
             # needed: backward(inputs=...) skips the critic's weight gradients (~15% of the step).
             pre_tanh = self.actor.pre_activation(obs)
-            actor_loss = -self.critics[0](obs, torch.tanh(pre_tanh)).mean()
+            actor_loss = -self.critics.first(obs, torch.tanh(pre_tanh)).mean()
             if cfg.actor_reg > 0:
                 actor_loss = actor_loss + cfg.actor_reg * pre_tanh.square().mean()
-            self.actor_optimizer.zero_grad(set_to_none=True)
+            self.actor_optimizer.zero_grad()
             actor_loss.backward(inputs=self.actor_parameters)
             if cfg.grad_clip > 0:
                 clip_gradients(self.actor_parameters, cfg.grad_clip)
@@ -134,6 +131,12 @@ class DDPG:
         return {**{name: getattr(self, name).state_dict() for name in self._PARTS}, "updates": self.updates}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        if "weights.0" not in state["critics"]:
+            raise CheckpointError(
+                "this checkpoint keeps its critics as separate networks (written by pomsrl 0.2.0 or older); "
+                "this version stacks them and cannot resume it. Its best policy still evaluates "
+                "(`pomsrl evaluate RUN_DIR`); to train on, start a new run."
+            )
         for name in self._PARTS:
             getattr(self, name).load_state_dict(state[name])
         self.updates = int(state["updates"])

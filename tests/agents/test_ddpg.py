@@ -8,8 +8,10 @@ import torch
 
 from pomsrl.agents.config import AgentConfig
 from pomsrl.agents.ddpg import DDPG
-from pomsrl.agents.networks import soft_update
+from pomsrl.agents.errors import CheckpointError
+from pomsrl.agents.networks import Critics, soft_update
 from pomsrl.agents.noise import GaussianNoise, OrnsteinUhlenbeckNoise
+from pomsrl.agents.optim import Adam
 from pomsrl.agents.replay import ReplaySample
 
 
@@ -48,27 +50,71 @@ def test_one_update_matches_a_hand_written_ddpg_step():
     result = agent.update(batch)
 
     t = {k: torch.from_numpy(v) for k, v in batch._asdict().items() if k != "indices"}
-    y = (
-        t["rewards"]
-        + 0.9
-        * (1 - t["terminated"])
-        * reference.critic_targets[0](t["next_observations"], reference.actor_target(t["next_observations"])).detach()
-    )
-    q = reference.critics[0](t["observations"], t["actions"])
+    next_q = reference.critic_targets.first(t["next_observations"], reference.actor_target(t["next_observations"]))
+    y = t["rewards"] + 0.9 * (1 - t["terminated"]) * next_q.detach()
+    q = reference.critics.first(t["observations"], t["actions"])
     critic_loss = (t["weights"] * (q - y) ** 2).mean()
     np.testing.assert_allclose(result.td_errors, (q - y).detach().numpy(), rtol=1e-5, atol=1e-6)
     assert result.critic_loss.item() == pytest.approx(critic_loss.item(), rel=1e-5)
     # The critic moved by one Adam step: its first step is lr * sign(grad) for every weight.
-    reference.critic_optimizer.zero_grad()
     critic_loss.backward()
-    for p_new, p_old in zip(agent.critics[0].parameters(), reference.critics[0].parameters()):
+    for p_new, p_old in zip(agent.critics.parameters(), reference.critics.parameters()):
         expected = p_old - 1e-2 * torch.sign(p_old.grad)
         torch.testing.assert_close(p_new, expected, atol=1e-6, rtol=1e-4)
     # Targets moved towards the updated networks by tau.
     for target, old, new in zip(
-        agent.critic_targets[0].parameters(), reference.critic_targets[0].parameters(), agent.critics[0].parameters()
+        agent.critic_targets.parameters(), reference.critic_targets.parameters(), agent.critics.parameters()
     ):
         torch.testing.assert_close(target, 0.05 * new + 0.95 * old)
+
+
+def test_stacked_critics_are_independent_mlps():
+    """Each member of Critics computes its own MLP on its own slice of the stacked weights."""
+    torch.manual_seed(2)
+    critics = Critics(5, 2, (7, 6), count=3)
+    obs, action = torch.randn(11, 5), torch.randn(11, 2)
+    q = critics(obs, action)
+    assert q.shape == (3, 11)
+    for i in range(3):
+        x = torch.cat([obs, action], dim=1)
+        for layer, (w, b) in enumerate(zip(critics.weights, critics.biases)):
+            x = torch.nn.functional.linear(x, w[i].T, b[i, 0])
+            x = x.relu() if layer < 2 else x
+        torch.testing.assert_close(q[i], x.squeeze(1))
+    torch.testing.assert_close(critics.first(obs, action), q[0])
+    # Initialised as nn.Linear: uniform within +-1/sqrt(fan_in), and the members differ.
+    assert critics.weights[0].abs().max() <= 7**-0.5 and critics.weights[1].abs().max() <= 7**-0.5
+    assert not torch.equal(critics.weights[0][0], critics.weights[0][1])
+
+
+def test_adam_matches_torch_adam():
+    """Our fused Adam and torch.optim.Adam take the same steps on the same gradients."""
+    torch.manual_seed(3)
+    ours_params = [torch.randn(4, 3, requires_grad=True), torch.randn(3, requires_grad=True)]
+    torch_params = [p.detach().clone().requires_grad_(True) for p in ours_params]
+    ours, reference = Adam(ours_params, lr=3e-3), torch.optim.Adam(torch_params, lr=3e-3)
+    for step in range(50):
+        gradients = [torch.randn_like(p) * (1 + step) for p in ours_params]
+        for optimiser, params in ((ours, ours_params), (reference, torch_params)):
+            optimiser.zero_grad()
+            for p, g in zip(params, gradients):
+                p.grad = g.clone()
+            optimiser.step()
+    for mine, theirs in zip(ours_params, torch_params):
+        torch.testing.assert_close(mine, theirs, rtol=1e-5, atol=1e-6)
+    restored = Adam([p.detach().clone() for p in ours_params], lr=3e-3)
+    restored.load_state_dict(ours.state_dict())
+    assert restored.steps.item() == 50
+    with pytest.raises(RuntimeError, match="no gradient"):
+        restored.step()
+
+
+def test_a_checkpoint_with_separate_critics_is_refused_with_a_reason():
+    agent = DDPG(3, 2, AgentConfig(actor_hidden=(8,), critic_hidden=(8,), twin_critics=True))
+    state = agent.state_dict()
+    state["critics"] = {"0.net.0.weight": torch.zeros(8, 5), "1.net.0.weight": torch.zeros(8, 5)}
+    with pytest.raises(CheckpointError, match="separate networks.*cannot resume.*pomsrl evaluate"):
+        agent.load_state_dict(state)
 
 
 def test_noise_statistics_and_reset():
