@@ -148,10 +148,17 @@ class TransitionStorage:
         self.last[lane] = max(self.last[lane], position)
         return lost
 
-    def stacks(self, lanes: np.ndarray, ends: np.ndarray, firsts: np.ndarray) -> np.ndarray:
-        """Flattened h-histories ending at absolute positions ``ends`` (shape (B, h * state_size))."""
-        positions = history_positions(ends, firsts, self.history) % self.lane_capacity
-        return self.states[lanes[:, None] * self.lane_capacity + positions].reshape(len(ends), -1)
+    def stacks(self, lanes: np.ndarray, ends: np.ndarray, firsts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Flattened h-histories s^h ending at absolute positions ``ends`` and s'^h ending one later.
+
+        Both come from one gather of h + 1 states per transition, since s'^h is s^h shifted by a
+        state (the clamp at ``firsts`` is the same): half the indexing of two separate gathers.
+        :return: two arrays of shape (B, h * state_size).
+        """
+        positions = history_positions(ends + 1, firsts, self.history + 1) % self.lane_capacity
+        window = self.states[lanes[:, None] * self.lane_capacity + positions]  # (B, h + 1, state...)
+        flat = window.reshape(len(ends), self.history + 1, -1)
+        return flat[:, :-1].reshape(len(ends), -1), flat[:, 1:].reshape(len(ends), -1)
 
     def gather(self, slots: np.ndarray) -> Transitions:
         """Rebuild s^h, a, r, s'^h, terminated, rho for transition slots."""
@@ -162,11 +169,12 @@ class TransitionStorage:
         last = self.last[lanes]
         ends = last - (last - local) % self.lane_capacity  # the newest position mapping to each slot
         firsts = np.maximum(self.episode_first[slots], last - self.lane_capacity + 1)
+        observations, next_observations = self.stacks(lanes, ends, firsts)
         return Transitions(
-            observations=self.stacks(lanes, ends, firsts),
+            observations=observations,
             actions=self.actions[slots],
             rewards=self.rewards[slots],
-            next_observations=self.stacks(lanes, ends + 1, firsts),
+            next_observations=next_observations,
             terminated=self.terminated[slots].astype(np.float32),
             rho=self.rho[slots],
         )
