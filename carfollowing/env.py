@@ -175,7 +175,7 @@ class CarFollowingEnv(gym.Env):
         action = np.asarray(action, dtype=np.float64).reshape(-1)
         if action.shape != self.action_space.shape or not np.all(np.isfinite(action)):
             raise ValueError(f"action must be {len(self._actions)} finite numbers in [-1, 1], got {action!r}")
-        physical = [a.scale(float(np.clip(x, -1.0, 1.0))) for a, x in zip(self._actions, action)]
+        physical = [a.scale(min(1.0, max(-1.0, float(x)))) for a, x in zip(self._actions, action)]
         try:
             outcome = self.backend.step(physical)
         except FMUStepError as failure:
