@@ -68,7 +68,7 @@ class RankOrder:
     def resort(self, slots: np.ndarray, keys: np.ndarray) -> None:
         """Make ``slots`` (every live slot) the sorted segment by ``keys``, highest first
         (ties: lower slot first), and empty the other two."""
-        order = np.lexsort((slots, -keys))
+        order = descending_order(np.asarray(slots), keys)
         self.sorted = np.asarray(slots, dtype=np.int64)[order]
         self.fresh = np.zeros(0, dtype=np.int64)
         self.pending = np.zeros(0, dtype=np.int64)
@@ -120,3 +120,20 @@ class RankOrder:
         self.fresh = np.asarray(state["fresh"], dtype=np.int64).copy()
         self.sorted = np.asarray(state["sorted"], dtype=np.int64).copy()
         self.pending = np.asarray(state["pending"], dtype=np.int64).copy()
+
+
+def descending_order(slots: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    """The permutation ordering ``keys`` highest first, equal keys by lower slot first.
+
+    What ``np.lexsort((slots, -keys))`` gives, about 4x faster at 2e5 entries (one re-sort per
+    ``resort_every`` updates was a fifth of RPER's sampling cost): an unstable quicksort of the
+    keys, then only the runs of equal keys (never-replayed transitions all score +inf) are put
+    in slot order.
+    """
+    order = np.argsort(-keys)
+    ranked = keys[order]
+    tied = np.flatnonzero(ranked[1:] == ranked[:-1])
+    if len(tied):
+        members = np.unique(np.concatenate([tied, tied + 1]))  # positions inside runs of equal keys
+        order[members] = order[members[np.lexsort((slots[order[members]], -ranked[members]))]]
+    return order

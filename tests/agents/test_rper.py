@@ -5,6 +5,7 @@ import pytest
 
 from pomsrl.agents.errors import ReplayError
 from pomsrl.agents.replay import InverseScoreReplay, RankPrioritizedReplay, TransitionStorage
+from pomsrl.agents.replay.rank_order import descending_order
 from pomsrl.agents.replay.robustness_score import RobustnessScore
 
 
@@ -164,3 +165,15 @@ def test_state_dict_round_trip_samples_identically():
         td = rng.standard_normal(16)
         a.update_priorities(batch_a.indices, td)
         b.update_priorities(batch_b.indices, td)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_descending_order_is_lexsort_by_key_then_slot(seed):
+    """The fast re-sort gives exactly lexsort's order, ties (many +inf, repeated values) by slot."""
+    rng = np.random.default_rng(seed)
+    slots = rng.permutation(5000)
+    keys = np.round(rng.standard_normal(5000), 1)  # about 60 distinct values: long runs of ties
+    keys[rng.random(5000) < 0.1] = np.inf
+    np.testing.assert_array_equal(descending_order(slots, keys), np.lexsort((slots, -keys)))
+    distinct = rng.standard_normal(5000)
+    np.testing.assert_array_equal(descending_order(slots, distinct), np.lexsort((slots, -distinct)))
