@@ -12,7 +12,8 @@ none of its test episodes ended in a collision or off the road.
 
 Run: ``python -m benchmarks.learning_car_following`` (4 runs of 300k steps, about 30 minutes on 2
 cores); ``--steps 20000 --algos ddpg sb3-sac`` for a quick check; ``--seeds 0 1 2 3 4`` for the
-table of docs/agents.md.
+table of docs/agents.md. SB3 runs finished in the same ``--out`` with the same ``--steps`` are
+reused, so an interrupted call, or one that adds seeds, trains only what is missing.
 """
 
 from __future__ import annotations
@@ -113,12 +114,18 @@ def _sb3_worker(algo: str, seed: int, steps: int, out: Path) -> None:
     model.policy.load_state_dict(best["state"])
     test = _score(eval_envs, policy, train.eval_seed)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "result.json").write_text(json.dumps({"test": test, "wall_s": wall, "best_step": best["step"]}))
+    result = {"test": test, "wall_s": wall, "best_step": best["step"], "steps": steps}
+    (out / "result.json").write_text(json.dumps(result))
 
 
 def _run(algo: str, seed: int, steps: int, out: Path) -> dict[str, Any]:
     """One run in its own process; returns its held-out test summary and wall time."""
     folder = out / f"{algo}-seed{seed}"
+    finished = folder / "result.json"
+    if algo.startswith("sb3-") and finished.exists():
+        result = json.loads(finished.read_text())
+        if result.get("steps") == steps:  # a finished run of this budget in the same --out: reused
+            return {"algo": algo, "seed": seed, **result}
     environment = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     if algo.startswith("sb3-"):
         command = [
