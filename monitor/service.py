@@ -186,11 +186,14 @@ class MonitorService:
     def _answer(self, keys: Keys, message: protocol.Message) -> protocol.Robustness | protocol.BatchRobustness | None:
         worker = (keys.run, keys.worker)
         if isinstance(message, protocol.EpisodeStart):
-            started = self._start(message)  # a refused start leaves the worker's episode as it was
+            started, built = self._start(message)  # a refused start leaves the worker's episode as it was
             try:
                 reply = self._first(started, message)
-            except BaseException:
-                self._release(started.monitor)
+            except BaseException:  # and the pool: a state built for it goes, a pooled one goes back
+                if built:
+                    self._discard(started.monitor)
+                else:
+                    self._release(started.monitor)
                 raise
             self._drop(worker)
             self._keep(worker, started)
@@ -218,8 +221,9 @@ class MonitorService:
             return None
         return self._update(worker, state, message.episode, message.step, message.signals, message.status)
 
-    def _start(self, message: protocol.EpisodeStart) -> _Episode:
-        """A monitor state for ``message``, checked before anything is built or changed."""
+    def _start(self, message: protocol.EpisodeStart) -> tuple[_Episode, bool]:
+        """A monitor state for ``message``, checked before anything is built or changed, and
+        whether it was built for it (else taken from the pool)."""
         missing = [name for name in self.measured if name not in message.signal_names]
         if missing:
             raise ProtocolError(
@@ -227,6 +231,7 @@ class MonitorService:
                 f"(it has {', '.join(message.signal_names)})"
             )
         pool = self._free.get(message.dt)
+        built = not pool
         if pool:
             monitor = pool.pop()
         else:
@@ -235,7 +240,7 @@ class MonitorService:
         monitor.reset()
         names = tuple(monitor.signals)
         index = tuple(message.signal_names.index(name) for name in names)
-        return _Episode(message.episode, 0, monitor, index, names)
+        return _Episode(message.episode, 0, monitor, index, names), built
 
     def _first(self, state: _Episode, message: protocol.EpisodeStart) -> protocol.Robustness:
         """ROBUSTNESS of the first sample of a new episode (not yet kept)."""

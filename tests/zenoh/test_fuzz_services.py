@@ -18,7 +18,7 @@ import struct
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from pomsrl.carfollowing.defaults import scenario_file, spec_text
@@ -222,6 +222,9 @@ def test_monitor_mutated_messages(monitor, data):
     signals=st.lists(st.floats(), min_size=6, max_size=6),
     steps=st.integers(-5, 10**6),
 )
+# A start refused for its first sample at a dt the pool has no state for: the state built for it
+# must not stay behind (found by this test in CI: the memory count grew by one monitor).
+@example(dt=0.025, signals=[math.nan, 1.0, 1.0, 1.0, 1.0, 1.0], steps=10)
 def test_monitor_hostile_episode_starts(monitor, dt, signals, steps):
     service, loop = monitor
     names = list(service.measured)
