@@ -125,7 +125,7 @@ class RankOrder:
 def descending_order(slots: np.ndarray, keys: np.ndarray) -> np.ndarray:
     """The permutation ordering ``keys`` highest first, equal keys by lower slot first.
 
-    What ``np.lexsort((slots, -keys))`` gives, about 4x faster at 2e5 entries (one re-sort per
+    What ``np.lexsort((slots, -keys))`` gives, 2.6x faster at 2e5 entries (39 -> 15 ms; a re-sort per
     ``resort_every`` updates was a fifth of RPER's sampling cost): an unstable quicksort of the
     keys, then only the runs of equal keys (never-replayed transitions all score +inf) are put
     in slot order.
