@@ -6,6 +6,7 @@ from collections.abc import Sequence
 
 import torch
 from torch import nn
+from torch.nn import functional
 
 
 def mlp(sizes: Sequence[int]) -> nn.Sequential:
@@ -24,13 +25,21 @@ class Actor(nn.Module):
     def __init__(self, obs_dim: int, action_dim: int, hidden: Sequence[int]) -> None:
         super().__init__()
         self.net = mlp([obs_dim, *hidden, action_dim])
+        # The layers' parameters in a plain list: calling the nn.Sequential and its modules costs
+        # more than the products on networks this small (the same tensors, so loading, copying
+        # and optimising the modules' parameters is seen here).
+        self._layers = [(layer.weight, layer.bias) for layer in self.net if isinstance(layer, nn.Linear)]
 
     def pre_activation(self, obs: torch.Tensor) -> torch.Tensor:
         """The output before tanh (regularised to keep the actor off saturation)."""
-        return self.net(obs)
+        x = obs
+        for weight, bias in self._layers[:-1]:
+            x = functional.linear(x, weight, bias).relu()
+        weight, bias = self._layers[-1]
+        return functional.linear(x, weight, bias)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(self.net(obs))
+        return torch.tanh(self.pre_activation(obs))
 
 
 class Critics(nn.Module):
@@ -53,13 +62,16 @@ class Critics(nn.Module):
             bound = fan_in**-0.5
             self.weights.append(nn.Parameter(torch.empty(count, fan_in, fan_out).uniform_(-bound, bound)))
             self.biases.append(nn.Parameter(torch.empty(count, 1, fan_out).uniform_(-bound, bound)))
+        # Indexing a ParameterList costs ~15 us (a module attribute lookup); the layers are read
+        # ~17 times per update, so they are also kept as a plain list of the same tensors.
+        self._layers = list(zip(self.weights, self.biases))
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """Q_i(s, a) of every critic: shape (count, batch)."""
-        inputs = torch.cat([obs, action], dim=1).expand(len(self.weights[0]), -1, -1)
-        x = torch.baddbmm(self.biases[0], inputs, self.weights[0])
-        for i in range(1, len(self.weights)):  # (slicing a ParameterList builds a new module: slow)
-            x = torch.baddbmm(self.biases[i], x.relu(), self.weights[i])
+        (weight, bias), *rest = self._layers
+        x = torch.baddbmm(bias, torch.cat([obs, action], dim=1).expand(len(weight), -1, -1), weight)
+        for weight, bias in rest:
+            x = torch.baddbmm(bias, x.relu(), weight)
         return x.squeeze(2)
 
     def first(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
@@ -68,10 +80,11 @@ class Critics(nn.Module):
         The input layer is applied as s W_s + a W_a rather than to the concatenation, so that the
         actor's gradient, which needs d/da only, skips the product with the wide s^h part.
         """
-        weight, n_obs = self.weights[0][0], obs.shape[1]
-        x = torch.addmm(torch.addmm(self.biases[0][0], obs, weight[:n_obs]), action, weight[n_obs:])
-        for i in range(1, len(self.weights)):
-            x = torch.addmm(self.biases[i][0], x.relu(), self.weights[i][0])
+        (weight, bias), *rest = self._layers
+        n_obs = obs.shape[1]
+        x = torch.addmm(torch.addmm(bias[0], obs, weight[0, :n_obs]), action, weight[0, n_obs:])
+        for weight, bias in rest:
+            x = torch.addmm(bias[0], x.relu(), weight[0])
         return x.squeeze(1)
 
 
