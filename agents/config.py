@@ -81,6 +81,10 @@ class AgentConfig:
     """Largest global gradient norm of each network's update; 0 = no clipping."""
     actor_reg: float = 0.0
     """Weight of the mean squared pre-tanh actor output in the actor loss (keeps it off saturation)."""
+    actor_reg_weights: tuple[float, ...] = ()
+    """Per action dimension, a factor on ``actor_reg`` (e.g. [1, 100]: the second action is held
+    100x harder at 0); empty = 1 for every dimension. An action whose best value is 0 almost
+    everywhere (lane keeping's steering) is otherwise learned as a small state-dependent bias."""
     target_noise: float = 0.0
     """TD3 target policy smoothing: std of the noise on the target action; 0 = off."""
     target_noise_clip: float = 0.5
@@ -254,8 +258,9 @@ def _coerce(value: Any, kind: Any, where: str) -> Any:
         return float(value)
     if kind in (int, str, bool) and type(value) is kind:
         return value
-    if origin is tuple and isinstance(value, list | tuple) and all(type(v) is int for v in value):
-        return tuple(value)
+    if origin is tuple and isinstance(value, list | tuple):
+        item = typing.get_args(kind)[0]
+        return tuple(_coerce(v, item, f"{where}[{i}]") for i, v in enumerate(value))
     if origin is Mapping and isinstance(value, Mapping):
         return dict(value)
     name = getattr(kind, "__name__", str(kind))
@@ -328,6 +333,7 @@ def _check_ranges(cfg: RunConfig) -> None:
         (a.huber_delta > 0, f"agent.huber_delta must be > 0, got {a.huber_delta}"),
         (a.grad_clip >= 0, f"agent.grad_clip must be >= 0 (0 = off), got {a.grad_clip}"),
         (a.actor_reg >= 0, f"agent.actor_reg must be >= 0, got {a.actor_reg}"),
+        (all(w >= 0 for w in a.actor_reg_weights), f"agent.actor_reg_weights must be >= 0, got {a.actor_reg_weights}"),
         (a.target_noise >= 0 and a.target_noise_clip >= 0, "agent.target_noise and target_noise_clip must be >= 0"),
         (a.policy_delay >= 1, f"agent.policy_delay must be >= 1, got {a.policy_delay}"),
         (cfg.rho_scale > 0, f"rho_scale must be > 0 (robustness units), got {cfg.rho_scale}"),

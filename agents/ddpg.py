@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from pomsrl.agents.config import AgentConfig
-from pomsrl.agents.errors import CheckpointError
+from pomsrl.agents.errors import AgentConfigError, CheckpointError
 from pomsrl.agents.losses import CRITIC_LOSSES
 from pomsrl.agents.networks import Actor, Critics, soft_update
 from pomsrl.agents.optim import Adam
@@ -45,6 +45,17 @@ def clip_gradients(parameters: Sequence[torch.Tensor], max_norm: float) -> None:
     torch._foreach_mul_(gradients, torch.clamp(max_norm / (norm + 1e-6), max=1.0))
 
 
+def actor_penalty_weights(cfg: AgentConfig, action_dim: int) -> torch.Tensor:
+    """``actor_reg`` times its per-action factors, checked against the environment's action count."""
+    factors = cfg.actor_reg_weights or (1.0,) * action_dim
+    if len(factors) != action_dim:
+        raise AgentConfigError(
+            f"agent.actor_reg_weights has {len(factors)} values but the environment has {action_dim} actions: "
+            f"give one factor per action, in the order of the action space, or leave it out"
+        )
+    return cfg.actor_reg * torch.tensor(factors, dtype=torch.float32)
+
+
 class DDPG:
     """Actor, critic(s) (stacked, :class:`Critics`), their target copies and Adam optimisers.
 
@@ -66,6 +77,7 @@ class DDPG:
         self._targets = [*self.actor_target.parameters(), *self.critic_targets.parameters()]
         self._sources = [*self.actor_parameters, *self.critic_parameters]
         self.loss = CRITIC_LOSSES[cfg.critic_loss]
+        self.actor_reg = actor_penalty_weights(cfg, action_dim)
         self.updates = 0
 
     @torch.no_grad()
@@ -112,7 +124,7 @@ class DDPG:
             pre_tanh = self.actor.pre_activation(obs)
             actor_loss = -self.critics.first(obs, torch.tanh(pre_tanh)).mean()
             if cfg.actor_reg > 0:
-                actor_loss = actor_loss + cfg.actor_reg * pre_tanh.square().mean()
+                actor_loss = actor_loss + (pre_tanh.square() * self.actor_reg).mean()
             self.actor_optimizer.zero_grad()
             actor_loss.backward(inputs=self.actor_parameters)
             if cfg.grad_clip > 0:

@@ -8,8 +8,8 @@ import torch
 
 from pomsrl.agents.config import AgentConfig
 from pomsrl.agents.ddpg import DDPG
-from pomsrl.agents.errors import CheckpointError
-from pomsrl.agents.networks import Critics, soft_update
+from pomsrl.agents.errors import AgentConfigError, CheckpointError
+from pomsrl.agents.networks import Actor, Critics, soft_update
 from pomsrl.agents.noise import GaussianNoise, OrnsteinUhlenbeckNoise
 from pomsrl.agents.optim import Adam
 from pomsrl.agents.replay import ReplaySample
@@ -85,6 +85,42 @@ def test_stacked_critics_are_independent_mlps():
     # Initialised as nn.Linear: uniform within +-1/sqrt(fan_in), and the members differ.
     assert critics.weights[0].abs().max() <= 7**-0.5 and critics.weights[1].abs().max() <= 7**-0.5
     assert not torch.equal(critics.weights[0][0], critics.weights[0][1])
+
+
+def test_copies_and_loaded_weights_are_what_the_networks_compute_with():
+    """The networks keep their layers in plain lists too: a deep copy and load_state_dict must reach them."""
+    torch.manual_seed(4)
+    obs, action = torch.randn(6, 5), torch.randn(6, 2)
+    for make, call in (
+        (lambda: Actor(5, 2, (7,)), lambda net: net(obs)),
+        (lambda: Critics(5, 2, (7,), 2), lambda net: net(obs, action)),
+    ):
+        net, other = make(), make()
+        copied = copy.deepcopy(net)
+        before = call(copied).detach().clone()
+        with torch.no_grad():
+            for p in net.parameters():
+                p.add_(1.0)
+        torch.testing.assert_close(call(copied), before)  # the copy has its own tensors
+        other.load_state_dict(net.state_dict())
+        torch.testing.assert_close(call(other), call(net))
+
+
+def test_actor_penalty_weights_each_action_by_its_factor():
+    """actor_loss = -Q_1(s, mu(s)).mean() + mean over batch and actions of actor_reg * factor * z^2."""
+    torch.manual_seed(5)
+    cfg = AgentConfig(actor_hidden=(8,), critic_hidden=(8,), actor_reg=0.5, actor_reg_weights=(0.0, 4.0))
+    agent = DDPG(3, 2, cfg)
+    batch = _batch(np.random.default_rng(1), 16, 3, 2)
+    obs = torch.from_numpy(batch.observations)
+    z = agent.actor.pre_activation(obs).detach()
+    result = agent.update(batch)  # the actor's step comes after the critic's, on the updated critic
+    q = agent.critics.first(obs, torch.tanh(z)).detach()
+    expected = -q.mean() + (z[:, 1].square() * 2.0).mean() / 2
+    assert result.actor_loss is not None
+    assert result.actor_loss.item() == pytest.approx(expected.item(), rel=1e-5)
+    with pytest.raises(AgentConfigError, match="has 2 values but the environment has 3 actions"):
+        DDPG(3, 3, cfg)
 
 
 def test_adam_matches_torch_adam():
