@@ -32,6 +32,9 @@ from pomsrl.agents.replay.storage import TransitionStorage
 
 PRIORITY_READINGS = ("rank", "inverse-score")
 
+REDRAW_TRIES = 8
+"""Candidates drawn at once for each sample that hit a stale entry (see ``RankPrioritizedReplay._select``)."""
+
 
 class _ScoredTransitions:
     """Per-slot |delta| (inf until first replayed) and the score function, shared by both readings."""
@@ -143,11 +146,20 @@ class RankPrioritizedReplay(ReplayBuffer):
         values = (np.arange(batch_size) + self.rng.random(batch_size)) * (total / batch_size)
         positions = np.minimum(np.searchsorted(cdf, values, side="right"), n - 1)
         slots, live = self.order.at(positions)
-        while not live.all():  # stale entries (evicted slots): redraw those only
+        while not live.all():  # stale entries (replayed or evicted slots): redraw those only
             redraw = np.flatnonzero(~live)
-            values = self.rng.random(len(redraw)) * total
-            positions[redraw] = np.minimum(np.searchsorted(cdf, values, side="right"), n - 1)
-            slots[redraw], live[redraw] = self.order.at(positions[redraw])
+            # Rejection sampling, REDRAW_TRIES candidates per stale draw in one call: the first live
+            # one is what drawing one by one would give. Stale entries hold much of the top ranks'
+            # mass between re-sorts, so one candidate per round took ~10 rounds of calls.
+            values = self.rng.random((len(redraw), REDRAW_TRIES)) * total
+            candidates = np.minimum(np.searchsorted(cdf, values, side="right"), n - 1)
+            found_slots, found_live = (a.reshape(candidates.shape) for a in self.order.at(candidates.ravel()))
+            hit = found_live.any(axis=1)
+            first = found_live.argmax(axis=1)[hit]
+            redraw = redraw[hit]
+            positions[redraw] = candidates[hit, first]
+            slots[redraw] = found_slots[hit, first]
+            live[redraw] = True
         beta = self.beta
         self.samples += 1
         probabilities = self.probabilities(positions)

@@ -137,6 +137,27 @@ def test_rank_sampling_frequencies_and_weights():
     np.testing.assert_allclose(batch.weights, expected, rtol=1e-5)
 
 
+def test_stale_entries_are_redrawn_so_live_ranks_keep_their_relative_odds():
+    """Between re-sorts replayed slots leave stale entries at their old ranks; a sample that hits
+    one is redrawn, so live positions are drawn with P(rank) conditioned on being live."""
+    rng = np.random.default_rng(5)
+    n, alpha = 20, 0.7
+    buffer = _rper(n=2 * n, resort_every=10**6)  # room for the stale entries: no compaction
+    slots, _, _ = _fill(buffer, n, rng)
+    buffer.update_priorities(slots, rng.standard_normal(n))
+    buffer.resort()
+    top = buffer.order.sorted[:6]  # the six best: most of the mass goes stale
+    buffer.update_priorities(top, rng.standard_normal(6))
+    positions = buffer.order.ranks(slots)  # of the live entries, in the ranking with stale ones
+    p = (positions + 1.0) ** -alpha
+    expected = p / p.sum()
+    counts = np.zeros(n)
+    for _ in range(2000):
+        batch = buffer.sample(50)  # not updated: the order (and its stale entries) stays
+        np.add.at(counts, np.searchsorted(slots, batch.indices), 1)
+    np.testing.assert_allclose(counts / counts.sum(), expected, atol=0.004)
+
+
 def test_printed_reading_gives_inverse_score_priorities():
     rng = np.random.default_rng(5)
     storage = TransitionStorage(40, (1,), 1, history=1)
