@@ -28,6 +28,7 @@ from typing import Any
 
 from pomsrl.agents.errors import AgentConfigError
 from pomsrl.agents.losses import CRITIC_LOSSES
+from pomsrl.agents.networks import INPUT_NORMS
 from pomsrl.agents.noise import NOISES
 from pomsrl.agents.replay import BUFFERS
 from pomsrl.agents.replay.robustness_score import SCORE_NORMS
@@ -93,6 +94,10 @@ class AgentConfig:
     """TD3 clipped double Q: two critics, the target takes their minimum."""
     policy_delay: int = 1
     """TD3: update the actor and the targets every k critic updates."""
+    input_norm: str = "none"
+    """Input standardisation of actor and critic: "none", or "warmup": each observation entry's
+    mean and standard deviation over the states of the warm-up (train.learning_starts steps),
+    fixed from then on and saved with the policy."""
     noise: str = "gaussian"
     """Exploration noise: "gaussian" or "ou"."""
     noise_std: float = 0.1
@@ -246,6 +251,7 @@ _CHOICES = {
     ("replay", "score_norm"): SCORE_NORMS,
     ("replay", "priority"): PRIORITY_READINGS,
     ("agent", "critic_loss"): CRITIC_LOSSES,
+    ("agent", "input_norm"): INPUT_NORMS,
     ("", "shaping"): tuple(SHAPINGS),
 }
 """Keys whose values are names from a lookup table (shields are checked when the env exists)."""

@@ -21,7 +21,7 @@ import torch
 from pomsrl.agents.config import AgentConfig
 from pomsrl.agents.errors import AgentConfigError, CheckpointError
 from pomsrl.agents.losses import CRITIC_LOSSES
-from pomsrl.agents.networks import Actor, Critics, soft_update
+from pomsrl.agents.networks import Actor, Critics, set_input_statistics, soft_update
 from pomsrl.agents.optim import Adam
 from pomsrl.agents.replay import ReplaySample
 
@@ -135,6 +135,10 @@ class DDPG:
         return UpdateResult(
             critic_loss.detach(), None if actor_loss is None else actor_loss.detach(), td_errors[0].detach().numpy()
         )
+
+    def set_input_statistics(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        """Standardise the observations of actor, critics and their targets with these statistics."""
+        set_input_statistics([self.actor, self.critics, self.actor_target, self.critic_targets], mean, std)
 
     _PARTS = ("actor", "critics", "actor_target", "critic_targets", "actor_optimizer", "critic_optimizer")
 

@@ -46,6 +46,7 @@ from pomsrl.agents.evaluation import evaluate_policy, summarise
 from pomsrl.agents.gym_setup import ActionScaler, boxes, make_env, make_vector_env
 from pomsrl.agents.history import RollingHistory, resolve_history
 from pomsrl.agents.metrics import MetricsLog, write_timing
+from pomsrl.agents.networks import input_statistics
 from pomsrl.agents.noise import NOISES
 from pomsrl.agents.replay import make_buffer
 from pomsrl.agents.seeding import (
@@ -453,6 +454,9 @@ class Trainer:
         if not self.running:
             self._start_episodes(list(range(self.n)))
         rows = self._vector_step(metrics)
+        if before <= train.learning_starts < self.step and self.cfg.agent.input_norm == "warmup":
+            # Once, as the warm-up ends (a resumed run past this point has them in its checkpoint).
+            self.agent.set_input_statistics(*input_statistics(self.buffer.storage.written_states(), self.history))
         if self.step > train.learning_starts and self.vector_steps % train.train_freq == 0:
             self._train_round()
         if train.eval_every and self.step // train.eval_every > before // train.eval_every:

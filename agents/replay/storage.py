@@ -180,6 +180,11 @@ class TransitionStorage:
             rho=self.rho[slots],
         )
 
+    def written_states(self) -> np.ndarray:
+        """Every state written so far and still held, lane after lane: (filled, *state_shape)."""
+        held = np.arange(self.lane_capacity)[None, :] < self.lane_filled()[:, None]
+        return self.states[held.ravel()]
+
     def valid_slots(self) -> np.ndarray:
         """Slots that currently start a transition (O(capacity); for re-sorting and checks)."""
         return np.flatnonzero(self.is_transition)

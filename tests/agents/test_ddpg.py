@@ -9,7 +9,7 @@ import torch
 from pomsrl.agents.config import AgentConfig
 from pomsrl.agents.ddpg import DDPG
 from pomsrl.agents.errors import AgentConfigError, CheckpointError
-from pomsrl.agents.networks import Actor, Critics, soft_update
+from pomsrl.agents.networks import Actor, Critics, input_statistics, soft_update
 from pomsrl.agents.noise import GaussianNoise, OrnsteinUhlenbeckNoise
 from pomsrl.agents.optim import Adam
 from pomsrl.agents.replay import ReplaySample
@@ -104,6 +104,25 @@ def test_copies_and_loaded_weights_are_what_the_networks_compute_with():
         torch.testing.assert_close(call(copied), before)  # the copy has its own tensors
         other.load_state_dict(net.state_dict())
         torch.testing.assert_close(call(other), call(net))
+
+
+def test_networks_standardise_their_input_and_old_policies_load_as_identity():
+    torch.manual_seed(6)
+    states = np.random.default_rng(0).normal([3.0, -1.0], [2.0, 0.0], size=(500, 2))  # 2nd feature constant
+    mean, std = input_statistics(states, history=2)
+    np.testing.assert_allclose(mean.numpy(), np.tile(states.mean(axis=0), 2), rtol=1e-5, atol=1e-6)
+    assert std[1] == std[3] == pytest.approx(1e-3)  # floored, not 0
+    agent = DDPG(4, 1, AgentConfig(actor_hidden=(8,), critic_hidden=(8,), twin_critics=True))
+    obs, action = torch.randn(5, 4), torch.randn(5, 1)
+    plain = [agent.actor((obs - mean) / std), agent.critics((obs - mean) / std, action)]
+    agent.set_input_statistics(mean, std)
+    torch.testing.assert_close(agent.actor(obs), plain[0])
+    torch.testing.assert_close(agent.critics(obs, action), plain[1])
+    torch.testing.assert_close(agent.critics.first(obs, action), plain[1][0])
+    torch.testing.assert_close(agent.critic_targets.input_std, std)
+    old = {k: v for k, v in Actor(4, 1, (8,)).state_dict().items() if not k.startswith("input_")}
+    agent.actor.load_state_dict(old)  # a 0.2.0 best.pt: no statistics
+    assert torch.equal(agent.actor.input_mean, torch.zeros(4)) and torch.equal(agent.actor.input_std, torch.ones(4))
 
 
 def test_actor_penalty_weights_each_action_by_its_factor():

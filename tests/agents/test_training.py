@@ -80,7 +80,9 @@ def _advance(trainer: Trainer, metrics: MetricsLog, steps: int) -> list[dict]:
 @pytest.mark.parametrize("n_envs", [1, 3])
 def test_checkpoint_mid_episode_continues_identically(tmp_path, n_envs):
     """A checkpoint taken in the middle of episodes, restored: the same transitions, rows and weights."""
-    cfg = tiny("rper-sddpg", replay={"k3": 1.0}, train={"n_envs": n_envs, "gradient_steps": 2})
+    cfg = tiny(
+        "rper-sddpg", agent={"input_norm": "warmup"}, replay={"k3": 1.0}, train={"n_envs": n_envs, "gradient_steps": 2}
+    )
     first = Trainer(cfg, tmp_path)
     metrics = MetricsLog(tmp_path)
     _advance(first, metrics, 333)  # not a multiple of Pendulum's 200-step episodes
@@ -96,6 +98,26 @@ def test_checkpoint_mid_episode_continues_identically(tmp_path, n_envs):
         torch.testing.assert_close(p, q, rtol=0, atol=0)
     first.close()
     second.close()
+
+
+def test_warmup_statistics_standardise_every_network(tmp_path):
+    """input_norm = "warmup": as the warm-up ends, actor, critics and targets take the mean and
+    std of the states stored so far (tiled over the h-stack) and keep them."""
+    trainer = Trainer(tiny("pom-sddpg", agent={"history": 3, "input_norm": "warmup"}, train={"n_envs": 2}), tmp_path)
+    metrics = MetricsLog(tmp_path)
+    networks = [trainer.agent.actor, trainer.agent.critics, trainer.agent.actor_target, trainer.agent.critic_targets]
+    while trainer.step <= 100:  # learning_starts
+        assert all(torch.equal(net.input_std, torch.ones(9)) for net in networks)
+        trainer.advance(metrics)
+    states = trainer.buffer.storage.written_states()
+    assert len(states) == trainer.step + 2  # each lane's first state, then one next state per step
+    mean, std = states.mean(axis=0), states.std(axis=0)
+    for net in networks:
+        np.testing.assert_allclose(net.input_mean.numpy(), np.tile(mean, 3), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(net.input_std.numpy(), np.tile(std, 3), rtol=1e-5)
+    _advance(trainer, metrics, 200)
+    np.testing.assert_allclose(trainer.agent.actor.input_std.numpy(), np.tile(std, 3), rtol=1e-5)
+    trainer.close()
 
 
 def test_vector_envs_store_each_episode_in_its_own_lane(tmp_path):
