@@ -21,7 +21,7 @@ import torch
 from pomsrl.agents.config import AgentConfig
 from pomsrl.agents.errors import AgentConfigError, CheckpointError
 from pomsrl.agents.losses import CRITIC_LOSSES
-from pomsrl.agents.networks import Actor, Critics, set_input_statistics, soft_update
+from pomsrl.agents.networks import Actor, Critics, InputStandardiser, soft_update
 from pomsrl.agents.optim import Adam
 from pomsrl.agents.replay import ReplaySample
 
@@ -66,6 +66,8 @@ class DDPG:
 
     def __init__(self, obs_dim: int, action_dim: int, cfg: AgentConfig) -> None:
         self.cfg = cfg
+        self.standardiser = InputStandardiser(obs_dim)
+        self._standardises = False  # until statistics are set: (s - 0) / 1 would cost two passes
         self.actor = Actor(obs_dim, action_dim, cfg.actor_hidden)
         self.critics = Critics(obs_dim, action_dim, cfg.critic_hidden, 2 if cfg.twin_critics else 1)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
@@ -83,18 +85,21 @@ class DDPG:
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
         """mu(s^h) in [-1, 1] for one observation (1-d) or a batch (2-d), no exploration noise."""
-        batch = torch.from_numpy(np.asarray(obs, dtype=np.float32))
+        batch = self._standardise(torch.from_numpy(np.asarray(obs, dtype=np.float32)))
         if batch.ndim == 1:
             return self.actor(batch.unsqueeze(0))[0].numpy()
         return self.actor(batch).numpy()
 
+    def _standardise(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.standardiser(obs) if self._standardises else obs
+
     def update(self, batch: ReplaySample) -> UpdateResult:
         """One gradient step of the critic(s), every ``policy_delay`` one of the actor and targets."""
         cfg = self.cfg
-        obs = torch.from_numpy(batch.observations)
+        obs = self._standardise(torch.from_numpy(batch.observations))
         actions = torch.from_numpy(batch.actions)
         rewards = torch.from_numpy(batch.rewards) * cfg.reward_scale
-        next_obs = torch.from_numpy(batch.next_observations)
+        next_obs = self._standardise(torch.from_numpy(batch.next_observations))
         not_done = 1.0 - torch.from_numpy(batch.terminated)
         weights = torch.from_numpy(batch.weights)
 
@@ -137,14 +142,31 @@ class DDPG:
         )
 
     def set_input_statistics(self, mean: torch.Tensor, std: torch.Tensor) -> None:
-        """Standardise the observations of actor, critics and their targets with these statistics."""
-        set_input_statistics([self.actor, self.critics, self.actor_target, self.critic_targets], mean, std)
+        """From now on, actor and critics see (s - mean) / std (``agent.input_norm``)."""
+        self.standardiser.load_state_dict({"mean": mean, "std": std})
+        self._standardises = not (bool((mean == 0).all()) and bool((std == 1).all()))
+
+    def policy_state(self) -> dict[str, Any]:
+        """What acting needs: the actor and the input statistics (a run's ``best.pt``)."""
+        return {"actor": self.actor.state_dict(), "input": self.standardiser.state_dict()}
+
+    def load_policy(self, policy: dict[str, Any]) -> None:
+        """Load what :meth:`policy_state` saved (policies of pomsrl 0.2.0 have no input statistics)."""
+        self.actor.load_state_dict(policy["actor"])
+        self._load_input(policy.get("input"))
+
+    def _load_input(self, state: dict[str, torch.Tensor] | None) -> None:
+        """Input statistics as saved; none saved (before ``input_norm`` existed) means none used."""
+        if state is None:
+            state = {"mean": torch.zeros_like(self.standardiser.mean), "std": torch.ones_like(self.standardiser.std)}
+        self.set_input_statistics(state["mean"], state["std"])
 
     _PARTS = ("actor", "critics", "actor_target", "critic_targets", "actor_optimizer", "critic_optimizer")
 
     def state_dict(self) -> dict[str, Any]:
-        """Networks, targets, optimisers and the update count (everything an exact resume needs)."""
-        return {**{name: getattr(self, name).state_dict() for name in self._PARTS}, "updates": self.updates}
+        """Networks, targets, optimisers, input statistics and the update count (an exact resume)."""
+        parts = {name: getattr(self, name).state_dict() for name in self._PARTS}
+        return {**parts, "input": self.standardiser.state_dict(), "updates": self.updates}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         if "weights.0" not in state["critics"]:
@@ -155,4 +177,5 @@ class DDPG:
             )
         for name in self._PARTS:
             getattr(self, name).load_state_dict(state[name])
+        self._load_input(state.get("input"))
         self.updates = int(state["updates"])

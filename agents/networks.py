@@ -1,9 +1,4 @@
-"""Actor and critic MLPs and the soft (Polyak) target update.
-
-Both networks standardise their input, (s - mean) / std, with statistics that are part of
-their state (``input_mean``, ``input_std``: 0 and 1 until :func:`set_input_statistics`), so a
-saved policy carries the normalisation it was trained with.
-"""
+"""Actor and critic MLPs and the soft (Polyak) target update."""
 
 from __future__ import annotations
 
@@ -25,61 +20,11 @@ def mlp(sizes: Sequence[int]) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-INPUT_NORMS = ("none", "warmup")
-"""Where the input statistics come from: nowhere (0 and 1), or the warm-up's states."""
-
-MIN_STD = 1e-3
-"""Smallest input standard deviation used for standardising (observation units)."""
-
-
-def input_statistics(states: np.ndarray, history: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Per-entry mean and standard deviation of stacked observations from single ``states`` (N, d).
-
-    The d statistics repeat h times (an h-stack is h states). A standard deviation below
-    ``MIN_STD`` is raised to it: a feature constant during the warm-up (a car that never moved
-    sideways) must not turn a later small change into a huge input.
-    """
-    flat = states.reshape(len(states), -1).astype(np.float64)
-    mean, std = flat.mean(axis=0), np.maximum(flat.std(axis=0), MIN_STD)
-    return torch.tensor(np.tile(mean, history), dtype=torch.float32), torch.tensor(
-        np.tile(std, history), dtype=torch.float32
-    )
-
-
-class _StandardisedInput(nn.Module):
-    """Keeps ``input_mean`` and ``input_std`` buffers of the observation and applies them."""
-
-    input_mean: torch.Tensor
-    input_std: torch.Tensor
-
-    def __init__(self, obs_dim: int) -> None:
-        super().__init__()
-        self.register_buffer("input_mean", torch.zeros(obs_dim))
-        self.register_buffer("input_std", torch.ones(obs_dim))
-
-    def standardise(self, obs: torch.Tensor) -> torch.Tensor:
-        return (obs - self.input_mean) / self.input_std
-
-    def _load_from_state_dict(self, state_dict: dict, prefix: str, *args: object, **kwargs: object) -> None:
-        # Policies saved by pomsrl 0.2.0 and before have no statistics: they standardise with 0 and 1.
-        state_dict.setdefault(prefix + "input_mean", torch.zeros_like(self.input_mean))
-        state_dict.setdefault(prefix + "input_std", torch.ones_like(self.input_std))
-        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
-
-
-@torch.no_grad()
-def set_input_statistics(networks: Sequence[_StandardisedInput], mean: torch.Tensor, std: torch.Tensor) -> None:
-    """Give every network the same input mean and standard deviation (per observation entry)."""
-    for network in networks:
-        network.input_mean.copy_(mean)
-        network.input_std.copy_(std)
-
-
-class Actor(_StandardisedInput):
+class Actor(nn.Module):
     """mu(s^h): a deterministic action in [-1, 1]^action_dim (tanh output)."""
 
     def __init__(self, obs_dim: int, action_dim: int, hidden: Sequence[int]) -> None:
-        super().__init__(obs_dim)
+        super().__init__()
         self.net = mlp([obs_dim, *hidden, action_dim])
         # The layers' parameters in a plain list: calling the nn.Sequential and its modules costs
         # more than the products on networks this small (the same tensors, so loading, copying
@@ -88,7 +33,7 @@ class Actor(_StandardisedInput):
 
     def pre_activation(self, obs: torch.Tensor) -> torch.Tensor:
         """The output before tanh (regularised to keep the actor off saturation)."""
-        x = self.standardise(obs)
+        x = obs
         for weight, bias in self._layers[:-1]:
             x = functional.linear(x, weight, bias).relu()
         weight, bias = self._layers[-1]
@@ -98,7 +43,7 @@ class Actor(_StandardisedInput):
         return torch.tanh(self.pre_activation(obs))
 
 
-class Critics(_StandardisedInput):
+class Critics(nn.Module):
     """``count`` critics Q_i(s^h, a), each its own MLP, evaluated together layer by layer.
 
     The state and the normalised action are concatenated at the input. The critics' weights are
@@ -110,7 +55,7 @@ class Critics(_StandardisedInput):
     """
 
     def __init__(self, obs_dim: int, action_dim: int, hidden: Sequence[int], count: int) -> None:
-        super().__init__(obs_dim)
+        super().__init__()
         sizes = [obs_dim + action_dim, *hidden, 1]
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
@@ -125,8 +70,7 @@ class Critics(_StandardisedInput):
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """Q_i(s, a) of every critic: shape (count, batch)."""
         (weight, bias), *rest = self._layers
-        inputs = torch.cat([self.standardise(obs), action], dim=1)
-        x = torch.baddbmm(bias, inputs.expand(len(weight), -1, -1), weight)
+        x = torch.baddbmm(bias, torch.cat([obs, action], dim=1).expand(len(weight), -1, -1), weight)
         for weight, bias in rest:
             x = torch.baddbmm(bias, x.relu(), weight)
         return x.squeeze(2)
@@ -139,10 +83,51 @@ class Critics(_StandardisedInput):
         """
         (weight, bias), *rest = self._layers
         n_obs = obs.shape[1]
-        x = torch.addmm(torch.addmm(bias[0], self.standardise(obs), weight[0, :n_obs]), action, weight[0, n_obs:])
+        x = torch.addmm(torch.addmm(bias[0], obs, weight[0, :n_obs]), action, weight[0, n_obs:])
         for weight, bias in rest:
             x = torch.addmm(bias[0], x.relu(), weight[0])
         return x.squeeze(1)
+
+
+INPUT_NORMS = ("none", "warmup")
+"""Where the input statistics come from: nowhere (mean 0, std 1), or the warm-up's states."""
+
+MIN_STD = 1e-3
+"""Smallest input standard deviation used for standardising (observation units)."""
+
+
+class InputStandardiser(nn.Module):
+    """(s - mean) / std with fixed statistics kept as buffers, so a saved policy carries them.
+
+    Applied once to a batch before actor and critics see it (an update standardises s and s'
+    once, not once per network: at h = 41 each pass over the batch costs about a matrix product).
+    """
+
+    mean: torch.Tensor
+    std: torch.Tensor
+
+    def __init__(self, obs_dim: int) -> None:
+        super().__init__()
+        self.register_buffer("mean", torch.zeros(obs_dim))
+        self.register_buffer("std", torch.ones(obs_dim))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return (obs - self.mean) / self.std
+
+
+def input_statistics(states: np.ndarray, history: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-entry mean and standard deviation of stacked observations from single ``states`` (N, d).
+
+    The d statistics repeat h times (an h-stack is h states). A standard deviation below
+    :data:`MIN_STD` is raised to it: a feature constant during the warm-up (a car that never
+    moved sideways) must not turn a later small change into a huge input.
+    """
+    flat = states.reshape(len(states), -1).astype(np.float64)
+    mean, std = flat.mean(axis=0), np.maximum(flat.std(axis=0), MIN_STD)
+    return (
+        torch.tensor(np.tile(mean, history), dtype=torch.float32),
+        torch.tensor(np.tile(std, history), dtype=torch.float32),
+    )
 
 
 @torch.no_grad()

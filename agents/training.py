@@ -363,7 +363,7 @@ class Trainer:
                 {
                     "compatibility": self.compatibility(),
                     "config": config_to_dict(self.cfg),
-                    "actor": self.agent.actor.state_dict(),
+                    **self.agent.policy_state(),
                     "evaluation": row,
                 },
                 name=BEST_NAME,
@@ -522,7 +522,7 @@ class Trainer:
 
     def _test(self, metrics: MetricsLog) -> dict[str, float]:
         """The best policy on the held-out test seeds (the run's reported result)."""
-        self.agent.actor.load_state_dict(load_checkpoint(self.run_dir, BEST_NAME)["actor"])
+        self.agent.load_policy(load_checkpoint(self.run_dir, BEST_NAME))
         return self._evaluate_and_log(metrics, "test", self.cfg.train.eval_seed)
 
 
@@ -588,7 +588,7 @@ def load_agent(run_dir: str | Path, which: str = "best") -> Trainer:
         if which == "best" and (run_dir / BEST_NAME).exists():
             payload = load_checkpoint(run_dir, BEST_NAME)
             check_compatible(run_dir / BEST_NAME, payload["compatibility"], trainer.compatibility())
-            trainer.agent.actor.load_state_dict(payload["actor"])
+            trainer.agent.load_policy(payload)
         else:
             payload = load_checkpoint(run_dir)
             check_compatible(run_dir / CHECKPOINT_NAME, payload["compatibility"], trainer.compatibility())

@@ -106,23 +106,36 @@ def test_copies_and_loaded_weights_are_what_the_networks_compute_with():
         torch.testing.assert_close(call(other), call(net))
 
 
-def test_networks_standardise_their_input_and_old_policies_load_as_identity():
+def test_input_statistics_standardise_what_the_networks_see_and_travel_with_the_policy():
     torch.manual_seed(6)
     states = np.random.default_rng(0).normal([3.0, -1.0], [2.0, 0.0], size=(500, 2))  # 2nd feature constant
     mean, std = input_statistics(states, history=2)
     np.testing.assert_allclose(mean.numpy(), np.tile(states.mean(axis=0), 2), rtol=1e-5, atol=1e-6)
     assert std[1] == std[3] == pytest.approx(1e-3)  # floored, not 0
-    agent = DDPG(4, 1, AgentConfig(actor_hidden=(8,), critic_hidden=(8,), twin_critics=True))
-    obs, action = torch.randn(5, 4), torch.randn(5, 1)
-    plain = [agent.actor((obs - mean) / std), agent.critics((obs - mean) / std, action)]
+    cfg = AgentConfig(actor_hidden=(8,), critic_hidden=(8,), twin_critics=True)
+    agent = DDPG(4, 1, cfg)
+    obs = np.random.default_rng(1).normal(size=(5, 4)).astype(np.float32)
     agent.set_input_statistics(mean, std)
-    torch.testing.assert_close(agent.actor(obs), plain[0])
-    torch.testing.assert_close(agent.critics(obs, action), plain[1])
-    torch.testing.assert_close(agent.critics.first(obs, action), plain[1][0])
-    torch.testing.assert_close(agent.critic_targets.input_std, std)
-    old = {k: v for k, v in Actor(4, 1, (8,)).state_dict().items() if not k.startswith("input_")}
-    agent.actor.load_state_dict(old)  # a 0.2.0 best.pt: no statistics
-    assert torch.equal(agent.actor.input_mean, torch.zeros(4)) and torch.equal(agent.actor.input_std, torch.ones(4))
+    with torch.no_grad():
+        expected = agent.actor((torch.from_numpy(obs) - mean) / std).numpy()
+    np.testing.assert_allclose(agent.act(obs), expected, rtol=1e-6)
+    # The critic regresses on standardised states too: its TD errors are those of the standardised batch.
+    batch = _batch(np.random.default_rng(2), 16, 4, 1)
+    reference = copy.deepcopy(agent)
+    plain = copy.deepcopy(agent)
+    plain.set_input_statistics(torch.zeros(4), torch.ones(4))
+    standardised = batch._replace(
+        observations=((batch.observations - mean.numpy()) / std.numpy()).astype(np.float32),
+        next_observations=((batch.next_observations - mean.numpy()) / std.numpy()).astype(np.float32),
+    )
+    np.testing.assert_allclose(reference.update(batch).td_errors, plain.update(standardised).td_errors, rtol=1e-5)
+    # best.pt carries the statistics; a 0.2.0 policy (actor only) acts on raw observations.
+    fresh = DDPG(4, 1, cfg)
+    fresh.load_policy(agent.policy_state())
+    np.testing.assert_array_equal(fresh.act(obs), agent.act(obs))
+    fresh.load_policy({"actor": agent.actor.state_dict()})
+    with torch.no_grad():
+        np.testing.assert_allclose(fresh.act(obs), agent.actor(torch.from_numpy(obs)).numpy(), rtol=1e-6)
 
 
 def test_actor_penalty_weights_each_action_by_its_factor():

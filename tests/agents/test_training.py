@@ -100,23 +100,21 @@ def test_checkpoint_mid_episode_continues_identically(tmp_path, n_envs):
     second.close()
 
 
-def test_warmup_statistics_standardise_every_network(tmp_path):
-    """input_norm = "warmup": as the warm-up ends, actor, critics and targets take the mean and
-    std of the states stored so far (tiled over the h-stack) and keep them."""
+def test_warmup_statistics_are_taken_once_as_the_warmup_ends(tmp_path):
+    """input_norm = "warmup": as the warm-up ends the agent takes the mean and std of the states
+    stored so far (tiled over the h-stack) and keeps them."""
     trainer = Trainer(tiny("pom-sddpg", agent={"history": 3, "input_norm": "warmup"}, train={"n_envs": 2}), tmp_path)
     metrics = MetricsLog(tmp_path)
-    networks = [trainer.agent.actor, trainer.agent.critics, trainer.agent.actor_target, trainer.agent.critic_targets]
     while trainer.step <= 100:  # learning_starts
-        assert all(torch.equal(net.input_std, torch.ones(9)) for net in networks)
+        assert torch.equal(trainer.agent.standardiser.std, torch.ones(9))
         trainer.advance(metrics)
     states = trainer.buffer.storage.written_states()
     assert len(states) == trainer.step + 2  # each lane's first state, then one next state per step
-    mean, std = states.mean(axis=0), states.std(axis=0)
-    for net in networks:
-        np.testing.assert_allclose(net.input_mean.numpy(), np.tile(mean, 3), rtol=1e-5, atol=1e-6)
-        np.testing.assert_allclose(net.input_std.numpy(), np.tile(std, 3), rtol=1e-5)
+    mean, std = np.tile(states.mean(axis=0), 3), np.tile(states.std(axis=0), 3)
+    np.testing.assert_allclose(trainer.agent.standardiser.mean.numpy(), mean, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(trainer.agent.standardiser.std.numpy(), std, rtol=1e-5)
     _advance(trainer, metrics, 200)
-    np.testing.assert_allclose(trainer.agent.actor.input_std.numpy(), np.tile(std, 3), rtol=1e-5)
+    np.testing.assert_allclose(trainer.agent.standardiser.std.numpy(), std, rtol=1e-5)
     trainer.close()
 
 
