@@ -340,6 +340,10 @@ def _check_ranges(cfg: RunConfig) -> None:
         (a.grad_clip >= 0, f"agent.grad_clip must be >= 0 (0 = off), got {a.grad_clip}"),
         (a.actor_reg >= 0, f"agent.actor_reg must be >= 0, got {a.actor_reg}"),
         (all(w >= 0 for w in a.actor_reg_weights), f"agent.actor_reg_weights must be >= 0, got {a.actor_reg_weights}"),
+        (
+            not a.actor_reg_weights or a.actor_reg > 0,
+            "agent.actor_reg_weights are factors on agent.actor_reg, which is 0: set actor_reg > 0 or leave them out",
+        ),
         (a.target_noise >= 0 and a.target_noise_clip >= 0, "agent.target_noise and target_noise_clip must be >= 0"),
         (a.policy_delay >= 1, f"agent.policy_delay must be >= 1, got {a.policy_delay}"),
         (cfg.rho_scale > 0, f"rho_scale must be > 0 (robustness units), got {cfg.rho_scale}"),

@@ -79,7 +79,7 @@ class DDPG:
         self._targets = [*self.actor_target.parameters(), *self.critic_targets.parameters()]
         self._sources = [*self.actor_parameters, *self.critic_parameters]
         self.loss = CRITIC_LOSSES[cfg.critic_loss]
-        self.actor_reg = actor_penalty_weights(cfg, action_dim)
+        self.action_penalty = actor_penalty_weights(cfg, action_dim)
         self.updates = 0
 
     @torch.no_grad()
@@ -129,7 +129,7 @@ class DDPG:
             pre_tanh = self.actor.pre_activation(obs)
             actor_loss = -self.critics.first(obs, torch.tanh(pre_tanh)).mean()
             if cfg.actor_reg > 0:
-                actor_loss = actor_loss + (pre_tanh.square() * self.actor_reg).mean()
+                actor_loss = actor_loss + (pre_tanh.square() * self.action_penalty).mean()
             self.actor_optimizer.zero_grad()
             actor_loss.backward(inputs=self.actor_parameters)
             if cfg.grad_clip > 0:
