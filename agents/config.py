@@ -92,6 +92,11 @@ class AgentConfig:
     """TD3: the target noise is clipped to [-clip, clip]."""
     twin_critics: bool = False
     """TD3 clipped double Q: two critics, the target takes their minimum."""
+    target_min_weight: float = 1.0
+    """With twin critics, the TD target's weight on their minimum; the rest goes to their mean.
+    1 = TD3's minimum. The minimum's downward bias grows with the critics' disagreement, which
+    is largest in the states a cautious policy rarely visits, so it can keep such a policy away
+    from them (the car-following agents stopped 2-11 m behind a stopped leader)."""
     policy_delay: int = 1
     """TD3: update the actor and the targets every k critic updates."""
     input_norm: str = "none"
@@ -346,6 +351,12 @@ def _check_ranges(cfg: RunConfig) -> None:
         ),
         (a.target_noise >= 0 and a.target_noise_clip >= 0, "agent.target_noise and target_noise_clip must be >= 0"),
         (a.policy_delay >= 1, f"agent.policy_delay must be >= 1, got {a.policy_delay}"),
+        (0 <= a.target_min_weight <= 1, f"agent.target_min_weight must be in [0, 1], got {a.target_min_weight}"),
+        (
+            a.twin_critics or a.target_min_weight == 1,
+            "agent.target_min_weight mixes the minimum and mean of twin critics: "
+            "set twin_critics = true or leave it out",
+        ),
         (cfg.rho_scale > 0, f"rho_scale must be > 0 (robustness units), got {cfg.rho_scale}"),
         (r.capacity >= 2 * t.n_envs, f"replay.capacity must be >= 2 slots per environment, got {r.capacity}"),
         (t.n_envs >= 1, f"train.n_envs must be >= 1, got {t.n_envs}"),

@@ -111,7 +111,7 @@ class DDPG:
                     -cfg.target_noise_clip, cfg.target_noise_clip
                 )
                 next_actions = (next_actions + noise).clamp(-1.0, 1.0)
-            target_q = self.critic_targets(next_obs, next_actions).amin(dim=0)
+            target_q = self._target_value(self.critic_targets(next_obs, next_actions))
             y = rewards + cfg.gamma * not_done * target_q
         td_errors = self.critics(obs, actions) - y  # (critics, B)
         critic_loss = (weights * self.loss(td_errors, cfg.huber_delta)).mean(dim=1).sum()
@@ -140,6 +140,14 @@ class DDPG:
         return UpdateResult(
             critic_loss.detach(), None if actor_loss is None else actor_loss.detach(), td_errors[0].detach().numpy()
         )
+
+    def _target_value(self, target_qs: torch.Tensor) -> torch.Tensor:
+        """Q'(s', a') from the target critics' values (critics, B): their minimum, or its mix with their mean."""
+        weight = self.cfg.target_min_weight
+        lowest = target_qs.amin(dim=0)
+        if weight == 1.0:
+            return lowest
+        return weight * lowest + (1.0 - weight) * target_qs.mean(dim=0)
 
     def set_input_statistics(self, mean: torch.Tensor, std: torch.Tensor) -> None:
         """From now on, actor and critics see (s - mean) / std (``agent.input_norm``)."""

@@ -61,6 +61,8 @@ def test_each_algorithm_learns_from_what_the_paper_says(tmp_path, algo, shaped, 
         ({"agent": {"actor_reg_weights": [1, "x"]}}, "config key agent.actor_reg_weights[1] must be float, got 'x'"),
         ({"agent": {"actor_reg_weights": [1, -2]}}, "agent.actor_reg_weights must be >= 0, got (1.0, -2.0)"),
         ({"agent": {"actor_reg_weights": [1, 2]}}, "factors on agent.actor_reg, which is 0: set actor_reg > 0"),
+        ({"agent": {"twin_critics": True, "target_min_weight": 1.5}}, "target_min_weight must be in [0, 1], got 1.5"),
+        ({"agent": {"target_min_weight": 0.5}}, "mixes the minimum and mean of twin critics: set twin_critics = true"),
         ({"train": 3}, "config key train must be a table [train], got 3"),
     ],
 )

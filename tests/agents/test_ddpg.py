@@ -155,6 +155,25 @@ def test_actor_penalty_weights_each_action_by_its_factor():
         DDPG(3, 3, cfg)
 
 
+@pytest.mark.parametrize("weight", [1.0, 0.25])
+def test_the_twin_target_mixes_minimum_and_mean_by_target_min_weight(weight):
+    """y = r * scale + gamma (1 - done) (w min_i Q'_i + (1 - w) mean_i Q'_i), seen in the TD error."""
+    torch.manual_seed(7)
+    cfg = AgentConfig(
+        actor_hidden=(8,), critic_hidden=(8,), twin_critics=True, target_min_weight=weight, reward_scale=0.5
+    )
+    agent = DDPG(3, 2, cfg)
+    batch = _batch(np.random.default_rng(3), 32, 3, 2)
+    obs, next_obs = torch.from_numpy(batch.observations), torch.from_numpy(batch.next_observations)
+    with torch.no_grad():
+        target_qs = agent.critic_targets(next_obs, agent.actor_target(next_obs))
+        assert not torch.equal(target_qs[0], target_qs[1])  # the mix differs from the minimum
+        mixed = weight * target_qs.min(dim=0).values + (1 - weight) * target_qs.mean(dim=0)
+        y = torch.from_numpy(batch.rewards) * 0.5 + cfg.gamma * (1 - torch.from_numpy(batch.terminated)) * mixed
+        expected = (agent.critics(obs, torch.from_numpy(batch.actions)) - y)[0]
+    np.testing.assert_allclose(agent.update(batch).td_errors, expected.numpy(), rtol=1e-5, atol=1e-6)
+
+
 def test_adam_matches_torch_adam():
     """Our fused Adam and torch.optim.Adam take the same steps on the same gradients."""
     torch.manual_seed(3)
