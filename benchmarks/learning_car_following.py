@@ -33,7 +33,9 @@ import numpy as np
 
 from benchmarks.report import RESULTS_DIR, write_report
 
-ALGOS = ("ddpg", "pom-sddpg", "sb3-sac", "sb3-td3")
+ALGOS = ("ddpg", "rrs-sddpg", "rper-sddpg", "pom-sddpg", "sb3-sac", "sb3-td3")
+DEFAULT_ALGOS = ("ddpg", "pom-sddpg", "sb3-sac", "sb3-td3")
+"""The plain learner and the paper's full method beside SB3's (``--algos`` adds the other two)."""
 
 
 @functools.cache
@@ -221,7 +223,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=300_000)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
-    parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
+    parser.add_argument("--algos", nargs="+", default=list(DEFAULT_ALGOS), choices=ALGOS)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", type=Path, default=RESULTS_DIR / "learning_car_following")
     parser.add_argument(
