@@ -96,7 +96,8 @@ class AgentConfig:
     """With twin critics, the TD target's weight on their minimum; the rest goes to their mean.
     1 = TD3's minimum. The minimum's downward bias grows with the critics' disagreement, which
     is largest in the states a cautious policy rarely visits, so it can keep such a policy away
-    from them (the car-following agents stopped 2-11 m behind a stopped leader)."""
+    from them (the car-following agents stopped 2-11 m behind a stopped leader). Measured there,
+    0.75 helped ddpg and hurt rrs-sddpg and rper-sddpg (docs/agents.md), hence the default."""
     policy_delay: int = 1
     """TD3: update the actor and the targets every k critic updates."""
     input_norm: str = "none"
