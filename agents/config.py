@@ -108,6 +108,12 @@ class AgentConfig:
     """Exploration noise: "gaussian" or "ou"."""
     noise_std: float = 0.1
     """Noise standard deviation in the normalised action space [-1, 1]."""
+    noise_weights: tuple[float, ...] = ()
+    """Per action dimension, a factor on ``noise_std`` (e.g. [1, 0.1]: the second action explores
+    with a tenth of the noise); empty = 1 for every dimension. Correlated (OU) noise on lane
+    keeping's steering drives the car off the road (measured: 151 off-road training episodes
+    in 150k steps against 12 with Gaussian noise), while on acceleration it is what explores
+    a slow approach."""
     ou_theta: float = 0.15
     """Mean reversion rate of OU noise."""
     ou_dt: float = 1e-2
@@ -350,6 +356,7 @@ def _check_ranges(cfg: RunConfig) -> None:
             not a.actor_reg_weights or a.actor_reg > 0,
             "agent.actor_reg_weights are factors on agent.actor_reg, which is 0: set actor_reg > 0 or leave them out",
         ),
+        (all(w >= 0 for w in a.noise_weights), f"agent.noise_weights must be >= 0, got {a.noise_weights}"),
         (a.target_noise >= 0 and a.target_noise_clip >= 0, "agent.target_noise and target_noise_clip must be >= 0"),
         (a.policy_delay >= 1, f"agent.policy_delay must be >= 1, got {a.policy_delay}"),
         (0 <= a.target_min_weight <= 1, f"agent.target_min_weight must be in [0, 1], got {a.target_min_weight}"),

@@ -19,11 +19,12 @@ from pomsrl.agents.errors import AgentConfigError
 class ActionNoise(ABC):
     """A source of exploration noise, one vector per call; ``reset`` at episode starts."""
 
-    def __init__(self, action_dim: int, sigma: float, seed: int, n: int = 1) -> None:
-        if sigma < 0:
+    def __init__(self, action_dim: int, sigma: float | np.ndarray, seed: int, n: int = 1) -> None:
+        if np.any(np.asarray(sigma) < 0):
             raise AgentConfigError(f"noise standard deviation must be >= 0, got {sigma}")
         self.action_dim = action_dim
         self.sigma = sigma
+        """One standard deviation for every action, or one per action (shape (action_dim,))."""
         self.n = n
         self.rng = np.random.default_rng(seed)
 
@@ -56,7 +57,7 @@ class OrnsteinUhlenbeckNoise(ActionNoise):
     x <- x + theta (0 - x) dt + sigma sqrt(dt) N(0, 1), starting from 0 each episode."""
 
     def __init__(
-        self, action_dim: int, sigma: float, seed: int, n: int = 1, theta: float = 0.15, dt: float = 1e-2
+        self, action_dim: int, sigma: float | np.ndarray, seed: int, n: int = 1, theta: float = 0.15, dt: float = 1e-2
     ) -> None:
         super().__init__(action_dim, sigma, seed, n)
         self.theta, self.dt = theta, dt
@@ -82,3 +83,16 @@ class OrnsteinUhlenbeckNoise(ActionNoise):
 
 
 NOISES = {"gaussian": GaussianNoise, "ou": OrnsteinUhlenbeckNoise}
+
+
+def per_action_sigma(std: float, weights: tuple[float, ...], action_dim: int) -> float | np.ndarray:
+    """``std``, or ``std`` times one factor per action (``agent.noise_weights``), checked against
+    the environment's action count."""
+    if not weights:
+        return std
+    if len(weights) != action_dim:
+        raise AgentConfigError(
+            f"agent.noise_weights has {len(weights)} values but the environment has {action_dim} actions: "
+            f"give one factor per action, in the order of the action space, or leave it out"
+        )
+    return std * np.asarray(weights, dtype=np.float64)

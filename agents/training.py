@@ -47,7 +47,7 @@ from pomsrl.agents.gym_setup import ActionScaler, boxes, make_env, make_vector_e
 from pomsrl.agents.history import RollingHistory, resolve_history
 from pomsrl.agents.metrics import MetricsLog, write_timing
 from pomsrl.agents.networks import input_statistics
-from pomsrl.agents.noise import NOISES
+from pomsrl.agents.noise import NOISES, per_action_sigma
 from pomsrl.agents.replay import make_buffer
 from pomsrl.agents.seeding import (
     component_seed,
@@ -151,7 +151,11 @@ class Trainer:
         )
         noise_kwargs = {"theta": cfg.agent.ou_theta, "dt": cfg.agent.ou_dt} if cfg.agent.noise == "ou" else {}
         self.noise = NOISES[cfg.agent.noise](
-            self.action_dim, cfg.agent.noise_std, component_seed(cfg.seed, "noise"), self.n, **noise_kwargs
+            self.action_dim,
+            per_action_sigma(cfg.agent.noise_std, cfg.agent.noise_weights, self.action_dim),
+            component_seed(cfg.seed, "noise"),
+            self.n,
+            **noise_kwargs,
         )
         self.rng = np.random.default_rng(component_seed(cfg.seed, "warmup"))
         self.states = np.zeros((self.n, *state_shape), dtype=np.float32)

@@ -3,7 +3,8 @@
 On the car-following task the best learners drive as IDM does along the road; what is left
 between them is lateral and at the very end. For each held-out test episode this reports, for
 the policy and for IDM: the return, what the lane term cost (the reward with the measured
-lateral offset minus the reward at offset 0, summed), the largest lateral offset, the gap to
+lateral offset minus the reward at offset 0, summed), what the headway term cost (the same
+against an infinite front gap: following closer than the time gap), the largest lateral offset, the gap to
 the front car at the last step and the mean speed. Both run on the same seeds and reward as
 ``pomsrl evaluate``. Run: ``python -m benchmarks.return_gap [RUN_DIR]`` (default: the shipped
 pom-sddpg policy).
@@ -11,6 +12,7 @@ pom-sddpg policy).
 
 from __future__ import annotations
 
+import math
 import sys
 from typing import Any
 
@@ -41,15 +43,14 @@ def _per_episode(env: Any, rows: list[dict[str, Any]], steps: list[dict[str, flo
     for row in rows:
         signals = steps[start : start + row["length"]]
         start += row["length"]
-        lane_cost = sum(
-            env.reward(s["v_true"], s["d_f_true"], 0.0, False)
-            - env.reward(s["v_true"], s["d_f_true"], s["lat_offset"], False)
-            for s in signals
-        )
+        actual = [env.reward(s["v_true"], s["d_f_true"], s["lat_offset"], False) for s in signals]
+        centred = [env.reward(s["v_true"], s["d_f_true"], 0.0, False) for s in signals]
+        unhindered = [env.reward(s["v_true"], math.inf, s["lat_offset"], False) for s in signals]
         episodes.append(
             {
                 "return": row["return"],
-                "lane cost": lane_cost,
+                "lane cost": sum(centred) - sum(actual),
+                "headway cost": sum(unhindered) - sum(actual),
                 "max |offset| m": max(abs(s["lat_offset"]) for s in signals),
                 "final gap m": signals[-1]["d_f_true"],
                 "mean speed m/s": float(np.mean([s["v_true"] for s in signals])),

@@ -10,7 +10,7 @@ from pomsrl.agents.config import AgentConfig
 from pomsrl.agents.ddpg import DDPG
 from pomsrl.agents.errors import AgentConfigError, CheckpointError
 from pomsrl.agents.networks import Actor, Critics, input_statistics, soft_update
-from pomsrl.agents.noise import GaussianNoise, OrnsteinUhlenbeckNoise
+from pomsrl.agents.noise import GaussianNoise, OrnsteinUhlenbeckNoise, per_action_sigma
 from pomsrl.agents.optim import Adam
 from pomsrl.agents.replay import ReplaySample
 
@@ -216,3 +216,17 @@ def test_noise_statistics_and_reset():
     assert xs[1000:].var() == pytest.approx(stationary, rel=0.1)
     ou.reset(1)
     assert np.all(ou.x[1] == 0) and np.all(ou.x[0] != 0)  # one environment's new episode only
+
+
+def test_per_action_noise_weights_scale_each_action_and_are_counted():
+    sigma = per_action_sigma(0.2, (1.0, 0.1), action_dim=2)
+    gaussian = GaussianNoise(2, sigma, seed=0, n=1)
+    draws = np.array([gaussian()[0] for _ in range(5000)])
+    assert draws.std(axis=0) == pytest.approx([0.2, 0.02], rel=0.05)
+    ou = OrnsteinUhlenbeckNoise(2, sigma, seed=0, theta=0.5, dt=0.1)
+    xs = np.array([ou()[0] for _ in range(20000)])[1000:]
+    stationary = 0.1 / (1 - (1 - 0.05) ** 2)  # per unit sigma^2, as above
+    assert xs.var(axis=0) == pytest.approx([0.2**2 * stationary, 0.02**2 * stationary], rel=0.1)
+    assert per_action_sigma(0.2, (), action_dim=2) == 0.2  # no weights: one sigma, as before
+    with pytest.raises(AgentConfigError, match="noise_weights has 3 values but the environment has 2 actions"):
+        per_action_sigma(0.2, (1.0, 1.0, 1.0), action_dim=2)
