@@ -146,6 +146,11 @@ class ReplayConfig:
     """RPER normalisation of the three terms: "zscore" (each term to unit spread) or "printed"."""
     priority: str = "rank"
     """RPER priority: "rank" (coherent, p = 1/rank) or "inverse-score" (printed, p = 1/score)."""
+    n_step: int = 1
+    """Rewards per TD target (n-step returns, Sutton & Barto 2018 ch. 7; Barth-Maron et al. 2018
+    use them in D4PG): y = sum_{k<m} gamma^k r_{t+k} + gamma^m Q'(s_{t+m}), m = n or fewer where
+    the episode ends; 1 = DDPG's one-step target. Uncorrected off-policy: the rewards come from
+    the exploring policy."""
     resort_every: int = 100
     """RPER: full re-sort and score statistics refresh every K updates."""
     score_floor: float = 1e-3
@@ -366,6 +371,7 @@ def _check_ranges(cfg: RunConfig) -> None:
             "set twin_critics = true or leave it out",
         ),
         (cfg.rho_scale > 0, f"rho_scale must be > 0 (robustness units), got {cfg.rho_scale}"),
+        (r.n_step >= 1, f"replay.n_step must be >= 1 (rewards per TD target; 1 = one-step), got {r.n_step}"),
         (r.capacity >= 2 * t.n_envs, f"replay.capacity must be >= 2 slots per environment, got {r.capacity}"),
         (t.n_envs >= 1, f"train.n_envs must be >= 1, got {t.n_envs}"),
         (t.train_freq >= 1, f"train.train_freq must be >= 1 vector step, got {t.train_freq}"),

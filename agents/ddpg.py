@@ -101,9 +101,11 @@ class DDPG:
         rewards = torch.from_numpy(batch.rewards) * cfg.reward_scale
         next_obs = self._standardise(torch.from_numpy(batch.next_observations))
         not_done = 1.0 - torch.from_numpy(batch.terminated)
+        discount = cfg.gamma if batch.discounts is None else torch.from_numpy(batch.discounts)
         weights = torch.from_numpy(batch.weights)
 
-        # Critic: regress Q(s, a) on y = r + gamma (1 - terminated) Q'(s', mu'(s') [+ clipped noise]).
+        # Critic: regress Q(s, a) on y = r + gamma (1 - terminated) Q'(s', mu'(s') [+ clipped noise])
+        # (n-step: r summed over the m <= n steps, gamma^m and s' the state m steps on).
         with torch.no_grad():
             next_actions = self.actor_target(next_obs)
             if cfg.target_noise > 0:
@@ -112,7 +114,7 @@ class DDPG:
                 )
                 next_actions = (next_actions + noise).clamp(-1.0, 1.0)
             target_q = self._target_value(self.critic_targets(next_obs, next_actions))
-            y = rewards + cfg.gamma * not_done * target_q
+            y = rewards + discount * not_done * target_q
         td_errors = self.critics(obs, actions) - y  # (critics, B)
         critic_loss = (weights * self.loss(td_errors, cfg.huber_delta)).mean(dim=1).sum()
         self.critic_optimizer.zero_grad()

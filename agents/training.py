@@ -148,6 +148,7 @@ class Trainer:
             component_seed(cfg.seed, "replay"),
             rounds * train.gradient_steps,
             lanes=self.n,
+            gamma=cfg.agent.gamma,
         )
         noise_kwargs = {"theta": cfg.agent.ou_theta, "dt": cfg.agent.ou_dt} if cfg.agent.noise == "ou" else {}
         self.noise = NOISES[cfg.agent.noise](

@@ -59,12 +59,13 @@ def make_buffer(
     seed: int,
     beta_steps: int,
     lanes: int = 1,
+    gamma: float = 1.0,
 ) -> ReplayBuffer:
     """Build the buffer ``cfg.kind`` names, with one storage lane per environment.
 
-    ``beta_steps`` is used where cfg.beta_steps is 0.
+    ``beta_steps`` is used where cfg.beta_steps is 0; ``gamma`` discounts n-step returns.
     """
     if cfg.kind not in BUFFERS:
         raise AgentConfigError(f"unknown replay kind {cfg.kind!r}; valid: {', '.join(BUFFERS)}")
-    storage = TransitionStorage(cfg.capacity, state_shape, action_dim, history, lanes)
+    storage = TransitionStorage(cfg.capacity, state_shape, action_dim, history, lanes, cfg.n_step, gamma)
     return BUFFERS[cfg.kind](cfg, storage, seed, cfg.beta_steps or beta_steps)

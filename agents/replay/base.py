@@ -27,6 +27,7 @@ class ReplaySample(NamedTuple):
     rho: np.ndarray
     indices: np.ndarray  # (B,) int64 slots, to pass back to update_priorities
     weights: np.ndarray  # (B,) float32 importance-sampling weights (all 1 for uniform)
+    discounts: np.ndarray | None = None  # (B,) gamma^m of m-step targets (replay.n_step > 1)
 
 
 class ReplayBuffer(ABC):
@@ -66,7 +67,7 @@ class ReplayBuffer(ABC):
         if len(self) == 0:
             raise ReplayError("cannot sample from an empty replay buffer: add transitions first")
         slots, weights = self._select(batch_size)
-        return ReplaySample(*self.storage.gather(slots), indices=slots, weights=weights)
+        return ReplaySample(**self.storage.gather(slots)._asdict(), indices=slots, weights=weights)
 
     def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:  # noqa: B027 (deliberate no-op hook)
         """Tell the buffer the new TD errors of sampled slots (ignored by uniform replay)."""

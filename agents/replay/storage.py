@@ -35,6 +35,7 @@ class Transitions(NamedTuple):
     next_observations: np.ndarray  # (B, h * state_dim): s'^h
     terminated: np.ndarray  # (B,) float32, 1.0 where s' is terminal (no bootstrap)
     rho: np.ndarray  # (B,) robustness term after the step (0 where the env reports none)
+    discounts: np.ndarray | None = None  # (B,) gamma^m of an m-step target; None: one step, gamma
 
 
 class TransitionStorage:
@@ -46,13 +47,23 @@ class TransitionStorage:
     :param action_dim: length of the action vector.
     :param history: h, the number of states stacked into one observation (1 = plain MDP).
     :param lanes: one per environment that adds transitions (the vector env's ``num_envs``).
+    :param n_step: rewards summed into one transition's target (n-step returns; 1 = the
+        one-step transition). An n-step transition ends early where its episode does.
+    :param gamma: discount of the n-step sum (unused at ``n_step = 1``).
     """
 
     _ARRAYS = ("states", "actions", "rewards", "rho", "terminated", "is_transition", "episode_first")
     _COUNTERS = ("next", "last", "in_episode", "episode_first_current")
 
     def __init__(
-        self, capacity: int, state_shape: tuple[int, ...], action_dim: int, history: int, lanes: int = 1
+        self,
+        capacity: int,
+        state_shape: tuple[int, ...],
+        action_dim: int,
+        history: int,
+        lanes: int = 1,
+        n_step: int = 1,
+        gamma: float = 1.0,
     ) -> None:
         if lanes < 1:
             raise ReplayError(f"replay storage needs at least one lane (environment), got {lanes}")
@@ -60,6 +71,9 @@ class TransitionStorage:
             raise ReplayError(f"replay capacity must be at least 2 slots per environment, got {capacity} for {lanes}")
         if history < 1:
             raise ReplayError(f"history length h must be >= 1, got {history}")
+        if n_step < 1:
+            raise ReplayError(f"replay.n_step must be >= 1 (rewards per target), got {n_step}")
+        self.n_step, self.gamma = n_step, gamma
         self.lanes = lanes
         self.lane_capacity = capacity // lanes
         self.capacity = self.lane_capacity * lanes
@@ -170,15 +184,55 @@ class TransitionStorage:
         last = self.last[lanes]
         ends = last - (last - local) % self.lane_capacity  # the newest position mapping to each slot
         firsts = np.maximum(self.episode_first[slots], last - self.lane_capacity + 1)
-        observations, next_observations = self.stacks(lanes, ends, firsts)
+        if self.n_step == 1:
+            observations, next_observations = self.stacks(lanes, ends, firsts)
+            return Transitions(
+                observations=observations,
+                actions=self.actions[slots],
+                rewards=self.rewards[slots],
+                next_observations=next_observations,
+                terminated=self.terminated[slots].astype(np.float32),
+                rho=self.rho[slots],
+            )
+        rewards, terminated, steps = self._n_step_returns(slots, lanes, ends)
         return Transitions(
-            observations=observations,
+            observations=self._stack(lanes, ends, firsts),
             actions=self.actions[slots],
-            rewards=self.rewards[slots],
-            next_observations=next_observations,
-            terminated=self.terminated[slots].astype(np.float32),
+            rewards=rewards,
+            next_observations=self._stack(lanes, ends + steps, firsts),
+            terminated=terminated.astype(np.float32),
             rho=self.rho[slots],
+            discounts=(self.gamma**steps).astype(np.float32),
         )
+
+    def _stack(self, lanes: np.ndarray, ends: np.ndarray, firsts: np.ndarray) -> np.ndarray:
+        """Flattened h-histories ending at absolute positions ``ends``: (B, h * state_size)."""
+        positions = history_positions(ends, firsts, self.history) % self.lane_capacity
+        return np.take(self.states, lanes[:, None] * self.lane_capacity + positions, axis=0).reshape(len(ends), -1)
+
+    def _n_step_returns(
+        self, slots: np.ndarray, lanes: np.ndarray, ends: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """sum_k gamma^k r_{t+k} over the next m <= n transitions of each slot's episode, whether
+        the m-th one terminated, and m.
+
+        The transition at position t + k continues the one at t + k - 1 if t + k holds a
+        stored transition: an episode that ended (terminated or at its
+        time limit) left its final state in a slot that starts no transition, and the newest
+        state of a lane (its running episode's) starts none yet, so the walk never passes it
+        into the ring's previous lap.
+        """
+        rewards = self.rewards[slots].astype(np.float64)
+        terminated = self.terminated[slots].copy()
+        steps = np.ones(len(slots), dtype=np.int64)
+        going = np.ones(len(slots), dtype=bool)
+        for k in range(1, self.n_step):
+            slot = lanes * self.lane_capacity + (ends + k) % self.lane_capacity
+            going &= self.is_transition[slot]
+            rewards += np.where(going, self.gamma**k * self.rewards[slot], 0.0)
+            terminated = np.where(going, self.terminated[slot], terminated)
+            steps += going
+        return rewards.astype(np.float32), terminated, steps
 
     def written_states(self) -> np.ndarray:
         """Every state written so far and still held, lane after lane: (filled, *state_shape)."""

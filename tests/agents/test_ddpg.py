@@ -49,7 +49,7 @@ def test_one_update_matches_a_hand_written_ddpg_step():
     batch = _batch(np.random.default_rng(0), 16, 3, 2)
     result = agent.update(batch)
 
-    t = {k: torch.from_numpy(v) for k, v in batch._asdict().items() if k != "indices"}
+    t = {k: torch.from_numpy(v) for k, v in batch._asdict().items() if k not in ("indices", "discounts")}
     next_q = reference.critic_targets.first(t["next_observations"], reference.actor_target(t["next_observations"]))
     y = t["rewards"] + 0.9 * (1 - t["terminated"]) * next_q.detach()
     q = reference.critics.first(t["observations"], t["actions"])
@@ -66,6 +66,20 @@ def test_one_update_matches_a_hand_written_ddpg_step():
         agent.critic_targets.parameters(), reference.critic_targets.parameters(), agent.critics.parameters()
     ):
         torch.testing.assert_close(target, 0.05 * new + 0.95 * old)
+
+
+def test_n_step_batches_bootstrap_with_their_own_discounts():
+    torch.manual_seed(1)
+    agent = DDPG(3, 2, AgentConfig(actor_hidden=(8,), critic_hidden=(8,), gamma=0.9))
+    reference = copy.deepcopy(agent)
+    batch = _batch(np.random.default_rng(0), 16, 3, 2)
+    discounts = (0.9 ** np.random.default_rng(1).integers(1, 4, 16)).astype(np.float32)  # m = 1..3 steps
+    result = agent.update(batch._replace(discounts=discounts))
+    t = {k: torch.from_numpy(v) for k, v in batch._asdict().items() if k not in ("indices", "discounts")}
+    next_q = reference.critic_targets.first(t["next_observations"], reference.actor_target(t["next_observations"]))
+    y = t["rewards"] + torch.from_numpy(discounts) * (1 - t["terminated"]) * next_q
+    q = reference.critics.first(t["observations"], t["actions"])
+    np.testing.assert_allclose(result.td_errors, (q - y).detach().numpy(), rtol=1e-5, atol=1e-6)
 
 
 def test_stacked_critics_are_independent_mlps():
