@@ -162,21 +162,32 @@ class TransitionStorage:
         self.last[lane] = max(self.last[lane], position)
         return lost
 
-    def stacks(self, lanes: np.ndarray, ends: np.ndarray, firsts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Flattened h-histories s^h ending at absolute positions ``ends`` and s'^h ending one later.
+    def stacks(
+        self, lanes: np.ndarray, ends: np.ndarray, firsts: np.ndarray, steps: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Flattened h-histories s^h ending at absolute positions ``ends`` and s'^h ending ``steps``
+        later (None: one later; at most ``n_step``).
 
-        Both come from one gather of h + 1 states per transition, since s'^h is s^h shifted by a
-        state (the clamp at ``firsts`` is the same): half the indexing of two separate gathers.
+        Both come from one gather of a window of h + n_step states per transition, since s'^h is
+        s^h shifted by ``steps`` states (the clamp at ``firsts`` is the same): half the indexing
+        of two separate gathers (256 transitions at h = 41: 0.31 ms at n = 1, 0.44 ms at n = 3).
         :return: two arrays of shape (B, h * state_size).
         """
-        positions = history_positions(ends + 1, firsts, self.history + 1) % self.lane_capacity
+        h, span, count = self.history, self.n_step, len(ends)
+        positions = history_positions(ends + span, firsts, h + span) % self.lane_capacity
         # np.take along axis 0 copies whole rows: 5x faster than fancy indexing at h = 41 (0.33 -> 0.06 ms).
-        window = np.take(self.states, lanes[:, None] * self.lane_capacity + positions, axis=0)  # (B, h + 1, state...)
-        flat = window.reshape(len(ends), self.history + 1, -1)
-        return flat[:, :-1].reshape(len(ends), -1), flat[:, 1:].reshape(len(ends), -1)
+        window = np.take(self.states, lanes[:, None] * self.lane_capacity + positions, axis=0)
+        flat = window.reshape(count, h + span, -1)
+        following = flat[:, span:].reshape(count, -1)
+        if steps is not None:  # transitions whose episode ends within n steps (fancy indexing only for those)
+            short = np.flatnonzero(steps < span)
+            rows = flat[short[:, None], steps[short, None] + np.arange(h)[None, :]]
+            following[short] = rows.reshape(len(short), -1)
+        return flat[:, :h].reshape(count, -1), following
 
     def gather(self, slots: np.ndarray) -> Transitions:
-        """Rebuild s^h, a, r, s'^h, terminated, rho for transition slots."""
+        """Rebuild s^h, a, r, s'^h, terminated, rho for transition slots (n-step: r summed and s'^h
+        taken over up to ``n_step`` transitions, with their discounts)."""
         if not np.all(self.is_transition[slots]):
             bad = slots[~self.is_transition[slots]][:5].tolist()
             raise ReplayError(f"slots {bad} hold no stored transition (evicted or never written)")
@@ -185,30 +196,19 @@ class TransitionStorage:
         ends = last - (last - local) % self.lane_capacity  # the newest position mapping to each slot
         firsts = np.maximum(self.episode_first[slots], last - self.lane_capacity + 1)
         if self.n_step == 1:
-            observations, next_observations = self.stacks(lanes, ends, firsts)
-            return Transitions(
-                observations=observations,
-                actions=self.actions[slots],
-                rewards=self.rewards[slots],
-                next_observations=next_observations,
-                terminated=self.terminated[slots].astype(np.float32),
-                rho=self.rho[slots],
-            )
-        rewards, terminated, steps = self._n_step_returns(slots, lanes, ends)
+            rewards, terminated, steps = self.rewards[slots], self.terminated[slots], None
+        else:
+            rewards, terminated, steps = self._n_step_returns(slots, lanes, ends)
+        observations, next_observations = self.stacks(lanes, ends, firsts, steps)
         return Transitions(
-            observations=self._stack(lanes, ends, firsts),
+            observations=observations,
             actions=self.actions[slots],
             rewards=rewards,
-            next_observations=self._stack(lanes, ends + steps, firsts),
+            next_observations=next_observations,
             terminated=terminated.astype(np.float32),
             rho=self.rho[slots],
-            discounts=(self.gamma**steps).astype(np.float32),
+            discounts=None if steps is None else (self.gamma**steps).astype(np.float32),
         )
-
-    def _stack(self, lanes: np.ndarray, ends: np.ndarray, firsts: np.ndarray) -> np.ndarray:
-        """Flattened h-histories ending at absolute positions ``ends``: (B, h * state_size)."""
-        positions = history_positions(ends, firsts, self.history) % self.lane_capacity
-        return np.take(self.states, lanes[:, None] * self.lane_capacity + positions, axis=0).reshape(len(ends), -1)
 
     def _n_step_returns(
         self, slots: np.ndarray, lanes: np.ndarray, ends: np.ndarray
