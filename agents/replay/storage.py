@@ -182,7 +182,7 @@ class TransitionStorage:
         if steps is not None:  # transitions whose episode ends within n steps (fancy indexing only for those)
             short = np.flatnonzero(steps < span)
             rows = flat[short[:, None], steps[short, None] + np.arange(h)[None, :]]
-            following[short] = rows.reshape(len(short), -1)
+            following[short] = rows.reshape(len(short), h * flat.shape[2])
         return flat[:, :h].reshape(count, -1), following
 
     def gather(self, slots: np.ndarray) -> Transitions:

@@ -137,6 +137,8 @@ def test_n_step_transitions_stop_at_the_newest_state_of_an_episode_longer_than_t
         m = min(n, 30 - start)  # the slots past position 30 still hold the previous lap's transitions
         assert batch.rewards[row] == pytest.approx(sum(gamma**k * (start + k) for k in range(m)))
         assert batch.next_observations[row, 0] == start + m
+    middle = storage.gather(storage.valid_slots()[:2])  # a batch whose every transition has all n steps
+    np.testing.assert_array_equal(middle.next_observations[:, 0], middle.observations[:, 0] + n)
 
 
 def test_one_step_storage_reports_no_discounts_and_n_step_is_checked():
