@@ -217,10 +217,10 @@ class TransitionStorage:
         the m-th one terminated, and m.
 
         The transition at position t + k continues the one at t + k - 1 if t + k holds a
-        stored transition: an episode that ended (terminated or at its
-        time limit) left its final state in a slot that starts no transition, and the newest
-        state of a lane (its running episode's) starts none yet, so the walk never passes it
-        into the ring's previous lap.
+        stored transition: an episode that ended (terminated or at its time limit) left its
+        final state in a slot that starts no transition, and the newest state of a lane (its
+        running episode's) starts none yet, so the walk never passes it into the ring's
+        previous lap.
         """
         rewards = self.rewards[slots].astype(np.float64)
         terminated = self.terminated[slots].copy()
