@@ -18,8 +18,9 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
+from pomsrl.agents.action_factors import per_action_factors
 from pomsrl.agents.config import AgentConfig
-from pomsrl.agents.errors import AgentConfigError, CheckpointError
+from pomsrl.agents.errors import CheckpointError
 from pomsrl.agents.losses import CRITIC_LOSSES
 from pomsrl.agents.networks import Actor, Critics, InputStandardiser, soft_update
 from pomsrl.agents.optim import Adam
@@ -47,12 +48,7 @@ def clip_gradients(parameters: Sequence[torch.Tensor], max_norm: float) -> None:
 
 def actor_penalty_weights(cfg: AgentConfig, action_dim: int) -> torch.Tensor:
     """``actor_reg`` times its per-action factors, checked against the environment's action count."""
-    factors = cfg.actor_reg_weights or (1.0,) * action_dim
-    if len(factors) != action_dim:
-        raise AgentConfigError(
-            f"agent.actor_reg_weights has {len(factors)} values but the environment has {action_dim} actions: "
-            f"give one factor per action, in the order of the action space, or leave it out"
-        )
+    factors = per_action_factors("actor_reg_weights", cfg.actor_reg_weights, action_dim)
     return cfg.actor_reg * torch.tensor(factors, dtype=torch.float32)
 
 

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from pomsrl.agents.action_factors import per_action_factors
 from pomsrl.agents.errors import AgentConfigError
 
 
@@ -88,11 +89,6 @@ NOISES = {"gaussian": GaussianNoise, "ou": OrnsteinUhlenbeckNoise}
 def per_action_sigma(std: float, weights: tuple[float, ...], action_dim: int) -> float | np.ndarray:
     """``std``, or ``std`` times one factor per action (``agent.noise_weights``), checked against
     the environment's action count."""
-    if not weights:
+    if not weights:  # one scalar: the draws stay exactly those of runs before the option
         return std
-    if len(weights) != action_dim:
-        raise AgentConfigError(
-            f"agent.noise_weights has {len(weights)} values but the environment has {action_dim} actions: "
-            f"give one factor per action, in the order of the action space, or leave it out"
-        )
-    return std * np.asarray(weights, dtype=np.float64)
+    return std * np.asarray(per_action_factors("noise_weights", weights, action_dim), dtype=np.float64)
