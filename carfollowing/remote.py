@@ -21,7 +21,7 @@ import random
 import threading
 import time
 import weakref
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
 
@@ -42,6 +42,11 @@ logger = logging.getLogger(__name__)
 
 SETTLE_S = 0.2
 """A monitor seen for less than this is given the rest of it to learn our subscriptions."""
+
+NEW_MONITOR_LINK_S = 6.0
+"""How long after a monitor appeared a RESET it did not answer is sent again: the cosim may not be
+linked to it yet (it re-dials a configured endpoint every 1 to 4 s, and a gossiped link can take
+as long under load)."""
 
 SUPERVISOR_WAIT_S = 3.0
 """How long a new client waits, once the cosim is seen, for the token of its supervisor."""
@@ -368,10 +373,7 @@ class RemoteBackend:
         return "the cosim process is gone (its liveliness token disappeared: crashed or stopped) before it answered"
 
     def reset(self, seed: int, overrides: Mapping[str, StartValue] | None) -> Outcome:
-        self._await_monitor()
-        self._episode = self._episode % (2**32 - 1) + 1
-        self._step = 0
-        reply, rho = self._exchange(protocol.Reset(self._episode, seed, dict(overrides or {})))
+        reply, rho = self._start_episode(lambda episode: protocol.Reset(episode, seed, dict(overrides or {})))
         if not isinstance(reply, protocol.EpisodeStart):
             raise ProtocolError(f"the cosim answered a RESET with {type(reply).__name__}, expected EPISODE_START")
         rho = _single_rho(rho, "RESET")
@@ -396,6 +398,29 @@ class RemoteBackend:
         self._signals = reply.signals
         ended_by = reply.text if reply.status is protocol.Status.TERMINATED else None
         return Outcome(reply.signals, rho, reply.time, reply.step, ended_by)
+
+    def _start_episode(self, request: Callable[[int], protocol.Message]) -> tuple[_Reply, float | np.ndarray]:
+        """Send the RESET ``request(episode)`` of a new episode and return its replies.
+
+        A monitor that appeared moments ago answers the agent but may not yet hear the cosim,
+        whose link to it forms on its own schedule: its robustness for the RESET then never
+        comes. Such a RESET is sent again, as a new episode, for up to NEW_MONITOR_LINK_S after
+        the monitor appeared (measured: 1 restart in 36 under load needed it).
+        """
+        self._await_monitor()
+        while True:
+            self._episode = self._episode % (2**32 - 1) + 1
+            self._step = 0
+            try:
+                return self._exchange(request(self._episode))
+            except MonitorUnavailable as error:
+                with self._lock:
+                    newest = max(self._monitors.values(), default=None)
+                if newest is None or time.monotonic() - newest > NEW_MONITOR_LINK_S:
+                    raise
+                logger.info(
+                    "%s; the monitor appeared %.1f s ago: sending the RESET again", error, time.monotonic() - newest
+                )
 
     def _await_monitor(self) -> None:
         """Before an episode: wait for a monitor (``monitor_wait_s``) and let a new one settle."""
@@ -443,10 +468,7 @@ class BatchRemote(RemoteBackend):
 
     def reset_batch(self, seeds: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
         """Start an episode in every environment; returns signals ``(n, m)`` and rho ``(n,)``."""
-        self._await_monitor()
-        self._episode = self._episode % (2**32 - 1) + 1
-        self._step = 0
-        reply, rho = self._exchange(protocol.BatchReset(self._episode, tuple(int(s) for s in seeds)))
+        reply, rho = self._start_episode(lambda episode: protocol.BatchReset(episode, tuple(int(s) for s in seeds)))
         return self._checked(reply).signals, _batch_rho(rho)
 
     def step_batch(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

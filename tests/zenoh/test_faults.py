@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 import signal
 import subprocess
@@ -17,6 +18,7 @@ from conftest import new_run, remote_env, start_cosim, start_monitor
 
 from pomsrl.carfollowing import DEFAULT_SCENARIO
 from pomsrl.carfollowing.env import CarFollowingEnv
+from pomsrl.carfollowing.remote import NEW_MONITOR_LINK_S
 from pomsrl.transport import launch, protocol
 from pomsrl.transport.errors import CosimUnavailable, MonitorUnavailable, RemoteRefused, TransportError
 from pomsrl.transport.keys import Keys
@@ -119,6 +121,17 @@ def test_bad_start_value_is_refused_with_the_cosim_message(monitor, cosim):
         env.close()
 
 
+def restart_monitor(first: launch.ServiceProcess, *arguments: str) -> launch.ServiceProcess:
+    """A new monitor on the endpoint where ``first`` listened, as docs/protocol.md advises.
+
+    The agent and the cosim re-dial the endpoints they were given until a peer answers there. A
+    monitor on a new endpoint is found only through gossip, and a gossiped link lost to both
+    sides dialling at once is not dialled again: the agent then never sees it (measured: 1 of
+    36 restarts, three such loops in parallel beside two training runs).
+    """
+    return start_monitor(*arguments, endpoint=first.endpoint)
+
+
 def test_killed_monitor_is_reported_at_once_and_a_restarted_one_serves_new_episodes():
     first = start_monitor()
     run = new_run()
@@ -133,7 +146,7 @@ def test_killed_monitor_is_reported_at_once_and_a_restarted_one_serves_new_episo
         with pytest.raises(MonitorUnavailable, match="no monitor is alive .*liveliness token disappeared"):
             for _ in range(100):
                 env.step(ACTION)
-        second = start_monitor(connect=(cosim.endpoint,))
+        second = restart_monitor(first)
         try:
             env.backend._wait_for_peers(20.0)  # the new monitor's token reached the agent (bounded wait)
             observation, info = env.reset(seed=2)
@@ -167,7 +180,7 @@ def waiting_client_after_monitor_loss(*replacement_arguments: str):
         env.step(ACTION)
         launch.stop(first)
         lost = env.step(ACTION)
-        second = start_monitor(*replacement_arguments, connect=(cosim.endpoint,))
+        second = restart_monitor(first, *replacement_arguments)
         try:
             yield env, lost
         finally:
@@ -193,6 +206,39 @@ def test_waiting_client_refuses_a_replacement_monitor_with_other_limits():
         ),
     ):
         env.reset(seed=3)
+
+
+def test_a_reset_unanswered_by_a_new_monitor_is_sent_again_for_a_bounded_time(tmp_path, caplog):
+    # gossip off for the cosim and the monitor: both reach the agent, never each other, so the
+    # monitor never sees the episode and no RESET can be answered
+    isolated = tmp_path / "no-gossip.json5"
+    isolated.write_text(
+        '{mode: "peer", scouting: {multicast: {enabled: false}, gossip: {enabled: false}},'
+        " transport: {link: {tx: {lease: 1000, keep_alive: 4}}}}"
+    )
+    monitor = start_monitor("--zenoh", str(isolated))
+    run = new_run()
+    cosim = launch.start(
+        "cosim",
+        ["cosim", "serve", "--run", run, "--lifetime", "60", "--zenoh", str(isolated)],
+        f"tcp/127.0.0.1:{launch.free_port()}",
+    )
+    env = remote_env(run, monitor, cosim)
+    before = env.backend.episode
+    try:
+        with (
+            caplog.at_level(logging.INFO, "pomsrl.carfollowing.remote"),
+            pytest.raises(MonitorUnavailable, match=r"no reply \(the monitor's robustness\) within 2 s"),
+        ):
+            env.reset(seed=1)
+        again = [r for r in caplog.records if "sending the RESET again" in r.getMessage()]
+        # every try waits the 2 s reply timeout; the last one starts before NEW_MONITOR_LINK_S ends
+        assert 1 <= len(again) <= NEW_MONITOR_LINK_S / 2, [r.getMessage() for r in again]
+        assert env.backend.episode == before + len(again) + 1  # each try is a new episode
+    finally:
+        env.close()
+        launch.stop(cosim)
+        launch.stop(monitor)
 
 
 def test_crashed_cosim_is_reported_and_the_monitor_keeps_serving_other_runs(monitor, cosim):
