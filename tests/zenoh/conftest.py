@@ -33,9 +33,13 @@ def start_monitor(
 
 
 def start_cosim(
-    run: str, connect: tuple[str, ...], endpoint: str | None = None, prefix: tuple[str, ...] = ()
+    run: str,
+    connect: tuple[str, ...],
+    endpoint: str | None = None,
+    prefix: tuple[str, ...] = (),
+    extra: tuple[str, ...] = (),
 ) -> launch.ServiceProcess:
-    arguments = ["cosim", "serve", "--run", run, "--lifetime", LIFETIME]
+    arguments = ["cosim", "serve", "--run", run, "--lifetime", LIFETIME, *extra]
     for peer in connect:
         arguments += ["--connect", peer]
     return launch.start("cosim", arguments, endpoint or loopback(), prefix=prefix)

@@ -218,11 +218,7 @@ def test_a_reset_unanswered_by_a_new_monitor_is_sent_again_for_a_bounded_time(tm
     )
     monitor = start_monitor("--zenoh", str(isolated))
     run = new_run()
-    cosim = launch.start(
-        "cosim",
-        ["cosim", "serve", "--run", run, "--lifetime", "60", "--zenoh", str(isolated)],
-        f"tcp/127.0.0.1:{launch.free_port()}",
-    )
+    cosim = start_cosim(run, (), extra=("--zenoh", str(isolated)))
     env = remote_env(run, monitor, cosim)
     before = env.backend.episode
     try:
