@@ -45,8 +45,7 @@ SETTLE_S = 0.2
 
 NEW_MONITOR_LINK_S = 6.0
 """How long after a monitor appeared a RESET it did not answer is sent again: the cosim may not be
-linked to it yet (it re-dials a configured endpoint every 1 to 4 s, and a gossiped link can take
-as long under load)."""
+linked to it yet (Zenoh re-dials a configured endpoint every 1 to 4 s)."""
 
 SUPERVISOR_WAIT_S = 3.0
 """How long a new client waits, once the cosim is seen, for the token of its supervisor."""
