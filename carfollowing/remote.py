@@ -413,21 +413,24 @@ class RemoteBackend:
             try:
                 return self._exchange(request(self._episode))
             except MonitorUnavailable as error:
-                with self._lock:
-                    newest = max(self._monitors.values(), default=None)
+                newest = self._newest_monitor_seen()
                 if newest is None or time.monotonic() - newest > NEW_MONITOR_LINK_S:
                     raise
                 logger.info(
                     "%s; the monitor appeared %.1f s ago: sending the RESET again", error, time.monotonic() - newest
                 )
 
+    def _newest_monitor_seen(self) -> float | None:
+        """When (``time.monotonic()``) the most recently appeared live monitor appeared; None without one."""
+        with self._lock:
+            return max(self._monitors.values(), default=None)
+
     def _await_monitor(self) -> None:
         """Before an episode: wait for a monitor (``monitor_wait_s``) and let a new one settle."""
         deadline = time.monotonic() + self.config.monitor_wait_s
         while not self._monitors and time.monotonic() < deadline:
             time.sleep(0.02)
-        with self._lock:
-            newest = max(self._monitors.values(), default=None)
+        newest = self._newest_monitor_seen()
         if newest is not None and time.monotonic() - newest < SETTLE_S:
             time.sleep(SETTLE_S - (time.monotonic() - newest))
         if newest is not None and newest > self._monitors_checked_at:
