@@ -21,9 +21,11 @@ def rollout(env: CarFollowingEnv, seed: int, steps: int) -> list[tuple]:
     return rows
 
 
-def test_in_process_and_distributed_episodes_are_identical(cosim):
+def test_in_process_and_distributed_episodes_are_identical(monitor, cosim):
     run, service = cosim
-    remote, local = remote_env(run, service), CarFollowingEnv()
+    # connected to both, as docs/protocol.md says: a peer found by gossip alone may never link
+    # (tests/zenoh/test_faults.py, restart_monitor)
+    remote, local = remote_env(run, monitor, service), CarFollowingEnv()
     try:
         for seed in (0, 11, 12345):
             distributed, reference = rollout(remote, seed, 300), rollout(local, seed, 300)
@@ -38,13 +40,13 @@ def test_in_process_and_distributed_episodes_are_identical(cosim):
         local.close()
 
 
-def test_gymnasium_make_passes_the_zenoh_table_through(cosim):
+def test_gymnasium_make_passes_the_zenoh_table_through(monitor, cosim):
     import gymnasium as gym
 
     from pomsrl import agents  # noqa: F401  (registers pomsrl/CarFollowing-v0)
 
     run, service = cosim
-    env = gym.make("pomsrl/CarFollowing-v0", zenoh={"run": run, "connect": [service.endpoint]})
+    env = gym.make("pomsrl/CarFollowing-v0", zenoh={"run": run, "connect": [monitor.endpoint, service.endpoint]})
     try:
         assert type(env.unwrapped.backend).__name__ == "RemoteBackend"
         _, info = env.reset(seed=1)
