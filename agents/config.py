@@ -13,7 +13,11 @@ algo           reward                  replay       observation
 =============  ======================  ===========  ===================
 
 TOML layout: top-level ``algo``, ``seed``, ``eta`` and the tables ``[env]``, ``[agent]``,
-``[replay]``, ``[train]`` with the fields of the dataclasses below.
+``[replay]``, ``[train]`` with the fields of the dataclasses below. One file can serve all four
+algorithms with values of their own: a table ``[algos.NAME]`` (e.g. ``[algos.rrs-sddpg.replay]``)
+holds keys that apply only when NAME is trained, over the file's shared ones. Precedence, lowest
+first: the algorithm's preset, the file's shared values, its ``[algos.NAME]`` table, the
+command line (``--algo``, ``--seed``).
 """
 
 from __future__ import annotations
@@ -296,7 +300,7 @@ def _build(cls: type, values: Mapping[str, Any], section: str) -> Any:
     unknown = sorted(set(values) - set(valid) - (set(_SECTIONS) if cls is RunConfig else set()))
     if unknown:
         where = f"[{section}]" if section else "the top level"
-        listed = valid + (list(_SECTIONS) if cls is RunConfig else [])
+        listed = valid + ([*_SECTIONS, PER_ALGORITHM] if cls is RunConfig else [])
         raise AgentConfigError(
             f"unknown config key(s) {', '.join(unknown)} in {where}; valid keys: {', '.join(listed)}"
         )
@@ -323,12 +327,35 @@ def _merge(base: Mapping[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:
     return merged
 
 
+PER_ALGORITHM = "algos"
+"""The top-level table of per-algorithm values: ``[algos.NAME]`` applies when NAME is trained."""
+
+
+def _own_values(values: Mapping[str, Any], algo: str) -> Mapping[str, Any]:
+    """The ``[algos.ALGO]`` table of a config (empty if none), after checking the whole ``[algos]`` table."""
+    tables = values.get(PER_ALGORITHM, {})
+    if not isinstance(tables, Mapping):
+        raise AgentConfigError(
+            f"config key {PER_ALGORITHM} must be a table of [{PER_ALGORITHM}.NAME] tables, got {tables!r}"
+        )
+    for name, table in tables.items():
+        where = f"[{PER_ALGORITHM}.{name}]"
+        if name not in ALGORITHMS:
+            raise AgentConfigError(f"{where} names no algorithm; valid: {', '.join(ALGORITHMS)}")
+        if not isinstance(table, Mapping):
+            raise AgentConfigError(f"{PER_ALGORITHM}.{name} must be a table {where}, got {table!r}")
+        if "algo" in table or PER_ALGORITHM in table:
+            raise AgentConfigError(f"{where} cannot set algo or {PER_ALGORITHM}: it already belongs to {name}")
+    return tables.get(algo, {})
+
+
 def config_from_dict(values: Mapping[str, Any], algo: str | None = None, seed: int | None = None) -> RunConfig:
     """Build and check a RunConfig; ``algo``/``seed`` (command-line flags) override the file."""
     algo = algo or values.get("algo", "ddpg")
     if algo not in ALGORITHMS:
         raise AgentConfigError(f"unknown algorithm {algo!r}; valid: {', '.join(ALGORITHMS)}")
-    merged = _merge(ALGORITHMS[algo].defaults, values)
+    shared = {k: v for k, v in values.items() if k != PER_ALGORITHM}
+    merged = _merge(_merge(ALGORITHMS[algo].defaults, shared), _own_values(values, algo))
     merged["algo"] = algo
     if seed is not None:
         merged["seed"] = seed

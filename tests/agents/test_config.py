@@ -66,6 +66,11 @@ def test_each_algorithm_learns_from_what_the_paper_says(tmp_path, algo, shaped, 
         ({"agent": {"twin_critics": True, "target_min_weight": 1.5}}, "target_min_weight must be in [0, 1], got 1.5"),
         ({"agent": {"target_min_weight": 0.5}}, "mixes the minimum and mean of twin critics: set twin_critics = true"),
         ({"train": 3}, "config key train must be a table [train], got 3"),
+        ({"algos": {"td3": {"eta": 1}}}, "[algos.td3] names no algorithm; valid: ddpg, rrs-sddpg"),
+        ({"algos": {"ddpg": 3}}, "algos.ddpg must be a table [algos.ddpg], got 3"),
+        ({"algos": {"ddpg": {"algo": "pom-sddpg"}}}, "[algos.ddpg] cannot set algo or algos"),
+        ({"algos": [1]}, "config key algos must be a table of [algos.NAME] tables"),
+        ({"algos": {"ddpg": {"replay": {"n_stp": 5}}}}, "unknown config key(s) n_stp in [replay]"),
     ],
 )
 def test_bad_configs_are_refused_with_the_fix(values, message):
@@ -83,6 +88,21 @@ def test_toml_file_and_command_line_overrides(tmp_path):
     path.write_text("seed = [")
     with pytest.raises(AgentConfigError, match="is not valid TOML"):
         load_config(path)
+
+
+def test_per_algorithm_tables_apply_to_their_algorithm_only(tmp_path):
+    path = tmp_path / "shared.toml"
+    path.write_text(
+        "[replay]\nn_step = 3\nalpha = 0.5\n"
+        "[algos.rrs-sddpg.replay]\nn_step = 5\n"
+        "[algos.rper-sddpg]\nseed = 4\n[algos.rper-sddpg.replay]\nalpha = 0.9\n"
+    )
+    rrs, ddpg = load_config(path, algo="rrs-sddpg"), load_config(path, algo="ddpg")
+    assert (rrs.replay.n_step, rrs.replay.alpha, ddpg.replay.n_step) == (5, 0.5, 3)
+    rper = load_config(path, algo="rper-sddpg")
+    # preset < shared file values < [algos.NAME] < command line
+    assert (rper.replay.kind, rper.replay.alpha, rper.replay.n_step, rper.seed) == ("rper", 0.9, 3, 4)
+    assert load_config(path, algo="rper-sddpg", seed=7).seed == 7
 
 
 def test_cli_reports_config_errors_without_a_traceback(tmp_path, capsys):
