@@ -9,7 +9,7 @@ Padding at an episode start: positions before the episode's first state repeat t
 so s^h_0 = (s_0, ..., s_0). Where the ring has already overwritten the episode's first state (only
 the oldest transitions of a full replay buffer), the oldest state still stored is repeated instead.
 
-:func:`history_positions` is the single implementation both paths use.
+:func:`history_slots` is the single implementation both paths use.
 """
 
 from __future__ import annotations
@@ -43,17 +43,26 @@ def resolve_history(history: int, env: Any) -> int:
     return int(horizon) + 1
 
 
-def history_positions(end: np.ndarray, first: np.ndarray, h: int) -> np.ndarray:
-    """Absolute positions of the h states ending at ``end``, clamped below at ``first``.
+def history_slots(end: np.ndarray, first: np.ndarray, h: int, ring: int) -> np.ndarray:
+    """Ring slots of the h states ending at absolute position ``end``, clamped below at ``first``.
 
     :param end: shape (B,), absolute position of the newest state of each stack.
     :param first: shape (B,), absolute position of the oldest state each stack may use
         (its episode's first state, or the oldest state still stored).
     :param h: history length (1 gives just ``end``).
-    :return: shape (B, h) int64 positions, oldest first; map them to ring slots with ``% capacity``.
+    :param ring: slots in the ring the positions map to (absolute position p lives in p % ring);
+        at least h.
+    :return: shape (B, h) int64 slots, oldest state first.
+
+    The same as ``max(end - k, first) % ring`` for k = h - 1 .. 0, with one division per stack
+    instead of one per state (the replay buffer's 256 x 44 window gather spent 0.07 ms of 0.36 on
+    the remainders): a stack spans at most h <= ring positions, so each slot is the slot of
+    ``end`` moved back by at most h - 1, wrapped once.
     """
-    offsets = np.arange(1 - h, 1, dtype=np.int64)
-    return np.maximum(end[:, None] + offsets[None, :], first[:, None])
+    behind = np.maximum(np.arange(1 - h, 1, dtype=np.int64)[None, :], (first - end)[:, None])
+    slots = (end % ring)[:, None] + behind
+    slots[slots < 0] += ring
+    return slots
 
 
 class RollingHistory:
@@ -84,8 +93,8 @@ class RollingHistory:
 
     def stacked(self) -> np.ndarray:
         """The current stacks, one row per environment, oldest state first, flattened: (n, h * d)."""
-        positions = history_positions(self._end, self._first, self.h) % self.h
-        return self._ring[np.arange(self.n)[:, None], positions].reshape(self.n, -1)
+        slots = history_slots(self._end, self._first, self.h, self.h)
+        return self._ring[np.arange(self.n)[:, None], slots].reshape(self.n, -1)
 
     def state(self) -> dict[str, np.ndarray]:
         return {"ring": self._ring.copy(), "end": self._end.copy(), "first": self._first.copy()}

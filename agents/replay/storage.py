@@ -8,7 +8,7 @@ shaped reward, robustness and termination flag of the step taken from it. The ne
 transition is the state in the following slot; at an episode end the final next state gets a
 slot of its own that starts no transition. So a transition costs about one state, plus one
 extra state per episode, and s^h / s'^h are rebuilt with
-:func:`pomsrl.agents.history.history_positions` (padding documented there).
+:func:`pomsrl.agents.history.history_slots` (padding documented there).
 
 A *slot number* names a slot of the whole storage: ``lane * lane_capacity + j``; the
 prioritised buffers keep their priorities by slot number. Positions are absolute within a
@@ -23,7 +23,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from pomsrl.agents.errors import ReplayError
-from pomsrl.agents.history import history_positions
+from pomsrl.agents.history import history_slots
 
 
 class Transitions(NamedTuple):
@@ -174,9 +174,9 @@ class TransitionStorage:
         :return: two arrays of shape (B, h * state_size).
         """
         h, span, count = self.history, self.n_step, len(ends)
-        positions = history_positions(ends + span, firsts, h + span) % self.lane_capacity
+        slots = history_slots(ends + span, firsts, h + span, self.lane_capacity)
         # np.take along axis 0 copies whole rows: 5x faster than fancy indexing at h = 41 (0.33 -> 0.06 ms).
-        window = np.take(self.states, lanes[:, None] * self.lane_capacity + positions, axis=0)
+        window = np.take(self.states, slots + (lanes * self.lane_capacity)[:, None], axis=0)
         flat = window.reshape(count, h + span, -1)
         following = flat[:, span:].reshape(count, -1)
         if steps is not None:  # transitions whose episode ends within n steps (fancy indexing only for those)
@@ -198,7 +198,7 @@ class TransitionStorage:
         if self.n_step == 1:
             rewards, terminated, steps = self.rewards[slots], self.terminated[slots], None
         else:
-            rewards, terminated, steps = self._n_step_returns(slots, lanes, ends)
+            rewards, terminated, steps = self._n_step_returns(slots, local)
         observations, next_observations = self.stacks(lanes, ends, firsts, steps)
         return Transitions(
             observations=observations,
@@ -210,9 +210,7 @@ class TransitionStorage:
             discounts=None if steps is None else (self.gamma**steps).astype(np.float32),
         )
 
-    def _n_step_returns(
-        self, slots: np.ndarray, lanes: np.ndarray, ends: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _n_step_returns(self, slots: np.ndarray, local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """sum_k gamma^k r_{t+k} over the next m <= n transitions of each slot's episode, whether
         the m-th one terminated, and m.
 
@@ -220,14 +218,14 @@ class TransitionStorage:
         stored transition: an episode that ended (terminated or at its time limit) left its
         final state in a slot that starts no transition, and the newest state of a lane (its
         running episode's) starts none yet, so the walk never passes it into the ring's
-        previous lap.
+        previous lap. ``local`` is each slot's place in its lane (``slots`` modulo the lane capacity).
         """
         rewards = self.rewards[slots].astype(np.float64)
         terminated = self.terminated[slots].copy()
         steps = np.ones(len(slots), dtype=np.int64)
         going = np.ones(len(slots), dtype=bool)
         for k in range(1, self.n_step):
-            slot = lanes * self.lane_capacity + (ends + k) % self.lane_capacity
+            slot = slots + k - self.lane_capacity * (local + k >= self.lane_capacity)  # k places on, in the lane
             going &= self.is_transition[slot]
             rewards += np.where(going, self.gamma**k * self.rewards[slot], 0.0)
             terminated = np.where(going, self.terminated[slot], terminated)
