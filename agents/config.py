@@ -183,6 +183,14 @@ class TrainConfig:
     """Episodes per evaluation."""
     validation_seed: int = 2_000_000
     """Root seed of the periodic evaluations that choose the best policy."""
+    confirm_candidates: int = 1
+    """Policies with the best validation returns kept and scored again at the end on
+    ``confirm_episodes`` fresh episodes; the best confirmed one becomes ``best.pt``
+    (pomsrl.agents.selection). 1 = the best validation, unconfirmed."""
+    confirm_episodes: int = 60
+    """Episodes per confirmation."""
+    confirm_seed: int = 3_000_000
+    """Root seed of the confirmation episodes (neither the validation's nor the test's)."""
     eval_seed: int = 1_000_000
     """Root seed of the held-out test episodes (``pomsrl evaluate``, the run's final report)."""
     progress: bool = True
@@ -406,6 +414,16 @@ def _check_ranges(cfg: RunConfig) -> None:
         (t.checkpoint_every >= 1, f"train.checkpoint_every must be >= 1 step, got {t.checkpoint_every}"),
         (t.eval_every >= 0, f"train.eval_every must be >= 0 steps (0 = only at the end), got {t.eval_every}"),
         (t.eval_episodes >= 1, f"train.eval_episodes must be >= 1, got {t.eval_episodes}"),
+        (
+            t.confirm_candidates >= 1,
+            f"train.confirm_candidates must be >= 1 (1 = no confirmation), got {t.confirm_candidates}",
+        ),
+        (t.confirm_episodes >= 1, f"train.confirm_episodes must be >= 1, got {t.confirm_episodes}"),
+        (
+            t.confirm_seed not in (t.validation_seed, t.eval_seed),
+            f"train.confirm_seed {t.confirm_seed} repeats the validation or test episodes: confirmation needs "
+            "episodes of its own (pick another root seed)",
+        ),
         (t.total_steps >= 1, f"train.total_steps must be >= 1, got {t.total_steps}"),
         (t.torch_threads >= 1, f"train.torch_threads must be >= 1, got {t.torch_threads}"),
         (

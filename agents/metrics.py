@@ -16,7 +16,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-KINDS = ("train", "eval", "test")
+KINDS = ("train", "eval", "confirm", "test")
 TIMING_NAME = "timing.json"
 """Written when a run finishes: its training wall time over every process that trained it, kept
 apart from the metrics, which are deterministic per seed."""

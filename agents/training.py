@@ -6,11 +6,13 @@ once each (n transitions); every ``train_freq`` vector steps the agent makes
 training episode at once, with the seed of that episode (``train_episode_seed(seed, i)``), so
 every episode is reproducible from the run seed. Every ``eval_every`` steps the deterministic
 policy is evaluated on the validation seeds and the best one is kept (``best.pt``); at the end
-the best policy is evaluated on the held-out test seeds.
+the ``confirm_candidates`` best validated policies are scored again on fresh episodes and the
+best of those becomes ``best.pt`` (:mod:`pomsrl.agents.selection`), which is then evaluated on
+the held-out test seeds.
 
 A run folder holds ``config.toml`` (the resolved configuration), ``checkpoint.pt`` (written
 atomically every ``checkpoint_every`` steps and at the end), ``best.pt``, ``metrics.jsonl``,
-``train.csv``, ``eval.csv``, ``test.csv`` and ``tensorboard/``. ``resume(run_dir)`` after a
+``train.csv``, ``eval.csv``, ``confirm.csv``, ``test.csv`` and ``tensorboard/``. ``resume(run_dir)`` after a
 kill -9 continues exactly as the uninterrupted run would have: networks, optimisers, replay
 (with priorities), noise, every random generator and the counters are restored, and the
 episodes that were running are replayed to the same state from their seeds and the actions
@@ -56,6 +58,7 @@ from pomsrl.agents.seeding import (
     set_random_seed,
     train_episode_seed,
 )
+from pomsrl.agents.selection import Candidates
 from pomsrl.agents.shaping import robustness_term
 from pomsrl.agents.shield import Shield, make_shield, shielded
 
@@ -169,6 +172,8 @@ class Trainer:
         self.shield_interventions = 0
         self.best_score = -math.inf
         self.best_evaluation: dict[str, float] = {}
+        self.validated_at = -1  # the step of the latest validation
+        self.candidates = Candidates(train.confirm_candidates)
         self.train_s = 0.0  # wall time of the processes that trained this run before this one
         self._process_started = time.monotonic()
         self.losses = {"critic": 0.0, "actor": 0.0, "critic_n": 0, "actor_n": 0}
@@ -360,19 +365,53 @@ class Trainer:
     def _validate(self, metrics: MetricsLog) -> None:
         """Evaluate on the validation seeds and keep the policy if it is the best so far."""
         row = self._evaluate_and_log(metrics, "eval", self.cfg.train.validation_seed)
+        self.validated_at = self.step
+        self.candidates.offer(self.step, row, self.agent.policy_state())
         if row["return_mean"] > self.best_score:
             self.best_score = row["return_mean"]
             self.best_evaluation = row
-            save_checkpoint(
-                self.run_dir,
-                {
-                    "compatibility": self.compatibility(),
-                    "config": config_to_dict(self.cfg),
-                    **self.agent.policy_state(),
-                    "evaluation": row,
-                },
-                name=BEST_NAME,
+            self._save_best(self.agent.policy_state(), row)
+
+    def _save_best(self, policy: dict[str, Any], evaluation: dict[str, float]) -> None:
+        save_checkpoint(
+            self.run_dir,
+            {
+                "compatibility": self.compatibility(),
+                "config": config_to_dict(self.cfg),
+                **policy,
+                "evaluation": evaluation,
+            },
+            name=BEST_NAME,
+        )
+
+    def _confirm(self, metrics: MetricsLog) -> None:
+        """Score the kept candidates on the confirmation episodes; the best becomes ``best.pt``.
+
+        Why: the single best of many validations overfits the validation episodes
+        (:mod:`pomsrl.agents.selection`). Runs keeping one candidate skip this.
+        """
+        train = self.cfg.train
+        if len(self.candidates.best) < 2:
+            return
+        confirmed = []
+        for candidate in self.candidates.best:
+            self.agent.load_policy(candidate.policy)
+            _, summary = self.evaluate(episodes=train.confirm_episodes, seed=train.confirm_seed)
+            row = {"step": self.step, "candidate_step": candidate.step, "validation_return": candidate.score, **summary}
+            metrics.write("confirm", self.step, row)
+            confirmed.append(row)
+            log.info(
+                "confirm policy of step %d (validation %.2f): return %.2f, collisions %d, off-road %d",
+                candidate.step,
+                candidate.score,
+                summary["return_mean"],
+                summary["collisions"],
+                summary["off_road"],
             )
+        returns = [row["return_mean"] for row in confirmed]
+        chosen = self.candidates.best[returns.index(max(returns))]  # ties: the better validation
+        self.best_evaluation = {**chosen.validation, "confirm_return_mean": max(returns)}
+        self._save_best(chosen.policy, self.best_evaluation)
 
     def close(self) -> None:
         self.envs.close()
@@ -402,9 +441,11 @@ class Trainer:
                     "episodes_done": self.episodes_done,
                     "shield_interventions": self.shield_interventions,
                     "best_score": self.best_score,
+                    "validated_at": self.validated_at,
                     "train_s": self.elapsed_s(),
                 },
                 "best_evaluation": self.best_evaluation,
+                "candidates": self.candidates.state(),
             },
         )
 
@@ -427,6 +468,9 @@ class Trainer:
         self.train_s = float(counters.get("train_s", 0.0))  # absent in checkpoints before 0.2.0's timing
         self._process_started = time.monotonic()
         self.best_evaluation = payload["best_evaluation"]
+        # checkpoints from before confirmation kept neither: their latest validation is taken to be their best one's
+        self.validated_at = int(counters.get("validated_at", self.best_evaluation.get("step", -1)))
+        self.candidates.load(payload.get("candidates", []))
         self.losses = dict(payload["losses"])
         self.running = [RunningEpisode.from_state(state) for state in payload["running"]]
         for env, running in enumerate(self.running):
@@ -502,9 +546,10 @@ class Trainer:
                     )
         finally:
             bar.close()
-        if self.best_evaluation.get("step") != self.step:
+        if self.validated_at != self.step:
             self._validate(metrics)
         self.checkpoint()
+        self._confirm(metrics)
         test = self._test(metrics)
         metrics.flush()
         # apart from the metrics, which are deterministic per seed; a sweep reads its cost per run here

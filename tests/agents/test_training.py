@@ -137,7 +137,9 @@ def test_vector_envs_store_each_episode_in_its_own_lane(tmp_path):
 
 
 def test_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path):
-    values = config_to_dict(tiny("pom-sddpg", agent={"history": 3}, train={"total_steps": 1600}))
+    # validations and kept candidates must survive the kill too (the confirmation reads them at the end)
+    schedule = {"total_steps": 1600, "eval_every": 200, "confirm_candidates": 3, "confirm_episodes": 2}
+    values = config_to_dict(tiny("pom-sddpg", agent={"history": 3}, train=schedule))
     values["env"]["id"] = "agent_helpers:tests/PendulumRho-v0"  # importable in the child process
     config = tmp_path / "cfg.toml"
     config.write_text(tomli_w.dumps(values))
@@ -164,11 +166,14 @@ def test_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path):
     resumed = resume(killed)
     # the training time counts the killed process's part too (a sweep's cost per run)
     assert 0 < at_kill["train_s"] < training_seconds(killed) <= resumed.wall_s
-    reference = train(tiny("pom-sddpg", agent={"history": 3}, train={"total_steps": 1600}), tmp_path / "reference")
+    reference = train(tiny("pom-sddpg", agent={"history": 3}, train=schedule), tmp_path / "reference")
     assert resumed.episodes == reference.episodes == 8
     same_rows(_rows(killed), _rows(tmp_path / "reference"))
     assert [r["episode"] for r in _rows(killed)] == list(range(8))
-    assert _rows(killed, "test") == _rows(tmp_path / "reference", "test")
+    for kind in ("eval", "confirm", "test"):
+        assert _rows(killed, kind) == _rows(tmp_path / "reference", kind), kind
+    assert [row["step"] for row in _rows(killed, "eval")] == list(range(200, 1601, 200))  # each once
+    assert len(_rows(killed, "confirm")) == 3
     assert resumed.evaluation == reference.evaluation
 
 

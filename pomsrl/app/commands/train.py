@@ -95,7 +95,10 @@ def _train(args: argparse.Namespace) -> int:
         f"{result.run_dir}: {result.episodes} episodes, {result.steps} steps, {result.updates} updates, "
         f"{result.shield_interventions} shield interventions, {result.wall_s:.0f} s"
     )
-    print(f"best policy (validation at step {result.validation.get('step')}), on the held-out test seeds:")
+    chosen = f"validation at step {result.validation.get('step')}"
+    if "confirm_return_mean" in result.validation:
+        chosen += f", best of the confirmed candidates: {result.validation['confirm_return_mean']:.1f}"
+    print(f"best policy ({chosen}), on the held-out test seeds:")
     print("  " + format_summary(result.evaluation))
     return 0
 
