@@ -13,6 +13,7 @@ decides on the larger, independent sample; the test episodes stay untouched by e
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -63,3 +64,11 @@ class Candidates:
 
     def load(self, state: list[dict[str, Any]]) -> None:
         self.best = [Candidate.from_state(entry) for entry in state]
+
+
+def confirm(candidates: list[Candidate], score: Callable[[Candidate], dict[str, float]]) -> tuple[Candidate, float]:
+    """Score every candidate with ``score`` (its policy on the confirmation episodes: a summary with
+    ``return_mean``); return the best one and its confirmed return (ties: the better validation)."""
+    returns = [score(candidate)["return_mean"] for candidate in candidates]
+    best = max(returns)
+    return candidates[returns.index(best)], best

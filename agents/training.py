@@ -58,7 +58,7 @@ from pomsrl.agents.seeding import (
     set_random_seed,
     train_episode_seed,
 )
-from pomsrl.agents.selection import Candidates
+from pomsrl.agents.selection import Candidate, Candidates, confirm
 from pomsrl.agents.shaping import robustness_term
 from pomsrl.agents.shield import Shield, make_shield, shielded
 
@@ -393,13 +393,12 @@ class Trainer:
         train = self.cfg.train
         if len(self.candidates.best) < 2:
             return
-        confirmed = []
-        for candidate in self.candidates.best:
+
+        def score(candidate: Candidate) -> dict[str, float]:
             self.agent.load_policy(candidate.policy)
             _, summary = self.evaluate(episodes=train.confirm_episodes, seed=train.confirm_seed)
             row = {"step": self.step, "candidate_step": candidate.step, "validation_return": candidate.score, **summary}
             metrics.write("confirm", self.step, row)
-            confirmed.append(row)
             log.info(
                 "confirm policy of step %d (validation %.2f): return %.2f, collisions %d, off-road %d",
                 candidate.step,
@@ -408,9 +407,10 @@ class Trainer:
                 summary["collisions"],
                 summary["off_road"],
             )
-        returns = [row["return_mean"] for row in confirmed]
-        chosen = self.candidates.best[returns.index(max(returns))]  # ties: the better validation
-        self.best_evaluation = {**chosen.validation, "confirm_return_mean": max(returns)}
+            return summary
+
+        chosen, confirmed_return = confirm(self.candidates.best, score)
+        self.best_evaluation = {**chosen.validation, "confirm_return_mean": confirmed_return}
         self._save_best(chosen.policy, self.best_evaluation)
 
     def close(self) -> None:

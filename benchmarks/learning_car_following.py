@@ -53,22 +53,23 @@ def _env(n: int) -> list[Any]:
     return [CarFollowingEnv() for _ in range(n)]
 
 
-def _score(envs: list[Any], policy: Any, seed: int) -> dict[str, float]:
+def _score(envs: list[Any], policy: Any, seed: int, episodes: int | None = None) -> dict[str, float]:
     from pomsrl.agents.evaluation import evaluate_policy, summarise
 
-    episodes = _shipped().train.eval_episodes
+    episodes = episodes or _shipped().train.eval_episodes
     return summarise(evaluate_policy(envs, policy, history=1, episodes=episodes, eval_seed=seed))
 
 
 def _sb3_worker(algo: str, seed: int, steps: int, out: Path) -> None:
-    """Train SB3's SAC or TD3 on the task; keep the best policy on the validation seeds; test it."""
-    import copy
-
+    """Train SB3's SAC or TD3 on the task; keep the best validated policies, confirm them as our
+    runs do, test the chosen one."""
     import torch
     from stable_baselines3 import SAC, TD3
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.noise import NormalActionNoise
     from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from pomsrl.agents.selection import Candidate, Candidates, confirm
 
     torch.set_num_threads(1)
     shipped = _shipped()
@@ -96,27 +97,29 @@ def _sb3_worker(algo: str, seed: int, steps: int, out: Path) -> None:
     def policy(observations: np.ndarray) -> np.ndarray:
         return model.predict(observations, deterministic=True)[0]
 
-    best: dict[str, Any] = {"score": -np.inf}
+    kept = Candidates(train.confirm_candidates)  # chosen as our runs choose (pomsrl.agents.selection)
 
     class KeepBest(BaseCallback):
         def _on_step(self) -> bool:
             if self.num_timesteps % train.eval_every < train.n_envs:
                 validation = _score(eval_envs, policy, train.validation_seed)
-                if validation["return_mean"] > best["score"]:
-                    best.update(
-                        score=validation["return_mean"],
-                        state=copy.deepcopy(model.policy.state_dict()),
-                        step=self.num_timesteps,
-                    )
+                kept.offer(self.num_timesteps, validation, model.policy.state_dict())
             return True
+
+    def confirmation(candidate: Candidate) -> dict[str, float]:
+        model.policy.load_state_dict(candidate.policy)
+        return _score(eval_envs, policy, train.confirm_seed, train.confirm_episodes)
 
     started = time.perf_counter()
     model.learn(steps, callback=KeepBest())
+    # the final policy is a candidate too, as in our runs (offer ignores a step validated already)
+    kept.offer(model.num_timesteps, _score(eval_envs, policy, train.validation_seed), model.policy.state_dict())
+    chosen = kept.best[0] if len(kept.best) < 2 else confirm(kept.best, confirmation)[0]
     wall = time.perf_counter() - started
-    model.policy.load_state_dict(best["state"])
+    model.policy.load_state_dict(chosen.policy)
     test = _score(eval_envs, policy, train.eval_seed)
     out.mkdir(parents=True, exist_ok=True)
-    result = {"test": test, "wall_s": wall, "best_step": best["step"], "steps": steps}
+    result = {"test": test, "wall_s": wall, "best_step": chosen.step, "steps": steps}
     (out / "result.json").write_text(json.dumps(result))
 
 
