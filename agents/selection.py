@@ -66,9 +66,16 @@ class Candidates:
         self.best = [Candidate.from_state(entry) for entry in state]
 
 
-def confirm(candidates: list[Candidate], score: Callable[[Candidate], dict[str, float]]) -> tuple[Candidate, float]:
+def confirm(
+    candidates: list[Candidate], score: Callable[[Candidate], dict[str, float]]
+) -> tuple[Candidate, float | None]:
     """Score every candidate with ``score`` (its policy on the confirmation episodes: a summary with
-    ``return_mean``); return the best one and its confirmed return (ties: the better validation)."""
+    ``return_mean``); return the best one and its confirmed return (ties: the better validation).
+
+    A single candidate is returned unscored (confirmed return None): there is nothing to choose.
+    """
+    if len(candidates) == 1:
+        return candidates[0], None
     returns = [score(candidate)["return_mean"] for candidate in candidates]
     best = max(returns)
     return candidates[returns.index(best)], best

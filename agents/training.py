@@ -391,8 +391,6 @@ class Trainer:
         (:mod:`pomsrl.agents.selection`). Runs keeping one candidate skip this.
         """
         train = self.cfg.train
-        if len(self.candidates.best) < 2:
-            return
 
         def score(candidate: Candidate) -> dict[str, float]:
             self.agent.load_policy(candidate.policy)
@@ -410,6 +408,8 @@ class Trainer:
             return summary
 
         chosen, confirmed_return = confirm(self.candidates.best, score)
+        if confirmed_return is None:  # one candidate: best.pt holds it already
+            return
         self.best_evaluation = {**chosen.validation, "confirm_return_mean": confirmed_return}
         self._save_best(chosen.policy, self.best_evaluation)
 

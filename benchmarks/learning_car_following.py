@@ -114,7 +114,7 @@ def _sb3_worker(algo: str, seed: int, steps: int, out: Path) -> None:
     model.learn(steps, callback=KeepBest())
     # the final policy is a candidate too, as in our runs (offer ignores a step validated already)
     kept.offer(model.num_timesteps, _score(eval_envs, policy, train.validation_seed), model.policy.state_dict())
-    chosen = kept.best[0] if len(kept.best) < 2 else confirm(kept.best, confirmation)[0]
+    chosen = confirm(kept.best, confirmation)[0]
     wall = time.perf_counter() - started
     model.policy.load_state_dict(chosen.policy)
     test = _score(eval_envs, policy, train.eval_seed)

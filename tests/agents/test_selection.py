@@ -8,7 +8,7 @@ from agent_helpers import tiny
 
 from pomsrl.agents.checkpoint import load_checkpoint
 from pomsrl.agents.errors import AgentConfigError
-from pomsrl.agents.selection import Candidates
+from pomsrl.agents.selection import Candidate, Candidates, confirm
 from pomsrl.agents.training import load_agent, train
 
 
@@ -34,6 +34,19 @@ def test_candidates_keep_the_best_validations_as_copies():
         (20, 7.0, 2.0),
         (40, 6.0, 5.0),
     ]
+
+
+def test_confirm_scores_every_candidate_but_a_lone_one():
+    scored = []
+
+    def score(candidate):
+        scored.append(candidate.step)
+        return {"return_mean": {10: 1.0, 20: 3.0, 30: 3.0}[candidate.step]}
+
+    three = [Candidate(step, {"return_mean": 0.0}, {}) for step in (10, 20, 30)]
+    chosen, best = confirm(three, score)
+    assert (chosen.step, best, scored) == (20, 3.0, [10, 20, 30])  # ties: the earlier (better validated) one
+    assert confirm(three[:1], score)[1] is None and scored == [10, 20, 30]
 
 
 def _rows(run_dir, kind):
