@@ -55,8 +55,8 @@ def history_slots(end: np.ndarray, first: np.ndarray, h: int, ring: int) -> np.n
     :return: shape (B, h) int64 slots, oldest state first.
 
     The same as ``max(end - k, first) % ring`` for k = h - 1 .. 0, with one division per stack
-    instead of one per state (the replay buffer's 256 x 44 window gather spent 0.07 ms of 0.36 on
-    the remainders): a stack spans at most h <= ring positions, so each slot is the slot of
+    instead of one per state (the replay buffer's gather of 256 windows of 44 states: 0.36 -> 0.31 ms
+    per batch): a stack spans at most h <= ring positions, so each slot is the slot of
     ``end`` moved back by at most h - 1, wrapped once.
     """
     behind = np.maximum(np.arange(1 - h, 1, dtype=np.int64)[None, :], (first - end)[:, None])
