@@ -366,11 +366,12 @@ class Trainer:
         """Evaluate on the validation seeds and keep the policy if it is the best so far."""
         row = self._evaluate_and_log(metrics, "eval", self.cfg.train.validation_seed)
         self.validated_at = self.step
-        self.candidates.offer(self.step, row, self.agent.policy_state())
+        policy = self.agent.policy_state()
+        self.candidates.offer(self.step, row, policy)
         if row["return_mean"] > self.best_score:
             self.best_score = row["return_mean"]
             self.best_evaluation = row
-            self._save_best(self.agent.policy_state(), row)
+            self._save_best(policy, row)
 
     def _save_best(self, policy: dict[str, Any], evaluation: dict[str, float]) -> None:
         save_checkpoint(
