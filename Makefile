@@ -2,8 +2,9 @@
 #   make run   set everything up, build the FMUs, train a short pom-sddpg run on the default
 #              scenario, score the shipped trained policy against the IDM and stop baselines,
 #              then let it drive over the three Zenoh processes (pomsrl demo)
-#   make test  set everything up, build the FMUs, lint and type-check, run the test suite,
-#              then build the wheel and smoke-test it in a fresh venv outside the checkout
+#   make test  set everything up, build the FMUs, lint and type-check, run the test suite and
+#              every benchmark at a small size (bench-quick), then build the wheel and
+#              smoke-test it in a fresh venv outside the checkout
 # Both are idempotent: a second call only re-runs what changed.
 PYTHON ?= python3.11
 VENV   ?= .venv
@@ -14,7 +15,7 @@ OUT    ?= runs/demo
 # reads the package through a tree of links that has the installed layout.
 TYPECHECK := build/typecheck
 
-.PHONY: run test setup fmus lint typecheck pytest wheel-smoke bench clean
+.PHONY: run test setup fmus lint typecheck pytest wheel-smoke bench bench-quick clean
 
 run: setup
 	rm -rf $(OUT)
@@ -22,7 +23,7 @@ run: setup
 	$(BIN)/pomsrl evaluate pom-sddpg --baseline idm --baseline stop --out $(OUT)/evaluate
 	$(BIN)/pomsrl demo --agent pom-sddpg --out $(OUT)/zenoh
 
-test: setup lint pytest wheel-smoke
+test: setup lint pytest bench-quick wheel-smoke
 
 pytest: setup
 	$(BIN)/python -m pytest -q
@@ -55,8 +56,15 @@ typecheck: $(STAMP)
 wheel-smoke: $(STAMP)
 	SMOKE_PYTHON=$(abspath $(BIN))/python bash tests/wheel_smoke.sh
 
+# Every benchmark, full size (tables on stdout, JSON in benchmarks/results/; the learning one
+# alone takes about half an hour).
 bench: setup
 	$(BIN)/python -m benchmarks
+
+# The same benchmarks and code at small sizes, about a minute on 2 cores: a check that each still
+# runs, not a measurement (benchmarks/results/*-quick.json).
+bench-quick: setup
+	$(BIN)/python -m benchmarks --quick
 
 clean:
 	rm -rf build runs

@@ -1,7 +1,7 @@
 """Per-step cost of the co-simulation master on the default scenario, side by side with
 a bare fmpy loop over the same FMUs and with the same FMUs stepped from C; plus reset cost.
 
-Run: ``python -m benchmarks.cosim_step`` (after ``pomsrl fmus build``).
+Run: ``python -m benchmarks.cosim_step [--quick]`` (after ``pomsrl fmus build``).
 
 - *master*: :class:`cosim.master.CoSimulation.step` (connections, adapters, signals,
   termination checks included).
@@ -18,17 +18,19 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks.report import write_report
+from benchmarks.report import Size, argument_parser, write_report
+from pomsrl.carfollowing.defaults import scenario_file
 from pomsrl.cosim.master import CoSimulation
-from pomsrl.cosim.scenario import load_scenario, referenced_variables
+from pomsrl.cosim.scenario import Scenario, load_scenario, referenced_variables
 
-SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "car_following.toml"
+SCENARIO = "car_following"
+"""The shipped scenario, by name (package data of pomsrl.carfollowing)."""
 C_SOURCE = Path(__file__).resolve().parent / "c" / "fmu_loop.c"
-STEPS = 20_000
-RESETS = 2_000
+STEPS = Size(full=20_000, quick=1_000)
+RESETS = Size(full=2_000, quick=100)
 
 
-def _io(scenario) -> dict[str, tuple[list[str], list[str]]]:
+def _io(scenario: Scenario) -> dict[str, tuple[list[str], list[str]]]:
     """Input and output variable names per instance, as the master binds them."""
     read = referenced_variables(scenario)
     inputs: dict[str, list[str]] = {name: [] for name in scenario.instances}
@@ -40,15 +42,15 @@ def _io(scenario) -> dict[str, tuple[list[str], list[str]]]:
     return {name: (inputs[name], read[name]) for name in scenario.instances}
 
 
-def time_master(scenario) -> tuple[float, float, float]:
+def time_master(scenario: Scenario, steps_total: int, resets: int) -> tuple[float, float, float]:
     """Wall and CPU microseconds per step (resets excluded), and wall microseconds per reset."""
     with CoSimulation(scenario) as sim:
         action = [0.0] * len(sim.action_names)
         wall = cpu = 0.0
         steps = 0
-        while steps < STEPS:
+        while steps < steps_total:
             sim.reset(seed=steps)
-            count = min(scenario.steps, STEPS - steps)
+            count = min(scenario.steps, steps_total - steps)
             wall_start, cpu_start = time.perf_counter(), time.process_time()
             for _ in range(count):
                 sim.step(action)
@@ -56,13 +58,13 @@ def time_master(scenario) -> tuple[float, float, float]:
             cpu += time.process_time() - cpu_start
             steps += count
         reset_start = time.perf_counter()
-        for seed in range(RESETS):
+        for seed in range(resets):
             sim.reset(seed=seed)
-        reset_us = (time.perf_counter() - reset_start) / RESETS * 1e6
-    return wall / STEPS * 1e6, cpu / STEPS * 1e6, reset_us
+        reset_us = (time.perf_counter() - reset_start) / resets * 1e6
+    return wall / steps_total * 1e6, cpu / steps_total * 1e6, reset_us
 
 
-def time_bare_fmpy(scenario) -> float:
+def time_bare_fmpy(scenario: Scenario, steps: int) -> float:
     """Microseconds per step of the naive fmpy loop over the same FMUs."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
@@ -86,20 +88,20 @@ def time_bare_fmpy(scenario) -> float:
         slaves.append((slave, [variables[n] for n in inputs], [0.0] * len(inputs), [variables[n] for n in outputs]))
     dt = scenario.dt
     start = time.perf_counter()
-    for k in range(STEPS):
+    for k in range(steps):
         for slave, in_vrs, in_values, out_vrs in slaves:
             if in_vrs:
                 slave.setReal(in_vrs, in_values)
             slave.doStep(k * dt, dt)
             slave.getReal(out_vrs)
-    elapsed = (time.perf_counter() - start) / STEPS * 1e6
+    elapsed = (time.perf_counter() - start) / steps * 1e6
     for slave, *_ in slaves:
         slave.terminate()
         slave.freeInstance()
     return elapsed
 
 
-def time_raw_c(scenario) -> float | None:
+def time_raw_c(scenario: Scenario, steps: int) -> float | None:
     """Microseconds per step with the same FMUs stepped from C (None without a C compiler)."""
     import fmpy
     from fmpy import read_model_description
@@ -112,7 +114,7 @@ def time_raw_c(scenario) -> float | None:
         binary = Path(tmp) / "fmu_loop"
         headers = Path(fmpy.__file__).parent / "c-code"
         subprocess.run([compiler, "-O2", f"-I{headers}", str(C_SOURCE), "-o", str(binary), "-ldl"], check=True)
-        args, stdin = [str(binary), str(STEPS * 10), str(scenario.dt)], []
+        args, stdin = [str(binary), str(steps * 10), str(scenario.dt)], []
         for name, instance in scenario.instances.items():
             md = read_model_description(str(instance.fmu))
             unzip = Path(tmp) / name
@@ -126,11 +128,13 @@ def time_raw_c(scenario) -> float | None:
     return float(result.stdout) / 1000.0
 
 
-def main() -> None:
-    scenario = load_scenario(SCENARIO)
-    master_wall, master_cpu, reset_us = time_master(scenario)
-    bare = time_bare_fmpy(scenario)
-    raw = time_raw_c(scenario)
+def main(quick: bool = False) -> None:
+    path = scenario_file(SCENARIO)
+    scenario = load_scenario(path)
+    steps, resets = STEPS(quick), RESETS(quick)
+    master_wall, master_cpu, reset_us = time_master(scenario, steps, resets)
+    bare = time_bare_fmpy(scenario, steps)
+    raw = time_raw_c(scenario, steps)
     n = len(scenario.instances)
     rows = [
         {"loop": "pomsrl master", "us_per_step": master_wall, "cpu_us_per_step": master_cpu, "vs_master": 1.0},
@@ -156,13 +160,14 @@ def main() -> None:
     write_report(
         "cosim_step",
         rows,
+        quick=quick,
         fmus=n,
-        steps=STEPS,
-        resets=RESETS,
-        scenario=str(SCENARIO),
+        steps=steps,
+        resets=resets,
+        scenario=str(path),
         goals={"master_cpu_us_per_step": 10.0, "reset_us": 50.0},
     )
 
 
 if __name__ == "__main__":
-    main()
+    main(**vars(argument_parser(__doc__).parse_args()))

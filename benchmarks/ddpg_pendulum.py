@@ -10,13 +10,12 @@ Quality: RL-Zoo's DDPG hyper-parameters for Pendulum-v1 (20k steps, learning sta
 steps. Evaluated on 10 fixed evaluation episodes with the deterministic policy.
 
 Run: ``python -m benchmarks.ddpg_pendulum`` (several minutes; ``--quick`` for a short check,
-``--speed-only`` to skip the 20k-step quality run).
+``--speed-only`` to skip the quality run).
 """
 
 from __future__ import annotations
 
 import shutil
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -24,11 +23,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from benchmarks.report import write_report
+from benchmarks.report import Size, argument_parser, write_report
 
-SPEED_STEPS = 1200  # 6 episodes: 1 random warm-up + 5 learning
+SPEED_STEPS = Size(full=1200, quick=400)
+"""Steps per speed round: 6 episodes, 1 random warm-up + 5 learning (quick: 1 + 1)."""
 LEARNING_STARTS = 200
-ROUNDS = 3
+ROUNDS = Size(full=3, quick=1)
+ENV_STEPS = Size(full=20_000, quick=2_000)
+QUALITY = Size(full=(20_000, 10_000), quick=(600, 200))
+"""Total steps and learning_starts of the quality run (full: RL-Zoo's)."""
 RL_ZOO_AGENT = {
     "actor_hidden": [400, 300],
     "critic_hidden": [400, 300],
@@ -41,7 +44,7 @@ RL_ZOO_AGENT = {
 """RL-Zoo's DDPG hyper-parameters for Pendulum-v1 (the pomsrl defaults are tuned for car following)."""
 
 
-def _ours_steps_per_s(seed: int) -> float:
+def _ours_steps_per_s(seed: int, steps: int) -> float:
     from pomsrl.agents.config import config_from_dict
     from pomsrl.agents.metrics import MetricsLog
     from pomsrl.agents.training import Trainer
@@ -51,10 +54,10 @@ def _ours_steps_per_s(seed: int) -> float:
             "seed": seed,
             "agent": RL_ZOO_AGENT,
             "train": {
-                "total_steps": SPEED_STEPS,
+                "total_steps": steps,
                 "learning_starts": LEARNING_STARTS,
                 "progress": False,
-                "checkpoint_every": 10 * SPEED_STEPS,
+                "checkpoint_every": 10 * steps,
             },
         }
     )
@@ -62,7 +65,7 @@ def _ours_steps_per_s(seed: int) -> float:
         trainer = Trainer(cfg, Path(folder))
         metrics = MetricsLog(Path(folder))
         started = time.perf_counter()
-        while trainer.step < SPEED_STEPS:
+        while trainer.step < steps:
             trainer.advance(metrics)
         elapsed = time.perf_counter() - started
         metrics.close()
@@ -70,7 +73,7 @@ def _ours_steps_per_s(seed: int) -> float:
         return trainer.step / elapsed
 
 
-def _sb3_steps_per_s(seed: int) -> float:
+def _sb3_steps_per_s(seed: int, steps: int) -> float:
     import gymnasium as gym
     from stable_baselines3 import DDPG
     from stable_baselines3.common.noise import NormalActionNoise
@@ -94,11 +97,11 @@ def _sb3_steps_per_s(seed: int) -> float:
         verbose=0,
     )
     started = time.perf_counter()
-    model.learn(SPEED_STEPS)
-    return SPEED_STEPS / (time.perf_counter() - started)
+    model.learn(steps)
+    return steps / (time.perf_counter() - started)
 
 
-def _env_steps_per_s(steps: int = 20_000) -> float:
+def _env_steps_per_s(steps: int) -> float:
     import gymnasium as gym
 
     env = gym.make("Pendulum-v1")
@@ -141,19 +144,20 @@ def _quality(seed: int, total_steps: int, learning_starts: int) -> dict[str, flo
 def main(quick: bool = False, speed_only: bool = False) -> None:
     rows = []
     ours, theirs = [], []
-    for round_ in range(ROUNDS):
-        ours.append(_ours_steps_per_s(round_))
-        theirs.append(_sb3_steps_per_s(round_))
+    rounds, speed_steps = ROUNDS(quick), SPEED_STEPS(quick)
+    for round_ in range(rounds):
+        ours.append(_ours_steps_per_s(round_, speed_steps))
+        theirs.append(_sb3_steps_per_s(round_, speed_steps))
     # The machine is shared: the best round of each is the least disturbed, the median the typical.
     for label, pick in (("best", max), ("median", np.median)):
         ours_sps, sb3_sps = float(pick(ours)), float(pick(theirs))
-        rows.append({"measure": f"train steps/s, pomsrl DDPG ({label} of {ROUNDS})", "value": ours_sps})
-        rows.append({"measure": f"train steps/s, SB3 DDPG ({label} of {ROUNDS})", "value": sb3_sps})
+        rows.append({"measure": f"train steps/s, pomsrl DDPG ({label} of {rounds})", "value": ours_sps})
+        rows.append({"measure": f"train steps/s, SB3 DDPG ({label} of {rounds})", "value": sb3_sps})
         rows.append({"measure": f"speed ratio pomsrl / SB3 ({label})", "value": ours_sps / sb3_sps})
-    env_sps = _env_steps_per_s()
+    env_sps = _env_steps_per_s(ENV_STEPS(quick))
     rows.append({"measure": "env steps/s (no learning)", "value": env_sps})
     if not speed_only:
-        steps, starts = (2000, 500) if quick else (20_000, 10_000)
+        steps, starts = QUALITY(quick)
         quality = _quality(seed=0, total_steps=steps, learning_starts=starts)
         rows.append({"measure": f"eval return after {steps} steps (mean)", "value": quality["return_mean"]})
         rows.append({"measure": f"eval return after {steps} steps (std)", "value": quality["return_std"]})
@@ -161,12 +165,15 @@ def main(quick: bool = False, speed_only: bool = False) -> None:
     write_report(
         "ddpg_pendulum_speed" if speed_only else "ddpg_pendulum",
         rows,
+        quick=quick,
         rounds={"ours": ours, "sb3": theirs},
+        speed_steps=speed_steps,
         torch_threads=torch.get_num_threads(),
         rl_zoo_reference="DDPG Pendulum-v1: -152 +/- 94 after 20k steps",
-        quick=quick,
     )
 
 
 if __name__ == "__main__":
-    main(quick="--quick" in sys.argv[1:], speed_only="--speed-only" in sys.argv[1:])
+    parser = argument_parser(__doc__)
+    parser.add_argument("--speed-only", action="store_true", help="skip the quality run")
+    main(**vars(parser.parse_args()))

@@ -5,7 +5,7 @@ the number a faster schedule has to beat. One update = the critics' step and, ev
 ``policy_delay`` updates, the actor's step and the target update, on a fixed random minibatch.
 Inputs: one state (h = 1, ddpg) and the h = 41 history of pom-sddpg. Threads: torch's
 intra-op threads (runs use one, so that two runs share the two cores).
-Run: ``python -m benchmarks.ddpg_update``.
+Run: ``python -m benchmarks.ddpg_update [--quick]``.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import time
 import numpy as np
 import torch
 
-from benchmarks.report import write_report
+from benchmarks.report import Size, argument_parser, write_report
 from pomsrl.agents.config import AgentConfig, load_config
 from pomsrl.agents.ddpg import DDPG
 from pomsrl.agents.replay import ReplaySample
@@ -26,7 +26,8 @@ STATE, ACTIONS = 8, 2
 HISTORIES = (1, 41)
 BATCHES = (128, 256, 512)
 THREADS = (1, 2)
-WARM_UP, TIMED = 100, 600
+UPDATES = Size(full=(100, 600), quick=(2, 5))
+"""Warm-up and timed updates per cell."""
 
 
 def _minibatch(size: int, obs_dim: int) -> ReplaySample:
@@ -47,18 +48,19 @@ def _minibatch(size: int, obs_dim: int) -> ReplaySample:
     )
 
 
-def _ms_per_update(agent_config: AgentConfig, history: int, batch: int) -> float:
+def _ms_per_update(agent_config: AgentConfig, history: int, batch: int, warm_up: int, timed: int) -> float:
     agent = DDPG(STATE * history, ACTIONS, dataclasses.replace(agent_config, batch_size=batch))
     sample = _minibatch(batch, STATE * history)
-    for _ in range(WARM_UP):
+    for _ in range(warm_up):
         agent.update(sample)
     started = time.perf_counter()
-    for _ in range(TIMED):
+    for _ in range(timed):
         agent.update(sample)
-    return (time.perf_counter() - started) / TIMED * 1e3
+    return (time.perf_counter() - started) / timed * 1e3
 
 
-def main() -> None:
+def main(quick: bool = False) -> None:
+    warm_up, timed = UPDATES(quick)
     agent_config = load_config(config_file("car_following"), algo="ddpg").agent
     before = torch.get_num_threads()
     rows = []
@@ -68,12 +70,13 @@ def main() -> None:
                 row: dict[str, object] = {"h": history, "batch": batch}
                 for threads in THREADS:
                     torch.set_num_threads(threads)
-                    row[f"ms/update, {threads} thread(s)"] = _ms_per_update(agent_config, history, batch)
+                    ms = _ms_per_update(agent_config, history, batch, warm_up, timed)
+                    row[f"ms/update, {threads} thread(s)"] = ms
                 rows.append(row)
     finally:
         torch.set_num_threads(before)
-    write_report("ddpg_update", rows, warm_up=WARM_UP, timed=TIMED)
+    write_report("ddpg_update", rows, quick=quick, warm_up=warm_up, timed=timed)
 
 
 if __name__ == "__main__":
-    main()
+    main(**vars(argument_parser(__doc__).parse_args()))

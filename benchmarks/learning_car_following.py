@@ -1,50 +1,71 @@
 """Learning on the car-following task: quality and wall time of our agents beside SB3's SAC and TD3.
 
 Every learner gets the same budget and schedule, read from the shipped ``car_following`` config
-(``--steps`` environment steps over its ``n_envs`` environments, ``gradient_steps`` updates every
-``train_freq`` vector steps, its batch size, network sizes, gamma, exploration noise and
-``learning_starts``), keeps the policy that scores best on the validation seeds (evaluated every
-``eval_every`` steps), and that policy is scored on the same held-out test episodes, with the
-same reward, next to the IDM controller and a car that stops in the lane. Our agents run as
-``pomsrl train --config car_following``; SB3's in a worker process of this module. Runs go
-``--jobs`` at a time (2: one per core), each on one torch thread. A run counts as *safe* when
-none of its test episodes ended in a collision or off the road.
+as this benchmark writes it to ``OUT/config.toml`` (``--steps`` environment steps over its
+``n_envs`` environments, ``gradient_steps`` updates every ``train_freq`` vector steps, its batch
+size, network sizes, gamma, exploration noise and ``learning_starts``), keeps the policy that
+scores best on the validation seeds (evaluated every ``eval_every`` steps), and that policy is
+scored on the same held-out test episodes, with the same reward, next to the IDM controller and
+a car that stops in the lane. Our agents run as ``pomsrl train --config OUT/config.toml``;
+SB3's in a worker process of this module. Runs go ``--jobs`` at a time (2: one per core), each
+on one torch thread. A run counts as *safe* when none of its test episodes ended in a collision
+or off the road.
 
 Run: ``python -m benchmarks.learning_car_following`` (4 runs of 300k steps, about 30 minutes on 2
-cores); ``--steps 20000 --algos ddpg sb3-sac`` for a quick check; ``--seeds 0 1 2 3 4`` for the
-table of docs/agents.md. SB3 runs finished in the same ``--out`` with the same ``--steps`` are
-reused, so an interrupted call, or one that adds seeds, trains only what is missing.
+cores); ``--quick`` for a check that every learner runs (2000 steps, fewer and shorter
+evaluations: :data:`SCHEDULE`); ``--seeds 0 1 2 3 4`` for the table of docs/agents.md. Runs
+finished in the same ``--out`` under the same config (budget and schedule), ours and SB3's, are
+reused (``result.json`` in the run folder; not by ``--quick``), so an interrupted call, or one
+that adds seeds, trains only what is missing; an unfinished run is trained again from the start.
 """
 
 from __future__ import annotations
 
 import argparse
 import functools
+import hashlib
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from benchmarks.report import RESULTS_DIR, write_report
+from benchmarks.report import Size, argument_parser, results_path, write_report
 
+STEPS = Size(full=300_000, quick=2_000)
+"""Environment steps per run (``--steps``)."""
+SCHEDULE: Size[dict[str, int]] = Size(
+    full={},
+    quick={
+        "learning_starts": 500,
+        "eval_every": 1_000,
+        "eval_episodes": 4,
+        "confirm_candidates": 2,
+        "confirm_episodes": 4,
+        "checkpoint_every": 1_000,
+    },
+)
+"""What changes in the shipped config's ``[train]`` table (full: nothing)."""
+REUSE = Size(full=True, quick=False)
+"""Whether runs finished under the same config are reused; a quick run checks the code as it is now."""
 ALGOS = ("ddpg", "rrs-sddpg", "rper-sddpg", "pom-sddpg", "sb3-sac", "sb3-td3")
 DEFAULT_ALGOS = ("ddpg", "pom-sddpg", "sb3-sac", "sb3-td3")
 """The plain learner and the paper's full method beside SB3's (``--algos`` adds the other two)."""
 
 
 @functools.cache
-def _shipped() -> Any:
-    """The shipped ``car_following`` config (as ``ddpg``): the schedule every learner here shares."""
+def _schedule(config: Path) -> Any:
+    """The benchmark's config (as ``ddpg``, see :func:`_config`): the schedule every learner shares."""
     from pomsrl.agents.config import load_config
-    from pomsrl.carfollowing.defaults import config_file
 
-    return load_config(config_file("car_following"), algo="ddpg")
+    return load_config(config, algo="ddpg")
 
 
 def _env(n: int) -> list[Any]:
@@ -53,14 +74,13 @@ def _env(n: int) -> list[Any]:
     return [CarFollowingEnv() for _ in range(n)]
 
 
-def _score(envs: list[Any], policy: Any, seed: int, episodes: int | None = None) -> dict[str, float]:
+def _score(envs: list[Any], policy: Any, seed: int, episodes: int) -> dict[str, float]:
     from pomsrl.agents.evaluation import evaluate_policy, summarise
 
-    episodes = episodes or _shipped().train.eval_episodes
     return summarise(evaluate_policy(envs, policy, history=1, episodes=episodes, eval_seed=seed))
 
 
-def _sb3_worker(algo: str, seed: int, steps: int, out: Path) -> None:
+def _sb3_worker(algo: str, seed: int, steps: int, out: Path, config: Path) -> None:
     """Train SB3's SAC or TD3 on the task; keep the best validated policies, confirm them as our
     runs do, test the chosen one."""
     import torch
@@ -72,8 +92,8 @@ def _sb3_worker(algo: str, seed: int, steps: int, out: Path) -> None:
     from pomsrl.agents.selection import Candidate, Candidates, confirm
 
     torch.set_num_threads(1)
-    shipped = _shipped()
-    train, agent = shipped.train, shipped.agent
+    schedule = _schedule(config)
+    train, agent = schedule.train, schedule.agent
     envs = DummyVecEnv([lambda env=env: env for env in _env(train.n_envs)])
     common = {
         "buffer_size": 200_000,
@@ -102,7 +122,7 @@ def _sb3_worker(algo: str, seed: int, steps: int, out: Path) -> None:
     class KeepBest(BaseCallback):
         def _on_step(self) -> bool:
             if self.num_timesteps % train.eval_every < train.n_envs:
-                validation = _score(eval_envs, policy, train.validation_seed)
+                validation = _score(eval_envs, policy, train.validation_seed, train.eval_episodes)
                 kept.offer(self.num_timesteps, validation, model.policy.state_dict())
             return True
 
@@ -113,24 +133,46 @@ def _sb3_worker(algo: str, seed: int, steps: int, out: Path) -> None:
     started = time.perf_counter()
     model.learn(steps, callback=KeepBest())
     # the final policy is a candidate too, as in our runs (offer ignores a step validated already)
-    kept.offer(model.num_timesteps, _score(eval_envs, policy, train.validation_seed), model.policy.state_dict())
+    final = _score(eval_envs, policy, train.validation_seed, train.eval_episodes)
+    kept.offer(model.num_timesteps, final, model.policy.state_dict())
     chosen = confirm(kept.best, confirmation)[0]
     wall = time.perf_counter() - started
     model.policy.load_state_dict(chosen.policy)
-    test = _score(eval_envs, policy, train.eval_seed)
-    out.mkdir(parents=True, exist_ok=True)
-    result = {"test": test, "wall_s": wall, "best_step": chosen.step, "steps": steps}
-    (out / "result.json").write_text(json.dumps(result))
+    test = _score(eval_envs, policy, train.eval_seed, train.eval_episodes)
+    _finish(out, config, {"test": test, "wall_s": wall, "best_step": chosen.step, "steps": steps})
 
 
-def _run(algo: str, seed: int, steps: int, out: Path) -> dict[str, Any]:
-    """One run in its own process; returns its held-out test summary and wall time."""
+RESULT = "result.json"
+"""A finished run's test summary, wall time and the hash of the config it ran under."""
+
+
+def _config_hash(config: Path) -> str:
+    return hashlib.sha256(config.read_bytes()).hexdigest()
+
+
+def _finish(folder: Path, config: Path, result: dict[str, Any]) -> None:
+    """Mark a run finished under ``config`` (what :func:`_finished` reads)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / RESULT).write_text(json.dumps({**result, "config_sha256": _config_hash(config)}))
+
+
+def _finished(folder: Path, config: Path) -> dict[str, Any] | None:
+    """The result of a run in ``folder`` finished under ``config``; None for none."""
+    if not (folder / RESULT).exists():
+        return None
+    result = json.loads((folder / RESULT).read_text())
+    return result if result.pop("config_sha256", None) == _config_hash(config) else None
+
+
+def _run(algo: str, seed: int, steps: int, out: Path, reuse: bool) -> dict[str, Any]:
+    """One run in its own process, or (``reuse``) the result of one finished under the same config;
+    returns its held-out test summary and wall time."""
     folder = out / f"{algo}-seed{seed}"
-    finished = folder / "result.json"
-    if algo.startswith("sb3-") and finished.exists():
-        result = json.loads(finished.read_text())
-        if result.get("steps") == steps:  # a finished run of this budget in the same --out: reused
-            return {"algo": algo, "seed": seed, **result}
+    config = out / "config.toml"
+    result = _finished(folder, config) if reuse else None
+    if result is not None:
+        return {"algo": algo, "seed": seed, **result}
+    shutil.rmtree(folder, ignore_errors=True)  # unfinished, or under another config: `pomsrl train` wants a new folder
     environment = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     if algo.startswith("sb3-"):
         command = [
@@ -145,9 +187,10 @@ def _run(algo: str, seed: int, steps: int, out: Path) -> dict[str, Any]:
             str(steps),
             "--out",
             str(folder),
+            "--config",
+            str(config),
         ]
     else:
-        config = out / "config.toml"
         command = [
             sys.executable,
             "-m",
@@ -166,12 +209,14 @@ def _run(algo: str, seed: int, steps: int, out: Path) -> dict[str, Any]:
     done = subprocess.run(command, env=environment, capture_output=True, text=True, check=False)
     if done.returncode != 0:
         raise RuntimeError(f"{algo} seed {seed} failed:\n{done.stderr[-3000:]}")
-    if algo.startswith("sb3-"):
-        result = json.loads((folder / "result.json").read_text())
-        return {"algo": algo, "seed": seed, **result}
-    rows = [json.loads(line) for line in (folder / "metrics.jsonl").read_text().splitlines()]
-    test = next(row for row in rows if row["kind"] == "test")
-    return {"algo": algo, "seed": seed, "test": test, "wall_s": _wall_of(done.stdout)}
+    if not algo.startswith("sb3-"):  # the SB3 worker marks its run finished itself
+        rows = [json.loads(line) for line in (folder / "metrics.jsonl").read_text().splitlines()]
+        test = next(row for row in rows if row["kind"] == "test")
+        _finish(folder, config, {"test": test, "wall_s": _wall_of(done.stdout), "steps": steps})
+    result = _finished(folder, config)
+    if result is None:
+        raise RuntimeError(f"{algo} seed {seed} ended without a result in {folder}")
+    return {"algo": algo, "seed": seed, **result}
 
 
 def _from_compare(out: Path, algo: str, seed: int) -> dict[str, Any]:
@@ -193,8 +238,8 @@ def _wall_of(stdout: str) -> float:
     return float(first.rsplit(",", 1)[1].strip().removesuffix(" s"))
 
 
-def _config(out: Path, steps: int) -> None:
-    """The shipped car_following config with the benchmark's budget."""
+def _config(out: Path, steps: int, schedule: dict[str, int]) -> Path:
+    """The shipped car_following config with the benchmark's budget and schedule, in ``out``."""
     import tomllib
 
     import tomli_w
@@ -202,9 +247,11 @@ def _config(out: Path, steps: int) -> None:
     from pomsrl.carfollowing.defaults import config_file
 
     values = tomllib.loads(config_file("car_following").read_text())
-    values["train"].update(total_steps=steps, progress=False)
+    values["train"].update(schedule, total_steps=steps, progress=False)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.toml").write_text(tomli_w.dumps(values))
+    path = out / "config.toml"
+    path.write_text(tomli_w.dumps(values))
+    return path
 
 
 def _row(name: str, summaries: list[dict[str, float]], walls: list[float]) -> dict[str, Any]:
@@ -222,13 +269,14 @@ def _row(name: str, summaries: list[dict[str, float]], walls: list[float]) -> di
     }
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--steps", type=int, default=300_000)
+def main(quick: bool = False, argv: Sequence[str] = ()) -> None:
+    """One call of the benchmark; ``argv`` holds the options of the command line (``--quick`` too)."""
+    parser = argument_parser(__doc__)
+    parser.add_argument("--steps", type=int, default=None, help=f"per run (default {STEPS.full}, quick {STEPS.quick})")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--algos", nargs="+", default=list(DEFAULT_ALGOS), choices=ALGOS)
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--out", type=Path, default=RESULTS_DIR / "learning_car_following")
+    parser.add_argument("--out", type=Path, default=None, help="default: results/learning_car_following[-quick]/")
     parser.add_argument(
         "--runs-from",
         type=Path,
@@ -238,11 +286,15 @@ def main(argv: list[str] | None = None) -> None:
         "budget instead of training them again (they are deterministic per seed)",
     )
     parser.add_argument("--worker", choices=("sb3-sac", "sb3-td3"), help=argparse.SUPPRESS)
-    args = parser.parse_args(argv if argv is not None else [])
+    parser.add_argument("--config", type=Path, help=argparse.SUPPRESS)  # the worker's schedule
+    args = parser.parse_args(list(argv))
+    quick = quick or args.quick
+    steps = STEPS(quick) if args.steps is None else args.steps
     if args.worker:
-        _sb3_worker(args.worker, args.seeds[0], args.steps, args.out)
+        _sb3_worker(args.worker, args.seeds[0], steps, args.out, args.config)
         return
-    _config(args.out, args.steps)
+    out = results_path("learning_car_following", quick).with_suffix("") if args.out is None else args.out
+    config = _config(out, steps, SCHEDULE(quick))
     reused = (
         []
         if args.runs_from is None
@@ -252,20 +304,24 @@ def main(argv: list[str] | None = None) -> None:
         (algo, seed) for seed in args.seeds for algo in args.algos if args.runs_from is None or algo.startswith("sb3-")
     ]
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        results = reused + list(pool.map(lambda job: _run(job[0], job[1], args.steps, args.out), jobs))
+        results = reused + list(pool.map(lambda job: _run(job[0], job[1], steps, out, REUSE(quick)), jobs))
     from pomsrl.carfollowing.baselines import baseline_policy
 
-    shipped = _shipped()
-    train, agent = shipped.train, shipped.agent
+    schedule = _schedule(config)
+    train, agent = schedule.train, schedule.agent
     envs = _env(train.n_envs)
-    rows = [_row(name, [_score(envs, baseline_policy(name, envs[0]), train.eval_seed)], []) for name in ("idm", "stop")]
+    rows = [
+        _row(name, [_score(envs, baseline_policy(name, envs[0]), train.eval_seed, train.eval_episodes)], [])
+        for name in ("idm", "stop")
+    ]
     for algo in args.algos:
         mine = [r for r in results if r["algo"] == algo]
         rows.append(_row(algo, [r["test"] for r in mine], [r["wall_s"] for r in mine]))
     write_report(
         "learning_car_following",
         rows,
-        steps=args.steps,
+        quick=quick,
+        steps=steps,
         seeds=args.seeds,
         runs=results,
         schedule={
@@ -274,9 +330,10 @@ def main(argv: list[str] | None = None) -> None:
             "gradient_steps": train.gradient_steps,
             "batch": agent.batch_size,
             "hidden": list(agent.actor_hidden),
+            **SCHEDULE(quick),
         },
     )
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    main(argv=sys.argv[1:])

@@ -1,6 +1,6 @@
 """Per-step cost of the exported monitor FMU, beside the online monitor, in one run (issue 14).
 
-Run: ``python -m benchmarks.monitor_fmu``. For each spec the same lowered program runs
+Run: ``python -m benchmarks.monitor_fmu [--quick]``. For each spec the same lowered program runs
 - through the FMU from C (``benchmarks/c/monitor_fmu_loop.c`` calling the FMU's
   ``fmi2SetReal`` + ``fmi2DoStep`` + ``fmi2GetReal``, and ``fmi2DoStep`` alone);
 - in the monitor's kernel from C (``pstl_step`` in the same binary, no FMI layer);
@@ -21,12 +21,14 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.report import write_report
+from benchmarks.report import Size, argument_parser, write_report
 
 C_SOURCE = Path(__file__).resolve().parent / "c" / "monitor_fmu_loop.c"
 DT = 0.1
-STEPS = 200_000
-SAMPLES = 30_000
+STEPS = Size(full=200_000, quick=20_000)
+"""FMU and kernel steps per timed run (in C)."""
+ONLINE = Size(full=(30_000, 5), quick=(3_000, 2))
+"""OnlineMonitor samples per timed run, and runs (best of)."""
 PAPER = "historically[0, 2]((d_f > d_f_safe) and once[0, 2](d_b > d_b_safe))"
 CASES = {
     "formula 16, d_*_safe as inputs": (PAPER, ()),
@@ -64,7 +66,9 @@ def _c_double(value: float) -> str:
     return "inf" if value == np.inf else "-inf" if value == -np.inf else repr(value)
 
 
-def time_fmu_and_kernel(formula: str, derived: tuple[str, ...], tmp: Path, binary: Path) -> tuple[float, float, float]:
+def time_fmu_and_kernel(
+    formula: str, derived: tuple[str, ...], tmp: Path, binary: Path, steps: int
+) -> tuple[float, float, float]:
     """ns per step: FMU set+doStep+get, FMU doStep, kernel pstl_step (best of 5 runs each)."""
     from fmpy import extract, read_model_description
 
@@ -77,13 +81,13 @@ def time_fmu_and_kernel(formula: str, derived: tuple[str, ...], tmp: Path, binar
     program = _program_file(formula, derived, fmu, out.parent, out.parent / "program.txt")
     so = unzip / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
     result = subprocess.run(
-        [str(binary), str(STEPS), str(DT), str(so), md.guid, str(program)], capture_output=True, text=True, check=True
+        [str(binary), str(steps), str(DT), str(so), md.guid, str(program)], capture_output=True, text=True, check=True
     )
     full, step, kernel = (float(v) for v in result.stdout.split())
     return full, step, kernel
 
 
-def time_online(formula: str, derived: tuple[str, ...], repeats: int = 5) -> float:
+def time_online(formula: str, derived: tuple[str, ...], samples: int, repeats: int) -> float:
     """µs per sample of OnlineMonitor.update(dict) on slowly varying signals (best of ``repeats``)."""
     from pomsrl.carfollowing.defaults import scenario_file
     from pomsrl.carfollowing.safety import SafeDistanceParams, safe_distance_signals
@@ -96,7 +100,7 @@ def time_online(formula: str, derived: tuple[str, ...], repeats: int = 5) -> flo
         signals = [s for s in safe_distance_signals(params) if s.name in derived]
     monitor = OnlineMonitor(formula, DT, derived=signals)
     names = monitor.signals
-    rows = [{n: 10.0 * np.sin(k / (40.0 + 7.0 * j)) + j for j, n in enumerate(names)} for k in range(SAMPLES)]
+    rows = [{n: 10.0 * np.sin(k / (40.0 + 7.0 * j)) + j for j, n in enumerate(names)} for k in range(samples)]
     for row in rows:
         monitor.update(row)
     best = np.inf
@@ -104,16 +108,17 @@ def time_online(formula: str, derived: tuple[str, ...], repeats: int = 5) -> flo
         began = time.perf_counter()
         for row in rows:
             monitor.update(row)
-        best = min(best, (time.perf_counter() - began) / SAMPLES)
+        best = min(best, (time.perf_counter() - began) / samples)
     return best * 1e6
 
 
-def main() -> None:
+def main(quick: bool = False) -> None:
     import fmpy
 
     compiler = shutil.which("cc") or shutil.which("gcc")
     if compiler is None:
-        raise SystemExit("benchmarks.monitor_fmu needs a C compiler (cc or gcc)")
+        raise RuntimeError("benchmarks.monitor_fmu needs a C compiler (cc or gcc)")
+    steps, (samples, repeats) = STEPS(quick), ONLINE(quick)
     rows = []
     with tempfile.TemporaryDirectory(prefix="pomsrl-bench-monitor-fmu-") as folder:
         tmp = Path(folder)
@@ -124,8 +129,8 @@ def main() -> None:
         command += [f"-I{headers}", f"-I{monitor_dir}", str(C_SOURCE), "-o", str(binary), "-ldl", "-lm"]
         subprocess.run(command, check=True)
         for case, (formula, derived) in CASES.items():
-            full, step, kernel = time_fmu_and_kernel(formula, derived, tmp, binary)
-            online = time_online(formula, derived)
+            full, step, kernel = time_fmu_and_kernel(formula, derived, tmp, binary, steps)
+            online = time_online(formula, derived, samples, repeats)
             rows.append(
                 {
                     "spec": case,
@@ -140,13 +145,14 @@ def main() -> None:
     write_report(
         "monitor_fmu",
         rows,
+        quick=quick,
         dt=DT,
-        fmu_steps=STEPS,
-        online_samples=SAMPLES,
+        fmu_steps=steps,
+        online_samples=samples,
         goals={"fmu_vs_online": 2.0},
-        note="FMU and kernel timed from C in one binary (best of 5); online from Python (best of 5)",
+        note=f"FMU and kernel timed from C in one binary (best of 5); online from Python (best of {repeats})",
     )
 
 
 if __name__ == "__main__":
-    main()
+    main(**vars(argument_parser(__doc__).parse_args()))

@@ -3,15 +3,16 @@
 Specs (window T in samples, dt = 1):
   default  historically[0,T]((a > 0) and once[0,T](b > 0))     (the paper's formula 16)
   since    historically[0,T]((a > 0) since[0,T] (b > 0))
-For each T in 10, 100, 1000, 10000 the table gives microseconds per sample for
+For each T in 10, 100, 1000, 10000 (``--quick``: 10 and 1000) the table gives microseconds per sample for
 pomsrl's OnlineMonitor.update(dict), pomsrl's offline evaluate (per sample of a long
 trace), pomsrl's BatchMonitor at N = 64 (per monitor-sample), rtamt's discrete-time
 online monitor and reelay's discrete-timed robustness monitor. pomsrl runs past 2T
 samples first so every window is full. rtamt's timed operators rescan their window
-every sample (O(T) for once, O(T^2) for since); a cell is skipped ("-") when its
-extrapolated cost exceeds the time budget. A second table prices the derived safe
-distances: precomputed, inlined ExpressionSignals, and monitor.safety's compiled C.
-Run: ``python -m benchmarks.monitor_online``.
+every sample (O(T) for once, O(T^2) for since); a cell is skipped ("-") when its cost,
+extrapolated from the previous window, exceeds the time budget. A second table prices the
+derived safe distances of the case study's default spec: precomputed, inlined
+ExpressionSignals, and pomsrl.carfollowing.safety's compiled C.
+Run: ``python -m benchmarks.monitor_online [--quick]``.
 """
 
 from __future__ import annotations
@@ -22,9 +23,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from benchmarks.report import write_report
+from benchmarks.report import Size, argument_parser, write_report
 
-WINDOWS = (10, 100, 1000, 10_000)
+WINDOWS = Size(full=(10, 100, 1000, 10_000), quick=(10, 1000))
 SPECS = {
     "default": "historically[0, {T}]((a > 0) and once[0, {T}](b > 0))",
     "since": "historically[0, {T}]((a > 0) since[0, {T}] (b > 0))",
@@ -37,9 +38,21 @@ REELAY = {
     "default": "historically[0:{T}]({{a > 0}} and once[0:{T}]{{b > 0}})",
     "since": "historically[0:{T}]({{a > 0}} since[0:{T}] {{b > 0}})",
 }
+RTAMT_GROWTH = {"default": 1, "since": 2}
+"""rtamt's cost per sample grows as T to this power (see above): what the skip extrapolates with."""
 BATCH = 64
-BUDGET_S = 2.0
+BUDGET_S = Size(full=2.0, quick=0.1)
 """Most seconds spent timing one slow third-party cell."""
+TRACE = Size(full=300_000, quick=20_000)
+"""Samples of the trace beyond the 2T warm-up of the largest window."""
+ONLINE = Size(full=(7, 30_000), quick=(2, 3_000))
+"""Rounds and samples per round of each OnlineMonitor cell."""
+DERIVED = Size(full=(5, 30_000), quick=(2, 3_000))
+"""Rounds and samples per round of each row of the derived table."""
+OFFLINE_REPEATS = Size(full=3, quick=1)
+BATCH_STEPS = Size(full=2_000, quick=200)
+"""Timed BatchMonitor steps per repeat."""
+REELAY_SAMPLES = Size(full=20_000, quick=2_000)
 
 
 def _signals(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -62,7 +75,9 @@ def _per_sample(run: Callable[[int, int], None], warm: int, count: int, repeats:
     return best * 1e6
 
 
-def _pomsrl_online(samples: list[dict], rounds: int = 7, count: int = 30_000) -> dict[tuple[str, int], float]:
+def _pomsrl_online(
+    samples: list[dict], windows: tuple[int, ...], rounds: int, count: int
+) -> dict[tuple[str, int], float]:
     """Best us/sample of OnlineMonitor.update for every (spec, T), timed in interleaved rounds.
 
     Round-robin over specs and windows so that load from other processes on this shared
@@ -70,8 +85,8 @@ def _pomsrl_online(samples: list[dict], rounds: int = 7, count: int = 30_000) ->
     """
     from pomsrl.monitor import OnlineMonitor
 
-    monitors = {(kind, T): OnlineMonitor(SPECS[kind].format(T=T), 1.0) for kind in SPECS for T in WINDOWS}
-    warm = 2 * max(WINDOWS) + 100
+    monitors = {(kind, T): OnlineMonitor(SPECS[kind].format(T=T), 1.0) for kind in SPECS for T in windows}
+    warm = 2 * max(windows) + 100
     for m in monitors.values():
         for sample in samples[:warm]:
             m.update(sample)
@@ -87,24 +102,24 @@ def _pomsrl_online(samples: list[dict], rounds: int = 7, count: int = 30_000) ->
     return best
 
 
-def _pomsrl_offline(spec: str, a: np.ndarray, b: np.ndarray) -> float:
+def _pomsrl_offline(spec: str, a: np.ndarray, b: np.ndarray, repeats: int) -> float:
     from pomsrl.monitor import evaluate
 
     trace = {"a": a, "b": b}
     evaluate(spec, trace, 1.0)
     best = np.inf
-    for _ in range(3):
+    for _ in range(repeats):
         began = time.perf_counter()
         evaluate(spec, trace, 1.0)
         best = min(best, time.perf_counter() - began)
     return best / len(a) * 1e6
 
 
-def _pomsrl_batch(spec: str, T: int) -> float:
+def _pomsrl_batch(spec: str, T: int, count: int) -> float:
     from pomsrl.monitor import BatchMonitor
 
     batch = BatchMonitor(spec, 1.0, BATCH)
-    steps = 2 * T + 3000
+    steps = 2 * T + 3 * count // 2
     rng = np.random.default_rng(1)
     values = rng.normal(size=(steps, BATCH, 2))
     update = batch.update_array
@@ -113,22 +128,22 @@ def _pomsrl_batch(spec: str, T: int) -> float:
         for k in range(start, stop):
             update(values[k % steps])
 
-    return _per_sample(run, warm=2 * T + 100, count=2000) / BATCH
+    return _per_sample(run, warm=2 * T + 100, count=count) / BATCH
 
 
-def _budgeted(step: Callable[[int], None], estimate_us: float | None) -> float | None:
-    """Time ``step(k)`` for up to BUDGET_S; None when a prior estimate says it would not fit."""
-    if estimate_us is not None and estimate_us * 3 > BUDGET_S * 1e6:
+def _budgeted(step: Callable[[int], None], estimate_us: float, budget_s: float) -> float | None:
+    """Time ``step(k)`` for up to ``budget_s``; None when the estimate says it would not fit."""
+    if estimate_us * 3 > budget_s * 1e6:
         return None
     step(0)
     count, began = 0, time.perf_counter()
-    while time.perf_counter() - began < BUDGET_S and count < 20_000:
+    while time.perf_counter() - began < budget_s and count < 20_000:
         count += 1
         step(count)
     return (time.perf_counter() - began) / count * 1e6
 
 
-def _rtamt(kind: str, T: int, a: np.ndarray, b: np.ndarray, estimate: float | None) -> float | None:
+def _rtamt(kind: str, T: int, a: np.ndarray, b: np.ndarray, estimate: float, budget_s: float) -> float | None:
     import rtamt
 
     spec = rtamt.StlDiscreteTimeSpecification()
@@ -137,10 +152,10 @@ def _rtamt(kind: str, T: int, a: np.ndarray, b: np.ndarray, estimate: float | No
     spec.spec = RTAMT[kind].format(T=T)
     spec.parse()
     n = len(a)
-    return _budgeted(lambda k: spec.update(k, [("a", float(a[k % n])), ("b", float(b[k % n]))]), estimate)
+    return _budgeted(lambda k: spec.update(k, [("a", float(a[k % n])), ("b", float(b[k % n]))]), estimate, budget_s)
 
 
-def _reelay(kind: str, T: int, samples: list[dict]) -> float:
+def _reelay(kind: str, T: int, samples: list[dict], count: int) -> float:
     import reelay
 
     m = reelay.discrete_timed_monitor(pattern=REELAY[kind].format(T=T), semantics="robustness", condense=False)
@@ -150,13 +165,16 @@ def _reelay(kind: str, T: int, samples: list[dict]) -> float:
         for sample in samples[start:stop]:
             update(sample)
 
-    return _per_sample(run, warm=2 * T + 100, count=20_000, repeats=2)
+    return _per_sample(run, warm=2 * T + 100, count=count, repeats=2)
 
 
-def _derived_rows(count: int = 30_000, rounds: int = 5) -> list[dict]:
-    """Cost of the default spec (dt = 0.1 s) with its safe distances computed three ways."""
-    from pomsrl.carfollowing.safety import safe_distance_signals
-    from pomsrl.monitor import DEFAULT_SPEC, OnlineMonitor, expression_signal
+def _derived_rows(rounds: int, count: int) -> list[dict]:
+    """Cost of the case study's default spec (dt = 0.1 s) with its safe distances computed three ways."""
+    from pomsrl.carfollowing import DEFAULT_SPEC
+    from pomsrl.carfollowing.defaults import scenario_file
+    from pomsrl.carfollowing.safety import SafeDistanceParams, safe_distance_signals
+    from pomsrl.cosim.scenario import load_scenario
+    from pomsrl.monitor import OnlineMonitor, expression_signal
 
     rng = np.random.default_rng(2)
     n = count
@@ -166,10 +184,12 @@ def _derived_rows(count: int = 30_000, rounds: int = 5) -> list[dict]:
         "v_b": rng.uniform(5, 30, n),
         "d_f": rng.uniform(5, 80, n),
         "d_b": rng.uniform(5, 80, n),
+        "lat_offset": rng.uniform(-0.5, 0.5, n),
     }
     columns["d_f_safe"] = columns["v"] + columns["v"] ** 2 / 16
     columns["d_b_safe"] = columns["v_b"] + columns["v_b"] ** 2 / 16
     samples = [{k: float(v[i]) for k, v in columns.items()} for i in range(n)]
+    params = SafeDistanceParams.from_scenario(load_scenario(scenario_file("car_following")))
     variants = {
         "precomputed d_*_safe in the sample": OnlineMonitor(DEFAULT_SPEC, 0.1),
         "ExpressionSignal (inlined in the kernel)": OnlineMonitor(
@@ -180,7 +200,11 @@ def _derived_rows(count: int = 30_000, rounds: int = 5) -> list[dict]:
                 expression_signal("d_b_safe = 1.0*v_b + v_b^2/16"),
             ],
         ),
-        "monitor.safety compiled C (DerivedSignal)": OnlineMonitor(DEFAULT_SPEC, 0.1, derived=safe_distance_signals()),
+        "carfollowing.safety compiled C (DerivedSignal)": OnlineMonitor(
+            DEFAULT_SPEC,
+            0.1,
+            derived=safe_distance_signals(params),
+        ),
     }
     best = {name: np.inf for name in variants}
     for _ in range(rounds):
@@ -193,47 +217,51 @@ def _derived_rows(count: int = 30_000, rounds: int = 5) -> list[dict]:
     return [{"safe distances": name, "pomsrl_online_us": us} for name, us in best.items()]
 
 
-def main() -> None:
+def main(quick: bool = False) -> None:
     logging.getLogger().setLevel(logging.ERROR)  # rtamt logs a warning per implicit variable
-    n = 2 * max(WINDOWS) + 300_000
+    windows, budget_s = WINDOWS(quick), BUDGET_S(quick)
+    n = 2 * max(windows) + TRACE(quick)
     a, b = _signals(n)
     samples = [{"a": float(x), "b": float(y)} for x, y in zip(a, b)]
     rows = []
-    online_us = _pomsrl_online(samples)
+    online_us = _pomsrl_online(samples, windows, *ONLINE(quick))
     for kind in SPECS:
-        estimate = None
-        for T in WINDOWS:
+        previous: tuple[int, float | None] = (windows[0], 0.0)  # the last window's (T, rtamt us): time the first
+        for T in windows:
             spec = SPECS[kind].format(T=T)
             online = online_us[kind, T]
-            rtamt_us = _rtamt(kind, T, a, b, estimate)
-            growth = T / 10 if kind == "default" else (T / 10) ** 2
-            estimate = None if rtamt_us is None else rtamt_us * growth
-            if rtamt_us is None and estimate is None:
-                estimate = np.inf
+            last_T, last_us = previous
+            estimate = np.inf if last_us is None else last_us * (T / last_T) ** RTAMT_GROWTH[kind]
+            rtamt_us = _rtamt(kind, T, a, b, estimate, budget_s)
+            previous = (T, rtamt_us)
             rows.append(
                 {
                     "spec": kind,
                     "T": T,
                     "pomsrl_online_us": online,
-                    "vs_T10": online / online_us[kind, WINDOWS[0]],
-                    "pomsrl_offline_us": _pomsrl_offline(spec, a, b),
-                    f"pomsrl_batch{BATCH}_us": _pomsrl_batch(spec, T),
+                    "vs_T10": online / online_us[kind, windows[0]],
+                    "pomsrl_offline_us": _pomsrl_offline(spec, a, b, OFFLINE_REPEATS(quick)),
+                    f"pomsrl_batch{BATCH}_us": _pomsrl_batch(spec, T, BATCH_STEPS(quick)),
                     "rtamt_us": "-" if rtamt_us is None else rtamt_us,
-                    "reelay_us": _reelay(kind, T, samples),
+                    "reelay_us": _reelay(kind, T, samples, REELAY_SAMPLES(quick)),
                 }
             )
             logging.getLogger(__name__).info("done %s T=%d", kind, T)
     write_report(
         "monitor_online",
         rows,
-        budget_s=BUDGET_S,
+        quick=quick,
+        budget_s=budget_s,
         batch=BATCH,
         note="microseconds per sample (batch: per monitor-sample); dt = 1, T in samples",
     )
     write_report(
-        "monitor_derived", _derived_rows(), note="default spec, dt = 0.1 s, microseconds per OnlineMonitor.update"
+        "monitor_derived",
+        _derived_rows(*DERIVED(quick)),
+        quick=quick,
+        note="the case study's default spec, dt = 0.1 s, microseconds per OnlineMonitor.update",
     )
 
 
 if __name__ == "__main__":
-    main()
+    main(**vars(argument_parser(__doc__).parse_args()))

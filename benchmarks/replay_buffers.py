@@ -3,8 +3,8 @@
 Memory: bytes held per stored transition at capacity 10^6, state of 8 floats, 2 actions, h = 41
 (the default spec at dt = 0.1 s), against storing the stacked s^h and s'^h per transition.
 Cost: sample(256) (slot choice + rebuilding s^h, s'^h) and update_priorities(256) for uniform,
-PER and RPER at 10^5 and 10^6 stored transitions, and the RPER full re-sort done every K
-updates. Run: ``python -m benchmarks.replay_buffers``.
+PER and RPER at 10^5 and 10^6 stored transitions (``--quick``: 10^4), and the RPER full re-sort
+done every K updates. Run: ``python -m benchmarks.replay_buffers [--quick]``.
 """
 
 from __future__ import annotations
@@ -15,12 +15,16 @@ from functools import partial
 
 import numpy as np
 
-from benchmarks.report import write_report
+from benchmarks.report import Size, argument_parser, write_report
 from pomsrl.agents.config import ReplayConfig
 from pomsrl.agents.replay import ReplayBuffer, make_buffer
 
 STATE, ACTIONS, H, BATCH = 8, 2, 41, 256
 EPISODE = 500  # steps per synthetic episode
+STORED = Size(full=(10**5, 10**6), quick=(10**4,))
+"""Transitions stored before timing."""
+REPEATS = Size(full=(50, 3), quick=(10, 1))
+"""Timed calls of sample / update_priorities, and of the re-sort."""
 
 
 def _filled(kind: str, n: int):
@@ -55,18 +59,19 @@ def _time(function: Callable[[], object], repeats: int) -> float:
     return (time.perf_counter() - started) / repeats * 1e3
 
 
-def main() -> None:
+def main(quick: bool = False) -> None:
+    calls, resorts = REPEATS(quick)
     rows = []
     stacked_bytes = 2 * H * STATE * 4  # s^h and s'^h as float32, per transition
     rng = np.random.default_rng(1)
-    for n in (10**5, 10**6):
+    for n in STORED(quick):
         for kind in ("uniform", "per", "rper"):
             buffer, add_us = _filled(kind, n)
             if kind == "rper":
                 buffer.resort()
             # partial binds this iteration's buffer (a closure would read the loop variable late)
-            sample_ms = _time(partial(buffer.sample, BATCH), 50)
-            update_ms = _time(partial(_sample_and_update, buffer, rng), 50) - sample_ms
+            sample_ms = _time(partial(buffer.sample, BATCH), calls)
+            update_ms = _time(partial(_sample_and_update, buffer, rng), calls) - sample_ms
             row = {
                 "kind": kind,
                 "n": n,
@@ -75,14 +80,20 @@ def main() -> None:
                 "add_us": add_us,
                 "sample_ms": sample_ms,
                 "update_ms": max(update_ms, 0.0),
-                "resort_ms": _time(buffer.resort, 3) if kind == "rper" else float("nan"),
+                "resort_ms": _time(buffer.resort, resorts) if kind == "rper" else float("nan"),
             }
             rows.append(row)
             del buffer
     write_report(
-        "replay_buffers", rows, state_floats=STATE, history=H, batch=BATCH, stacked_bytes_per_transition=stacked_bytes
+        "replay_buffers",
+        rows,
+        quick=quick,
+        state_floats=STATE,
+        history=H,
+        batch=BATCH,
+        stacked_bytes_per_transition=stacked_bytes,
     )
 
 
 if __name__ == "__main__":
-    main()
+    main(**vars(argument_parser(__doc__).parse_args()))

@@ -1,16 +1,61 @@
-"""Shared output of the benchmarks: a printed table and a JSON file with machine facts."""
+"""What every benchmark shares: its sizes (full and quick), its command line, its output.
+
+Output is a printed table and a JSON file with machine facts; :class:`Size` and
+:func:`argument_parser` are the one quick/full mechanism (see the package docstring).
+"""
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import platform
 import time
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class Size(Generic[T]):
+    """One size of a benchmark (steps, repeats, a list of cases), its full and quick value together.
+
+    A benchmark declares each size once with both values and picks with ``SIZE(quick)``, so the
+    quick run goes through exactly the code of the full run: no quick-only branch can drift.
+    """
+
+    full: T
+    quick: T
+
+    def __call__(self, quick: bool) -> T:
+        return self.quick if quick else self.full
+
+
+def argument_parser(doc: str | None) -> argparse.ArgumentParser:
+    """The command line of ``python -m benchmarks.<name>``: ``--quick`` (and the module's own options).
+
+    ``--quick`` here and in ``python -m benchmarks --quick`` mean the same, so a benchmark run
+    alone measures what the whole suite measures.
+    """
+    parser = argparse.ArgumentParser(
+        description=(doc or "").split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--quick", action="store_true", help="small sizes: a check that it runs, not a measurement")
+    return parser
+
+
+def results_path(name: str, quick: bool) -> Path:
+    """``results/<name>.json``, or ``results/<name>-quick.json`` for a quick run.
+
+    Quick results go to their own file so that CI's quick run never overwrites the full numbers
+    the docs quote.
+    """
+    return RESULTS_DIR / f"{name}-quick.json" if quick else RESULTS_DIR / f"{name}.json"
 
 
 def machine_facts() -> dict[str, Any]:
@@ -43,13 +88,16 @@ def format_table(rows: Sequence[Mapping[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def write_report(name: str, rows: Sequence[Mapping[str, Any]], **extra: Any) -> Path:
-    """Print the table and write ``results/<name>.json`` with rows, extras and machine facts."""
-    print(f"== {name} ==")
+def write_report(name: str, rows: Sequence[Mapping[str, Any]], *, quick: bool, **extra: Any) -> Path:
+    """Print the table and write :func:`results_path` with rows, extras, machine facts and ``quick``.
+
+    ``quick`` is required so that no benchmark can write a quick run's numbers as if full.
+    """
+    print(f"== {name}{' (quick)' if quick else ''} ==")
     print(format_table(rows))
-    RESULTS_DIR.mkdir(parents=True, exist_ok=True)
-    path = RESULTS_DIR / f"{name}.json"
-    payload = {"benchmark": name, "machine": machine_facts(), "rows": list(rows), **extra}
+    path = results_path(name, quick)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {"benchmark": name, "quick": quick, "machine": machine_facts(), "rows": list(rows), **extra}
     path.write_text(json.dumps(payload, indent=2, default=float))
     print(f"wrote {path}")
     return path

@@ -6,26 +6,26 @@ the policy and for IDM: the return, what the lane term cost (the reward with the
 lateral offset minus the reward at offset 0, summed), what the headway term cost (the same
 against an infinite front gap: following closer than the time gap), the largest lateral offset, the gap to
 the front car at the last step and the mean speed. Both run on the same seeds and reward as
-``pomsrl evaluate``. Run: ``python -m benchmarks.return_gap [RUN_DIR]`` (default: the shipped
-pom-sddpg policy).
+``pomsrl evaluate``. Run: ``python -m benchmarks.return_gap [RUN_DIR] [--quick]`` (default: the
+shipped pom-sddpg policy).
 """
 
 from __future__ import annotations
 
 import math
-import sys
 from typing import Any
 
 import numpy as np
 import torch
 
-from benchmarks.report import write_report
+from benchmarks.report import Size, argument_parser, write_report
 from pomsrl.agents.evaluation import Policy, evaluate_policy
 from pomsrl.agents.training import load_agent
 from pomsrl.carfollowing.baselines import baseline_policy
 from pomsrl.carfollowing.defaults import policy_folder
 
-EPISODES = 20
+EPISODES = Size(full=20, quick=2)
+"""Held-out test episodes per controller (full: as many as ``pomsrl evaluate``)."""
 
 
 def _recorded(policy: Policy, env: Any, steps: list[dict[str, float]]) -> Policy:
@@ -59,8 +59,8 @@ def _per_episode(env: Any, rows: list[dict[str, Any]], steps: list[dict[str, flo
     return episodes
 
 
-def main(argv: list[str] | None = None) -> None:
-    run = policy_folder(argv[0] if argv else "pom-sddpg")
+def main(quick: bool = False, run_dir: str = "pom-sddpg") -> None:
+    run = policy_folder(run_dir)
     torch.set_num_threads(1)
     trainer = load_agent(run)
     try:
@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> None:
         train = trainer.cfg.train
         options = {
             "history": trainer.history,
-            "episodes": EPISODES,
+            "episodes": EPISODES(quick),
             "eval_seed": train.eval_seed,
             "rho_key": train.rho_key,
         }
@@ -89,8 +89,10 @@ def main(argv: list[str] | None = None) -> None:
         }
         for name, episodes in results.items()
     ]
-    write_report("return_gap", table, run=str(run), episodes=results)
+    write_report("return_gap", table, quick=quick, run=str(run), episodes=results)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    parser = argument_parser(__doc__)
+    parser.add_argument("run_dir", nargs="?", default="pom-sddpg", metavar="RUN_DIR", help="a run or shipped policy")
+    main(**vars(parser.parse_args()))

@@ -1,6 +1,6 @@
 """Per-step round trip agent -> cosim -> monitor -> agent over Zenoh, against its yardsticks.
 
-Run: ``python -m benchmarks.zenoh_step`` (after ``pomsrl fmus build``). All rows come from one
+Run: ``python -m benchmarks.zenoh_step [--quick]`` (after ``pomsrl fmus build``). All rows come from one
 run on one machine, side by side:
 
 - *zenoh ping-pong*: a bare put/echo/put round trip between two Python processes (the echo
@@ -26,11 +26,14 @@ import time
 
 import numpy as np
 
-from benchmarks.report import write_report
+from benchmarks.report import Size, argument_parser, write_report
 
-STEPS = 3000
+STEPS = Size(full=3000, quick=300)
+"""Timed steps per env row (the batched row: a tenth, of BATCH env-steps each)."""
 BATCH = 64
-PINGS = 3000
+PINGS = Size(full=3000, quick=300)
+CODEC_CALLS = Size(full=10_000, quick=1_000)
+"""encode+decode calls per timed run (median of 5)."""
 ECHO_IN, ECHO_OUT = "pomsrl/bench/0/ping", "pomsrl/bench/0/pong"
 
 
@@ -55,7 +58,7 @@ def echo(endpoint: str) -> None:
     session.close()
 
 
-def ping_pong(endpoint: str) -> list[float]:
+def ping_pong(endpoint: str, pings: int) -> list[float]:
     """Round trips of a 20-byte message to the echo process."""
     from pomsrl.transport.session import ZenohSettings, open_session
 
@@ -66,7 +69,7 @@ def ping_pong(endpoint: str) -> list[float]:
     time.sleep(0.5)
     payload = bytes(20)
     samples = []
-    for i in range(PINGS + 200):
+    for i in range(pings + 200):
         arrived.clear()
         start = time.perf_counter()
         publisher.put(payload)
@@ -94,7 +97,7 @@ def env_steps(env, steps: int, timer) -> list[float]:
     return samples
 
 
-def batched(config, monitor) -> dict[str, float]:
+def batched(config, monitor, steps: int) -> dict[str, float]:
     """Env-step latency and throughput with BATCH environments per message."""
     from pomsrl.carfollowing.remote import BatchRemote, RemoteConfig
     from pomsrl.cosim.scenario import load_scenario
@@ -115,7 +118,7 @@ def batched(config, monitor) -> dict[str, float]:
         actions = np.zeros((BATCH, 2))
         samples, episode = [], 0
         client.reset_batch(range(BATCH))
-        while len(samples) < STEPS // 10:
+        while len(samples) < steps // 10:
             start = time.perf_counter()
             status, _, _ = client.step_batch(actions)
             samples.append((time.perf_counter() - start) / BATCH)
@@ -128,9 +131,10 @@ def batched(config, monitor) -> dict[str, float]:
     return _percentiles(samples)
 
 
-def main() -> None:
+def main(quick: bool = False) -> None:
     import subprocess
 
+    steps, calls = STEPS(quick), CODEC_CALLS(quick)
     from pomsrl.carfollowing.env import CarFollowingConfig, CarFollowingEnv
     from pomsrl.transport import launch, protocol
 
@@ -144,7 +148,7 @@ def main() -> None:
     )
     try:
         echo_process.stdout.readline()
-        rows.append({"case": "zenoh ping-pong (2 processes)", **_percentiles(ping_pong(echo_endpoint))})
+        rows.append({"case": "zenoh ping-pong (2 processes)", **_percentiles(ping_pong(echo_endpoint, PINGS(quick)))})
     finally:
         echo_process.stdin.close()
         echo_process.wait(5)
@@ -177,13 +181,13 @@ def main() -> None:
             outcome = remote.backend.step((0.0, 0.0))
             return outcome.terminated_by is not None, outcome.step_index >= remote.scenario.steps
 
-        rows.append({"case": "in-process env.step", **_percentiles(env_steps(local, STEPS, env_timer(local)))})
-        rows.append({"case": "distributed env.step", **_percentiles(env_steps(remote, STEPS, env_timer(remote)))})
-        rows.append({"case": "distributed backend.step", **_percentiles(env_steps(remote, STEPS, backend_timer))})
+        rows.append({"case": "in-process env.step", **_percentiles(env_steps(local, steps, env_timer(local)))})
+        rows.append({"case": "distributed env.step", **_percentiles(env_steps(remote, steps, env_timer(remote)))})
+        rows.append({"case": "distributed backend.step", **_percentiles(env_steps(remote, steps, backend_timer))})
         stale = remote.backend.stale
         local.close()
         remote.close()
-        rows.append({"case": f"distributed batch of {BATCH} (per env-step)", **batched(config, monitor)})
+        rows.append({"case": f"distributed batch of {BATCH} (per env-step)", **batched(config, monitor, steps)})
     finally:
         launch.stop(cosim)
         launch.stop(monitor)
@@ -206,9 +210,9 @@ def main() -> None:
         times = []
         for _ in range(5):
             start = time.perf_counter()
-            for _ in range(10_000):
+            for _ in range(calls):
                 decode(encode())
-            times.append((time.perf_counter() - start) / 10_000)
+            times.append((time.perf_counter() - start) / calls)
         codec.append(
             {
                 "encoding": name,
@@ -226,6 +230,7 @@ def main() -> None:
     write_report(
         "zenoh_step",
         rows,
+        quick=quick,
         codec=codec,
         payload_bytes_per_step=payload,
         total_bytes_per_step=sum(payload.values()),
@@ -245,4 +250,4 @@ if __name__ == "__main__":
     if len(sys.argv) == 3 and sys.argv[1] == "echo":
         echo(sys.argv[2])
     else:
-        main()
+        main(**vars(argument_parser(__doc__).parse_args()))
