@@ -21,7 +21,7 @@ __all__ = ["BASELINES", "baseline_policy"]
 def baseline_policy(name: str, env: CarFollowingEnv) -> Policy:
     """The controller ``name`` as a policy over (stacked) observations of ``env``."""
     controller = make_controller(name, tuple(env.scenario.signals), env.scenario.actions)
-    actions = [env.scenario.actions[action] for action in env.backend.action_names]
+    actions = env.actions
     names, scales = zip(*FEATURES)
 
     def act(observations: np.ndarray) -> np.ndarray:

@@ -6,6 +6,8 @@ wheel. Commands take either a path or the name of a shipped file (``car_followin
 
 from __future__ import annotations
 
+import difflib
+from dataclasses import dataclass
 from pathlib import Path
 
 from pomsrl.carfollowing.errors import CarFollowingError
@@ -30,7 +32,7 @@ Without it the robustness stays positive while a car steers off the road, so sha
 monitor say nothing about the commonest crash of an untrained policy."""
 
 SPECS = {"default": DEFAULT_SPEC, "paper": PAPER_SPEC}
-"""Specifications by the name an environment config may give instead of a formula."""
+"""Specifications by the name a config or a command may give instead of a formula (:func:`resolve_spec`)."""
 
 _HERE = Path(__file__).resolve().parent
 SCENARIOS_DIR = _HERE / "scenarios"
@@ -60,9 +62,50 @@ def find_file(name_or_path: str | Path, folder: Path, kind: str) -> Path:
     )
 
 
-def spec_text(name_or_formula: str) -> str:
-    """The formula of a named spec (:data:`SPECS`), or the text itself if it is a formula."""
-    return SPECS.get(name_or_formula, name_or_formula)
+@dataclass(frozen=True)
+class Spec:
+    """A safety specification as a command or a config gives it: a :data:`SPECS` name or a formula."""
+
+    text: str
+    """The pSTL formula."""
+    name: str | None = None
+    """The :data:`SPECS` name it was given by; None for a formula given as text."""
+
+    def safe_distance_variant(self, asked: str | None) -> str | None:
+        """The variant of the case study's ``d_f_safe``/``d_b_safe`` a command adds for this spec.
+
+        ``asked`` is what the command was told: a variant, ``"none"`` (add none) or None (not
+        said). Not said, a named spec gets ``"derived"``, since every named spec reads both and
+        would otherwise fail on its first sample; a formula given as text gets none.
+        """
+        if asked is not None:
+            return None if asked == "none" else asked
+        return "derived" if self.name is not None else None
+
+
+def resolve_spec(name_or_formula: str) -> Spec:
+    """The spec a command or config means: a name of :data:`SPECS`, else the text as a formula.
+
+    Every place that takes a spec resolves it here, so ``--spec default`` means the same in
+    every command. Text that is neither is refused with the parser's caret message plus the
+    known names (and the close one), so a mistyped name is not reported only as bad syntax.
+    """
+    if name_or_formula in SPECS:
+        return Spec(SPECS[name_or_formula], name_or_formula)
+    from pomsrl.monitor import SpecError, parse
+
+    try:
+        parse(name_or_formula)
+    except SpecError as error:
+        names = ", ".join(SPECS)
+        close = difflib.get_close_matches(name_or_formula.strip(), SPECS, n=1)
+        if close:
+            hint = f"did you mean the named spec {close[0]!r}? (named specs: {names})"
+            hint += f"; as a formula: {error.hint}" if error.hint else ""
+        else:
+            hint = (f"{error.hint}; " if error.hint else "") + f"named specs are taken too: {names}"
+        raise SpecError(error.message, error.text, error.start, error.end, hint) from None
+    return Spec(name_or_formula)
 
 
 def scenario_file(name_or_path: str | Path) -> Path:

@@ -30,7 +30,7 @@ import gymnasium as gym
 import numpy as np
 
 from pomsrl.carfollowing.backends import InProcessBackend, SimulationBackend
-from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, scenario_file, spec_text
+from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, resolve_spec, scenario_file
 from pomsrl.carfollowing.rewards import REWARD_SIGNALS, make_reward
 from pomsrl.cosim.errors import FMUStepError, ScenarioError
 from pomsrl.cosim.master import CoSimulation
@@ -41,7 +41,7 @@ from pomsrl.transport.errors import MonitorUnavailable
 
 if TYPE_CHECKING:
     from pomsrl.carfollowing.safety import SafeDistanceParams
-    from pomsrl.cosim.scenario import Scenario
+    from pomsrl.cosim.scenario import Action, Scenario
     from pomsrl.monitor import DerivedSignal
 
 logger = logging.getLogger(__name__)
@@ -99,7 +99,7 @@ class CarFollowingConfig:
         """What a monitor process must report (its info) to compute what this config says."""
         from pomsrl.monitor.service import describe_monitor
 
-        return describe_monitor(spec_text(self.spec), self.derived_signals(scenario))
+        return describe_monitor(resolve_spec(self.spec).text, self.derived_signals(scenario))
 
     def monitor_arguments(self) -> list[str]:
         """``pomsrl monitor serve`` options for a monitor that computes what this config says."""
@@ -107,10 +107,10 @@ class CarFollowingConfig:
             "monitor",
             "serve",
             "--spec",
-            spec_text(self.spec),
+            resolve_spec(self.spec).text,
             "--scenario",
             str(self.scenario),
-            "--safe-distance",
+            "--safe-distances",
             self.safe_distance,
         ]
         for name, value in sorted(self.safe_distance_params.items()):
@@ -136,7 +136,7 @@ class CarFollowingEnv(gym.Env):
                 f"scenario {self.config.scenario}: the car-following environment needs the signals "
                 f"{', '.join(missing)} in [signals] (it reads {', '.join(needed)})"
             )
-        self.formula = parse(spec_text(self.config.spec))
+        self.formula = parse(resolve_spec(self.config.spec).text)
         self.reward = make_reward(self.config.reward, self.scenario.steps)
         self.safe_distance_params = self.config.limits(self.scenario)
         self.derived_signals = self.config.derived_signals(self.scenario)
@@ -231,7 +231,7 @@ class CarFollowingEnv(gym.Env):
         from pomsrl.carfollowing.remote import RemoteBackend, RemoteConfig
         from pomsrl.monitor.service import describe_monitor
 
-        expected = describe_monitor(spec_text(self.config.spec), derived)
+        expected = describe_monitor(resolve_spec(self.config.spec).text, derived)
         return RemoteBackend(RemoteConfig.from_mapping(self.config.zenoh), self.scenario, expected)
 
     @property
@@ -262,6 +262,12 @@ class CarFollowingEnv(gym.Env):
     def signals(self) -> dict[str, float]:
         """The current named signals of the co-simulation (for plots and diagnostics)."""
         return self.backend.signal_dict()
+
+    @property
+    def actions(self) -> list[Action]:
+        """The scenario's actions in the order of the action vector: names, units and the map of
+        the normalised value onto the physical one, for baselines and for plots in units."""
+        return list(self._actions)
 
 
 def _make_config(

@@ -213,7 +213,7 @@ class RemoteBackend:
                 raise TransportError(
                     f"the monitor at {reply.ok.key_expr} computes something else than this environment is "
                     f"configured for: {'; '.join(differences)}. Restart the monitor with the same --spec, "
-                    "--scenario, --safe-distance and --param values"
+                    "--scenario, --safe-distances and --param values"
                 )
 
     # -- Zenoh callbacks (Zenoh's threads: decode, match, store; nothing else) ----------------

@@ -104,6 +104,14 @@ class FMUInstance:
             )
         self.variables = {v.name: v for v in md.modelVariables}
         self._unzip_dir = _extract(name, path, unzip_dir, md.coSimulation.modelIdentifier, self.fmi_version)
+        logger.info(
+            "instance %s: loaded %s (FMI %s Co-Simulation, made by %s), extracted to %s",
+            name,
+            path,
+            md.fmiVersion,
+            md.generationTool or "an unnamed tool",
+            self._unzip_dir,
+        )
         self._api: _Fmi2Api | _Fmi3Api = (_Fmi2Api if self.fmi_version == 2 else _Fmi3Api)(self)
         self._api.instantiate()
         self._api.bind_life_cycle()

@@ -98,6 +98,17 @@ class CoSimulation:
             raise
         self.action_names = tuple(scenario.actions)
         self.signal_names = tuple(scenario.signals)
+        logger.info(
+            "scenario %s (%s): %d instances, dt %g s, stop time %g s, %s order; actions %s; signals %s",
+            scenario.name,
+            scenario.path or "built in memory",
+            len(self.instances),
+            self.dt,
+            scenario.stop_time,
+            scenario.order,
+            ", ".join(self.action_names) or "none",
+            ", ".join(self.signal_names),
+        )
         self.time = 0.0
         self.step_index = 0
         self.signals: tuple[float, ...] = ()
@@ -228,6 +239,7 @@ class CoSimulation:
         first signals describe the initialised system.
         """
         start_values = self.start_values(seed, overrides)
+        logger.debug("episode of %s: seed %s, %d overrides", self.scenario.name, seed, len(overrides or {}))
         stop_time = self.scenario.stop_time
         self.time = 0.0  # errors during initialisation report t = 0, not the last episode's end
         self.step_index = 0

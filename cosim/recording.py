@@ -37,7 +37,11 @@ class Recorder:
         return self._count
 
     def append(self, time: float, action: Sequence[float], signals: Sequence[float]) -> None:
-        """Record one sample; ``action`` is the action applied to reach it (NaN for the first)."""
+        """Record one sample and the action applied over the step that starts at it.
+
+        The final sample, where no step follows, repeats the last applied action
+        (:func:`pomsrl.cosim.simulate.run_episode` states the convention).
+        """
         if self._count == len(self._rows):  # longer than planned: grow rather than lose data
             self._rows = np.concatenate([self._rows, np.full_like(self._rows, np.nan)])
         row = self._rows[self._count]

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pomsrl import logsetup
 from pomsrl.cosim import watch
 from pomsrl.cosim.errors import CosimError, FMUStepError, ScenarioError
 from pomsrl.cosim.master import CoSimulation
@@ -39,7 +40,7 @@ from pomsrl.transport.errors import ProtocolError
 from pomsrl.transport.keys import Keys
 from pomsrl.transport.launch import die_with_parent, free_port
 from pomsrl.transport.service import ServiceLoop, error_reply
-from pomsrl.transport.session import LOOPBACK_ANY_PORT, ZenohSettings, open_session
+from pomsrl.transport.session import LOOPBACK_ANY_PORT, ZenohSettings, build_config, open_session
 
 if TYPE_CHECKING:
     import zenoh
@@ -240,7 +241,7 @@ CRASH_REPORT_S = 0.5
 """How long the supervisor keeps its session open so that the crash report is delivered."""
 
 
-def supervise(config: CosimServiceConfig, log_level: int = logging.WARNING) -> int:
+def supervise(config: CosimServiceConfig, verbosity: int = 0) -> int:
     """Run :func:`serve` in a spawned child process and report how it ended; returns an exit code.
 
     An FMU is native code: if it crashes (a segfault) it takes its process with it, and if it
@@ -260,8 +261,6 @@ def supervise(config: CosimServiceConfig, log_level: int = logging.WARNING) -> i
     """
     import multiprocessing
 
-    from pomsrl.transport.session import build_config
-
     Keys(config.run, config.worker)  # bad input is refused here, with the CLI's message, not in the child
     load_scenario(config.scenario)
     build_config(config.zenoh)
@@ -277,7 +276,7 @@ def supervise(config: CosimServiceConfig, log_level: int = logging.WARNING) -> i
     with open_session(supervisor) as session:
         token = session.liveliness().declare_token(keys.supervisor_token)  # noqa: F841 (lives with the session)
         child_config = replace(config, zenoh=child_settings)
-        child = context.Process(target=_serve_child, args=(child_config, progress, log_level), name="pomsrl-cosim")
+        child = context.Process(target=_serve_child, args=(child_config, progress, verbosity), name="pomsrl-cosim")
         child.start()
         stop_at: list[float] = []
 
@@ -392,12 +391,12 @@ def _supervisor_settings(settings: ZenohSettings) -> tuple[ZenohSettings, ZenohS
     return supervisor, replace(settings, connect=(*settings.connect, own))
 
 
-def _serve_child(config: CosimServiceConfig, progress: ctypes.Array[ctypes.c_int64], log_level: int) -> None:
-    """The child of :func:`supervise`: the real service, dying with its parent."""
+def _serve_child(config: CosimServiceConfig, progress: ctypes.Array[ctypes.c_int64], verbosity: int) -> None:
+    """The child of :func:`supervise`: the real service, dying with its parent, logging as it does."""
 
-    logging.basicConfig(level=log_level, format="%(levelname)s %(name)s: %(message)s")
+    logsetup.configure(verbosity)
     die_with_parent()  # no orphan keeps serving, even while an FMU hangs
-    ready = lambda: print(f"cosim ready: run {config.run} worker {config.worker}", flush=True)
+    ready = lambda where: print(f"cosim ready: run {config.run} worker {config.worker}; {where}", flush=True)
     try:
         serve(config, ready=ready, progress=progress)
     except PomsrlError as error:
@@ -430,11 +429,12 @@ def _report_crash(
 
 def serve(
     config: CosimServiceConfig,
-    ready: Callable[[], None] | None = None,
+    ready: Callable[[str], None] | None = None,
     progress: ctypes.Array[ctypes.c_int64] | None = None,
 ) -> None:
     """Run the cosim service until SIGTERM/SIGINT or the lifetime ends.
 
+    :param ready: called once serving, with where the cosim listens (see ServiceLoop.run).
     :param progress: optional shared int64 array [instance, episode, step] (see :func:`supervise`).
     """
     keys = Keys(config.run, config.worker)
@@ -449,7 +449,7 @@ def serve(
         for sim in sims:
             sim.progress = progress
         loop = ServiceLoop(
-            open_session(replace(config.zenoh, role="cosim")), lambda key, payload: service.handle(key, payload)
+            build_config(replace(config.zenoh, role="cosim")), lambda key, payload: service.handle(key, payload)
         )
         service = CosimService(sims, keys, loop, progress)
         loop.subscribe(keys.action)

@@ -12,19 +12,20 @@ from __future__ import annotations
 import json
 import logging
 import math
+import tomllib
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import tomli_w
 
 from pomsrl.cosim.controller import Controller
-from pomsrl.cosim.errors import FMUStepError
+from pomsrl.cosim.errors import FMUStepError, ScenarioError
 from pomsrl.cosim.master import CoSimulation
 from pomsrl.cosim.plots import plot_signals
 from pomsrl.cosim.recording import Recorder
-from pomsrl.cosim.scenario import Scenario, StartValue
+from pomsrl.cosim.scenario import Scenario, StartValue, scenario_from_dict
 
 logger = logging.getLogger(__name__)
 
@@ -53,19 +54,25 @@ def run_episode(
 
     The episode ends at the stop time, at a termination condition, or when an FMU fails; the
     rows reached so far stay in the recorder either way.
+
+    Row k holds the signals at t_k and the action applied over the step that starts there (from
+    t_k to t_k+1), so every column is finite and a spec over an action reads the action its
+    signals led to. The final row, where no step follows, repeats the last applied action. A
+    row is recorded before its step is taken, so when that step fails the row keeps the action
+    that was being applied.
     """
-    nan_action = [math.nan] * len(sim.action_names)
     try:
         signals = sim.reset(seed, overrides)
-        recorder.append(sim.time, nan_action, signals)
+        action: list[float] = []  # a scenario has at least one step (scenario_from_dict checks)
         for _ in range(sim.scenario.steps):
             wanted = controller.act(sim.signal_dict())
             action = [wanted.get(name, 0.0) for name in sim.action_names]
-            signals = sim.step(action)
             recorder.append(sim.time, action, signals)
+            signals = sim.step(action)
             if sim.terminated_by:
                 logger.info("episode terminated by %s at t=%g s", sim.terminated_by, sim.time)
                 break
+        recorder.append(sim.time, action, signals)
     except FMUStepError as failure:
         logger.error("%s", failure)
         return str(failure)
@@ -98,6 +105,9 @@ def simulate(
         (:func:`~pomsrl.cosim.recording.recover`); removed at a normal end.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
+    logger.info(
+        "simulating %s under the %s controller, seed %d, into %s", scenario.name, controller_name, seed, out_dir
+    )
     with CoSimulation(scenario) as sim:
         start_values = sim.start_values(seed)
         _write_config(out_dir / "config.toml", scenario, controller_name, seed, start_values)
@@ -134,3 +144,34 @@ def _write_config(path: Path, scenario: Scenario, controller: str, seed: int, st
         "scenario": dict(scenario.raw),
     }
     path.write_text(tomli_w.dumps(resolved))
+
+
+def load_run_scenario(run_dir: Path) -> Scenario | None:
+    """The scenario of a run folder :func:`simulate` wrote, with the start values of its episode.
+
+    A trace's facts (braking limits, sensor bounds) are those of the run that recorded it, not
+    of whatever the scenario file says now: ``config.toml`` keeps a copy of the scenario and
+    the start values the episode used, random ones as drawn, so the result has those as its
+    parameters and nothing left to randomise. It is for reading those facts: FMU locations
+    resolve against the recorded scenario file's folder, where an SSP system's FMUs are not.
+    None when the folder has no config.toml of a simulate run (a training run's has no scenario).
+    """
+    path = run_dir / "config.toml"
+    if not path.is_file():
+        return None
+    try:
+        config = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as error:
+        raise ScenarioError(f"{path}: malformed TOML: {error}") from None
+    raw, start_values = config.get("scenario"), config.get("start_values", {})
+    if not isinstance(raw, dict) or not isinstance(start_values, dict):
+        return None
+    source = Path(config["scenario_file"]) if config.get("scenario_file") else None
+    scenario = scenario_from_dict(
+        raw, base_dir=source.parent if source else run_dir, name=source.stem if source else run_dir.name, path=source
+    )
+    instances = {
+        name: replace(instance, parameters={**instance.parameters, **start_values.get(name, {})})
+        for name, instance in scenario.instances.items()
+    }
+    return replace(scenario, instances=instances, randomize=())

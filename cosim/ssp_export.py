@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
+import secrets
 import zipfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -305,15 +305,18 @@ def _pomsrl_only_notes(scenario: Scenario) -> list[str]:
 
 
 def _write_archive(out: Path, ssd: bytes, resources: Mapping[Path, str]) -> None:
+    """Write the archive next to ``out`` under a fresh name, then rename it: a failed export
+    leaves no half archive. The partial file is created exclusively (mode "x") rather than by
+    ``mkstemp``, whose 0600 the rename would keep: the archive is an output like any other and
+    gets the mode the umask gives (0644 under umask 022)."""
     out.parent.mkdir(parents=True, exist_ok=True)
-    handle, partial = tempfile.mkstemp(prefix=f".{out.stem}-", suffix=".ssp", dir=out.parent)
-    os.close(handle)
+    partial = out.parent / f".{out.stem}-{secrets.token_hex(6)}.ssp"
     try:
-        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+        with zipfile.ZipFile(partial, "x", zipfile.ZIP_DEFLATED) as archive:
             archive.writestr(SSD_NAME, ssd)
             for fmu, name in resources.items():
                 archive.write(fmu, name)
         os.replace(partial, out)
     except BaseException:
-        Path(partial).unlink(missing_ok=True)
+        partial.unlink(missing_ok=True)
         raise

@@ -44,7 +44,7 @@ from pomsrl.transport import protocol
 from pomsrl.transport.errors import ProtocolError, TransportError
 from pomsrl.transport.keys import ALL_SIGNALS, Keys, monitor_token
 from pomsrl.transport.service import ServiceLoop, error_reply
-from pomsrl.transport.session import ZenohSettings, open_session
+from pomsrl.transport.session import ZenohSettings, build_config
 
 if TYPE_CHECKING:
     import zenoh
@@ -458,10 +458,13 @@ class _DelayedSender:
         self._thread.join(timeout=1.0)
 
 
-def serve(config: MonitorServiceConfig, ready: Callable[[], None] | None = None) -> None:
-    """Run the monitor service until SIGTERM/SIGINT or the lifetime ends."""
+def serve(config: MonitorServiceConfig, ready: Callable[[str], None] | None = None) -> None:
+    """Run the monitor service until SIGTERM/SIGINT or the lifetime ends.
+
+    :param ready: called once serving, with where the monitor listens (see ServiceLoop.run).
+    """
     settings = replace(config.zenoh, role="monitor")
-    loop = ServiceLoop(open_session(settings), lambda key, payload: service.handle(key, payload))
+    loop = ServiceLoop(build_config(settings), lambda key, payload: service.handle(key, payload))
     service = MonitorService(config, loop)
     zid = str(loop.session.zid())
     info = json.dumps(service.config.describe()).encode()

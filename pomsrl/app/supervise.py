@@ -10,9 +10,16 @@ interpreter) while this process watches the child's FMU calls through
 - a call that has not returned after ``--step-timeout`` seconds: the child is killed and the
   error names instance, FMU, step and time (exit status 1);
 - the child dies from a signal (a segfault in an FMU): the error names the signal, instance,
-  FMU, step and time (exit status 128 + the signal);
+  FMU, step and time (exit status 128 + the signal); a signal another process sent it
+  (``kill -9``, the out-of-memory killer) is reported as such;
 - SIGTERM/SIGINT to this process are passed to the child (killed after a grace period when an
-  FMU keeps it from stopping).
+  FMU keeps it from stopping), which stops cleanly and says so itself.
+
+The child's ``TMPDIR`` is a folder of this process's, removed at the end: what the child
+extracted there (fmpy unpacks every FMU into a temporary folder) goes with it, even when the
+child was killed before it could clean up. Output the child writes is relayed line by line; a
+reader of this process's output that leaves early (``pomsrl simulate | head``) ends the relay
+quietly, and the child's next write fails as it would in a shell pipeline.
 
 What was recorded stays: ``simulate`` records its trajectory into a memory-mapped file as it
 goes, which outlives the child, and the supervisor writes it out with the error (see
@@ -37,6 +44,7 @@ from pathlib import Path
 from types import FrameType
 from typing import IO
 
+from pomsrl.app import streams
 from pomsrl.cosim import watch
 from pomsrl.transport.launch import die_with_parent
 
@@ -54,17 +62,26 @@ def is_child() -> bool:
     return bool(os.environ.get(watch.ENV))
 
 
-def run(command: str, argv: Sequence[str], step_timeout_s: float, on_failure: Callable[[str], None]) -> int:
+def run(
+    command: str,
+    argv: Sequence[str],
+    step_timeout_s: float,
+    on_failure: Callable[[str], None],
+    next_step: str = "",
+) -> int:
     """Run ``python -m pomsrl ARGV`` as a watched child; returns the exit status for the command.
 
     :param on_failure: called with the error text when the child hung or died from a signal,
         before the error is printed (simulate writes the trajectory so far there).
+    :param next_step: what the user can do then, appended to the error (train: how to resume).
     """
     folder = Path(tempfile.mkdtemp(prefix="pomsrl-watch-"))
     watched = watch.WatchFile(folder / "progress")
+    scratch = folder / "tmp"
+    scratch.mkdir()
     child = subprocess.Popen(
         [sys.executable, "-m", "pomsrl", *argv],
-        env={**os.environ, watch.ENV: str(watched.path), "PYTHONUNBUFFERED": "1"},
+        env={**os.environ, watch.ENV: str(watched.path), "PYTHONUNBUFFERED": "1", "TMPDIR": str(scratch)},
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -72,7 +89,8 @@ def run(command: str, argv: Sequence[str], step_timeout_s: float, on_failure: Ca
         preexec_fn=die_with_parent,  # only prctl; this process has no other threads yet
     )
     # relayed line by line through this process's streams (so a caller that captures them sees the child's)
-    relays = [_relay(child.stdout, lambda: sys.stdout), _relay(child.stderr, lambda: sys.stderr)]
+    cut_off = threading.Event()
+    relays = [_relay(child.stdout, lambda: sys.stdout, cut_off), _relay(child.stderr, lambda: sys.stderr, cut_off)]
     stop_requested: list[float] = []
 
     def forward(number: int, _frame: FrameType | None) -> None:
@@ -84,14 +102,8 @@ def run(command: str, argv: Sequence[str], step_timeout_s: float, on_failure: Ca
     try:
         error = _watch(child, watched, step_timeout_s, stop_requested)
         code = child.returncode
-        if error is None and code < 0 and -code not in (signal.SIGTERM, signal.SIGINT, signal.SIGKILL):
-            where = watched.where()
-            name = signal.Signals(-code).name
-            place = where.describe() if where is not None else "outside any FMU call"
-            error = (
-                f"the {command} process died from {name} in {place}: an FMU crashed in native code "
-                "(its Python stack is in the log above)"
-            )
+        if error is None and code < 0 and not stop_requested:  # a signal this process did not pass on
+            error = _died(command, signal.Signals(-code), watched)
             code = 128 - code
         elif error is not None:
             code = 1
@@ -104,18 +116,49 @@ def run(command: str, argv: Sequence[str], step_timeout_s: float, on_failure: Ca
         shutil.rmtree(folder, ignore_errors=True)
     if error is not None:
         on_failure(error)
-        print(f"pomsrl {command}: error: {error}", file=sys.stderr)
+        print(f"pomsrl {command}: error: {error}{f'; {next_step}' if next_step else ''}", file=sys.stderr)
+    if code == 0 and cut_off.is_set():  # all done, but not all of it could be shown
+        return streams.BROKEN_PIPE_STATUS
     return code if code >= 0 else 128 - code
 
 
-def _relay(stream: IO[str] | None, target: Callable[[], IO[str]]) -> threading.Thread:
+CRASH_SIGNALS = frozenset({signal.SIGSEGV, signal.SIGBUS, signal.SIGILL, signal.SIGFPE, signal.SIGABRT})
+"""Signals a process gets from its own code (an FMU crashing in native code), not from another process."""
+
+
+def _died(command: str, number: signal.Signals, watched: watch.WatchFile) -> str:
+    """What the child's death from ``number`` means, in words."""
+    if number not in CRASH_SIGNALS:
+        who = ": kill -9 or the kernel's out-of-memory killer" if number == signal.SIGKILL else ""
+        return f"the {command} process died from {number.name} (sent by another process{who})"
+    where = watched.where()
+    place = where.describe() if where is not None else "outside any FMU call"
+    return (
+        f"the {command} process died from {number.name} in {place}: an FMU crashed in native code "
+        "(its Python stack is in the log above)"
+    )
+
+
+def _relay(stream: IO[str] | None, target: Callable[[], IO[str]], cut_off: threading.Event) -> threading.Thread:
+    """Copy the child's ``stream`` to ``target`` line by line until it ends or nobody reads ``target``.
+
+    When the reader is gone, the child's end is closed too: its next write fails and it stops
+    quietly (pomsrl.app.cli), as the writer of a shell pipeline would; ``cut_off`` is set.
+    """
+
     def copy() -> None:
         if stream is None:
             return
-        for line in stream:
-            out = target()
-            out.write(line)
-            out.flush()
+        try:
+            for line in stream:
+                out = target()
+                out.write(line)
+                out.flush()
+        except BrokenPipeError:
+            streams.discard(target())
+            cut_off.set()
+        finally:
+            stream.close()
 
     thread = threading.Thread(target=copy, name="pomsrl-relay", daemon=True)
     thread.start()

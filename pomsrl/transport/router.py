@@ -13,10 +13,11 @@ from pomsrl.transport.service import ServiceLoop
 from pomsrl.transport.session import ZenohSettings, build_config
 
 
-def serve(settings: ZenohSettings, lifetime_s: float | None = None, ready: Callable[[], None] | None = None) -> None:
-    """Route until SIGTERM/SIGINT or the lifetime ends."""
-    import zenoh
+def serve(settings: ZenohSettings, lifetime_s: float | None = None, ready: Callable[[str], None] | None = None) -> None:
+    """Route until SIGTERM/SIGINT or the lifetime ends.
 
+    :param ready: called once routing, with where the router listens (see ServiceLoop.run).
+    """
     config = build_config(replace(settings, role="router"))
     config.insert_json5("mode", json.dumps("router"))
-    ServiceLoop(zenoh.open(config), lambda key, payload: None).run(lifetime_s=lifetime_s, ready=ready)
+    ServiceLoop(config, lambda key, payload: None).run(lifetime_s=lifetime_s, ready=ready)

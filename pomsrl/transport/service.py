@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 
 from pomsrl.transport import protocol
 from pomsrl.transport.errors import ProtocolError
+from pomsrl.transport.session import describe, open_config, pin_listen_ports
 
 if TYPE_CHECKING:
     import zenoh
@@ -42,12 +43,15 @@ STUCK_EXIT = 3
 class ServiceLoop:
     """Subscriptions, stop flag and signal handlers of one service process.
 
-    :param session: an open Zenoh session (closed by :meth:`run` on exit).
+    :param config: the service's Zenoh config (:func:`~pomsrl.transport.session.build_config`);
+        the loop opens its session, able to say where it listens, and :meth:`run` closes it.
     :param handle: ``handle(key, payload)`` for every sample; it must catch what bad input raises.
     """
 
-    def __init__(self, session: zenoh.Session, handle: Callable[[str, bytes], None]) -> None:
-        self.session = session
+    def __init__(self, config: zenoh.Config, handle: Callable[[str, bytes], None]) -> None:
+        pin_listen_ports(config)
+        self._config = config
+        self.session = open_config(config)
         self._handle = handle
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -77,11 +81,13 @@ class ServiceLoop:
         self,
         *,
         lifetime_s: float | None = None,
-        ready: Callable[[], None] | None = None,
+        ready: Callable[[str], None] | None = None,
         tick: Callable[[], None] | None = None,
     ) -> None:
         """Serve until stopped, SIGTERM/SIGINT arrives, or ``lifetime_s`` passes; then close the session.
 
+        :param ready: called once serving, with where the session listens and its credentials
+            (:func:`~pomsrl.transport.session.describe`), for the service's ready line.
         :param tick: called every POLL_S from the main thread (a service's own checks).
         """
         previous = {}
@@ -91,7 +97,7 @@ class ServiceLoop:
         deadline = None if lifetime_s is None else time.monotonic() + lifetime_s
         try:
             if ready is not None:
-                ready()
+                ready(describe(self._config))
             while not self._stop.wait(POLL_S):
                 if tick is not None:
                     tick()

@@ -86,9 +86,14 @@ def build_config(settings: ZenohSettings) -> zenoh.Config:
 
 def open_session(settings: ZenohSettings) -> zenoh.Session:
     """Open a session; a bind or connect failure becomes a :class:`ZenohConfigError`."""
+    return open_config(build_config(settings))
+
+
+def open_config(config: zenoh.Config) -> zenoh.Session:
+    """Open a session with ``config`` (from :func:`build_config`); a bind or connect failure
+    becomes a :class:`ZenohConfigError`."""
     import zenoh
 
-    config = build_config(settings)
     try:
         return zenoh.open(config)
     except Exception as error:
@@ -96,6 +101,43 @@ def open_session(settings: ZenohSettings) -> zenoh.Session:
             f"cannot open a Zenoh session (listen {config.get_json('listen/endpoints')}, connect "
             f"{config.get_json('connect/endpoints')}): {error}; is the port in use, or the address not on this host?"
         ) from error
+
+
+def pin_listen_ports(config: zenoh.Config) -> None:
+    """Give each ``tcp/HOST:0`` listen endpoint of ``config`` a concrete free port.
+
+    A service started without ``--listen`` listens on ``tcp/127.0.0.1:0``, a port the kernel
+    would pick when the session opens, which nobody could learn: zenoh-python 1.10 has no call
+    for a session's own listen locators (``SessionInfo`` gives ids, transports and links), and
+    its admin space, which has them, would be readable by every peer. So the port is picked
+    here (free a moment ago; a port taken in between fails the open with a clear error) and the
+    ready line (:func:`describe`) can name it.
+    """
+    from pomsrl.transport.launch import free_port
+
+    endpoints = json.loads(config.get_json("listen/endpoints") or "[]")
+    pinned = []
+    for endpoint in endpoints:
+        protocol, _, address = endpoint.partition("/")
+        host, _, port = address.rpartition(":")
+        unpinned = protocol in ("tcp", "tls") and port == "0"
+        pinned.append(f"{protocol}/{host}:{free_port(host)}" if unpinned else endpoint)
+    config.insert_json5("listen/endpoints", json.dumps(pinned))
+
+
+def describe(config: zenoh.Config) -> str:
+    """Where a session opened with ``config`` listens and as whom it authenticates, for a
+    service's ready line: ``listening on tcp/127.0.0.1:40213; credentials PATH (role monitor)``.
+
+    ``config`` is the one the session was opened with, after :func:`pin_listen_ports`.
+    """
+    endpoints = json.loads(config.get_json("listen/endpoints") or "[]")
+    where = f"listening on {', '.join(endpoints)}" if endpoints else "listening on no endpoint"
+    user = json.loads(config.get_json("transport/auth/usrpwd/user") or "null")
+    path = json.loads(config.get_json("transport/auth/usrpwd/dictionary_file") or "null")
+    if user is None:
+        return f"{where}; no credentials (authentication off)"
+    return f"{where}; credentials {path or 'of the Zenoh config'} (role {user})"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from docs_blocks import blocks
 
 from pomsrl.app.experiments.aggregate import smooth, summarise, write_report
 from pomsrl.app.experiments.compare import CompareConfig, ExperimentError, _train_command, run_comparison
@@ -139,13 +140,20 @@ def test_results_page_is_assembled_from_the_summaries(comparison, tmp_path: Path
     write_report(out, cfg.algos, cfg.seeds)
     study = tmp_path / "disturbance"
     run_disturbance_study(DisturbanceConfig(eps=(0.0, 3.0), seeds=(0,)), study, progress=False)
-    page = write_results(study, out, tmp_path / "docs" / "results.md").read_text()
+    page_path, left_out = write_results(study, out, tmp_path / "docs" / "results.md")
+    page = page_path.read_text()
+    assert left_out == [] and "Left out" not in page
     assert "pomsrl experiment disturbance --eps 0,3 --seeds 0" in page
     assert "pomsrl experiment compare --algos ddpg,rrs-sddpg --seeds 0,1 --episodes 2" in page
     assert "### Conclusion" in page and "RRS-SDDPG becomes stable sooner" in page
     assert "- Robustness shrinks as eps grows: **" in page
     assert "4 runs of 2 episodes through the `local` executor" in page and "CPU-hours" in page
     assert "--executor ray --address HEAD:6379" in page
+    # the page's commands carry what tests/test_docs.py needs to run them on a small budget
+    shell = [block for block in blocks(page_path) if block.language == "sh"]
+    assert [bool(block.marker("skip")) for block in shell] == [False, False, True]
+    assert "--eps 0,5 --seeds 1 " in shell[0].runnable_text(tmp_path)
+    assert "--algos ddpg,pom-sddpg --seeds 1 --episodes 2 " in shell[1].runnable_text(tmp_path)
     for figure in ("disturbance_fig7_monitoring.png", "compare_fig8_returns.png"):
         assert f"results/{figure}" in page and (tmp_path / "docs" / "results" / figure).exists()
 
@@ -155,3 +163,74 @@ def test_results_page_needs_the_experiments(tmp_path: Path) -> None:
 
     with pytest.raises(ExperimentError, match=r"has no summary.json; run the experiment first"):
         write_results(tmp_path / "none", tmp_path / "none", tmp_path / "results.md")
+
+
+def test_returns_figure_has_one_panel_per_algorithm(comparison) -> None:
+    from pomsrl.app.experiments.aggregate import load_runs, returns_figure
+
+    out, cfg, _ = comparison
+    runs = load_runs(out, cfg.algos, cfg.seeds)
+    figure = returns_figure(runs, summarise(runs))
+    assert [axis.get_title() for axis in figure.axes] == ["(a) ddpg", "(b) rrs-sddpg"]
+    assert all(axis.get_xlabel() == "episode" for axis in figure.axes)
+
+
+@pytest.mark.parametrize(
+    ("seeds", "reason"),
+    [("0", "at least 1 seed"), ("-2", "at least 1 seed"), (",", "at least 1 seed"), ("3,-1", "seeds are >= 0")],
+)
+def test_no_seeds_or_negative_seeds_are_refused_in_one_line(
+    seeds: str, reason: str, capsys: pytest.CaptureFixture
+) -> None:
+    from pomsrl.app.cli import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["experiment", "compare", f"--seeds={seeds}", "--aggregate-only"])
+    assert exit_info.value.code == 2
+    error = capsys.readouterr().err.strip().splitlines()[-1]
+    assert error.startswith("pomsrl experiment compare: error: argument --seeds:") and reason in error
+
+
+def test_a_budget_of_fewer_episodes_than_environments_still_compares(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """The shipped config steps 4 environments: 2 episodes of steps must still end whole episodes."""
+    from pomsrl.app.cli import main
+
+    out = tmp_path / "compare"
+    assert main(["experiment", "compare", "--algos", "ddpg", "--seeds", "1", "--episodes", "2", "--out", str(out)]) == 0
+    assert "ddpg: episodes to threshold" in capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["budget_episodes"] >= 2 and [row["algo"] for row in summary["rows"]] == ["ddpg"]
+    run = out / "ddpg" / "seed-0"
+    kinds = [json.loads(line)["kind"] for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert kinds.count("train") >= 2 and "eval" in kinds and "test" in kinds and (run / "best.pt").is_file()
+
+
+def test_results_page_of_one_experiment_says_which_was_left_out(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    from pomsrl.app.cli import main
+    from pomsrl.app.experiments.disturbance import DisturbanceConfig, run_disturbance_study
+
+    study = tmp_path / "study"
+    run_disturbance_study(DisturbanceConfig(eps=(0.0,), seeds=(0,)), study, progress=False)
+    monkeypatch.chdir(tmp_path)  # no runs/compare here
+    page_path = tmp_path / "results.md"
+    assert main(["experiment", "report", "--disturbance", str(study), "--out", str(page_path)]) == 0
+    out = capsys.readouterr().out
+    assert "left out the algorithm comparison: runs/compare has no summary.json" in out
+    page = page_path.read_text()
+    assert "## Disturbance study (Figs. 6 and 7)" in page and "## Algorithm comparison" not in page
+    assert "CPU-hours" not in page and "Left out the algorithm comparison: runs/compare has no summary.json" in page
+
+
+def test_a_given_experiment_folder_without_results_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from pomsrl.app.cli import main
+
+    missing = tmp_path / "nothing"
+    assert main(["experiment", "report", "--compare", str(missing), "--out", str(tmp_path / "results.md")]) == 1
+    error = capsys.readouterr().err.strip()
+    assert error == (
+        f"pomsrl experiment: error: {missing} has no summary.json; run the experiment first (see docs/results.md)"
+    )

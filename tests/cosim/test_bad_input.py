@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import re
 import zipfile
 from pathlib import Path
@@ -179,7 +178,8 @@ def test_simulate_keeps_the_data_recorded_before_a_failure(force_car_scenario, t
     trajectory = load_trajectory(tmp_path / "run" / "trajectory.csv")
     assert len(trajectory["time"]) == 11  # t = 0.0 .. 1.0 reached, the failing step is not
     assert trajectory["time"][-1] == pytest.approx(1.0)
-    assert math.isnan(trajectory["acceleration"][0]) and trajectory["acceleration"][1] == -1.0
+    # every row holds the action applied from it on; the last one, that of the step that failed
+    assert list(trajectory["acceleration"]) == [-1.0] * 11
     assert (tmp_path / "run" / "signals.png").stat().st_size > 0  # not a car: the generic plot
     assert "seed = 3" in (tmp_path / "run" / "config.toml").read_text()
 

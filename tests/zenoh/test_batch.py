@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import LIFETIME, loopback, new_run
 
-from pomsrl.carfollowing.defaults import spec_text
+from pomsrl.carfollowing.defaults import resolve_spec
 from pomsrl.carfollowing.env import CarFollowingConfig
 from pomsrl.carfollowing.remote import BatchRemote, RemoteConfig
 from pomsrl.cosim.master import CoSimulation
@@ -60,7 +60,7 @@ def test_every_environment_of_a_batch_matches_its_in_process_twin(monitor):
         client.close()
         launch.stop(cosim)
     with CoSimulation(scenario) as sim:
-        monitor_ = OnlineMonitor(parse(spec_text(config.spec)), scenario.dt, derived=derived)
+        monitor_ = OnlineMonitor(parse(resolve_spec(config.spec).text), scenario.dt, derived=derived)
         index = [sim.signal_names.index(name) for name in monitor_.signals]
         ended_early = 0
         for i in range(N):

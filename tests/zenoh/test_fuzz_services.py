@@ -21,7 +21,7 @@ import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from pomsrl.carfollowing.defaults import scenario_file, spec_text
+from pomsrl.carfollowing.defaults import resolve_spec, scenario_file
 from pomsrl.carfollowing.env import CarFollowingConfig
 from pomsrl.cosim.master import CoSimulation
 from pomsrl.cosim.scenario import load_scenario
@@ -70,7 +70,9 @@ def monitor():
     params = SafeDistanceParams.from_scenario(load_scenario(scenario_file(config.scenario)), {}, "--param")
     loop = RecordingLoop()
     service = MonitorService(
-        MonitorServiceConfig(spec=spec_text(config.spec), derived=tuple(safe_distance_signals(params, "derived"))),
+        MonitorServiceConfig(
+            spec=resolve_spec(config.spec).text, derived=tuple(safe_distance_signals(params, "derived"))
+        ),
         loop,
     )
     yield service, loop

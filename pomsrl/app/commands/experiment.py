@@ -19,13 +19,19 @@ def _floats(text: str) -> tuple[float, ...]:
 
 
 def _seeds(text: str) -> tuple[int, ...]:
-    """``5`` means seeds 0..4; ``3,7,9`` lists them."""
+    """``5`` means seeds 0..4; ``3,7,9`` lists them. At least one seed, none negative: the
+    aggregation needs a run per algorithm, and the generators refuse negative seeds."""
     try:
-        if "," in text:
-            return tuple(int(x) for x in text.split(",") if x.strip())
-        return tuple(range(int(text)))
+        seeds = tuple(int(x) for x in text.split(",") if x.strip()) if "," in text else tuple(range(int(text)))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a count or comma-separated seeds, got {text!r}") from None
+    if not seeds:
+        raise argparse.ArgumentTypeError(
+            f"expected at least 1 seed, got {text!r}: give a count (5 = seeds 0..4) or seeds (0,3,7)"
+        )
+    if min(seeds) < 0:
+        raise argparse.ArgumentTypeError(f"seeds are >= 0, got {text!r}")
+    return seeds
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -68,8 +74,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     compare.set_defaults(handler=_compare)
 
     report = kinds.add_parser("report", help="assemble docs/results.md from the experiments' folders")
-    report.add_argument("--disturbance", type=Path, default=Path("runs/disturbance"), help="disturbance study folder")
-    report.add_argument("--compare", type=Path, default=Path("runs/compare"), help="comparison folder")
+    report.add_argument(
+        "--disturbance",
+        type=Path,
+        default=None,
+        help="disturbance study folder (default: runs/disturbance, left out if it has no results)",
+    )
+    report.add_argument(
+        "--compare", type=Path, default=None, help="comparison folder (default: runs/compare, left out if it has none)"
+    )
     report.add_argument("--out", type=Path, default=Path("docs/results.md"), help="markdown file to write")
     report.set_defaults(handler=_report)
 
@@ -149,6 +162,8 @@ def _compare(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace) -> int:
     from pomsrl.app.experiments.report import write_results
 
-    path = write_results(args.disturbance, args.compare, args.out)
+    path, left_out = write_results(args.disturbance, args.compare, args.out)
+    for reason in left_out:
+        print(f"left out {reason}")
     print(f"wrote {path} and its figures in {path.parent / 'results'}/")
     return 0

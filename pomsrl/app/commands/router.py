@@ -21,5 +21,9 @@ def _router(args: argparse.Namespace) -> int:
     from pomsrl.transport.router import serve
     from pomsrl.transport.session import settings_from_args
 
-    serve(settings_from_args(args, "router"), args.lifetime, ready=lambda: print("router ready", flush=True))
+    serve(
+        settings_from_args(args, "router"),
+        args.lifetime,
+        ready=lambda where: print(f"router ready: {where}", flush=True),
+    )
     return 0

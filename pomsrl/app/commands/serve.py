@@ -62,7 +62,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="scenario whose start values state the safe distances' limits (default: car_following)",
     )
     serve.add_argument(
-        "--safe-distance",
+        "--safe-distances",
+        "--safe-distance",  # the former spelling of this command, kept as an alias
+        dest="safe_distances",
         default="derived",
         choices=("derived", "paper", "none"),
         help="formulas behind d_f_safe/d_b_safe, or none (default: derived)",
@@ -107,8 +109,6 @@ def _add_lifetime(parser: argparse.ArgumentParser) -> None:
 
 
 def _serve_cosim(args: argparse.Namespace) -> int:
-    import logging
-
     from pomsrl.carfollowing.defaults import scenario_file
     from pomsrl.cosim.scenario import load_scenario
     from pomsrl.cosim.service import CosimServiceConfig, supervise
@@ -126,7 +126,7 @@ def _serve_cosim(args: argparse.Namespace) -> int:
         args.envs,
         args.step_timeout,
     )
-    return supervise(config, logging.getLogger().level)
+    return supervise(config, args.verbose)
 
 
 def parse_params(items: list[str]) -> dict[str, float]:
@@ -146,21 +146,23 @@ def parse_params(items: list[str]) -> dict[str, float]:
 
 
 def _serve_monitor(args: argparse.Namespace) -> int:
-    from pomsrl.carfollowing.defaults import scenario_file
+    from pomsrl.carfollowing.defaults import resolve_spec, scenario_file
     from pomsrl.carfollowing.safety import SafeDistanceParams, safe_distance_signals
     from pomsrl.cosim.scenario import load_scenario
     from pomsrl.monitor import expression_signal
     from pomsrl.monitor.service import FaultInjection, MonitorServiceConfig, serve
     from pomsrl.transport.session import settings_from_args
 
+    spec = resolve_spec(args.spec)
     derived = [expression_signal(text).as_derived() for text in args.derived]
-    if args.safe_distance != "none":
+    variant = spec.safe_distance_variant(args.safe_distances)
+    if variant is not None:
         params = SafeDistanceParams.from_scenario(
             load_scenario(scenario_file(args.scenario)), parse_params(args.param), "--param"
         )
-        derived += safe_distance_signals(params, args.safe_distance)
+        derived += safe_distance_signals(params, variant)
     config = MonitorServiceConfig(
-        spec=args.spec,
+        spec=spec.text,
         derived=tuple(derived),
         zenoh=settings_from_args(args, "monitor"),
         max_workers=args.max_workers,
@@ -168,5 +170,5 @@ def _serve_monitor(args: argparse.Namespace) -> int:
         lifetime_s=args.lifetime,
         faults=FaultInjection(args.inject_delay, args.inject_stale),
     )
-    serve(config, ready=lambda: print("monitor ready", flush=True))
+    serve(config, ready=lambda where: print(f"monitor ready: {where}", flush=True))
     return 0

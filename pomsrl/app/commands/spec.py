@@ -7,16 +7,21 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from pomsrl.carfollowing.defaults import Spec
+    from pomsrl.cosim.scenario import Scenario
     from pomsrl.monitor import Formula
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``spec check``, ``spec eval`` and ``spec export-fmu`` to the top-level parser."""
+    from pomsrl.carfollowing.defaults import SPECS
+
+    spec_help = f"a pSTL formula, or a named spec: {', '.join(SPECS)} (with the safe distances it reads)"
     spec = subparsers.add_parser("spec", help="check pSTL specs and evaluate them on traces")
     actions = spec.add_subparsers(dest="spec_command", metavar="ACTION", required=True)
 
     check = actions.add_parser("check", help="parse a spec: AST, horizon, signals (or the error)")
-    check.add_argument("formula", help="the spec text, e.g. 'historically[0, 2](d_f > 5)'")
+    check.add_argument("formula", help=spec_help + ", e.g. 'historically[0, 2](d_f > 5)'")
     check.add_argument(
         "--dt", type=float, default=None, help="step in seconds: also check bounds and print the horizon in steps"
     )
@@ -25,7 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     check.set_defaults(handler=_check)
 
     evaluate = actions.add_parser("eval", help="offline robustness of a recorded trace")
-    evaluate.add_argument("formula", help="the spec text")
+    evaluate.add_argument("formula", help=spec_help)
     evaluate.add_argument("trace", type=Path, help="trajectory.csv (header row) or .npz")
     evaluate.add_argument(
         "--dt", type=float, default=None, help="step in seconds (default: from the trace's time column)"
@@ -38,7 +43,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     export = actions.add_parser(
         "export-fmu", help="write the monitor as an FMU (FMI 2.0 and 3.0 Co-Simulation) for any FMI tool"
     )
-    export.add_argument("formula", help="the spec text")
+    export.add_argument("formula", help=spec_help)
     export.add_argument("--dt", type=float, required=True, help="sampling step in seconds (the communication step)")
     export.add_argument(
         "--out", type=Path, required=True, help="FMI 2.0 file, e.g. Monitor.fmu (FMI 3.0: fmi3/Monitor.fmu beside it)"
@@ -53,9 +58,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     export.add_argument(
         "--safe-distances",
+        "--safe-distance",  # monitor serve's former spelling, kept as an alias
+        dest="safe_distances",
         choices=("derived", "paper"),
         default=None,
-        help="add both safe distances in this variant (default variant for a bare --derived name: derived)",
+        help="add both safe distances in this variant (default for a named spec or a bare --derived name: derived)",
     )
     export.add_argument(
         "--scenario", default="car_following", help="scenario stating the safe distances' limits (start values)"
@@ -86,42 +93,76 @@ def _derived_argument(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--safe-distances",
-        choices=("derived", "paper"),
+        "--safe-distance",  # monitor serve's former spelling, kept as an alias
+        dest="safe_distances",
+        choices=("derived", "paper", "none"),
         default=None,
-        help="add the car-following d_f_safe and d_b_safe, with the limits of --scenario",
+        help="add the car-following d_f_safe and d_b_safe in this variant, with the limits of --scenario "
+        "(default: derived for a named spec, none for a formula)",
     )
     parser.add_argument(
         "--scenario",
-        default="car_following",
-        help="scenario stating the safe distances' limits (default: car_following)",
+        default=None,
+        help="scenario stating the safe distances' limits (default: for a trace in a run folder of pomsrl "
+        "simulate, that run's scenario and start values; else car_following)",
     )
 
 
-def _derived_signals(args: argparse.Namespace) -> list:
-    """The --derived expressions plus, if asked, the CasADi safe distances."""
+def _derived_signals(args: argparse.Namespace, spec: Spec, trace: Path | None = None) -> tuple[list, str | None]:
+    """The --derived expressions plus the CasADi safe distances the spec or the options ask for.
+
+    Also returns the line that names the safe distances' limits (None without them): the same
+    trace can be satisfied under one scenario's braking limits and violated under another's,
+    so a result is only readable next to them.
+    """
+    from dataclasses import fields
+
     from pomsrl import monitor
 
     derived: list = [monitor.expression_signal(text) for text in args.derived]
-    if args.safe_distances is not None:
-        from pomsrl.carfollowing.defaults import scenario_file
-        from pomsrl.carfollowing.safety import SafeDistanceParams, safe_distance_signals
-        from pomsrl.cosim.scenario import load_scenario
+    variant = spec.safe_distance_variant(args.safe_distances)
+    if variant is None:
+        return derived, None
+    from pomsrl.carfollowing.safety import SafeDistanceParams, safe_distance_signals
 
-        params = SafeDistanceParams.from_scenario(load_scenario(scenario_file(args.scenario)))
-        derived += safe_distance_signals(params, variant=args.safe_distances)
-    return derived
+    scenario, origin = _limits_scenario(args.scenario, trace)
+    params = SafeDistanceParams.from_scenario(scenario)
+    derived += safe_distance_signals(params, variant=variant)
+    values = ", ".join(f"{f.name} = {getattr(params, f.name):.10g}" for f in fields(params))
+    return derived, f"{variant} safe distances, limits of {origin}: {values}"
+
+
+def _limits_scenario(name_or_path: str | None, trace: Path | None) -> tuple[Scenario, str]:
+    """The scenario whose start values give the safe distances' limits, and where it came from.
+
+    ``--scenario`` wins. Else a trace in a run folder of ``pomsrl simulate`` takes that run's
+    scenario and start values (its config.toml keeps both), the limits it was driven under,
+    rather than the default scenario's. Else the shipped default.
+    """
+    from pomsrl.carfollowing.defaults import scenario_file
+    from pomsrl.cosim.scenario import load_scenario
+    from pomsrl.cosim.simulate import load_run_scenario
+
+    if name_or_path is None and trace is not None:
+        run = load_run_scenario(trace.parent)
+        if run is not None:
+            return run, f"the run in {trace.parent} (config.toml: scenario {run.path or run.name})"
+    path = scenario_file(name_or_path or "car_following")
+    return load_scenario(path), f"{'--scenario' if name_or_path else 'the default scenario'} {path}"
 
 
 def _check(args: argparse.Namespace) -> int:
     from pomsrl import monitor
+    from pomsrl.carfollowing.defaults import resolve_spec
     from pomsrl.monitor.printer import tree
 
-    derived = _derived_signals(args)
+    spec = resolve_spec(args.formula)
+    derived, limits = _derived_signals(args, spec)
     known = None
     if args.signals is not None:
         known = [n.strip() for n in args.signals.split(",") if n.strip()]
         known += [d.name for d in derived]
-    formula = monitor.parse(args.formula, signals=known, dt=args.dt)
+    formula = monitor.parse(spec.text, signals=known, dt=args.dt)
     print(f"formula:  {formula}")
     print("ast:")
     print(tree(formula.root, indent="  "))
@@ -130,6 +171,8 @@ def _check(args: argparse.Namespace) -> int:
     for d in derived:
         what = d.text.partition("=")[2].strip() if hasattr(d, "text") else d.description
         print(f"derived:  {d.name}: {what} (reads {', '.join(d.inputs)})")
+    if limits is not None:
+        print(f"limits:   {limits}")
     return 0
 
 
@@ -152,23 +195,27 @@ def _eval(args: argparse.Namespace) -> int:
     import numpy as np
 
     from pomsrl import monitor
+    from pomsrl.carfollowing.defaults import resolve_spec
     from pomsrl.monitor.formula import check_dt
     from pomsrl.monitor.traces import check_time_column, infer_dt, load_trace, time_column
 
+    spec = resolve_spec(args.formula)
     trace = load_trace(args.trace)
     dt = check_dt(args.dt) if args.dt is not None else infer_dt(trace)
     stamps = time_column(trace)
     if args.dt is not None and stamps is not None:
         check_time_column(stamps, dt)  # a time column that disagrees with --dt is refused
-    derived = _derived_signals(args)
+    derived, limits = _derived_signals(args, spec, args.trace)
     known = [*trace, *(d.name for d in derived)]
-    formula = monitor.parse(args.formula, signals=known, dt=dt)
+    formula = monitor.parse(spec.text, signals=known, dt=dt)
     rho = monitor.evaluate(formula, trace, dt, derived=derived)
     times = time_column(trace)
     times = np.arange(len(rho)) * dt if times is None else times
     satisfied = rho >= 0
     print(f"formula:    {formula}")
     print(f"samples:    {len(rho)} (dt = {dt:g} s)")
+    if limits is not None:
+        print(f"limits:     {limits}")
     if len(rho):
         print(f"robustness: min {rho.min():.6g} at t = {times[int(np.argmin(rho))]:g} s, final {rho[-1]:.6g}")
         print(f"satisfied:  {satisfied.mean() * 100:.1f} % of samples")
@@ -202,16 +249,18 @@ def _export_fmu(args: argparse.Namespace) -> int:
     import math
 
     from pomsrl.app.monitor_fmu import ExportConfig, export_monitor_fmu
+    from pomsrl.carfollowing.defaults import resolve_spec
 
+    spec = resolve_spec(args.formula)
     versions = (2, 3) if args.fmi == "both" else (int(args.fmi),)
     result = export_monitor_fmu(
         ExportConfig(
-            formula=args.formula,
+            formula=spec.text,
             dt=args.dt,
             out=args.out,
             name=args.name,
             derived=args.derived,
-            safe_distances=args.safe_distances,
+            safe_distances=spec.safe_distance_variant(args.safe_distances),
             scenario=args.scenario,
             units=_units(args.unit),
             outputs=args.outputs,

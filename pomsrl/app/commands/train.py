@@ -6,9 +6,15 @@ import argparse
 import json
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pomsrl.app.commands.simulate import add_step_timeout
 from pomsrl.carfollowing.controllers import BASELINES
+
+if TYPE_CHECKING:
+    import gymnasium as gym
+
+    from pomsrl.agents.plots import ActionAxis
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -80,6 +86,7 @@ def _train(args: argparse.Namespace) -> int:
             raise AgentConfigError(
                 f"--resume continues a run with the config it was started with; drop {', '.join(given)}"
             )
+        args.next_step = f"resume with pomsrl train --resume {args.resume}"
         if _supervised(args, []):
             return args.exit_status
         result = resume(args.resume)
@@ -88,6 +95,7 @@ def _train(args: argparse.Namespace) -> int:
         if args.no_progress:
             cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, progress=False))
         out = args.out or Path("runs") / f"{cfg.algo}-{time.strftime('%Y%m%d-%H%M%S')}"
+        args.next_step = f"resume with pomsrl train --resume {out}"
         if _supervised(args, ["--out", str(out)]):
             return args.exit_status
         result = train(cfg, out)
@@ -110,7 +118,9 @@ def _supervised(args: argparse.Namespace, extra: list[str]) -> bool:
 
     if args.step_timeout <= 0 or not args.entry_point or supervise.is_child():
         return False
-    args.exit_status = supervise.run("train", [*args.argv, *extra], args.step_timeout, lambda error: None)
+    args.exit_status = supervise.run(
+        "train", [*args.argv, *extra], args.step_timeout, lambda error: None, args.next_step
+    )
     return True
 
 
@@ -135,12 +145,13 @@ def format_summary(summary: dict) -> str:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from pomsrl.agents.evaluation import summarise
-    from pomsrl.agents.plots import plot_trajectories
-    from pomsrl.agents.training import load_agent
     from pomsrl.carfollowing.defaults import POLICIES_DIR, policy_folder
 
-    run_dir = policy_folder(args.run_dir)
+    run_dir = policy_folder(args.run_dir)  # before torch loads (seconds): a mistyped name fails at once
+    from pomsrl.agents.evaluation import evaluate_policy, summarise
+    from pomsrl.agents.plots import plot_trajectories
+    from pomsrl.agents.training import load_agent
+
     out = args.out or (Path("runs") / f"evaluate-{run_dir.name}" if run_dir.parent == POLICIES_DIR else run_dir)
     out.mkdir(parents=True, exist_ok=True)
     trainer = load_agent(run_dir, "last" if args.last else "best")
@@ -150,15 +161,17 @@ def _evaluate(args: argparse.Namespace) -> int:
         results: dict = {"policy": "last" if args.last else "best", "summary": summary, "episodes": rows}
         if trainer.shield is not None:
             _, results["unshielded"] = trainer.evaluate(args.episodes, shield=False)
+        policy = f"{trainer.cfg.algo} ({results['policy']} policy)"
         print(
-            f"{trainer.cfg.algo} ({results['policy']} policy): "
+            f"{policy}: "
             + format_summary({**summary, **{f"unshielded_{k}": v for k, v in results.get("unshielded", {}).items()}})
         )
+        series = {policy: trajectories}
+        envs = trainer.evaluation_envs(args.episodes)
         for name in args.baseline:
-            from pomsrl.agents.evaluation import evaluate_policy
             from pomsrl.carfollowing.baselines import baseline_policy
 
-            envs = trainer.evaluation_envs(args.episodes)
+            series[f"baseline {name}"] = []
             baseline_rows = evaluate_policy(
                 envs,
                 baseline_policy(name, envs[0].unwrapped),
@@ -166,17 +179,33 @@ def _evaluate(args: argparse.Namespace) -> int:
                 episodes=args.episodes or trainer.cfg.train.eval_episodes,
                 eval_seed=trainer.cfg.train.eval_seed,
                 rho_key=trainer.cfg.train.rho_key,
+                trajectories=series[f"baseline {name}"],
             )
             results[f"baseline_{name}"] = summarise(baseline_rows)
             print(f"baseline {name}: " + format_summary(results[f"baseline_{name}"]))
         path = out / "evaluation.json"
         path.write_text(json.dumps(results, indent=2))
         plot = plot_trajectories(
-            trajectories,
+            series,
             out / "evaluation.png",
             f"{trainer.cfg.algo} on {trainer.cfg.env.id}: evaluation episodes",
+            _action_axes(envs[0]),
         )
     finally:
         trainer.close()
     print(f"wrote {path} and {plot}")
     return 0
+
+
+def _action_axes(env: gym.Env) -> list[ActionAxis] | None:
+    """The case study's actions as the plot draws them: named, in the scenario's units; None
+    (normalised values) for an environment that does not name its actions."""
+    from pomsrl.agents.plots import ActionAxis
+    from pomsrl.carfollowing.env import CarFollowingEnv
+
+    if not isinstance(env.unwrapped, CarFollowingEnv):
+        return None
+    return [
+        ActionAxis(f"{action.name} [{action.unit}]" if action.unit else action.name, action.scale)
+        for action in env.unwrapped.actions
+    ]

@@ -26,13 +26,16 @@ import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pomsrl.app.experiments.compare import DONE, run_dir
 from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.stats import mean_ci, permutation_p_value
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 BASELINE = "ddpg"
 
@@ -241,6 +244,37 @@ def conclusion(summary: dict, seeds: int) -> list[str]:
     return lines
 
 
+def returns_figure(runs: dict[str, list[Run]], summary: dict) -> Figure:
+    """Fig. 8 a-d: one panel of return bands per algorithm, two panels a row (the paper's 2 x 2
+    for four), and no empty panel when fewer algorithms are compared."""
+    from matplotlib.figure import Figure  # no pyplot: nothing to close, no backend to choose
+
+    budget, window = summary["budget_episodes"], summary["window"]
+    columns = min(2, len(runs))
+    rows = -(-len(runs) // columns)
+    figure = Figure(figsize=(5.5 * columns, 3.5 * rows))
+    axes = figure.subplots(rows, columns, sharex=True, sharey=True, squeeze=False).ravel()
+    for ax in axes[len(runs) :]:
+        figure.delaxes(ax)  # an odd count: the last row has one panel
+    for index, (ax, (algo, group)) in enumerate(zip(axes, runs.items())):
+        matrix = np.stack([smooth(r.returns[:budget], window) for r in group])
+        mean, low, high = band(matrix)
+        episodes = np.arange(1, budget + 1)
+        ax.plot(episodes, mean, label=f"{algo} (mean of {len(group)} seeds)")
+        ax.fill_between(episodes, low, high, alpha=0.3, label="95% CI")
+        ax.axhline(summary["threshold"], color="gray", linestyle="--", linewidth=0.8, label="threshold")
+        ax.set_title(f"({chr(ord('a') + index)}) {algo}")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize="small")
+        if index + columns >= len(runs):  # the lowest panel of its column
+            ax.set_xlabel("episode")
+            ax.xaxis.set_tick_params(labelbottom=True)
+        if index % columns == 0:
+            ax.set_ylabel(f"training return (moving avg {window})")
+    figure.tight_layout()
+    return figure
+
+
 def plot_comparison(runs: dict[str, list[Run]], summary: dict, out: Path) -> list[Path]:
     """Fig. 8 a-d (return bands), mean robustness, cumulative collisions and violations."""
     import matplotlib
@@ -249,26 +283,8 @@ def plot_comparison(runs: dict[str, list[Run]], summary: dict, out: Path) -> lis
     import matplotlib.pyplot as plt
 
     budget, window = summary["budget_episodes"], summary["window"]
-    paths = []
-    figure, axes = plt.subplots(2, 2, sharex=True, sharey=True, figsize=(11, 7))
-    for ax, (letter, (algo, group)) in zip(axes.flat, zip("abcd", runs.items())):
-        matrix = np.stack([smooth(r.returns[:budget], window) for r in group])
-        mean, low, high = band(matrix)
-        episodes = np.arange(1, budget + 1)
-        ax.plot(episodes, mean, label=f"{algo} (mean of {len(group)} seeds)")
-        ax.fill_between(episodes, low, high, alpha=0.3, label="95% CI")
-        ax.axhline(summary["threshold"], color="gray", linestyle="--", linewidth=0.8, label="threshold")
-        ax.set_title(f"({letter}) {algo}")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize="small")
-    for ax in axes[-1]:
-        ax.set_xlabel("episode")
-    for ax in axes[:, 0]:
-        ax.set_ylabel(f"training return (moving avg {window})")
-    figure.tight_layout()
-    paths.append(out / "fig8_returns.png")
-    figure.savefig(paths[-1], dpi=100)
-    plt.close(figure)
+    paths = [out / "fig8_returns.png"]
+    returns_figure(runs, summary).savefig(paths[-1], dpi=100)
 
     figure, (rho_ax, coll_ax, viol_ax) = plt.subplots(1, 3, figsize=(14, 4))
     for algo, group in runs.items():

@@ -14,8 +14,10 @@ import json
 import logging
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import threading
 import time
 import tomllib
 from collections.abc import Callable
@@ -46,7 +48,8 @@ class CompareConfig:
     algos: tuple[str, ...] = ALGORITHMS
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
     episodes: int = 60
-    """Training budget in full-length episodes (``train.total_steps`` = episodes x episode length)."""
+    """Training budget in full-length episodes (``train.total_steps`` = episodes x episode length,
+    ``train.n_envs`` at most episodes)."""
     config: str = str(DEFAULT_CONFIG)
     """Shared training config; each algorithm adds its own defaults on top."""
     jobs: int = 0
@@ -74,6 +77,9 @@ def prepare_config(cfg: CompareConfig, out: Path) -> Path:
     train["total_steps"] = cfg.episodes * steps_per_episode
     learning_starts = int(train.get("learning_starts", TrainConfig().learning_starts))
     train["learning_starts"] = min(learning_starts, train["total_steps"] // 4)
+    # The environments share the budget: with more of them than episodes each would stop
+    # mid-episode and no training episode would end, leaving the aggregation nothing to read.
+    train["n_envs"] = min(int(train.get("n_envs", TrainConfig().n_envs)), cfg.episodes)
     train["progress"] = False
     values["train"] = train
     path = out / "train_config.toml"
@@ -123,25 +129,48 @@ def train_run(config_text: str, algo: str, seed: int, folder: str) -> dict[str, 
     environment = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     start = time.perf_counter()
     with log_path.open("a") as log:
-        finished = subprocess.run(
+        training = subprocess.Popen(
             _train_command(config, algo, seed, run),
             stdout=log,
             stderr=subprocess.STDOUT,
             env=environment,
             preexec_fn=die_with_parent,  # a run killed with its worker must not write on
-            check=False,
         )
+        with _RUNNING_LOCK:
+            _RUNNING.add(training)
+        try:
+            returncode = training.wait()
+        finally:
+            with _RUNNING_LOCK:
+                _RUNNING.discard(training)
     wall = time.perf_counter() - start
-    if finished.returncode != 0:
+    if returncode != 0:
         tail = log_path.read_text(errors="replace").strip().splitlines()[-1:] or [""]
         raise ExperimentError(
-            f"{algo} seed {seed} failed (exit {finished.returncode}): {tail[0]}; see {log_path}; "
+            f"{algo} seed {seed} failed (exit {returncode}): {tail[0]}; see {log_path}; "
             "rerun the same command to resume it"
         )
     record = {"algo": algo, "seed": seed, "wall_s": training_seconds(run) or wall}
     (run / DONE).write_text(json.dumps(record))
     files = {name: (run / name).read_bytes() for name in RESULT_FILES if (run / name).exists()}
     return {"record": record, "files": files}
+
+
+_RUNNING: set[subprocess.Popen[bytes]] = set()
+"""The training processes this driver's local tasks run now, so an interrupt stops them too."""
+_RUNNING_LOCK = threading.Lock()
+
+
+def _interrupt_trainings() -> None:
+    """Pass an interrupt on to the running trainings: each stops and keeps its last checkpoint.
+
+    Ctrl-C in a terminal reaches them already (one process group); ``kill -INT`` of the driver
+    alone would otherwise leave the interpreter waiting, at exit, for runs of many minutes.
+    """
+    with _RUNNING_LOCK:
+        for training in _RUNNING:
+            if training.poll() is None:
+                training.send_signal(signal.SIGINT)
 
 
 def write_compare_record(cfg: CompareConfig, out: Path) -> None:
@@ -183,7 +212,12 @@ def run_comparison(
         for algo, seed in pending
     ]
     failures = []
-    for outcome in executor.run(tasks, report):
+    try:
+        outcomes = executor.run(tasks, report)
+    except KeyboardInterrupt:
+        _interrupt_trainings()
+        raise
+    for outcome in outcomes:
         if not outcome.ok:
             failures.append(f"{outcome.task.name}: {outcome.error}")
             continue

@@ -168,14 +168,14 @@ def run_episodes(config: DisturbanceConfig, jobs: Sequence[tuple[float, int]], p
     from tqdm import tqdm
 
     from pomsrl.carfollowing.controllers import make_controller
-    from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, PAPER_SPEC, spec_text
+    from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, PAPER_SPEC, resolve_spec
     from pomsrl.carfollowing.safety import SafeDistanceParams, safe_distance_signals
     from pomsrl.cosim.master import CoSimulation
     from pomsrl.cosim.scenario import load_scenario
     from pomsrl.monitor import parse
 
     scenario = load_scenario(config.scenario or DEFAULT_SCENARIO)
-    formula = parse(spec_text(config.spec) if config.spec else PAPER_SPEC)
+    formula = parse(resolve_spec(config.spec).text if config.spec else PAPER_SPEC)
     controller = make_controller(config.controller, tuple(scenario.signals), scenario.actions)
     disturbed = DISTURBED[config.disturb]
     results: list[EpisodeResult] = []

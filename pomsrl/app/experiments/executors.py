@@ -96,12 +96,17 @@ class LocalExecutor:
     def run(self, tasks: Sequence[Task], report: Report) -> list[Outcome]:
         progress = SweepProgress(len(tasks), self.parallel, report)
         outcomes: dict[int, Outcome] = {}
-        with ThreadPoolExecutor(max_workers=self.parallel) as pool:
+        pool = ThreadPoolExecutor(max_workers=self.parallel)
+        try:
             futures = {pool.submit(_timed, task): index for index, task in enumerate(tasks)}
             for future in as_completed(futures):
                 outcome, seconds = future.result()
                 outcomes[futures[future]] = outcome
                 progress.finished(outcome, seconds)
+        except BaseException:  # Ctrl-C: the queued tasks never start (the running ones are the caller's to stop)
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown()
         return [outcomes[i] for i in range(len(tasks))]
 
 

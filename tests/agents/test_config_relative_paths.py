@@ -1,4 +1,4 @@
-"""Issue 13, item 4: a training config names its scenario relative to the config file, not the shell."""
+"""A training config names its scenario relative to the config file, not the shell."""
 
 from __future__ import annotations
 

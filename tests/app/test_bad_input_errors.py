@@ -1,4 +1,4 @@
-"""Issue 12, item 7: bad input gets a clear error naming what is wrong and where, never a
+"""Bad input gets a clear error naming what is wrong and where, never a
 traceback or a silent wrong answer (each case failed on main before the issue)."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Issue 12, items 3 and 6 over Zenoh: the cosim service's watchdog, stop and freeze detection.
+"""Over Zenoh: the cosim service's watchdog, stop and freeze detection.
 
 Before: under ``pomsrl cosim serve`` an FMU that never returned made the service ignore
 SIGTERM and ``--lifetime`` until killed by hand; a SIGSTOPped child was noticed by the agent

@@ -1,4 +1,4 @@
-"""Issue 12: an agent process always ends: without env.close(), and after CosimUnavailable.
+"""An agent process always ends: without env.close(), and after CosimUnavailable.
 
 Before, a script that stepped the environment over Zenoh and did not close it hung forever at
 exit (the session's callback threads are non-daemon threads the interpreter joins before any

@@ -1,4 +1,4 @@
-"""Issue 13, items 1 and 2: FMI-correct start values and initialisation with third-party FMUs.
+"""FMI-correct start values and initialisation with third-party FMUs.
 
 ThrottleCar (pythonfmu) computes its outputs only on leaving initialisation mode and keeps its
 speed in a local fixed by its own initial equation; our Vehicle FMU (FMI 2 and 3) has an

@@ -1,4 +1,4 @@
-"""Issue 13: SSP 1.0 systems in and out.
+"""SSP 1.0 systems in and out.
 
 - the default scenario exported as an ``.ssp`` and run again gives the same trajectory, bit for bit;
 - the exported ``SystemStructure.ssd`` validates against the SSP 1.0 schema;

@@ -1,4 +1,4 @@
-"""Issue 13, items 3 and 5: an action mapped non-linearly onto one input, and actions that declare units.
+"""An action mapped non-linearly onto one input, and actions that declare units.
 
 ThrottleCar (pythonfmu) takes one pedal in [-1, 1]: +1 is 3 m/s2 of throttle, -1 is 8 m/s2 of
 braking. An acceleration action reaches it through an expression, so the action stays an

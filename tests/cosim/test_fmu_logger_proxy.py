@@ -1,4 +1,4 @@
-"""Issue 12, note (a): pomsrl's FMU logger no longer leaves fmpy's process-wide proxy dangling.
+"""pomsrl's FMU logger no longer leaves fmpy's process-wide proxy dangling.
 
 fmpy formats FMI 2 log messages in a native proxy that forwards to the *last* Python logger
 registered. pomsrl used to register one per instance and free it with the instance, so after a

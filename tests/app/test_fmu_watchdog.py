@@ -1,4 +1,4 @@
-"""Issue 12, items 3 and 4 in-process: a hanging or crashing FMU ends simulate and train with
+"""In-process: a hanging or crashing FMU ends simulate and train with
 an error naming instance, FMU, step and time, and simulate keeps the trajectory so far.
 
 Before: a doStep that never returned hung ``pomsrl simulate`` and ``pomsrl train`` forever;

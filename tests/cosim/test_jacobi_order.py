@@ -1,4 +1,4 @@
-"""Issue 13, item 7: the Jacobi step order, checked against libcosim (an independent FMI master).
+"""The Jacobi step order, checked against libcosim (an independent FMI master).
 
 libcosim steps every FMU from the values at the start of the step; pomsrl does the same with
 ``[simulation] order = "jacobi"``. The system: an ego Vehicle, a FrontDriver that changes its

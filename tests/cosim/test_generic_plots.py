@@ -1,4 +1,4 @@
-"""Issue 13, item 6: a system that is not a car runs with ``pomsrl simulate`` and gets the generic plot.
+"""A system that is not a car runs with ``pomsrl simulate`` and gets the generic plot.
 
 The Oscillator (pythonfmu, a mass-spring-damper) has no actions and none of the car-following
 signals: the command picks the constant controller and the every-signal plot by itself, and

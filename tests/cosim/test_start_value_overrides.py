@@ -1,4 +1,4 @@
-"""Issue 12: start values from the network are checked against their variable: type, finite, min/max.
+"""Start values from the network are checked against their variable: type, finite, min/max.
 
 Before, a RESET's overrides reached the FMU unchecked: ``ego.v0 = 1e300`` was accepted and a
 string went down to the C setter.

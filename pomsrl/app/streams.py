@@ -1,0 +1,39 @@
+"""Standard streams whose reader has gone: ``pomsrl simulate | head`` must end quietly.
+
+Python ignores SIGPIPE, so a write to a pipe nobody reads raises ``BrokenPipeError`` where a C
+tool would just die from the signal; uncaught, that is a traceback (and, in the supervisor's
+relay thread, ``Exception in thread pomsrl-relay``). The convention this module implements is
+the shell's: stop writing, say nothing, exit with 128 + SIGPIPE. What is still buffered for the
+stream would fail again when the interpreter flushes it at exit, so the stream's file
+descriptor is pointed at /dev/null first.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import signal
+from typing import IO
+
+BROKEN_PIPE_STATUS = 128 + signal.SIGPIPE
+"""The exit status of a command whose output was cut off by its reader (a shell's 141)."""
+
+
+def reader_gone(stream: IO[str]) -> bool:
+    """Whether ``stream`` is a pipe whose every reader has closed it (the kernel says POLLERR)."""
+    try:
+        descriptor = stream.fileno()
+    except (OSError, ValueError):  # closed, or not backed by a file descriptor (a test's StringIO)
+        return False
+    poller = select.poll()
+    poller.register(descriptor, select.POLLOUT)
+    return any(events & select.POLLERR for _, events in poller.poll(0))
+
+
+def discard(stream: IO[str]) -> None:
+    """Send whatever ``stream`` still writes, buffered or not, to /dev/null."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, stream.fileno())
+    finally:
+        os.close(devnull)

@@ -1,0 +1,45 @@
+"""``pomsrl simulate | head``: a reader that leaves early ends the command quietly.
+
+Before, the supervisor's relay thread died with ``Exception in thread pomsrl-relay ...
+BrokenPipeError`` and, with ``--step-timeout 0``, the command itself with a traceback and exit
+status 1. Now both exit like any Unix tool whose reader is gone: nothing on stderr, status 141
+(128 + SIGPIPE) when output was lost. ``head -n 0`` exits before reading anything, so the first
+line written finds the pipe closed every time; ``head -n 1`` is the pipeline users write.
+"""
+
+from __future__ import annotations
+
+import shlex
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BROKEN_PIPE_STATUS = 128 + signal.SIGPIPE
+
+
+def pipeline(tmp_path: Path, reader: str, *options: str) -> tuple[int, str, str]:
+    """Run ``pomsrl simulate ... | READER`` in a shell; (simulate's status, its stderr, what the reader printed)."""
+    simulate = [sys.executable, "-m", "pomsrl", "simulate", "--out", str(tmp_path / "run"), *options]
+    script = f"{shlex.join(simulate)} 2> {shlex.quote(str(tmp_path / 'stderr'))} | {reader}; exit ${{PIPESTATUS[0]}}"
+    result = subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=300)
+    return result.returncode, (tmp_path / "stderr").read_text(), result.stdout
+
+
+@pytest.mark.parametrize("options", [(), ("--step-timeout", "0")], ids=["supervised", "unsupervised"])
+def test_simulate_into_a_reader_that_reads_nothing_exits_quietly(tmp_path, options) -> None:
+    status, stderr, _ = pipeline(tmp_path, "head -n 0", *options)
+    assert "Traceback" not in stderr and "Exception" not in stderr and "Error" not in stderr, stderr
+    assert stderr == ""
+    assert status == BROKEN_PIPE_STATUS
+
+
+@pytest.mark.parametrize("options", [(), ("--step-timeout", "0")], ids=["supervised", "unsupervised"])
+def test_simulate_into_head_prints_the_first_line_and_exits_quietly(tmp_path, options) -> None:
+    status, stderr, shown = pipeline(tmp_path, "head -n 1", *options)
+    assert shown.startswith("car_following: 300 steps") and shown.count("\n") == 1
+    assert stderr == ""
+    # whether output was still unread when head left depends on timing: all read (0) or cut off (141)
+    assert status in (0, BROKEN_PIPE_STATUS)

@@ -1,0 +1,52 @@
+"""``pomsrl evaluate``: what its figure shows, and how fast a wrong run folder is refused."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+
+def test_evaluation_figure_draws_the_baselines_beside_the_policy_on_named_action_axes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from pomsrl.agents import plots
+    from pomsrl.app.cli import main
+
+    figures = []
+    build = plots.trajectory_figure
+
+    def keep(*args, **kwargs):
+        figures.append(build(*args, **kwargs))
+        return figures[-1]
+
+    monkeypatch.setattr(plots, "trajectory_figure", keep)
+    assert main(["evaluate", "pom-sddpg", "--episodes", "1", "--baseline", "idm", "--out", str(tmp_path)]) == 0
+    (figure,) = figures
+    assert [axis.get_ylabel() for axis in figure.axes] == ["reward", "rho", "acceleration [m/s2]", "steering [rad]"]
+    legend = [text.get_text() for text in figure.axes[0].get_legend().get_texts()]
+    assert legend == ["pom-sddpg (best policy)", "baseline idm"]
+    for axis in figure.axes:  # one line per series and episode in every panel (and rho's zero line)
+        assert len([line for line in axis.get_lines() if len(line.get_xdata()) > 2]) == 2
+    steering = figure.axes[3].get_lines()[0].get_ydata()
+    assert max(abs(steering)) <= 0.005  # the scenario's steering range in rad, not the normalised [-1, 1]
+    assert (tmp_path / "evaluation.png").stat().st_size > 10_000
+
+
+def test_a_missing_run_folder_is_refused_in_one_line_before_torch_loads(tmp_path: Path) -> None:
+    missing = tmp_path / "nonexistent"
+    code = (
+        "import sys\n"
+        "from pomsrl.app.cli import main\n"
+        f"status = main(['evaluate', {str(missing)!r}])\n"
+        "print('torch' in sys.modules)\n"
+        "sys.exit(status)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1 and done.stdout.strip() == "False"
+    assert done.stderr.strip() == (
+        f"pomsrl evaluate: error: policy {str(missing)!r}: no such run folder (looked for {missing}) "
+        "and no shipped policy of that name (shipped: pom-sddpg)"
+    )
