@@ -220,14 +220,26 @@ class Trainer:
             self.rolling.reset(env, observations[env])
             self.noise.reset(env)
 
-    def _vector_step(self, metrics: MetricsLog) -> list[dict[str, Any]]:
-        """Act in every environment once, store the n transitions; returns rows of finished episodes."""
+    @property
+    def warming_up(self) -> bool:
+        """Whether this vector step still acts uniformly at random (``train.learning_starts``)."""
+        return self.step < self.cfg.train.learning_starts
+
+    def _explore(self, policy_actions: np.ndarray | None) -> np.ndarray:
+        """This vector step's proposals: uniform during the warm-up, else mu(s^h) plus noise, in [-1, 1]."""
+        if policy_actions is None:
+            return self.rng.uniform(-1.0, 1.0, (self.n, self.action_dim)).astype(np.float32)
+        return np.clip(policy_actions + self.noise(), -1.0, 1.0).astype(np.float32)
+
+    def _vector_step(self, metrics: MetricsLog, policy_actions: np.ndarray | None) -> list[dict[str, Any]]:
+        """Act in every environment once, store the n transitions; returns rows of finished episodes.
+
+        :param policy_actions: mu(s^h) of :meth:`observations` (None during the warm-up), computed
+            by the caller: a pack of runs computes all its members' in one pass.
+        """
         cfg = self.cfg
         observations = self.rolling.stacked()
-        if self.step < cfg.train.learning_starts:
-            proposals = self.rng.uniform(-1.0, 1.0, (self.n, self.action_dim)).astype(np.float32)
-        else:
-            proposals = np.clip(self.agent.act(observations) + self.noise(), -1.0, 1.0).astype(np.float32)
+        proposals = self._explore(policy_actions)
         actions = np.empty_like(proposals)
         intervened = np.zeros(self.n, dtype=bool)
         for env in range(self.n):
@@ -286,16 +298,20 @@ class Trainer:
             batch = self.buffer.sample(batch_size)
             result = self.agent.update(batch)
             self.buffer.update_priorities(batch.indices, result.td_errors)
-            self.updates += 1
-            critic_loss = result.critic_loss.item()
-            actor_loss = None if result.actor_loss is None else result.actor_loss.item()
-            if not math.isfinite(critic_loss) or (actor_loss is not None and not math.isfinite(actor_loss)):
-                self._diverged(critic_loss, actor_loss)
-            self.losses["critic"] += critic_loss
-            self.losses["critic_n"] += 1
-            if actor_loss is not None:
-                self.losses["actor"] += actor_loss
-                self.losses["actor_n"] += 1
+            self.record_update(
+                result.critic_loss.item(), None if result.actor_loss is None else result.actor_loss.item()
+            )
+
+    def record_update(self, critic_loss: float, actor_loss: float | None) -> None:
+        """Count an update and add its losses to the next episode row; a non-finite loss stops the run."""
+        self.updates += 1
+        if not math.isfinite(critic_loss) or (actor_loss is not None and not math.isfinite(actor_loss)):
+            self._diverged(critic_loss, actor_loss)
+        self.losses["critic"] += critic_loss
+        self.losses["critic_n"] += 1
+        if actor_loss is not None:
+            self.losses["actor"] += actor_loss
+            self.losses["actor_n"] += 1
 
     def _diverged(self, critic_loss: float, actor_loss: float | None) -> None:
         checkpoint = self.run_dir / CHECKPOINT_NAME
@@ -420,6 +436,9 @@ class Trainer:
             env.close()
 
     # -- checkpoints -------------------------------------------------------------------------
+    checkpoint_name = CHECKPOINT_NAME
+    """Where :meth:`checkpoint` writes: a run of a pack writes elsewhere first (:mod:`pomsrl.agents.pack`)."""
+
     def checkpoint(self) -> Path:
         return save_checkpoint(
             self.run_dir,
@@ -448,6 +467,7 @@ class Trainer:
                 "best_evaluation": self.best_evaluation,
                 "candidates": self.candidates.state(),
             },
+            name=self.checkpoint_name,
         )
 
     def restore(self, payload: dict[str, Any]) -> None:
@@ -499,57 +519,64 @@ class Trainer:
 
         Returns the metrics rows of the episodes that finished.
         """
-        train = self.cfg.train
         before = self.step
+        policy_actions = None if self.warming_up else self.agent.act(self.observations())
+        rows = self.collect(metrics, policy_actions)
+        if self.update_due():
+            self._train_round()
+        self.finish_step(metrics, before)
+        return rows
+
+    # The three parts of :meth:`advance`, for a loop that trains several runs in lockstep.
+    def observations(self) -> np.ndarray:
+        """s^h of every environment, (n, obs_dim): what the policy acts on in the next vector step."""
         if not self.running:
             self._start_episodes(list(range(self.n)))
-        rows = self._vector_step(metrics)
-        if before <= train.learning_starts < self.step and self.cfg.agent.input_norm == "warmup":
+        return self.rolling.stacked()
+
+    def collect(self, metrics: MetricsLog, policy_actions: np.ndarray | None) -> list[dict[str, Any]]:
+        """The vector step (with mu(s^h) of :meth:`observations`, or None while warming up) and its transitions."""
+        before = self.step
+        self.observations()
+        rows = self._vector_step(metrics, policy_actions)
+        if before <= self.cfg.train.learning_starts < self.step and self.cfg.agent.input_norm == "warmup":
             # Once, as the warm-up ends (a resumed run past this point has them in its checkpoint).
             self.agent.set_input_statistics(*input_statistics(self.buffer.storage.written_states(), self.history))
-        if self.step > train.learning_starts and self.vector_steps % train.train_freq == 0:
-            self._train_round()
+        return rows
+
+    def update_due(self) -> bool:
+        """Whether a round of updates follows the vector step just made (SB3's train_freq schedule)."""
+        train = self.cfg.train
+        return self.step > train.learning_starts and self.vector_steps % train.train_freq == 0
+
+    def finish_step(self, metrics: MetricsLog, before: int) -> None:
+        """What is due after the vector step that began at step ``before``: a validation, a checkpoint."""
+        train = self.cfg.train
         if train.eval_every and self.step // train.eval_every > before // train.eval_every:
             self._validate(metrics)
         if self.step // train.checkpoint_every > before // train.checkpoint_every:
             metrics.flush()
             self.checkpoint()
-        return rows
 
     def run(self, metrics: MetricsLog) -> TrainResult:
         """Train until train.total_steps, then choose the best policy and evaluate it on the test seeds."""
-        from tqdm import tqdm
-
         train = self.cfg.train
-        bar = tqdm(
-            total=train.total_steps,
-            initial=min(self.step, train.total_steps),
-            unit="step",
-            disable=not train.progress,
-            dynamic_ncols=True,
-        )
-        counts = dict.fromkeys(OUTCOMES, 0)
-        try:
+        with TrainingProgress(train.total_steps, self.step, train.progress) as progress:
             while self.step < train.total_steps:
                 before = self.step
                 rows = self.advance(metrics)
-                bar.update(min(self.step, train.total_steps) - min(before, train.total_steps))
-                for row in rows:
-                    for name in OUTCOMES:
-                        counts[name] += row[name]
-                    bar.set_postfix(
-                        ep=self.episodes_done,
-                        ret=f"{row['return']:.1f}",
-                        rho=f"{row['rho_mean']:.3g}",
-                        coll=counts["collision"],
-                        off=counts["off_road"],
-                        ok=counts["time_limit"],
-                    )
-        finally:
-            bar.close()
+                progress.advanced(self.step - before, rows, self.episodes_done)
+        self.validate_last(metrics)
+        self.checkpoint()
+        return self.conclude(metrics)
+
+    def validate_last(self, metrics: MetricsLog) -> None:
+        """At the end of training: validate the final policy unless the last step already did."""
         if self.validated_at != self.step:
             self._validate(metrics)
-        self.checkpoint()
+
+    def conclude(self, metrics: MetricsLog) -> TrainResult:
+        """After the final checkpoint: confirm the best candidates, test the chosen policy, record the cost."""
         self._confirm(metrics)
         test = self._test(metrics)
         metrics.flush()
@@ -575,6 +602,44 @@ class Trainer:
         """The best policy on the held-out test seeds (the run's reported result)."""
         self.agent.load_policy(load_checkpoint(self.run_dir, BEST_NAME))
         return self._evaluate_and_log(metrics, "test", self.cfg.train.eval_seed)
+
+
+class TrainingProgress:
+    """The progress bar of a training loop: steps, episodes, the last return and rho, outcome counts.
+
+    :param total: the steps to reach; ``initial`` those already done (a resumed run).
+    """
+
+    def __init__(self, total: int, initial: int, enabled: bool) -> None:
+        from tqdm import tqdm
+
+        self.total = total
+        self.done = min(initial, total)
+        self.bar = tqdm(total=total, initial=self.done, unit="step", disable=not enabled, dynamic_ncols=True)
+        self.counts = dict.fromkeys(OUTCOMES, 0)
+
+    def advanced(self, steps: int, rows: list[dict[str, Any]], episodes_done: int) -> None:
+        """``steps`` more steps; ``rows`` the episodes that finished in them."""
+        reached = min(self.done + steps, self.total)
+        self.bar.update(reached - self.done)
+        self.done = reached
+        for row in rows:
+            for name in OUTCOMES:
+                self.counts[name] += row[name]
+            self.bar.set_postfix(
+                ep=episodes_done,
+                ret=f"{row['return']:.1f}",
+                rho=f"{row['rho_mean']:.3g}",
+                coll=self.counts["collision"],
+                off=self.counts["off_road"],
+                ok=self.counts["time_limit"],
+            )
+
+    def __enter__(self) -> TrainingProgress:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.bar.close()
 
 
 def _env_info(infos: dict[str, Any], env: int, rho_key: str) -> dict[str, Any]:

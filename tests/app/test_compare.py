@@ -53,6 +53,20 @@ def test_every_run_trains_in_its_own_folder(comparison) -> None:
     assert "total_steps = 600" in train_config  # 2 episodes x 300 steps
 
 
+def test_packs_of_seeds_train_every_run_in_its_own_folder(tmp_path: Path) -> None:
+    config = tmp_path / "tiny.toml"
+    config.write_text(TINY)
+    cfg = CompareConfig(algos=("ddpg",), seeds=(0, 1, 2), episodes=2, config=str(config), jobs=1, seeds_per_process=2)
+    messages: list[str] = []
+    run_comparison(cfg, tmp_path / "out", report=messages.append)
+    assert [m.split("] ", 1)[-1] for m in messages[1:]] == ["ddpg seeds-0-1 finished", "ddpg seed-2 finished"]
+    folder = tmp_path / "out" / "ddpg"
+    assert (folder / "pack-0-1.pt").is_file() and not (folder / "pack-2.pt").exists()
+    tests = [(folder / f"seed-{seed}" / "test.csv").read_text() for seed in cfg.seeds]
+    assert all(json.loads((folder / f"seed-{s}" / "done.json").read_text())["seed"] == s for s in cfg.seeds)
+    assert len(set(tests)) == 3  # three seeds, three runs
+
+
 def test_a_second_call_trains_nothing(comparison) -> None:
     out, cfg, _ = comparison
     messages: list[str] = []
@@ -85,11 +99,28 @@ def test_interrupted_runs_resume_and_unstarted_ones_restart(tmp_path: Path) -> N
     folder = tmp_path / "ddpg" / "seed-3"
     folder.mkdir(parents=True)
     (folder / "metrics.jsonl").write_text("")  # died before its first checkpoint
-    command = _train_command(tmp_path / "c.toml", "ddpg", 3, folder)
-    assert "--resume" not in command and "--seed" in command and not folder.exists()
+    command = _train_command(tmp_path / "c.toml", "ddpg", [3], folder.parent)
+    assert "--resume" not in command and command[-5:] == ["--seed", "3", "--out", str(folder), "--no-progress"]
+    assert not folder.exists()
     folder.mkdir(parents=True)
     (folder / "checkpoint.pt").write_bytes(b"")
-    assert _train_command(tmp_path / "c.toml", "ddpg", 3, folder)[-3:] == ["--resume", str(folder), "--no-progress"]
+    assert _train_command(tmp_path / "c.toml", "ddpg", [3], folder.parent)[-3:] == [
+        "--resume",
+        str(folder),
+        "--no-progress",
+    ]
+
+
+def test_a_pack_resumes_once_committed_and_restarts_all_its_members_before(tmp_path: Path) -> None:
+    algo_dir = tmp_path / "ddpg"
+    for seed in (1, 2):
+        (algo_dir / f"seed-{seed}").mkdir(parents=True)
+    command = _train_command(tmp_path / "c.toml", "ddpg", [1, 2], algo_dir)
+    assert command[-5:] == ["--seeds", "1,2", "--out", str(algo_dir), "--no-progress"]
+    assert not (algo_dir / "seed-1").exists() and not (algo_dir / "seed-2").exists()
+    (algo_dir / "pack-1-2.pt").write_bytes(b"")
+    resumed = _train_command(tmp_path / "c.toml", "ddpg", [1, 2], algo_dir)
+    assert resumed[-3:] == ["--resume", str(algo_dir / "seed-1"), "--no-progress"]
 
 
 def test_unknown_algorithm_is_refused(tmp_path: Path) -> None:

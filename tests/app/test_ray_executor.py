@@ -121,7 +121,7 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, str
 
 
 def _compare(
-    out: Path, config: Path, *extra: str, namespace: str | None = None, background: bool = False
+    out: Path, config: Path, *extra: str, namespace: str | None = None, background: bool = False, seeds: str = "1"
 ) -> subprocess.Popen | subprocess.CompletedProcess:
     command = [
         sys.executable,
@@ -132,7 +132,7 @@ def _compare(
         "--algos",
         "ddpg,rrs-sddpg",
         "--seeds",
-        "1",
+        seeds,
         "--config",
         str(config),
         "--out",
@@ -147,8 +147,8 @@ def _compare(
     return subprocess.run(command, capture_output=True, text=True, timeout=600, env=environment)
 
 
-def _rows(out: Path, algo: str) -> list[dict]:
-    return [json.loads(line) for line in (out / algo / "seed-0" / "metrics.jsonl").read_text().splitlines()]
+def _rows(out: Path, algo: str, seed: int = 0) -> list[dict]:
+    return [json.loads(line) for line in (out / algo / f"seed-{seed}" / "metrics.jsonl").read_text().splitlines()]
 
 
 @pytest.fixture(scope="module")
@@ -174,6 +174,22 @@ def test_a_sweep_on_ray_equals_the_local_executor(cluster, config, reference, tm
     assert "2/2 done, 0 running, 0 queued, 0 failed" in done.stdout
     for algo in ("ddpg", "rrs-sddpg"):
         assert _rows(tmp_path, algo) == _rows(reference, algo)  # number for number, every episode and the test
+
+
+def test_a_sweep_of_packs_on_ray_equals_the_local_executor(cluster, config, tmp_path) -> None:
+    namespace, address, _ = cluster
+    packs = ("--episodes", "4", "--seeds-per-process", "2")
+    local = _compare(tmp_path / "local", config, *packs, seeds="2")
+    assert local.returncode == 0, local.stdout + local.stderr
+    done = _compare(
+        tmp_path / "ray", config, *packs, "--executor", "ray", "--address", address, namespace=namespace, seeds="2"
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "2/2 done, 0 running, 0 queued, 0 failed" in done.stdout  # one task per pack of two seeds
+    for algo in ("ddpg", "rrs-sddpg"):
+        for seed in (0, 1):
+            assert _rows(tmp_path / "ray", algo, seed) == _rows(tmp_path / "local", algo, seed)
+        assert _rows(tmp_path / "ray", algo, 0) != _rows(tmp_path / "ray", algo, 1)
 
 
 def test_a_killed_worker_is_rescheduled_and_the_run_finishes_with_the_same_numbers(

@@ -68,6 +68,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--config", type=Path, default=None, help="shared training config (default: the shipped car_following)"
     )
     compare.add_argument("--jobs", type=int, default=0, help="parallel runs of the local executor (default: CPU cores)")
+    compare.add_argument(
+        "--seeds-per-process",
+        type=int,
+        default=1,
+        metavar="K",
+        help="train up to K seeds of an algorithm in one process, their updates batched (default: 1, each alone)",
+    )
     _executor_arguments(compare)
     compare.add_argument("--aggregate-only", action="store_true", help="only rebuild the report from the run folders")
     compare.add_argument("--out", type=Path, default=Path("runs/compare"), help="comparison folder")
@@ -145,6 +152,7 @@ def _compare(args: argparse.Namespace) -> int:
         config=str(args.config or DEFAULT_CONFIG),
         jobs=args.jobs,
         executor=args.executor,
+        seeds_per_process=args.seeds_per_process,
     )
     if not args.aggregate_only:
         run_comparison(config, args.out, _make_executor(args, args.jobs or os.cpu_count() or 1))

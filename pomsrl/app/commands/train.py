@@ -15,6 +15,7 @@ if TYPE_CHECKING:
     import gymnasium as gym
 
     from pomsrl.agents.plots import ActionAxis
+    from pomsrl.agents.training import TrainResult
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -24,8 +25,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument(
         "--config", default=None, help="training config TOML, or the name of a shipped one (default: car_following)"
     )
-    train.add_argument("--seed", type=int, default=None, help="root seed (overrides the config)")
-    train.add_argument("--out", type=Path, default=None, help="run folder (default: runs/<algo>-<time>)")
+    seed = train.add_mutually_exclusive_group()
+    seed.add_argument("--seed", type=int, default=None, help="root seed (overrides the config)")
+    seed.add_argument(
+        "--seeds",
+        type=seed_list,
+        default=None,
+        metavar="LIST",
+        help="train one run per seed (e.g. 0,1,2,3) in this one process, as a pack whose updates are batched; "
+        "the runs go to OUT/seed-N",
+    )
+    train.add_argument(
+        "--out", type=Path, default=None, help="run folder, or a pack's folder (default: runs/<algo>-<time>)"
+    )
     train.add_argument(
         "--resume",
         type=Path,
@@ -68,6 +80,7 @@ def _train(args: argparse.Namespace) -> int:
 
     from pomsrl.agents.config import load_config
     from pomsrl.agents.errors import AgentConfigError
+    from pomsrl.agents.pack import member_folder, pack_of, resume_pack, train_pack
     from pomsrl.agents.training import resume, train
     from pomsrl.carfollowing.defaults import config_file
 
@@ -78,6 +91,7 @@ def _train(args: argparse.Namespace) -> int:
                 ("--algo", args.algo),
                 ("--config", args.config),
                 ("--seed", args.seed),
+                ("--seeds", args.seeds),
                 ("--out", args.out),
             )
             if value is not None
@@ -89,16 +103,36 @@ def _train(args: argparse.Namespace) -> int:
         args.next_step = f"resume with pomsrl train --resume {args.resume}"
         if _supervised(args, []):
             return args.exit_status
-        result = resume(args.resume)
+        pack = pack_of(args.resume)
+        results = [resume(args.resume)] if pack is None else resume_pack(*pack)
     else:
         cfg = load_config(config_file(args.config or "car_following"), args.algo, args.seed)
         if args.no_progress:
             cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, progress=False))
         out = args.out or Path("runs") / f"{cfg.algo}-{time.strftime('%Y%m%d-%H%M%S')}"
-        args.next_step = f"resume with pomsrl train --resume {out}"
+        resumable = out if args.seeds is None else member_folder(out, args.seeds[0])
+        args.next_step = f"resume with pomsrl train --resume {resumable}"
         if _supervised(args, ["--out", str(out)]):
             return args.exit_status
-        result = train(cfg, out)
+        results = [train(cfg, out)] if args.seeds is None else train_pack(cfg, args.seeds, out)
+    for result in results:
+        print_result(result)
+    return 0
+
+
+def seed_list(text: str) -> list[int]:
+    """``--seeds 0,1,2``: distinct non-negative seeds, at least one."""
+    try:
+        seeds = [int(item) for item in text.split(",") if item.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integer seeds, got {text!r}") from None
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"expected distinct seeds >= 0, at least one, got {text!r}")
+    return seeds
+
+
+def print_result(result: TrainResult) -> None:
+    """What a finished run reached, and its chosen policy on the held-out test seeds."""
     print(
         f"{result.run_dir}: {result.episodes} episodes, {result.steps} steps, {result.updates} updates, "
         f"{result.shield_interventions} shield interventions, {result.wall_s:.0f} s"
@@ -108,7 +142,6 @@ def _train(args: argparse.Namespace) -> int:
         chosen += f", best of the confirmed candidates: {result.validation['confirm_return_mean']:.1f}"
     print(f"best policy ({chosen}), on the held-out test seeds:")
     print("  " + format_summary(result.evaluation))
-    return 0
 
 
 def _supervised(args: argparse.Namespace, extra: list[str]) -> bool:

@@ -28,6 +28,7 @@ from typing import Any
 import tomli_w
 
 from pomsrl.agents.metrics import training_seconds
+from pomsrl.agents.pack import manifest_name, pack_of
 from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.executors import Executor, LocalExecutor, Task
 from pomsrl.app.experiments.provenance import commit
@@ -56,6 +57,9 @@ class CompareConfig:
     """Runs in parallel on the local executor; 0 = the number of CPU cores."""
     executor: str = "local"
     """Where the runs executed: "local" or "ray" (recorded in compare.json and the report)."""
+    seeds_per_process: int = 1
+    """Seeds of one algorithm trained together in one process, as a pack (:mod:`pomsrl.agents.pack`);
+    1 = each run in a process of its own."""
 
 
 def run_dir(out: Path, algo: str, seed: int) -> Path:
@@ -91,46 +95,64 @@ RESULT_FILES = ("config.toml", "metrics.jsonl", "train.csv", "eval.csv", "test.c
 """What a finished run sends back to the driver: everything the aggregation reads (a few hundred kB)."""
 
 
-def _train_command(config: Path, algo: str, seed: int, folder: Path) -> list[str]:
-    if (folder / "checkpoint.pt").exists():
-        return [sys.executable, "-m", "pomsrl", "train", "--resume", str(folder), "--no-progress"]
-    if folder.exists():  # started but died before its first checkpoint: nothing to keep
-        shutil.rmtree(folder)
-    return [
-        sys.executable,
-        "-m",
-        "pomsrl",
-        "train",
-        "--algo",
-        algo,
-        "--config",
-        str(config),
-        "--seed",
-        str(seed),
-        "--out",
-        str(folder),
-        "--no-progress",
-    ]
+def _train_command(config: Path, algo: str, seeds: list[int], algo_dir: Path) -> list[str]:
+    """``pomsrl train`` for one task: resume it if it committed a checkpoint, else start it afresh.
+
+    One seed trains alone (``--seed``, into ``algo_dir/seed-N``), several as a pack (``--seeds``,
+    the members in the same folders, :mod:`pomsrl.agents.pack`).
+    """
+    members = [algo_dir / f"seed-{seed}" for seed in seeds]
+    base = [sys.executable, "-m", "pomsrl", "train"]
+    if len(seeds) == 1 and (members[0] / "checkpoint.pt").exists():
+        return [*base, "--resume", str(members[0]), "--no-progress"]
+    if len(seeds) > 1 and (algo_dir / manifest_name(seeds)).exists():
+        return [*base, "--resume", str(members[0]), "--no-progress"]
+    for folder in members:  # started but died before its first checkpoint: nothing to keep
+        if folder.exists():
+            shutil.rmtree(folder)
+    where = ["--seed", str(seeds[0]), "--out", str(members[0])]
+    if len(seeds) > 1:
+        where = ["--seeds", ",".join(map(str, seeds)), "--out", str(algo_dir)]
+    return [*base, "--algo", algo, "--config", str(config), *where, "--no-progress"]
 
 
-def train_run(config_text: str, algo: str, seed: int, folder: str) -> dict[str, Any]:
-    """Train (or resume) one (algo, seed) run into ``folder``; the body of a compare task.
+def task_packs(out: Path, algo: str, seeds: list[int], size: int) -> list[list[int]]:
+    """The unfinished ``seeds`` of ``algo`` in packs of at most ``size`` (1: each alone).
+
+    A pack started by an earlier call keeps its members, whatever ``size`` is now: its runs can
+    only go on together.
+    """
+    packs: list[list[int]] = []
+    alone: list[int] = []
+    for seed in seeds:
+        started = pack_of(run_dir(out, algo, seed))
+        if started is not None:
+            if started[1] not in packs:
+                packs.append(started[1])
+        elif not any(seed in pack for pack in packs):
+            alone.append(seed)
+    return packs + [alone[i : i + size] for i in range(0, len(alone), size)]
+
+
+def train_run(config_text: str, algo: str, seeds: list[int], algo_dir: str) -> list[dict[str, Any]]:
+    """Train (or resume) the runs of ``seeds`` of ``algo`` into ``algo_dir``; the body of a compare task.
 
     Runs ``pomsrl train`` as a child process on one torch thread, wherever the executor put
-    this task, and returns the run's record and its small result files (:data:`RESULT_FILES`),
+    this task, and returns each run's record and its small result files (:data:`RESULT_FILES`),
     so that the driver gets them also when the nodes share no folder.
     """
-    run = Path(folder)
-    run.parent.mkdir(parents=True, exist_ok=True)
-    config = run.parent.parent / "train_config.toml"
+    folder = Path(algo_dir)
+    folder.mkdir(parents=True, exist_ok=True)
+    config = folder.parent / "train_config.toml"
     if not config.exists() or config.read_text() != config_text:
         config.write_text(config_text)
-    log_path = run.parent / f"seed-{seed}.log"
+    name = f"seed-{seeds[0]}" if len(seeds) == 1 else f"seeds-{'-'.join(map(str, seeds))}"
+    log_path = folder / f"{name}.log"
     environment = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     start = time.perf_counter()
     with log_path.open("a") as log:
         training = subprocess.Popen(
-            _train_command(config, algo, seed, run),
+            _train_command(config, algo, seeds, folder),
             stdout=log,
             stderr=subprocess.STDOUT,
             env=environment,
@@ -147,13 +169,17 @@ def train_run(config_text: str, algo: str, seed: int, folder: str) -> dict[str, 
     if returncode != 0:
         tail = log_path.read_text(errors="replace").strip().splitlines()[-1:] or [""]
         raise ExperimentError(
-            f"{algo} seed {seed} failed (exit {returncode}): {tail[0]}; see {log_path}; "
+            f"{algo} {name.replace('-', ' ', 1)} failed (exit {returncode}): {tail[0]}; see {log_path}; "
             "rerun the same command to resume it"
         )
-    record = {"algo": algo, "seed": seed, "wall_s": training_seconds(run) or wall}
-    (run / DONE).write_text(json.dumps(record))
-    files = {name: (run / name).read_bytes() for name in RESULT_FILES if (run / name).exists()}
-    return {"record": record, "files": files}
+    results = []
+    for seed in seeds:
+        run = folder / f"seed-{seed}"
+        record = {"algo": algo, "seed": seed, "wall_s": training_seconds(run) or wall, "pack": len(seeds)}
+        (run / DONE).write_text(json.dumps(record))
+        files = {name: (run / name).read_bytes() for name in RESULT_FILES if (run / name).exists()}
+        results.append({"record": record, "files": files})
+    return results
 
 
 _RUNNING: set[subprocess.Popen[bytes]] = set()
@@ -192,6 +218,8 @@ def run_comparison(
     unknown = [a for a in cfg.algos if a not in KNOWN]
     if unknown:
         raise ExperimentError(f"unknown algorithm(s) {', '.join(unknown)}; valid: {', '.join(KNOWN)}")
+    if cfg.seeds_per_process < 1:
+        raise ExperimentError(f"--seeds-per-process must be at least 1, got {cfg.seeds_per_process}")
     if cfg.episodes < 2:
         raise ExperimentError(f"--episodes must be at least 2, got {cfg.episodes}")
     out.mkdir(parents=True, exist_ok=True)
@@ -202,15 +230,14 @@ def run_comparison(
     total = len(cfg.algos) * len(cfg.seeds)
     report(f"{total - len(pending)} runs already finished, {len(pending)} to train in {out}")
     executor = executor or LocalExecutor(cfg.jobs or os.cpu_count() or 1)
-    tasks = [
-        Task(
-            f"{algo} seed {seed}",
-            train_run,
-            (config_text, algo, seed, str(run_dir(out, algo, seed).resolve())),
-            str(run_dir(out, algo, seed).parent / f"seed-{seed}.log"),
-        )
-        for algo, seed in pending
-    ]
+    tasks = []
+    for algo in cfg.algos:
+        waiting = [seed for a, seed in pending if a == algo]
+        for seeds in task_packs(out, algo, waiting, cfg.seeds_per_process):
+            name = f"seed-{seeds[0]}" if len(seeds) == 1 else f"seeds-{'-'.join(map(str, seeds))}"
+            folder = (out / algo).resolve()
+            log = str(folder / f"{name}.log")
+            tasks.append(Task(f"{algo} {name}", train_run, (config_text, algo, seeds, str(folder)), log))
     failures = []
     try:
         outcomes = executor.run(tasks, report)
@@ -221,11 +248,11 @@ def run_comparison(
         if not outcome.ok:
             failures.append(f"{outcome.task.name}: {outcome.error}")
             continue
-        algo, seed = outcome.value["record"]["algo"], outcome.value["record"]["seed"]
-        folder = run_dir(out, algo, seed)
-        folder.mkdir(parents=True, exist_ok=True)
-        for name, data in outcome.value["files"].items():
-            if not (folder / name).exists() or (folder / name).read_bytes() != data:
-                (folder / name).write_bytes(data)
+        for result in outcome.value:
+            folder = run_dir(out, result["record"]["algo"], result["record"]["seed"])
+            folder.mkdir(parents=True, exist_ok=True)
+            for name, data in result["files"].items():
+                if not (folder / name).exists() or (folder / name).read_bytes() != data:
+                    (folder / name).write_bytes(data)
     if failures:
         raise ExperimentError(f"{len(failures)} run(s) failed:\n" + "\n".join(failures))
