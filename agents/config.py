@@ -32,7 +32,7 @@ from typing import Any
 
 from pomsrl.agents.errors import AgentConfigError
 from pomsrl.agents.losses import CRITIC_LOSSES
-from pomsrl.agents.networks import INPUT_NORMS
+from pomsrl.agents.networks import HISTORY_ENCODERS, INPUT_NORMS
 from pomsrl.agents.noise import NOISES
 from pomsrl.agents.replay import BUFFERS
 from pomsrl.agents.replay.robustness_score import SCORE_NORMS
@@ -76,6 +76,11 @@ class AgentConfig:
     """Minibatch size of one update."""
     history: int = 1
     """h, states stacked into one observation: 1 = plain MDP, 0 = the spec's horizon in steps + 1."""
+    history_encoder: str = "dense"
+    """How actor and critics read the h states (agents.networks.HISTORY_ENCODERS): "dense" (the
+    MLP's first layer over all h * d entries), "conv" (a learned temporal convolution: one linear
+    map and ReLU shared by windows of 9 states every 8) or "pool" (the means of blocks of 4 older
+    states); "conv" and "pool" feed the newest state in full as well. Needs h >= 2."""
     reward_scale: float = 1.0
     """The critic learns from reward * reward_scale (returns are reported unscaled)."""
     critic_loss: str = "mse"
@@ -281,6 +286,7 @@ _CHOICES = {
     ("replay", "priority"): PRIORITY_READINGS,
     ("agent", "critic_loss"): CRITIC_LOSSES,
     ("agent", "input_norm"): INPUT_NORMS,
+    ("agent", "history_encoder"): HISTORY_ENCODERS,
     ("", "shaping"): tuple(SHAPINGS),
 }
 """Keys whose values are names from a lookup table (shields are checked when the env exists)."""
@@ -384,6 +390,10 @@ def _check_ranges(cfg: RunConfig) -> None:
     a, t, r = cfg.agent, cfg.train, cfg.replay
     rules = [
         (a.history >= 0, f"agent.history must be >= 1 (or 0: from the spec), got {a.history}"),
+        (
+            a.history_encoder == "dense" or a.history != 1,
+            f'agent.history_encoder = "{a.history_encoder}" reads an h-history; with agent.history = 1 use "dense"',
+        ),
         (a.batch_size >= 1, f"agent.batch_size must be >= 1, got {a.batch_size}"),
         (0 < a.tau <= 1, f"agent.tau must be in (0, 1], got {a.tau}"),
         (0 <= a.gamma <= 1, f"agent.gamma must be in [0, 1], got {a.gamma}"),

@@ -20,9 +20,17 @@ import torch
 
 from pomsrl.agents.action_factors import per_action_factors
 from pomsrl.agents.config import AgentConfig
-from pomsrl.agents.errors import CheckpointError
+from pomsrl.agents.errors import AgentConfigError, CheckpointError
 from pomsrl.agents.losses import CRITIC_LOSSES
-from pomsrl.agents.networks import Actor, Critics, InputStandardiser, soft_update
+from pomsrl.agents.networks import (
+    Actor,
+    Critics,
+    HistoryEncoding,
+    HistoryWindows,
+    InputStandardiser,
+    history_encoding,
+    soft_update,
+)
 from pomsrl.agents.optim import Adam
 from pomsrl.agents.replay import ReplaySample
 
@@ -52,20 +60,50 @@ def actor_penalty_weights(cfg: AgentConfig, action_dim: int) -> torch.Tensor:
     return cfg.actor_reg * torch.tensor(factors, dtype=torch.float32)
 
 
+def make_history_encoding(cfg: AgentConfig, obs_dim: int, history: int | None) -> HistoryEncoding | None:
+    """``cfg.history_encoder`` for observations of ``obs_dim`` = h * d entries (None: "dense").
+
+    h is ``history`` (the trainer's, resolved from the spec), else ``cfg.history`` where that is a number.
+    """
+    if cfg.history_encoder == "dense":
+        return None
+    h = history or cfg.history
+    where = f"agent.history_encoder = {cfg.history_encoder!r}"
+    if h < 1:
+        raise AgentConfigError(
+            f"{where} needs h to find the states in an observation: pass history= to DDPG "
+            "(the trainer's h) or set agent.history to a number of states"
+        )
+    if obs_dim % h:
+        raise AgentConfigError(f"{where}: an observation of {obs_dim} entries is not h = {h} states of equal size")
+    try:
+        return history_encoding(cfg.history_encoder, h, obs_dim // h)
+    except ValueError as error:
+        raise AgentConfigError(f"{where}: {error}") from None
+
+
 class DDPG:
     """Actor, critic(s) (stacked, :class:`Critics`), their target copies and Adam optimisers.
 
     :param obs_dim: length of the (stacked) observation vector.
     :param action_dim: length of the action vector.
     :param cfg: network sizes, learning rates, gamma, tau and the stabilisers.
+    :param history: h, states per observation, which a history encoder other than "dense" needs
+        to find the states in the obs_dim = h * d entries (default: ``cfg.history``).
+
+    With a history encoder (``cfg.history_encoder``), each batch of observations is standardised
+    and then prepared for the networks once (:meth:`inputs`), for actor, critics and targets alike.
     """
 
-    def __init__(self, obs_dim: int, action_dim: int, cfg: AgentConfig) -> None:
+    def __init__(self, obs_dim: int, action_dim: int, cfg: AgentConfig, history: int | None = None) -> None:
         self.cfg = cfg
         self.standardiser = InputStandardiser(obs_dim)
         self._standardises = False  # until statistics are set: (s - 0) / 1 would cost two passes
-        self.actor = Actor(obs_dim, action_dim, cfg.actor_hidden)
-        self.critics = Critics(obs_dim, action_dim, cfg.critic_hidden, 2 if cfg.twin_critics else 1)
+        self.encoding = make_history_encoding(cfg, obs_dim, history)
+        width = obs_dim if self.encoding is None else self.encoding.width
+        windows = self.encoding if isinstance(self.encoding, HistoryWindows) else None
+        self.actor = Actor(width, action_dim, cfg.actor_hidden, windows)
+        self.critics = Critics(width, action_dim, cfg.critic_hidden, 2 if cfg.twin_critics else 1, windows)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_targets = copy.deepcopy(self.critics).requires_grad_(False)
         self.actor_parameters = list(self.actor.parameters())
@@ -81,21 +119,24 @@ class DDPG:
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
         """mu(s^h) in [-1, 1] for one observation (1-d) or a batch (2-d), no exploration noise."""
-        batch = self._standardise(torch.from_numpy(np.asarray(obs, dtype=np.float32)))
+        batch = torch.from_numpy(np.asarray(obs, dtype=np.float32))
         if batch.ndim == 1:
-            return self.actor(batch.unsqueeze(0))[0].numpy()
-        return self.actor(batch).numpy()
+            return self.actor(self.inputs(batch.unsqueeze(0)))[0].numpy()
+        return self.actor(self.inputs(batch)).numpy()
 
-    def _standardise(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.standardiser(obs) if self._standardises else obs
+    def inputs(self, obs: torch.Tensor) -> torch.Tensor:
+        """What actor and critics read of a batch of observations (B, obs_dim): standardised, then prepared."""
+        if self._standardises:
+            obs = self.standardiser(obs)
+        return obs if self.encoding is None else self.encoding.prepare(obs)
 
     def update(self, batch: ReplaySample) -> UpdateResult:
         """One gradient step of the critic(s), every ``policy_delay`` one of the actor and targets."""
         cfg = self.cfg
-        obs = self._standardise(torch.from_numpy(batch.observations))
+        obs = self.inputs(torch.from_numpy(batch.observations))
         actions = torch.from_numpy(batch.actions)
         rewards = torch.from_numpy(batch.rewards) * cfg.reward_scale
-        next_obs = self._standardise(torch.from_numpy(batch.next_observations))
+        next_obs = self.inputs(torch.from_numpy(batch.next_observations))
         not_done = 1.0 - torch.from_numpy(batch.terminated)
         discount = cfg.gamma if batch.discounts is None else torch.from_numpy(batch.discounts)
         weights = torch.from_numpy(batch.weights)

@@ -141,7 +141,7 @@ class Trainer:
         self.obs_dim = self.history * int(np.prod(state_shape))
         self.scaler = ActionScaler(action_space)
         self.rolling = RollingHistory(state_shape, self.history, self.n)
-        self.agent = DDPG(self.obs_dim, self.action_dim, cfg.agent)
+        self.agent = DDPG(self.obs_dim, self.action_dim, cfg.agent, history=self.history)
         rounds = max(1, (train.total_steps - train.learning_starts) // (self.n * train.train_freq))
         self.buffer = make_buffer(
             cfg.replay,
@@ -196,6 +196,8 @@ class Trainer:
             "replay_capacity": cfg.replay.capacity,
             "n_envs": self.n,
             "noise": cfg.agent.noise,
+            # named only when not "dense", so runs from before history encoders stay compatible
+            **({"history_encoder": cfg.agent.history_encoder} if cfg.agent.history_encoder != "dense" else {}),
         }
 
     # -- episodes ------------------------------------------------------------------------------
