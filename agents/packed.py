@@ -30,12 +30,20 @@ and (K*C, ...) for critics, biases (..., fan_out, 1), so that every layer is one
 C critics of a member, and its output (K, C*H1, B) *is* the (K*C, H1, B) input of their next
 layer (batch by features, it would have to be copied there). Input layers keep their weights
 as (K, fan_in, fan_out), the layout in which their gradients are the fast products
-(:class:`_InputLayer`); the critics' as a state part (K, obs_dim, C*H1) and an action part
-(K, action_dim, C*H1), so that no state-action concatenation is built and the actor's gradient
-skips the state part (as :meth:`Critics.first <pomsrl.agents.networks.Critics.first>` does).
+(:class:`_InputLayer`); the critics' as a state part (K, width, C*H1) (width: obs_dim, or a
+"pool" history's prepared width, below) and an action part (K, action_dim, C*H1), so that no
+state-action concatenation is built and the actor's gradient skips the state part (as
+:meth:`Critics.first <pomsrl.agents.networks.Critics.first>` does).
 The member views (:meth:`PackedDDPG.member_state_dict`, :meth:`PackedDDPG.member_policy_state`)
 turn this back into the exact formats :class:`DDPG` saves, so a member's checkpoint and
 ``best.pt`` load into a plain DDPG, and a plain DDPG's into a member.
+
+History encoders (``agent.history_encoder``): a pack holds "dense" members and "pool" ones.
+"pool" has no parameters (:class:`~pomsrl.agents.networks.HistoryPooling`, block means of the
+older states, the newest in full): its networks are the MLPs above on the prepared width, and
+each batch of observations is standardised (obs_dim entries, each member with its statistics)
+and then prepared once, as :meth:`DDPG.inputs <pomsrl.agents.ddpg.DDPG.inputs>` does. "conv"
+has a window encoder of its own in every network, which a pack does not stack: it is refused.
 """
 
 from __future__ import annotations
@@ -50,9 +58,10 @@ import numpy as np
 import torch
 
 from pomsrl.agents.config import AgentConfig
-from pomsrl.agents.ddpg import DDPG, actor_penalty_weights
+from pomsrl.agents.ddpg import DDPG, actor_penalty_weights, make_history_encoding
 from pomsrl.agents.errors import CheckpointError
 from pomsrl.agents.losses import CRITIC_LOSSES
+from pomsrl.agents.networks import HistoryPooling
 from pomsrl.agents.optim import Adam
 from pomsrl.agents.replay import ReplaySample
 
@@ -156,6 +165,12 @@ class _InputLayer(torch.autograd.Function):
         return tuple(grads)
 
 
+_REFUSED = (
+    "{what}: agent.history_encoder = {encoder} gives every network a window encoder with parameters of its own, "
+    'which a pack does not stack; a pack holds dense and pool members only (agent.history_encoder = "dense" or "pool")'
+)
+
+
 def _gradients(parameters: Sequence[torch.Tensor]) -> list[torch.Tensor]:
     return [p.grad for p in parameters]  # type: ignore[misc]  # every parameter has one after backward
 
@@ -164,7 +179,9 @@ class PackedDDPG:
     """K DDPG members with stacked actors, critics, targets and optimisers, updated in one step.
 
     Build one with :meth:`from_members` (the constructor's networks are zeros until members are
-    loaded). The members share the config and the shapes.
+    loaded). The members share the config and the shapes, and with ``agent.history_encoder =
+    "pool"`` the encoding (h): the input statistics are then obs_dim wide, the networks read the
+    prepared width.
 
     :param obs_dim: length of the (stacked) observation vector.
     :param action_dim: length of the action vector.
@@ -175,6 +192,8 @@ class PackedDDPG:
         (:meth:`from_members` has a default).
     :param retain_memory: call :func:`retain_freed_memory` (process-wide; about 13% of a K = 10
         update on the shipped agent).
+    :param history: h, states per observation, as :class:`DDPG` takes it (read with a history
+        encoder only; default ``cfg.history``).
     """
 
     def __init__(
@@ -185,12 +204,19 @@ class PackedDDPG:
         count: int,
         generators: Sequence[torch.Generator | int] | None = None,
         retain_memory: bool = True,
+        history: int | None = None,
     ) -> None:
         if count < 1:
             raise ValueError(f"a pack needs at least one member, got {count}")
         self.cfg = cfg
         self.count = count
         self.obs_dim, self.action_dim = obs_dim, action_dim
+        encoding = make_history_encoding(cfg, obs_dim, history)
+        if encoding is not None and not isinstance(encoding, HistoryPooling):
+            raise ValueError(_REFUSED.format(what="PackedDDPG", encoder=repr(cfg.history_encoder)))
+        self.encoding = encoding
+        self.history = None if encoding is None else encoding.history
+        self.width = width = obs_dim if encoding is None else encoding.width  # what the networks read
         self.n_critics = 2 if cfg.twin_critics else 1
         if generators is None:
             if cfg.target_noise > 0:
@@ -206,8 +232,8 @@ class PackedDDPG:
         ]
 
         K, C = count, self.n_critics
-        actor_sizes = [obs_dim, *cfg.actor_hidden, action_dim]
-        critic_sizes = [obs_dim + action_dim, *cfg.critic_hidden, 1]
+        actor_sizes = [width, *cfg.actor_hidden, action_dim]
+        critic_sizes = [width + action_dim, *cfg.critic_hidden, 1]
         self._actor_sizes, self._critic_sizes = actor_sizes, critic_sizes
 
         def zeros(*shape: int) -> torch.Tensor:
@@ -215,14 +241,14 @@ class PackedDDPG:
 
         # Actor: listed weight, bias, weight, ...: the input layer's weight (K, in, out), the others' (K, out, in),
         # biases (K, out, 1) (see _InputLayer for the input layer's layout).
-        self.actor_parameters = [zeros(K, obs_dim, actor_sizes[1]), zeros(K, actor_sizes[1], 1)]
+        self.actor_parameters = [zeros(K, width, actor_sizes[1]), zeros(K, actor_sizes[1], 1)]
         self.actor_parameters += [
             t for i, o in zip(actor_sizes[1:-1], actor_sizes[2:]) for t in (zeros(K, o, i), zeros(K, o, 1))
         ]
-        # Critics: the input layer's state part (K, obs_dim, C*H1), action part (K, action_dim, C*H1) and
+        # Critics: the input layer's state part (K, width, C*H1), action part (K, action_dim, C*H1) and
         # bias (K, C*H1, 1), critic c's units at c*H1:(c+1)*H1; then (K*C, out, in) weights, (K*C, out, 1) biases.
         h1 = critic_sizes[1]
-        self.critic_parameters = [zeros(K, obs_dim, C * h1), zeros(K, action_dim, C * h1), zeros(K, C * h1, 1)]
+        self.critic_parameters = [zeros(K, width, C * h1), zeros(K, action_dim, C * h1), zeros(K, C * h1, 1)]
         self.critic_parameters += [
             t for i, o in zip(critic_sizes[1:-1], critic_sizes[2:]) for t in (zeros(K * C, o, i), zeros(K * C, o, 1))
         ]
@@ -256,31 +282,34 @@ class PackedDDPG:
     ) -> PackedDDPG:
         """A pack of copies of ``members``: weights, targets, optimiser states, input statistics, update count.
 
-        The members must share config and shapes and have made the same number of updates (they
-        step together from here on). ``retain_memory``: see the class. ``generators``: see the
-        class; left out, member k's generator is seeded from a hash of its actor's weights, which
-        makes its noise its own (the same in any pack) but not the draws its single run would make:
-        for those, pass :func:`member_generator` taken right after building each member. The DDPGs
-        themselves are not changed and not used afterwards.
+        The members must share config and shapes, their history encoding ("dense" or "pool", one h)
+        included, and have made the same number of updates (they step together from here on).
+        ``retain_memory``: see the class. ``generators``: see the class; left out, member k's
+        generator is seeded from a hash of its actor's weights, which makes its noise its own (the
+        same in any pack) but not the draws its single run would make: for those, pass
+        :func:`member_generator` taken right after building each member. The DDPGs themselves are
+        not changed and not used afterwards.
         """
         if not members:
             raise ValueError("a pack needs at least one member")
         for k, member in enumerate(members):
-            encoder = getattr(member.cfg, "history_encoder", "dense")
-            if encoder != "dense" or getattr(member, "encoding", None) is not None:
-                raise ValueError(
-                    f"member {k} reads its history through agent.history_encoder = {encoder!r}; "
-                    "a pack holds the dense networks only"
-                )
+            if member.encoding is not None and not isinstance(member.encoding, HistoryPooling):
+                raise ValueError(_REFUSED.format(what=f"member {k}", encoder=repr(member.cfg.history_encoder)))
         first = members[0]
         obs_dim, action_dim = first.standardiser.mean.shape[0], first.actor_parameters[-1].shape[0]
         for k, member in enumerate(members):
             shape = (member.standardiser.mean.shape[0], member.actor_parameters[-1].shape[0])
             if member.cfg != first.cfg or shape != (obs_dim, action_dim):
                 raise ValueError(f"member {k} has another config or shape than member 0: a pack shares both")
+            if member.encoding != first.encoding:
+                raise ValueError(
+                    f"member {k} reads its history as {member.encoding}, member 0 as {first.encoding}: "
+                    "a pack's members share the history encoder and h"
+                )
         if generators is None:
             generators = [_content_seed(member) for member in members]
-        pack = cls(obs_dim, action_dim, first.cfg, len(members), generators, retain_memory)
+        history = None if first.encoding is None else first.encoding.history
+        pack = cls(obs_dim, action_dim, first.cfg, len(members), generators, retain_memory, history)
         for k, member in enumerate(members):
             pack.load_member_state_dict(k, member.state_dict())
         if pack._pending:
@@ -301,7 +330,7 @@ class PackedDDPG:
             obs = obs.unsqueeze(1)
         if obs.ndim != 3 or obs.shape[0] != self.count:
             raise ValueError(f"act takes (K={self.count}, n, {self.obs_dim}) observations, got {tuple(obs.shape)}")
-        actions = torch.tanh(self._actor(self.actor_parameters, self._standardise(obs).transpose(1, 2), False))
+        actions = torch.tanh(self._actor(self.actor_parameters, self._inputs(obs), False))
         actions = actions.transpose(1, 2)
         return (actions[:, 0] if single else actions).contiguous().numpy()
 
@@ -315,17 +344,31 @@ class PackedDDPG:
         if self._standardises:
             batch = (batch - self.mean[k]) / self.std[k]
         layers = [t[k : k + 1] for t in self.actor_parameters]
-        actions = torch.tanh(self._actor(layers, batch.transpose(1, 2), False))[0].T  # (n, action_dim)
+        actions = torch.tanh(self._actor(layers, self._prepare(batch), False))[0].T  # (n, action_dim)
         return (actions[0] if single else actions).contiguous().numpy()
 
     def _standardise(self, obs: torch.Tensor) -> torch.Tensor:
         # A member with statistics (0, 1) gets (s - 0) / 1 = s exactly, as its DDPG would skip it.
         return (obs - self.mean) / self.std if self._standardises else obs
 
+    def _inputs(self, obs: torch.Tensor) -> torch.Tensor:
+        """What every member's networks read of its observations (K, B, obs_dim): standardised with its
+        statistics, then prepared (:meth:`DDPG.inputs`), features by batch: (K, width, B)."""
+        return self._prepare(self._standardise(obs))
+
+    def _prepare(self, obs: torch.Tensor) -> torch.Tensor:
+        """Standardised observations (K', B, obs_dim) as the networks read them, (K', width, B): the
+        history encoding's prepared rows (one call for all K' * B of them), transposed."""
+        if self.encoding is None:
+            return obs.transpose(1, 2)
+        count, batch = obs.shape[:2]
+        prepared = self.encoding.prepare(obs.reshape(count * batch, self.obs_dim))
+        return prepared.view(count, batch, self.width).transpose(1, 2)
+
     # -- the networks, features by batch ---------------------------------------------------------
     @staticmethod
     def _actor(layers: Sequence[torch.Tensor], x: torch.Tensor, grad: bool) -> torch.Tensor:
-        """Pre-tanh actor output (K, action_dim, B) of inputs x (K, obs_dim, B); ``grad``: for a gradient step."""
+        """Pre-tanh actor output (K, action_dim, B) of inputs x (K, width, B); ``grad``: for a gradient step."""
         if grad:
             x = _InputLayer.apply(layers[1], layers[0], x).relu_()
         else:
@@ -338,7 +381,7 @@ class PackedDDPG:
     def _critics(
         self, layers: Sequence[torch.Tensor], obs: torch.Tensor, action: torch.Tensor, grad: bool
     ) -> torch.Tensor:
-        """Q of every member's every critic, (K, C, B), for obs (K, obs_dim, B) and action (K, action_dim, B)."""
+        """Q of every member's every critic, (K, C, B), for obs (K, width, B) and action (K, action_dim, B)."""
         K, C, B = self.count, self.n_critics, obs.shape[2]
         # (K, C*H1, B) is (K*C, H1, B): every critic's input layer in one product. In-place ops
         # only on tensors that are no views (on a view, autograd would copy the whole base back).
@@ -404,10 +447,10 @@ class PackedDDPG:
         if self._pending:
             self._refuse_mixed_counts()
         cfg = self.cfg
-        obs = self._standardise(_tensor(batch.observations)).transpose(1, 2)  # (K, obs_dim, B)
+        obs = self._inputs(_tensor(batch.observations))  # (K, width, B)
         actions = _tensor(batch.actions).transpose(1, 2)
         rewards = _tensor(batch.rewards) * cfg.reward_scale  # (K, B)
-        next_obs = self._standardise(_tensor(batch.next_observations)).transpose(1, 2)
+        next_obs = self._inputs(_tensor(batch.next_observations))
         not_done = 1.0 - _tensor(batch.terminated)
         discount = cfg.gamma if batch.discounts is None else _tensor(batch.discounts)
         weights = _tensor(batch.weights).unsqueeze(1)  # (K, 1, B)
@@ -623,6 +666,6 @@ class PackedDDPG:
         Its construction draws from torch's global generator, which is saved and restored around it.
         """
         with torch.random.fork_rng(devices=[]):
-            agent = DDPG(self.obs_dim, self.action_dim, self.cfg)
+            agent = DDPG(self.obs_dim, self.action_dim, self.cfg, self.history)
         agent.load_state_dict(self.member_state_dict(k))
         return agent

@@ -6,15 +6,18 @@ and interleaved round by round (so that load from other processes hits both alik
 :class:`PackedDDPG` of the same K members making one packed update on those K minibatches. The
 agent is the shipped car-following one (64x64 networks, twin critics, target noise, policy delay
 2, gradient clipping, batch 256), one torch thread, at ddpg's input (h = 1, 8 inputs) and
-pom-sddpg's (h = 41, 328 inputs). Reported: milliseconds per member update (median over the
-rounds) and their ratio, the speed-up; ``stack`` is what :func:`stack_samples` adds per member
-when K separate buffers' minibatches are stacked for the pack.
+pom-sddpg's (h = 41, 328 inputs), read whole ("dense") or through the "pool" history encoder
+(``agent.history_encoder``: block means, networks on 88 inputs, ``net inputs``). Reported:
+milliseconds per member update (median over the rounds) and their ratio, the speed-up;
+``stack`` is what :func:`stack_samples` adds per member when K separate buffers' minibatches
+are stacked for the pack.
 Run: ``python -m benchmarks.packed_update [--quick]``.
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import statistics
 import time
 
@@ -23,13 +26,14 @@ import torch
 
 from benchmarks.report import Size, argument_parser, write_report
 from pomsrl.agents.config import AgentConfig, load_config
-from pomsrl.agents.ddpg import DDPG
+from pomsrl.agents.ddpg import DDPG, make_history_encoding
 from pomsrl.agents.packed import PackedDDPG, member_generator, stack_samples
 from pomsrl.agents.replay import ReplaySample
 from pomsrl.carfollowing.defaults import config_file
 
 STATE, ACTIONS, BATCH = 8, 2, 256
-HISTORIES = (1, 41)
+CASES = ((1, "dense"), (41, "dense"), (41, "pool"))
+"""(h, agent.history_encoder) of each row group."""
 MEMBERS = Size(full=(1, 2, 5, 10), quick=(1, 2))
 WARM_UP = Size(full=10, quick=1)
 """Updates of every agent and the pack before timing."""
@@ -102,10 +106,20 @@ def main(quick: bool = False) -> None:
     torch.set_num_threads(1)
     rows = []
     try:
-        for history in HISTORIES:
+        for history, encoder in CASES:
+            case = dataclasses.replace(cfg, history=history, history_encoder=encoder)
+            obs_dim = STATE * history
+            encoding = make_history_encoding(case, obs_dim, history)
+            width = obs_dim if encoding is None else encoding.width
             for count in MEMBERS(quick):
-                row: dict[str, object] = {"h": history, "inputs": STATE * history, "K": count}
-                row.update(_cell(cfg, STATE * history, count, quick))
+                row: dict[str, object] = {
+                    "h": history,
+                    "encoder": encoder,
+                    "inputs": obs_dim,
+                    "net inputs": width,
+                    "K": count,
+                }
+                row.update(_cell(case, obs_dim, count, quick))
                 rows.append(row)
     finally:
         torch.set_num_threads(before)

@@ -38,13 +38,17 @@ CFG = AgentConfig(
 )
 REWARD_SCALES = (0.3, 3.0, 30.0)
 """Per member, a factor on its rewards: gradients of very different norms, clipped or not."""
+POOL = {"history_encoder": "pool", "history": 0}
+"""pom-sddpg with the "pool" history encoder: h from the spec (the trainer's, passed as DDPG's history=)."""
+VARIANTS = {"dense": (8, CFG, None), "pool": (328, dataclasses.replace(CFG, **POOL), 41)}
+"""obs_dim, config and h of ddpg's dense agent and of pom-sddpg's pool one (h = 41, 8-entry states)."""
 
 
-def _members(obs_dim, cfg, seeds=(0, 1, 2)):
+def _members(obs_dim, cfg, seeds=(0, 1, 2), history=None):
     members = []
     for seed in seeds:
         torch.manual_seed(seed)
-        members.append(DDPG(obs_dim, ACTIONS, cfg))
+        members.append(DDPG(obs_dim, ACTIONS, cfg, history))
     return members
 
 
@@ -111,19 +115,23 @@ def _standardise_some(members, obs_dim):
 
 
 @pytest.mark.parametrize(
-    "obs_dim, changes",
+    "obs_dim, history, changes",
     [
-        (8, {}),  # ddpg's input (h = 1)
-        (328, {"target_min_weight": 0.75}),  # pom-sddpg's h = 41 history, the mixed twin target
-        (8, {"twin_critics": False, "critic_loss": "mse", "policy_delay": 1, "actor_reg_weights": ()}),
+        (8, None, {}),  # ddpg's input (h = 1)
+        (328, None, {"target_min_weight": 0.75}),  # pom-sddpg's h = 41 history, the mixed twin target
+        (8, None, {"twin_critics": False, "critic_loss": "mse", "policy_delay": 1, "actor_reg_weights": ()}),
+        (328, 41, POOL),  # pom-sddpg's h = 41 history through the "pool" encoder: networks on 88 inputs
     ],
-    ids=["h1", "h41-mixed-target", "one-critic-mse"],
+    ids=["h1", "h41-mixed-target", "one-critic-mse", "h41-pool"],
 )
-def test_each_member_updates_as_its_single_ddpg(obs_dim, changes, monkeypatch):
+def test_each_member_updates_as_its_single_ddpg(obs_dim, history, changes, monkeypatch):
     cfg = dataclasses.replace(CFG, **changes)
-    singles = _members(obs_dim, cfg)
+    singles = _members(obs_dim, cfg, history=history)
     _standardise_some(singles, obs_dim)
     pack = PackedDDPG.from_members([copy.deepcopy(member) for member in singles])
+    if history is not None:  # statistics over the 328 observation entries, networks on the prepared 88
+        assert pack.mean.shape == (3, 1, obs_dim) and pack.width == singles[0].encoding.width == 88
+        assert pack.actor_parameters[0].shape == (3, 88, CFG.actor_hidden[0])
     calls: list[tuple[int, bool]] = []  # per clip_gradients call of a single agent: its list, whether it scaled
 
     def recording_clip(parameters, max_norm):
@@ -230,8 +238,8 @@ def test_a_member_drawing_from_its_single_runs_generator_state_makes_its_single_
     torch.testing.assert_close(torch.randn(5, generator=pack.generators[1]), draws, rtol=0, atol=0)
 
 
-def _trained(obs_dim=8, updates=5, cfg=CFG, seeds=(0, 1, 2)):
-    members = _members(obs_dim, cfg, seeds)
+def _trained(obs_dim=8, updates=5, cfg=CFG, seeds=(0, 1, 2), history=None):
+    members = _members(obs_dim, cfg, seeds, history)
     _standardise_some(members, obs_dim)
     pack = PackedDDPG.from_members(members)
     rng = np.random.default_rng(3)
@@ -240,8 +248,10 @@ def _trained(obs_dim=8, updates=5, cfg=CFG, seeds=(0, 1, 2)):
     return members, pack
 
 
-def test_member_state_dicts_are_ddpg_state_dicts_both_ways(tmp_path):
-    members, pack = _trained()
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_member_state_dicts_are_ddpg_state_dicts_both_ways(tmp_path, variant):
+    obs_dim, cfg, history = VARIANTS[variant]
+    members, pack = _trained(obs_dim, cfg=cfg, history=history)
     for k in range(pack.count):
         state = pack.member_state_dict(k)
         # The format: keys, shapes and dtypes of a single DDPG's state (one made the usual way).
@@ -254,13 +264,18 @@ def test_member_state_dicts_are_ddpg_state_dicts_both_ways(tmp_path):
         for part in ("actor_optimizer", "critic_optimizer"):
             for key in ("exp_avg", "exp_avg_sq"):
                 assert [t.shape for t in state[part][key]] == [t.shape for t in template[part][key]]
+        # the networks at what they read (pool: the prepared width), the statistics at obs_dim
+        width = obs_dim if history is None else members[k].encoding.width
+        assert state["actor"]["net.0.weight"].shape == (cfg.actor_hidden[0], width)
+        assert state["critics"]["weights.0"].shape == (2, width + ACTIONS, cfg.critic_hidden[0])
+        assert state["input"]["mean"].shape == (obs_dim,)
         # pack -> member state -> (a checkpoint file) -> DDPG: the same tensors.
         save_checkpoint(tmp_path, {"agent": state})
-        single = DDPG(8, ACTIONS, CFG)
+        single = DDPG(obs_dim, ACTIONS, cfg, history)
         single.load_state_dict(load_checkpoint(tmp_path)["agent"])
         _assert_equal(single.state_dict(), state, where=f"member {k} through a DDPG")
         # DDPG state -> member -> member state: the same tensors (into another slot, too).
-        _, other = _trained(seeds=(5, 6, 7))  # as many updates, other weights
+        _, other = _trained(obs_dim, cfg=cfg, seeds=(5, 6, 7), history=history)  # as many updates, other weights
         untouched = [other.member_state_dict(j) for j in range(other.count)]
         other.load_member_state_dict(2 - k, single.state_dict())
         for j in range(other.count):
@@ -307,9 +322,11 @@ def test_a_pack_resumed_from_its_members_checkpoints_goes_on_as_the_uninterrupte
         _assert_equal(resumed.member_state_dict(k), pack.member_state_dict(k), where=f"member {k}")
 
 
-def test_policies_act_as_the_members_and_load_into_a_plain_ddpg():
-    members, pack = _trained()
-    obs = np.random.default_rng(4).normal(size=(pack.count, 7, 8)).astype(np.float32)
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_policies_act_as_the_members_and_load_into_a_plain_ddpg(variant):
+    obs_dim, cfg, history = VARIANTS[variant]
+    members, pack = _trained(obs_dim, cfg=cfg, history=history)
+    obs = np.random.default_rng(4).normal(size=(pack.count, 7, obs_dim)).astype(np.float32)
     actions = pack.act(obs)
     assert actions.shape == (pack.count, 7, ACTIONS)
     np.testing.assert_allclose(pack.act(obs[:, 0]), actions[:, 0], rtol=1e-6, atol=1e-7)
@@ -319,7 +336,7 @@ def test_policies_act_as_the_members_and_load_into_a_plain_ddpg():
         np.testing.assert_allclose(pack.act_member(k, obs[k, 3]), actions[k, 3], rtol=1e-6, atol=1e-7)
     for k in range(pack.count):
         policy = pack.member_policy_state(k)
-        single = DDPG(8, ACTIONS, CFG)
+        single = DDPG(obs_dim, ACTIONS, cfg, history)
         template = single.policy_state()
         assert [(key, t.shape) for key, t in policy["actor"].items()] == [
             (key, t.shape) for key, t in template["actor"].items()
@@ -331,7 +348,7 @@ def test_policies_act_as_the_members_and_load_into_a_plain_ddpg():
         np.testing.assert_allclose(single.act(obs[k]), actions[k], rtol=1e-5, atol=1e-6)  # its own statistics
         _assert_equal(single.policy_state(), policy)
     # and back: a plain DDPG's policy (member 0's) into another member's slot acts as that DDPG.
-    single = DDPG(8, ACTIONS, CFG)
+    single = DDPG(obs_dim, ACTIONS, cfg, history)
     single.load_policy(pack.member_policy_state(0))
     pack.load_member_policy(2, single.policy_state())
     _assert_equal(pack.member_policy_state(2), single.policy_state())
@@ -342,21 +359,28 @@ def test_policies_act_as_the_members_and_load_into_a_plain_ddpg():
     torch.testing.assert_close(pack.mean[0], torch.zeros_like(pack.mean[0]))
 
 
-def test_member_agent_is_a_ddpg_with_the_members_state_and_leaves_torchs_generator_alone():
-    _, pack = _trained()
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_member_agent_is_a_ddpg_with_the_members_state_and_leaves_torchs_generator_alone(variant):
+    obs_dim, cfg, history = VARIANTS[variant]
+    members, pack = _trained(obs_dim, cfg=cfg, history=history)
     before = torch.get_rng_state()
     agent = pack.member_agent(1)
     assert torch.equal(torch.get_rng_state(), before)
+    assert agent.encoding == members[1].encoding  # h from the members, where the config leaves it to the spec
     _assert_equal(agent.state_dict(), pack.member_state_dict(1))
 
 
 def test_packs_refuse_what_they_cannot_hold():
     with pytest.raises(ValueError, match="generators"):
         PackedDDPG(8, ACTIONS, dataclasses.replace(CFG, target_noise=0.2), 2)
-    encoded = DDPG(8, ACTIONS, CFG)
-    encoded.encoding = object()  # as a DDPG reading its history through agent.history_encoder
-    with pytest.raises(ValueError, match="history_encoder"):
-        PackedDDPG.from_members([DDPG(8, ACTIONS, CFG), encoded])
+    conv = dataclasses.replace(CFG, history_encoder="conv", history=0)
+    with pytest.raises(ValueError, match="member 1: agent.history_encoder = 'conv'.*dense and pool members"):
+        PackedDDPG.from_members([DDPG(8, ACTIONS, CFG), DDPG(328, ACTIONS, conv, 41)])
+    with pytest.raises(ValueError, match="dense and pool members"):
+        PackedDDPG(328, ACTIONS, conv, 2, history=41)
+    pool = VARIANTS["pool"][1]  # h from the spec: one config, one obs_dim, and still two histories
+    with pytest.raises(ValueError, match="share the history encoder and h"):
+        PackedDDPG.from_members([DDPG(328, ACTIONS, pool, 41), DDPG(328, ACTIONS, pool, 8)])
     with pytest.raises(ValueError, match="another config"):
         PackedDDPG.from_members([DDPG(8, ACTIONS, CFG), DDPG(8, ACTIONS, dataclasses.replace(CFG, tau=0.1))])
     with pytest.raises(ValueError, match="another config or shape"):
