@@ -54,6 +54,15 @@ def clip_gradients(parameters: Sequence[torch.Tensor], max_norm: float) -> None:
     torch._foreach_mul_(gradients, torch.clamp(max_norm / (norm + 1e-6), max=1.0))
 
 
+def target_value(target_qs: torch.Tensor, min_weight: float, dim: int) -> torch.Tensor:
+    """Q'(s', a') from the target critics' values along ``dim``: their minimum (TD3's clipped double
+    Q), or with ``min_weight`` < 1 its mix with their mean (``agent.target_min_weight``)."""
+    lowest = target_qs.amin(dim=dim)
+    if min_weight == 1.0:
+        return lowest
+    return min_weight * lowest + (1.0 - min_weight) * target_qs.mean(dim=dim)
+
+
 def actor_penalty_weights(cfg: AgentConfig, action_dim: int) -> torch.Tensor:
     """``actor_reg`` times its per-action factors, checked against the environment's action count."""
     factors = per_action_factors("actor_reg_weights", cfg.actor_reg_weights, action_dim)
@@ -150,7 +159,7 @@ class DDPG:
                     -cfg.target_noise_clip, cfg.target_noise_clip
                 )
                 next_actions = (next_actions + noise).clamp(-1.0, 1.0)
-            target_q = self._target_value(self.critic_targets(next_obs, next_actions))
+            target_q = target_value(self.critic_targets(next_obs, next_actions), cfg.target_min_weight, dim=0)
             y = rewards + discount * not_done * target_q
         td_errors = self.critics(obs, actions) - y  # (critics, B)
         critic_loss = (weights * self.loss(td_errors, cfg.huber_delta)).mean(dim=1).sum()
@@ -179,14 +188,6 @@ class DDPG:
         return UpdateResult(
             critic_loss.detach(), None if actor_loss is None else actor_loss.detach(), td_errors[0].detach().numpy()
         )
-
-    def _target_value(self, target_qs: torch.Tensor) -> torch.Tensor:
-        """Q'(s', a') from the target critics' values (critics, B): their minimum, or its mix with their mean."""
-        weight = self.cfg.target_min_weight
-        lowest = target_qs.amin(dim=0)
-        if weight == 1.0:
-            return lowest
-        return weight * lowest + (1.0 - weight) * target_qs.mean(dim=0)
 
     def set_input_statistics(self, mean: torch.Tensor, std: torch.Tensor) -> None:
         """From now on, actor and critics see (s - mean) / std (``agent.input_norm``)."""

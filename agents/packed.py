@@ -58,7 +58,7 @@ import numpy as np
 import torch
 
 from pomsrl.agents.config import AgentConfig
-from pomsrl.agents.ddpg import DDPG, actor_penalty_weights, make_history_encoding
+from pomsrl.agents.ddpg import DDPG, actor_penalty_weights, make_history_encoding, target_value
 from pomsrl.agents.errors import CheckpointError
 from pomsrl.agents.losses import CRITIC_LOSSES
 from pomsrl.agents.networks import HistoryPooling
@@ -412,14 +412,6 @@ class PackedDDPG:
             x = torch.baddbmm(first(layers[i + 1]), first(layers[i]), x).relu_()
         return torch.baddbmm(first(layers[-1]), first(layers[-2]), x).view(K, B)
 
-    def _target_value(self, target_qs: torch.Tensor) -> torch.Tensor:
-        """Q'(s', a') from the target critics' values (K, C, B): their minimum, or its mix with their mean."""
-        weight = self.cfg.target_min_weight
-        lowest = target_qs.amin(dim=1)
-        if weight == 1.0:
-            return lowest
-        return weight * lowest + (1.0 - weight) * target_qs.mean(dim=1)
-
     def _target_noise(self, batch: int) -> torch.Tensor:
         """(K, B, action_dim) standard normal noise, member k's from its own generator (as randn_like would)."""
         if self._noise.shape[1:2] != (batch,):
@@ -461,7 +453,9 @@ class PackedDDPG:
                 noise = self._target_noise(next_obs.shape[2]).transpose(1, 2)
                 noise = (noise * cfg.target_noise).clamp(-cfg.target_noise_clip, cfg.target_noise_clip)
                 next_actions = (next_actions + noise).clamp(-1.0, 1.0)
-            target_q = self._target_value(self._critics(self.critic_targets, next_obs, next_actions, False))
+            target_q = target_value(
+                self._critics(self.critic_targets, next_obs, next_actions, False), cfg.target_min_weight, dim=1
+            )
             y = rewards + discount * not_done * target_q  # (K, B)
         td_errors = self._critics(self.critic_parameters, obs, actions, True) - y.unsqueeze(1)  # (K, C, B)
         critic_losses = (weights * self.loss(td_errors, cfg.huber_delta)).mean(dim=2).sum(dim=1)
