@@ -2,7 +2,7 @@
 
 The question behind packs (:mod:`pomsrl.agents.pack`): how many runs of the shipped car-following
 config one core trains, in steps per second of all of them together, when K seeds share one
-process and their updates are batched. Each cell trains K runs of ``ALGO`` on the default
+process and their updates are batched. Each cell trains K runs of a variant (:data:`VARIANTS`) on the default
 scenario past the warm-up (so the buffers hold ``FILL`` transitions per run and updates run on
 the shipped schedule), then times ``ROUNDS`` vector steps with their updates; validation and
 checkpoints are off in the timed part. ``K = 1 (alone)`` is today's single-run Trainer; the
@@ -25,7 +25,9 @@ from pathlib import Path
 
 from benchmarks.report import Size, argument_parser, write_report
 
-ALGOS = ("ddpg", "pom-sddpg")
+VARIANTS = {"ddpg": ("ddpg", "dense"), "pom-sddpg": ("pom-sddpg", "dense"), "pom-sddpg, pool": ("pom-sddpg", "pool")}
+"""Each row's algorithm and ``agent.history_encoder``; a variant's "x alone" is against its
+algorithm's single run with today's dense networks."""
 PACKS = Size(full=(1, 2, 5, 10), quick=(1, 2))
 FILL = Size(full=10_000, quick=400)
 """Warm-up steps per run before timing (random actions; the buffers hold this many transitions)."""
@@ -34,11 +36,13 @@ ROUNDS = Size(full=150, quick=4)
 update time per run counts the whole round (sampling, the update, new priorities)."""
 
 
-def _config(algo: str, fill: int, seed: int = 0):
+def _config(variant: str, fill: int, seed: int = 0):
     from pomsrl.agents.config import load_config
     from pomsrl.carfollowing.defaults import config_file
 
+    algo, encoder = VARIANTS[variant]
     cfg = load_config(config_file("car_following"), algo, seed)
+    cfg = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, history_encoder=encoder))
     train = dataclasses.replace(
         cfg.train,
         total_steps=10**9,
@@ -51,13 +55,13 @@ def _config(algo: str, fill: int, seed: int = 0):
     return dataclasses.replace(cfg, train=train)
 
 
-def measure(algo: str, runs: int, alone: bool, fill: int, rounds: int) -> dict[str, float]:
+def measure(variant: str, runs: int, alone: bool, fill: int, rounds: int) -> dict[str, float]:
     """Steps per second of ``runs`` runs (a pack, or one Trainer when ``alone``) after the warm-up."""
     from pomsrl.agents.metrics import MetricsLog
     from pomsrl.agents.pack import PackTrainer, member_folder
     from pomsrl.agents.training import Trainer
 
-    cfg = _config(algo, fill)
+    cfg = _config(variant, fill)
     with tempfile.TemporaryDirectory() as folder:
         root = Path(folder)
         if alone:
@@ -108,8 +112,8 @@ def measure(algo: str, runs: int, alone: bool, fill: int, rounds: int) -> dict[s
     }
 
 
-def _start(algo: str, runs: int, alone: bool, fill: int, rounds: int) -> subprocess.Popen[str]:
-    arguments = [algo, str(runs), "alone" if alone else "pack", str(fill), str(rounds)]
+def _start(variant: str, runs: int, alone: bool, fill: int, rounds: int) -> subprocess.Popen[str]:
+    arguments = [variant, str(runs), "alone" if alone else "pack", str(fill), str(rounds)]
     return subprocess.Popen(
         [sys.executable, "-m", "benchmarks.training_throughput", "--worker", *arguments],
         stdout=subprocess.PIPE,
@@ -117,14 +121,14 @@ def _start(algo: str, runs: int, alone: bool, fill: int, rounds: int) -> subproc
     )
 
 
-def _cell(algo: str, runs: int, alone: bool, fill: int, rounds: int, processes: int) -> dict[str, float]:
+def _cell(variant: str, runs: int, alone: bool, fill: int, rounds: int, processes: int) -> dict[str, float]:
     """Start ``processes`` identical workers at once; their steps per second summed."""
-    workers = [_start(algo, runs, alone, fill, rounds) for _ in range(processes)]
+    workers = [_start(variant, runs, alone, fill, rounds) for _ in range(processes)]
     results = []
     for worker in workers:
         out, _ = worker.communicate()
         if worker.returncode != 0:
-            raise RuntimeError(f"worker {algo} K={runs} exited {worker.returncode}")
+            raise RuntimeError(f"worker {variant} K={runs} exited {worker.returncode}")
         results.append(json.loads(out.strip().splitlines()[-1]))
     return {
         "steps_per_s": sum(r["steps_per_s"] for r in results),
@@ -135,16 +139,16 @@ def _cell(algo: str, runs: int, alone: bool, fill: int, rounds: int, processes: 
 def main(quick: bool = False) -> None:
     fill, rounds = FILL(quick), ROUNDS(quick)
     rows = []
-    for algo in ALGOS:
-        cases = [(1, True), *((runs, False) for runs in PACKS(quick))]
-        baseline: dict[int, float] = {}
+    baselines: dict[tuple[str, int], float] = {}  # (algorithm, cores): its single dense run's steps/s
+    for variant, (algo, encoder) in VARIANTS.items():
+        cases = [*([(1, True)] if encoder == "dense" else []), *((runs, False) for runs in PACKS(quick))]
         for runs, alone in cases:
-            row: dict[str, object] = {"algo": algo, "runs": f"{runs} (alone)" if alone else f"{runs} (pack)"}
+            row: dict[str, object] = {"runs of": variant, "K": f"{runs} (alone)" if alone else f"{runs} (pack)"}
             for cores in (1, 2):
-                cell = _cell(algo, runs, alone, fill, rounds, cores)
-                baseline.setdefault(cores, cell["steps_per_s"])
+                cell = _cell(variant, runs, alone, fill, rounds, cores)
+                baseline = baselines.setdefault((algo, cores), cell["steps_per_s"])
                 row[f"steps/s, {cores} core(s)"] = cell["steps_per_s"]
-                row[f"x alone, {cores} core(s)"] = cell["steps_per_s"] / baseline[cores]
+                row[f"x alone, {cores} core(s)"] = cell["steps_per_s"] / baseline
                 row[f"ms/update/run, {cores} core(s)"] = cell["ms_per_update_per_run"]
             rows.append(row)
     write_report("training_throughput", rows, quick=quick, fill=fill, rounds=rounds)
@@ -152,10 +156,10 @@ def main(quick: bool = False) -> None:
 
 if __name__ == "__main__":
     parser = argument_parser(__doc__)
-    parser.add_argument("--worker", nargs=5, metavar=("ALGO", "K", "MODE", "FILL", "ROUNDS"), help=argparse.SUPPRESS)
+    parser.add_argument("--worker", nargs=5, metavar=("VARIANT", "K", "MODE", "FILL", "ROUNDS"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
-        algo, runs, mode, fill, rounds = args.worker
-        print(json.dumps(measure(algo, int(runs), mode == "alone", int(fill), int(rounds))))
+        variant, runs, mode, fill, rounds = args.worker
+        print(json.dumps(measure(variant, int(runs), mode == "alone", int(fill), int(rounds))))
     else:
         main(args.quick)
