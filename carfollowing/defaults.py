@@ -31,7 +31,33 @@ DEFAULT_SPEC = (
 Without it the robustness stays positive while a car steers off the road, so shaping and the
 monitor say nothing about the commonest crash of an untrained policy."""
 
-SPECS = {"default": DEFAULT_SPEC, "paper": PAPER_SPEC}
+GAP_SCALE = 15.0
+"""Scale (m) of the gap clauses of :data:`NORMALISED_SPEC`: the safe distance at the road's
+speed limit, ``d_f_safe = d_b_safe = t_react * v = 1 s * 15 m/s`` for cars at equal speeds
+and equal braking limits (the default scenario's: 8 m/s2 each, t_react = 1 s)."""
+
+NORMALISED_SPEC = (
+    f"historically[0, 2](scale[{GAP_SCALE:g}](d_f > d_f_safe) and once[0, 2](scale[{GAP_SCALE:g}](d_b > d_b_safe))"
+    f" and scale[{LANE_MARGIN}](lat_offset < {LANE_MARGIN}) and scale[{LANE_MARGIN}](lat_offset > -{LANE_MARGIN}))"
+)
+""":data:`DEFAULT_SPEC` with every atom's margin divided by a scale (docs/pstl.md, "Scaled atoms"),
+so that rho is the clause closest to violation *relative to its own range* rather than the one
+with the smallest number of metres. The same Boolean semantics, horizon and signals.
+
+Why these scales: each makes 1 mean "a full, comfortable slack" and 0 the violation.
+
+- Lane clauses, ``scale[0.85]``: :data:`LANE_MARGIN` is the whole slack a car can have, at the
+  lane centre; scaled, the margin runs from 1 (centred) to 0 (a wheel on the line). Unscaled,
+  its 0.85 m is below both gap margins on every sample of the IDM episodes in docs/pstl.md
+  (medians 11 m and 10 m, smallest 1.58 m), which is why it alone sets the default's rho.
+- Gap clauses, ``scale[15]`` (:data:`GAP_SCALE`): a gap has no largest slack, so the unit is the
+  safe distance at cruise: a scaled margin of 1 is a gap of twice the safe distance at the speed
+  limit, i.e. one more reaction time of travel in hand. Smaller scales (a few metres) would make
+  every close-following sample outrank any lane excursion; the safe distance itself as the scale
+  (a relative margin ``d_f / d_f_safe - 1``) is undefined at standstill, where it is 0.
+"""
+
+SPECS = {"default": DEFAULT_SPEC, "paper": PAPER_SPEC, "normalised": NORMALISED_SPEC}
 """Specifications by the name a config or a command may give instead of a formula (:func:`resolve_spec`)."""
 
 _HERE = Path(__file__).resolve().parent

@@ -7,8 +7,10 @@ Public API (see README "The monitor API" and docs/pstl.md)::
     monitor.evaluate(formula, trace, dt, derived=...)      # offline, every sample
     m = monitor.OnlineMonitor(formula, dt, derived=...)    # m.update(sample) -> float
     b = monitor.BatchMonitor(formula, dt, n, derived=...)  # b.update(columns) -> (n,) array
+    monitor.clause_shares(formula, trace, dt, derived=...)  # {top-level clause: share of samples}
 """
 
+from pomsrl.monitor.clauses import ClauseAttribution, clause_attribution, clause_robustness, clause_shares
 from pomsrl.monitor.derived import DerivedSignal, ExpressionSignal, expression_signal
 from pomsrl.monitor.errors import KernelError, MonitorError, SignalError, SpecError
 from pomsrl.monitor.formula import Formula, parse
@@ -17,6 +19,7 @@ from pomsrl.monitor.online import BatchMonitor, OnlineMonitor
 
 __all__ = [
     "BatchMonitor",
+    "ClauseAttribution",
     "DerivedSignal",
     "ExpressionSignal",
     "Formula",
@@ -25,6 +28,9 @@ __all__ = [
     "OnlineMonitor",
     "SignalError",
     "SpecError",
+    "clause_attribution",
+    "clause_robustness",
+    "clause_shares",
     "evaluate",
     "expression_signal",
     "parse",

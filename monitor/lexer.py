@@ -21,6 +21,7 @@ KEYWORDS = {
     "since": "since",
     "S": "since",
     "prev": "prev",
+    "scale": "scale",
     "inf": "inf",
 }
 

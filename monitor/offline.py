@@ -18,7 +18,7 @@ from pomsrl.monitor import program as p
 from pomsrl.monitor.errors import SignalError
 from pomsrl.monitor.formula import Formula
 from pomsrl.monitor.printer import to_text
-from pomsrl.monitor.resolve import Derived, resolve
+from pomsrl.monitor.resolve import Derived, Resolved, resolve
 from pomsrl.monitor.windows import delay, sliding
 
 
@@ -109,6 +109,15 @@ def evaluate(
     Equal, float for float, to feeding the samples one by one to an :class:`OnlineMonitor`.
     NaN anywhere in a used signal raises :class:`SignalError` with the first bad sample.
     """
+    resolved, program, slots = evaluate_all(formula, trace, dt, derived)
+    return slots[program.root].copy()
+
+
+def evaluate_all(
+    formula: Formula | str, trace: Mapping[str, np.ndarray], dt: float, derived: Iterable[Derived] = ()
+) -> tuple[Resolved, p.Program, list[np.ndarray]]:
+    """What :func:`evaluate` computes, every slot kept: the robustness of subformula ``f`` of
+    ``formula`` (as given) is ``slots[program.slots[resolved.nodes[f]]]``."""
     resolved = resolve(formula, derived)
     program = p.lower(resolved.formula, dt)
     columns = _columns(trace, resolved.measured)
@@ -117,7 +126,7 @@ def evaluate(
         with np.errstate(all="ignore"):
             value = function.function(*(columns[name] for name in function.inputs))
         columns[function.name] = np.broadcast_to(np.asarray(value, dtype=np.float64), (n,))
-    return evaluate_program(program, columns, dt, n)[program.root].copy()
+    return resolved, program, evaluate_program(program, columns, dt, n)
 
 
 def _length(trace: Mapping[str, np.ndarray]) -> int:

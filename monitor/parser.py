@@ -29,6 +29,13 @@ MAX_EXPONENT = 16
 
 _TEMPORAL_PREFIX = {"historically": s.Historically, "once": s.Once}
 
+SCALE_HINT = (
+    "write scale[c](atom): the atom's margin is divided by c, a positive number in the margin's "
+    "units, e.g. scale[15](d_f > d_f_safe)"
+)
+
+_AFTER_SCALED_ATOM = (*s.COMPARISON_OPERATORS, "+", "-", "*", "/", "^")
+
 
 class _Parser:
     def __init__(self, text: str, signals: frozenset[str] | None) -> None:
@@ -40,6 +47,8 @@ class _Parser:
         self.signals = signals
         self.nesting = 0
         self.heights: dict[int, int] = {}
+        self.scaled: set[int] = set()
+        """ids of the atoms written with ``scale[...]`` (``scale[1]`` included), to refuse a second one."""
 
     # --- helpers ---------------------------------------------------------------------
     def advance(self) -> Token:
@@ -166,6 +175,8 @@ class _Parser:
     def prefix(self) -> s.Node:
         token = self.token
         word = self.canonical(token)
+        if word == "scale":
+            return self.scaled_atom()
         if word not in ("not", "historically", "once", "prev"):
             return self.comparison()
         self.advance()
@@ -180,6 +191,82 @@ class _Parser:
         if word == "prev":
             return self.make(s.Prev, operand, start=token.start)
         return self.make(_TEMPORAL_PREFIX[word], operand, interval, start=token.start)
+
+    def scaled_atom(self) -> s.Node:
+        """``scale[c](left op right)``: one atom whose margin is divided by ``c`` (> 0, finite).
+
+        The parentheses are required and must hold exactly one comparison, so the scale can
+        only be read as applying to that whole atom (never to one side of it).
+        """
+        keyword = self.advance()
+        if self.token.kind != "[":
+            raise self.error(
+                f"expected '[' with the scale after 'scale' but found {self.describe(self.token)}",
+                hint=SCALE_HINT + "; 'scale' is a reserved word, not a signal name",
+            )
+        self.advance()
+        value = self.scale_value()
+        self.expect("]", "']' closing the scale", hint=SCALE_HINT)
+        open_paren = self.token
+        if open_paren.kind != "(":
+            raise self.error(
+                f"expected '(' with the atom after 'scale[...]' but found {self.describe(open_paren)}", hint=SCALE_HINT
+            )
+        self.advance()
+        self.enter()
+        inner = self.implies()
+        self.nesting -= 1
+        if self.token.kind != ")":
+            raise SpecError(
+                f"unbalanced parenthesis: expected ')' but found {self.describe(self.token)}",
+                self.text,
+                open_paren.start,
+                open_paren.end,
+                hint=f"close the '(' at column {open_paren.start + 1}",
+            )
+        self.advance()
+        start, end = inner.span  # type: ignore[attr-defined]
+        if not isinstance(inner, s.Compare):
+            what = "a number-valued expression" if isinstance(inner, s.Expr) else f"'{_kind(inner)}'"
+            raise SpecError(
+                f"scale applies to one atom (a comparison), not to {what}",
+                self.text,
+                start,
+                end,
+                hint="scale each atom, e.g. scale[10](a > 0) and scale[2](b > 0)"
+                if isinstance(inner, s.FormulaNode)
+                else "put the whole comparison inside the parentheses, e.g. scale[15](d_f > d_f_safe)",
+            )
+        if id(inner) in self.scaled:
+            raise SpecError(
+                "this atom is already scaled", self.text, start, end, hint="give one scale, the product of the two"
+            )
+        if self.token.kind in _AFTER_SCALED_ATOM:
+            raise self.error(
+                f"a scaled atom is a formula, not a number: it cannot be followed by {self.token.text!r}",
+                hint="put the whole comparison inside the parentheses: scale[15](d_f - 2 > d_f_safe)",
+            )
+        node = self.make(s.Compare, inner.op, inner.left, inner.right, value, start=keyword.start)
+        self.scaled.add(id(node))
+        return node
+
+    def scale_value(self) -> float:
+        token = self.token
+        if token.kind == "-":
+            minus = self.advance()
+            end = self.token.end if self.token.kind == "number" else minus.end
+            raise SpecError("a scale must be a positive number", self.text, minus.start, end, hint=SCALE_HINT)
+        if token.kind == "keyword" and token.text == "inf":
+            raise self.error("a scale must be finite (dividing by inf would make every margin 0)", hint=SCALE_HINT)
+        if token.kind != "number":
+            raise self.error(f"expected a number (the scale) but found {self.describe(token)}", hint=SCALE_HINT)
+        self.advance()
+        value = self.number_value(token)
+        if value == 0.0:
+            raise self.error(
+                f"a scale must be > 0, got {token.text} (a margin cannot be divided by 0)", token, hint=SCALE_HINT
+            )
+        return value
 
     def interval(self) -> s.Interval | None:
         if self.token.kind != "[":
@@ -318,13 +405,21 @@ class _Parser:
             hint = (
                 "pSTL is past-time: use historically/once/since/prev"
                 if name in FUTURE_OPERATORS
-                else "operators are not, and, or, ->, historically (H, A), once (O, P), since (S), prev"
+                else "operators are not, and, or, ->, historically (H, A), once (O, P), since (S), prev; "
+                "scale[c](atom) divides an atom's margin"
             )
             raise self.error(f"unknown operator {name!r}", token, hint=hint)
         if self.signals is not None and name not in self.signals:
             known = ", ".join(sorted(self.signals)) or "(none)"
             raise self.error(f"unknown signal {name!r}", token, hint=f"known signals: {known}")
         return self.make(s.Signal, name, start=token.start)
+
+
+def _kind(node: s.Node) -> str:
+    """The operator word of a formula node, for messages."""
+    words = {s.And: "and", s.Or: "or", s.Implies: "->", s.Not: "not", s.Once: "once", s.Prev: "prev"}
+    words |= {s.Historically: "historically", s.Since: "since"}
+    return words.get(type(node), type(node).__name__)
 
 
 def parse_node(text: str, signals: Iterable[str] | None = None) -> s.FormulaNode:

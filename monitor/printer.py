@@ -42,7 +42,8 @@ def to_text(node: s.Node) -> str:
     if isinstance(node, s.Power):
         return f"({to_text(node.base)} ^ {node.exponent})"
     if isinstance(node, s.Compare):
-        return f"({to_text(node.left)} {node.op} {to_text(node.right)})"
+        atom = f"({to_text(node.left)} {node.op} {to_text(node.right)})"
+        return atom if node.scale == 1.0 else f"scale[{_number(node.scale)}]{atom}"
     if isinstance(node, s.Not):
         return f"not {_operand(node.operand)}"
     if isinstance(node, (s.And, s.Or, s.Implies)):
@@ -60,9 +61,10 @@ def to_text(node: s.Node) -> str:
 
 def _operand(node: s.Node) -> str:
     """A prefix operator's operand: an atom without its parentheses (a prefix takes a whole
-    comparison), so the text nests no deeper than the formula."""
+    comparison), so the text nests no deeper than the formula. A scaled atom keeps its
+    parentheses: ``scale[c](...)`` requires them."""
     text = to_text(node)
-    return text[1:-1] if isinstance(node, s.Compare) else text
+    return text[1:-1] if isinstance(node, s.Compare) and node.scale == 1.0 else text
 
 
 def tree(node: s.Node, indent: str = "") -> str:
@@ -82,6 +84,8 @@ def _label(node: s.Node) -> str:
         return f"Number {_number(node.value)}"
     if isinstance(node, s.Signal):
         return f"Signal {node.name}"
+    if isinstance(node, s.Compare) and node.scale != 1.0:
+        return f"{name} {node.op} (scale {_number(node.scale)})"
     if isinstance(node, (s.Arithmetic, s.Compare)):
         return f"{name} {node.op}"
     if isinstance(node, s.Power):

@@ -4,6 +4,7 @@ Both evaluators execute this one program: the C kernel sample by sample (online)
 :mod:`monitor.offline` array by array, which is why they agree to the last bit. Lowering:
 
 - ``x > y`` -> ``x - y``; ``x < y`` -> ``y - x`` (then a NaN check); ``^n`` -> multiplications;
+  ``scale[c](x > y)`` -> ``(x - y) / c``;
 - ``not`` -> negation, ``and``/``or`` -> min/max, ``f -> g`` -> ``max(-f, g)``;
 - ``once[a,b] f`` -> ``once_w(delay_a(f))`` with ``w = b - a + 1`` steps (``delay`` fills the
   first ``a`` samples with -inf, the empty window); likewise ``historically`` with +inf;
@@ -150,7 +151,11 @@ class _Lowering:
             return self.memo[node]
         left, right = self.expr(node.left), self.expr(node.right)
         x, y = (left, right) if node.op in (">", ">=") else (right, left)
-        slot = self.emit(SUB, x, y, key=node)
+        if node.scale == 1.0:
+            slot = self.emit(SUB, x, y, key=node)
+        else:  # the margin, then divided (IEEE division: the same float in C and numpy)
+            margin = self.emit(SUB, x, y, key=("margin", node.op, node.left, node.right))
+            slot = self.emit(DIV, margin, self.expr(s.Number(node.scale)), key=node)
         self.atoms.append(node)
         self.rows.append([CHECK, -1, slot, 0, len(self.atoms) - 1, 0, 0])
         return slot

@@ -86,11 +86,17 @@ class Compare(FormulaNode):
 
     ``>=``/``<=`` have the same robustness as ``>``/``<``; they differ only in the Boolean
     reading of a tie at exactly 0 (see docs/pstl.md).
+
+    ``scale`` (written ``scale[c](left > right)``, a positive finite number, 1 when not written)
+    divides that margin: the atom's robustness is ``(left - right) / scale``, so its sign, and
+    with it the Boolean semantics, is unchanged. It puts atoms in different units on a common
+    footing in the min/max of the robustness (docs/pstl.md, "Scaled atoms").
     """
 
     op: str
     left: Expr
     right: Expr
+    scale: float = 1.0
     span: Span = field(default=_NO_SPAN, compare=False, repr=False)
 
 

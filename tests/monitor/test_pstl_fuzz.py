@@ -19,6 +19,7 @@ SEEDS = [
     "not prev (x >= -1.5e-3) -> H[1, inf] O (y < x / 3)",
     "P[0:1] (a > b) or A (c < 1) and S",
     "once[0, 2]((v - 15 <= 0) and historically(d_f > 1.0*v + v^2/16))",
+    "H[0, 2](scale[15](d_f > d_f_safe) and not scale[0.85](x < -0.85) or O scale[1e-3](a >= b))",
 ]
 ALPHABET = list("ab_xyz019.eE+-*/^()[],:<>=!&|~ \n\t$#\"'\\") + ["\u00e9", "\u2264", "\x00"]
 WORDS = [
@@ -54,6 +55,9 @@ WORDS = [
     ",",
     "(((",
     ")))",
+    "scale",
+    "scale[2]",
+    "scale[0]",
 ]
 
 
@@ -113,6 +117,9 @@ def test_pathological_nesting_and_lengths():
         "a" * 1_000_000 + " > 0",
         "1" * 400 + " > a",
         "(a > 0" + ")" * 1000,
+        "not " * 48 + "scale[2](a > 0)",
+        "not " * 49 + "scale[2](a > 0)",
+        "scale[2](" * 100 + "a > 0" + ")" * 100,
     ]:
         _check(text)
     assert len(tokenize("a " * 10_000)) == 10_001

@@ -34,14 +34,26 @@ def random_interval(rng: random.Random, max_steps: int) -> s.Interval | None:
     return s.Interval(float(low), float(low + rng.randint(0, max_steps)))
 
 
+SCALES = (0.1, 0.3, 0.85, 2.0, 3.0, 15.0, 1e-3, 7e5)
+"""Scales of ``scale[c](...)`` atoms: ones whose division rounds (0.3, 0.85, 3, ...) and extremes."""
+
+
 def random_formula(
-    rng: random.Random, depth: int, *, negation: bool = True, max_steps: int = 5, arithmetic: bool = True
+    rng: random.Random,
+    depth: int,
+    *,
+    negation: bool = True,
+    max_steps: int = 5,
+    arithmetic: bool = True,
+    scales: bool = False,
 ) -> s.FormulaNode:
-    """A random formula; ``negation=False`` keeps it monotone in every signal."""
+    """A random formula; ``negation=False`` keeps it monotone in every signal; ``scales=True``
+    gives about half of the atoms a ``scale[c]``."""
     if depth <= 0 or rng.random() < 0.2:
+        scale = rng.choice(SCALES) if scales and rng.random() < 0.5 else 1.0
         if arithmetic:
-            return s.Compare(rng.choice(s.COMPARISON_OPERATORS), random_expr(rng, 2), random_expr(rng, 1))
-        return s.Compare(">", s.Signal(rng.choice(SIGNALS)), s.Number(round(rng.uniform(0, 1), 1)))
+            return s.Compare(rng.choice(s.COMPARISON_OPERATORS), random_expr(rng, 2), random_expr(rng, 1), scale)
+        return s.Compare(">", s.Signal(rng.choice(SIGNALS)), s.Number(round(rng.uniform(0, 1), 1)), scale)
     kinds = ["and", "or", "once", "hist", "since", "prev"] + (["not", "implies"] if negation else [])
     kind = rng.choice(kinds)
     sub = lambda: random_formula(
@@ -50,6 +62,7 @@ def random_formula(
         negation=negation,
         max_steps=max_steps,
         arithmetic=arithmetic,
+        scales=scales,
     )
     if kind == "and":
         return s.And(sub(), sub())
@@ -93,6 +106,10 @@ def to_rtamt(node: s.Node) -> str:
         return f"(0.0 - {to_rtamt(node.operand)})"
     if isinstance(node, s.Power):
         return "(" + " * ".join([to_rtamt(node.base)] * node.exponent) + ")"
+    if isinstance(node, s.Compare) and node.scale != 1.0:
+        # scale[c](l > r) is (l - r) / c; rtamt's 'x > 0.0' is x - 0.0, the same float
+        left, right = (node.left, node.right) if node.op in (">", ">=") else (node.right, node.left)
+        return f"((({to_rtamt(left)} - {to_rtamt(right)}) / {node.scale!r}) > 0.0)"
     if isinstance(node, (s.Arithmetic, s.Compare)):
         return f"({to_rtamt(node.left)} {node.op} {to_rtamt(node.right)})"
     if isinstance(node, s.Not):

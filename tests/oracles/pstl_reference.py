@@ -66,7 +66,8 @@ def _rho(node: s.FormulaNode, trace: dict, dt: float, t: int, memo: dict) -> flo
     rho = lambda f, u: _rho(f, trace, dt, u, memo)
     if isinstance(node, s.Compare):
         left, right = expression(node.left, trace, t), expression(node.right, trace, t)
-        value = float(left - right if node.op in (">", ">=") else right - left)
+        margin = left - right if node.op in (">", ">=") else right - left
+        value = float(margin / np.float64(node.scale))  # scale[c](...): the margin over c (1 when unscaled)
     elif isinstance(node, s.Not):
         value = -rho(node.operand, t)
     elif isinstance(node, s.And):

@@ -37,6 +37,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     evaluate.add_argument("--plot", type=Path, default=None, help="write a PNG like Fig. 7")
     evaluate.add_argument("--out", type=Path, default=None, help="write time, robustness, satisfied per sample as CSV")
+    evaluate.add_argument(
+        "--clauses",
+        action="store_true",
+        help="per top-level clause (the operands of the 'and' under any outer historically), on how many samples "
+        "it determines rho (its minimum; ties split)",
+    )
+    evaluate.add_argument(
+        "--clauses-out",
+        type=Path,
+        default=None,
+        metavar="FILE.json",
+        help="write that table as JSON (implies --clauses)",
+    )
     _derived_argument(evaluate)
     evaluate.set_defaults(handler=_eval)
 
@@ -208,6 +221,11 @@ def _eval(args: argparse.Namespace) -> int:
     derived, limits = _derived_signals(args, spec, args.trace)
     known = [*trace, *(d.name for d in derived)]
     formula = monitor.parse(spec.text, signals=known, dt=dt)
+    clauses = args.clauses or args.clauses_out is not None
+    if clauses:
+        from pomsrl.monitor.clauses import top_level_clauses
+
+        top_level_clauses(formula)  # a spec without top-level clauses is refused before any output
     rho = monitor.evaluate(formula, trace, dt, derived=derived)
     times = time_column(trace)
     times = np.arange(len(rho)) * dt if times is None else times
@@ -230,7 +248,32 @@ def _eval(args: argparse.Namespace) -> int:
         from pomsrl.monitor.plots import plot_robustness
 
         print(f"wrote {plot_robustness(times, rho, str(formula), args.plot)}")
+    if clauses:
+        _print_clauses(args, formula, trace, dt, derived, limits)
     return 0
+
+
+def _print_clauses(
+    args: argparse.Namespace, formula: Formula, trace: dict, dt: float, derived: list, limits: str | None
+) -> None:
+    """The table of ``--clauses``: per top-level clause, the share of samples it determines rho on."""
+    import json
+
+    from pomsrl import monitor
+    from pomsrl.monitor.clauses import TIE_RULE
+
+    result = monitor.clause_attribution(formula, trace, dt, derived=derived)
+    print(f"clauses:    which top-level clause determines rho (is its minimum), over {result.samples} samples")
+    print(f"  {'share':>7}  {'attains':>7}  {'alone':>7}  clause")
+    rows = zip(result.clauses, result.share, result.attains, result.alone, strict=True)
+    for clause, *fractions in rows:
+        print("  " + "  ".join(f"{100 * f:5.1f} %" for f in fractions) + f"  {clause}")
+    print(f"  ties on {100 * result.tied:.1f} % of samples ({TIE_RULE})")
+    if args.clauses_out is not None:
+        record = {"trace": str(args.trace), "dt": dt, "limits": limits, **result.to_dict()}
+        args.clauses_out.parent.mkdir(parents=True, exist_ok=True)
+        args.clauses_out.write_text(json.dumps(record, indent=2) + "\n")
+        print(f"wrote {args.clauses_out}")
 
 
 def _units(pairs: list[str]) -> dict[str, str]:

@@ -1,0 +1,187 @@
+"""Which top-level clause of a conjunctive spec determines its robustness, sample by sample.
+
+A spec's robustness is a min over its clauses, so at every sample one clause (or several,
+tied) *determines* it: the others could change a little without changing rho. If the same
+clause does so on every sample, shaping and prioritised replay built on rho only ever see that
+clause. :func:`clause_attribution` counts, per top-level clause, the samples it determines.
+
+Top-level clauses (docs/pstl.md, "Clause attribution"): strip every ``historically`` (``H``,
+``A``) at the root of the formula, then take the operands of the ``and`` chain below,
+flattened through nested ``and`` (it is associative, so ``(c1 and c2) and c3`` and
+``c1 and (c2 and c3)`` have the same clauses c1, c2, c3); equal clauses count once. Because
+``historically`` distributes over ``and`` (a min of mins), the robustness of the whole spec is
+exactly, float for float, the min over the clauses of ``historically...(clause)``: that is the
+value each clause contributes and is compared here. Other shapes (an ``or``, ``->``, ``since``,
+``once``, ``not``, a lone atom at the top) have no such split and are refused with a SpecError.
+
+Ties: at a sample where k clauses reach the minimum, each is credited 1/k of it (``share``, so
+the shares sum to 1); ``attains`` counts every clause that reaches the minimum and ``alone``
+only those that reach it alone.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from pomsrl.monitor import syntax as s
+from pomsrl.monitor.errors import SpecError
+from pomsrl.monitor.formula import Formula, parse
+from pomsrl.monitor.offline import evaluate_all
+from pomsrl.monitor.printer import to_text
+from pomsrl.monitor.resolve import Derived
+
+TIE_RULE = "a sample where k clauses reach the minimum counts 1/k for each of them"
+
+_TOP_WORDS = {
+    s.Or: "an 'or'",
+    s.Implies: "an implication '->'",
+    s.Not: "a 'not'",
+    s.Once: "a 'once'",
+    s.Since: "a 'since'",
+    s.Prev: "a 'prev'",
+    s.Compare: "a single atom",
+}
+
+
+def top_level_clauses(formula: Formula | str) -> tuple[tuple[s.Historically, ...], tuple[s.FormulaNode, ...]]:
+    """The outer ``historically`` operators (outermost first) and the top-level clauses.
+
+    SpecError (caret at the part below the outer ``historically``) when that part is not a
+    conjunction: then no clause can be said to determine rho.
+    """
+    if isinstance(formula, str):
+        formula = parse(formula)
+    wrappers: list[s.Historically] = []
+    body = formula.root
+    while isinstance(body, s.Historically):
+        wrappers.append(body)
+        body = body.operand
+    if not isinstance(body, s.And):
+        what = _TOP_WORDS.get(type(body), type(body).__name__)
+        lone = " (one clause: it determines rho on every sample)" if isinstance(body, s.Compare) else ""
+        start, end = body.span  # type: ignore[attr-defined]
+        raise SpecError(
+            f"clause attribution needs a conjunction 'c1 and c2 and ...' at the top of the spec (after any "
+            f"outer historically); here the top is {what}{lone}",
+            formula.text,
+            start,
+            end,
+            hint="write the spec as historically[a, b](c1 and c2 and ...) or c1 and c2 and ...",
+        )
+    clauses: dict[s.FormulaNode, None] = {}
+    stack: list[s.FormulaNode] = [body]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, s.And):
+            stack += (node.right, node.left)  # left first: clauses in the order written
+        else:
+            clauses.setdefault(node, None)
+    return tuple(wrappers), tuple(clauses)
+
+
+def _wrap(clause: s.FormulaNode, wrappers: tuple[s.Historically, ...]) -> s.FormulaNode:
+    for outer in reversed(wrappers):
+        clause = s.Historically(clause, outer.interval)
+    return clause
+
+
+def clause_robustness(
+    formula: Formula | str, trace: Mapping[str, np.ndarray], dt: float, derived: Iterable[Derived] = ()
+) -> dict[str, np.ndarray]:
+    """Per top-level clause (canonical text), the robustness it contributes at every sample:
+    the clause under the spec's outer ``historically`` operators. Their elementwise min equals
+    :func:`monitor.evaluate` of the spec exactly."""
+    if isinstance(formula, str):
+        formula = parse(formula)
+    wrappers, clauses = top_level_clauses(formula)
+    wrapped = [_wrap(clause, wrappers) for clause in clauses]
+    root = wrapped[0]
+    for node in wrapped[1:]:
+        root = s.And(root, node)
+    resolved, program, slots = evaluate_all(Formula(root, formula.text), trace, dt, derived)
+    return {
+        to_text(clause): slots[program.slots[resolved.nodes[node]]].copy()
+        for clause, node in zip(clauses, wrapped, strict=True)
+    }
+
+
+@dataclass(frozen=True)
+class ClauseAttribution:
+    """On how many samples each top-level clause determines rho (see the module docstring).
+
+    :param formula: the spec's canonical text.
+    :param clauses: the top-level clauses' canonical texts, in the order written.
+    :param samples: samples in the trace.
+    :param share: per clause, the fraction of samples it determines, ties split (sum 1).
+    :param attains: per clause, the fraction of samples where it equals rho (ties included).
+    :param alone: per clause, the fraction of samples where it alone equals rho.
+    :param tied: fraction of samples where two or more clauses equal rho.
+    """
+
+    formula: str
+    clauses: tuple[str, ...]
+    samples: int
+    share: tuple[float, ...]
+    attains: tuple[float, ...]
+    alone: tuple[float, ...]
+    tied: float
+
+    @property
+    def shares(self) -> dict[str, float]:
+        """Clause text -> fraction of samples on which it determines rho (ties split)."""
+        return dict(zip(self.clauses, self.share, strict=True))
+
+    def to_dict(self) -> dict[str, object]:
+        """A JSON-ready record (what ``pomsrl spec eval --clauses-out`` writes)."""
+        return {
+            "formula": self.formula,
+            "samples": self.samples,
+            "tie_rule": TIE_RULE,
+            "tied": self.tied,
+            "clauses": [
+                {"clause": clause, "share": share, "attains": attains, "alone": alone}
+                for clause, share, attains, alone in zip(
+                    self.clauses, self.share, self.attains, self.alone, strict=True
+                )
+            ],
+        }
+
+
+def clause_attribution(
+    formula: Formula | str, trace: Mapping[str, np.ndarray], dt: float, derived: Iterable[Derived] = ()
+) -> ClauseAttribution:
+    """Count, per top-level clause, the samples of ``trace`` on which it determines rho."""
+    if isinstance(formula, str):
+        formula = parse(formula)
+    values = clause_robustness(formula, trace, dt, derived)
+    matrix = np.vstack(list(values.values()))
+    n = matrix.shape[1]
+    reaches = matrix == matrix.min(axis=0)
+    count = reaches.sum(axis=0)
+
+    def fraction(samples: np.ndarray) -> float:
+        return float(samples.sum()) / n if n else 0.0
+
+    return ClauseAttribution(
+        formula=str(formula),
+        clauses=tuple(values),
+        samples=n,
+        share=tuple(fraction(row) for row in reaches / np.maximum(count, 1)),
+        attains=tuple(fraction(row) for row in reaches),
+        alone=tuple(fraction(row & (count == 1)) for row in reaches),
+        tied=fraction(count > 1),
+    )
+
+
+def clause_shares(
+    formula: Formula | str, trace: Mapping[str, np.ndarray], dt: float, derived: Iterable[Derived] = ()
+) -> dict[str, float]:
+    """Clause text -> fraction of the samples on which that top-level clause determines rho.
+
+    Ties split equally (a sample where k clauses reach the minimum gives 1/k to each), so the
+    fractions sum to 1; :func:`clause_attribution` gives the counts with and without ties.
+    """
+    return clause_attribution(formula, trace, dt, derived).shares
