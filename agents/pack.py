@@ -42,7 +42,8 @@ from pomsrl.agents.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_chec
 from pomsrl.agents.config import RunConfig, config_to_dict
 from pomsrl.agents.errors import AgentConfigError, CheckpointError
 from pomsrl.agents.metrics import MetricsLog
-from pomsrl.agents.packed import PackedDDPG, member_generator, stack_samples
+from pomsrl.agents.packed import PackedDDPG, member_generator
+from pomsrl.agents.replay import sample_stacked
 from pomsrl.agents.seeding import global_rng_states, set_global_rng_states
 from pomsrl.agents.training import CONFIG_NAME, Trainer, TrainingProgress, TrainResult, load_run_config
 
@@ -151,12 +152,12 @@ class PackTrainer:
         """``gradient_steps`` packed updates, each on one minibatch of every member's own buffer."""
         batch_size = self.cfg.agent.batch_size
         for _ in range(self.cfg.train.gradient_steps):
-            samples = [member.buffer.sample(batch_size) for member in self.members]
-            result = self.agent.update(stack_samples(samples))
+            batch = sample_stacked([member.buffer for member in self.members], batch_size)
+            result = self.agent.update(batch)
             critic_losses = result.critic_losses.tolist()
             actor_losses = None if result.actor_losses is None else result.actor_losses.tolist()
-            for index, (member, sample) in enumerate(zip(self.members, samples)):
-                member.buffer.update_priorities(sample.indices, result.td_errors[index])
+            for index, member in enumerate(self.members):
+                member.buffer.update_priorities(batch.indices[index], result.td_errors[index])
                 actor_loss = None if actor_losses is None else actor_losses[index]
                 member.record_update(critic_losses[index], actor_loss)
 

@@ -10,6 +10,7 @@ from pomsrl.agents.replay.base import ReplayBuffer, ReplaySample, UniformReplay
 from pomsrl.agents.replay.prioritized import PrioritizedReplay
 from pomsrl.agents.replay.robustness_score import RobustnessScore
 from pomsrl.agents.replay.rper import InverseScoreReplay, RankPrioritizedReplay
+from pomsrl.agents.replay.stacked import sample_stacked
 from pomsrl.agents.replay.storage import TransitionStorage
 
 if TYPE_CHECKING:  # agents.config imports this package for its choice lists
@@ -25,6 +26,7 @@ __all__ = [
     "TransitionStorage",
     "BUFFERS",
     "make_buffer",
+    "sample_stacked",
 ]
 
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from pomsrl.agents.errors import ReplayError
 from pomsrl.agents.replay.base import ReplayBuffer
-from pomsrl.agents.replay.segment_tree import MinTree, SumTree
+from pomsrl.agents.replay.segment_tree import MinTree, SumTree, set_leaves
 from pomsrl.agents.replay.storage import TransitionStorage
 
 
@@ -63,8 +63,7 @@ class PrioritizedReplay(ReplayBuffer):
 
     def _set(self, slots: np.ndarray, priorities: np.ndarray) -> None:
         values = priorities**self.alpha
-        self.sums.set(slots, values)
-        self.mins.set(slots, values)
+        set_leaves((self.sums, self.mins), slots, (values, values))
 
     def _admit(self, slot: int) -> None:
         value = self.max_priority**self.alpha

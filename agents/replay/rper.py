@@ -141,6 +141,8 @@ class RankPrioritizedReplay(ReplayBuffer):
         if len(self.order) > self.storage.capacity:  # stale entries piled up: the table covers capacity ranks
             self.order.compact()
         n = len(self.order)
+        if n > len(self.rank_cdf):
+            self._extend_rank_table(n)
         cdf = self.rank_cdf[:n]
         total = cdf[-1]
         values = (np.arange(batch_size) + self.rng.random(batch_size)) * (total / batch_size)
@@ -167,8 +169,23 @@ class RankPrioritizedReplay(ReplayBuffer):
         weights = (n * probabilities) ** -beta / max_weight
         return slots, weights.astype(np.float32)
 
+    def _extend_rank_table(self, n: int) -> None:
+        """Continue the table of sum_k k^-alpha to at least n ranks (its entries so far unchanged).
+
+        A compacted ranking can still be longer than the capacity: a slot that is replayed,
+        evicted, stored again and replayed again before the next re-sort has two live pending
+        entries (both count as ranks until the re-sort), and a ring with fewer free slots than
+        such duplicates failed here with an IndexError. The table now grows instead; a ranking
+        that fits the capacity samples exactly as before.
+        """
+        start = len(self.rank_cdf)
+        end = max(n, start + start // 8)
+        terms = np.arange(start + 1, end + 1, dtype=np.float64) ** -self.alpha
+        tail = np.cumsum(np.concatenate([self.rank_cdf[-1:], terms]))[1:]  # the running sum, continued
+        self.rank_cdf = np.concatenate([self.rank_cdf, tail])
+
     def nbytes(self) -> int:
-        return super().nbytes() + self.scored.td_abs.nbytes + self.rank_cdf.nbytes + 9 * self.order.capacity
+        return super().nbytes() + self.scored.td_abs.nbytes + self.rank_cdf.nbytes + self.order.nbytes()
 
     def state_dict(self) -> dict[str, Any]:
         state = super().state_dict()

@@ -163,10 +163,16 @@ class TransitionStorage:
         return lost
 
     def stacks(
-        self, lanes: np.ndarray, ends: np.ndarray, firsts: np.ndarray, steps: np.ndarray | None = None
+        self,
+        lanes: np.ndarray,
+        ends: np.ndarray,
+        firsts: np.ndarray,
+        steps: np.ndarray | None = None,
+        out: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Flattened h-histories s^h ending at absolute positions ``ends`` and s'^h ending ``steps``
-        later (None: one later; at most ``n_step``).
+        later (None: one later; at most ``n_step``), new arrays or written into ``out`` (two
+        C-contiguous float32 arrays of the result's shape, returned then).
 
         Both come from one gather of a window of h + n_step states per transition, since s'^h is
         s^h shifted by ``steps`` states (the clamp at ``firsts`` is the same): half the indexing
@@ -178,16 +184,29 @@ class TransitionStorage:
         # np.take along axis 0 copies whole rows: 5x faster than fancy indexing at h = 41 (0.33 -> 0.06 ms).
         window = np.take(self.states, slots + (lanes * self.lane_capacity)[:, None], axis=0)
         flat = window.reshape(count, h + span, -1)
-        following = flat[:, span:].reshape(count, -1)
+        if out is None:
+            observations, following = flat[:, :h].reshape(count, -1), flat[:, span:].reshape(count, -1)
+        else:
+            observations, following = out
+            for target, part in ((observations, flat[:, :h]), (following, flat[:, span:])):
+                shape = (count, part.shape[1] * part.shape[2])
+                if not target.flags.c_contiguous or target.shape != shape:
+                    raise ReplayError(f"stacks: out arrays must be C-contiguous of shape {shape}, got {target.shape}")
+                target.reshape(part.shape)[...] = part
         if steps is not None:  # transitions whose episode ends within n steps (fancy indexing only for those)
             short = np.flatnonzero(steps < span)
             rows = flat[short[:, None], steps[short, None] + np.arange(h)[None, :]]
             following[short] = rows.reshape(len(short), h * flat.shape[2])
-        return flat[:, :h].reshape(count, -1), following
+        return observations, following
 
-    def gather(self, slots: np.ndarray) -> Transitions:
+    def gather(self, slots: np.ndarray, out: Transitions | None = None) -> Transitions:
         """Rebuild s^h, a, r, s'^h, terminated, rho for transition slots (n-step: r summed and s'^h
-        taken over up to ``n_step`` transitions, with their discounts)."""
+        taken over up to ``n_step`` transitions, with their discounts).
+
+        ``out``: arrays of the result's shapes and dtypes (C-contiguous; ``discounts`` given
+        exactly where ``n_step > 1``) to write the batch into instead of new ones, e.g. one
+        member's rows of a stacked batch; it is returned filled.
+        """
         if not np.all(self.is_transition[slots]):
             bad = slots[~self.is_transition[slots]][:5].tolist()
             raise ReplayError(f"slots {bad} hold no stored transition (evicted or never written)")
@@ -199,6 +218,8 @@ class TransitionStorage:
             rewards, terminated, steps = self.rewards[slots], self.terminated[slots], None
         else:
             rewards, terminated, steps = self._n_step_returns(slots, local)
+        if out is not None:
+            return self._gather_into(out, slots, lanes, ends, firsts, rewards, terminated, steps)
         observations, next_observations = self.stacks(lanes, ends, firsts, steps)
         return Transitions(
             observations=observations,
@@ -209,6 +230,28 @@ class TransitionStorage:
             rho=self.rho[slots],
             discounts=None if steps is None else (self.gamma**steps).astype(np.float32),
         )
+
+    def _gather_into(
+        self,
+        out: Transitions,
+        slots: np.ndarray,
+        lanes: np.ndarray,
+        ends: np.ndarray,
+        firsts: np.ndarray,
+        rewards: np.ndarray,
+        terminated: np.ndarray,
+        steps: np.ndarray | None,
+    ) -> Transitions:
+        if (out.discounts is None) != (steps is None):
+            raise ReplayError(f"gather: out.discounts must be given exactly where n_step > 1 (n_step = {self.n_step})")
+        self.stacks(lanes, ends, firsts, steps, out=(out.observations, out.next_observations))
+        np.take(self.actions, slots, axis=0, out=out.actions)
+        out.rewards[...] = rewards
+        out.terminated[...] = terminated
+        np.take(self.rho, slots, out=out.rho)
+        if out.discounts is not None and steps is not None:
+            out.discounts[...] = self.gamma**steps
+        return out
 
     def _n_step_returns(self, slots: np.ndarray, local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """sum_k gamma^k r_{t+k} over the next m <= n transitions of each slot's episode, whether

@@ -1,10 +1,13 @@
 """RPER: normalised scores, ranks vs a brute-force sort, the approximate order, rank sampling, printed reading."""
 
+import hashlib
+
 import numpy as np
 import pytest
 
+from pomsrl.agents.config import ReplayConfig
 from pomsrl.agents.errors import ReplayError
-from pomsrl.agents.replay import InverseScoreReplay, RankPrioritizedReplay, TransitionStorage
+from pomsrl.agents.replay import InverseScoreReplay, RankPrioritizedReplay, TransitionStorage, make_buffer, rank_order
 from pomsrl.agents.replay.rank_order import descending_order
 from pomsrl.agents.replay.robustness_score import RobustnessScore
 
@@ -198,3 +201,93 @@ def test_descending_order_is_lexsort_by_key_then_slot(seed):
     np.testing.assert_array_equal(descending_order(slots, keys), np.lexsort((slots, -keys)))
     distinct = rng.standard_normal(5000)
     np.testing.assert_array_equal(descending_order(slots, distinct), np.lexsort((slots, -distinct)))
+
+
+def _pinned_draws(kind, **extra):
+    """Every slot drawn in a scripted run: two lanes, h = 2, n_step = 2, a ring that turns over twice."""
+    cfg = ReplayConfig(kind=kind, capacity=300, n_step=2, alpha=0.7, beta0=0.5, **extra)
+    buffer = make_buffer(cfg, (2,), 1, 2, seed=7, beta_steps=100, lanes=2, gamma=0.9)
+    rng = np.random.default_rng(2016)
+    drawn = []
+    for step in range(700):
+        buffer.add(
+            rng.standard_normal(2),
+            rng.standard_normal(1),
+            float(rng.standard_normal()),
+            rng.standard_normal(2),
+            bool(rng.random() < 0.02),
+            bool(step % 97 == 96),
+            float(rng.standard_normal()),
+            lane=step % 2,
+        )
+        if step >= 50 and step % 5 == 0:
+            batch = buffer.sample(32)
+            drawn.append(batch.indices)
+            buffer.update_priorities(batch.indices, rng.standard_normal(32))
+    drawn = np.concatenate(drawn)
+    return hashlib.sha256(drawn.astype("<i8").tobytes()).hexdigest()[:16], drawn[:8].tolist()
+
+
+@pytest.mark.parametrize("filter_below", [rank_order.FILTER_BELOW, 0])
+def test_rper_draws_are_pinned(monkeypatch, filter_below):
+    """The exact slots of a seeded run (evictions, stale entries, compactions, re-sorts), as 0.2.0
+    drew them: a change of the sampling stream shows here, not only in a training run's numbers.
+    Both ways of compacting (a plain filter for small sorted segments, hidden positions above)."""
+    monkeypatch.setattr(rank_order, "FILTER_BELOW", filter_below)
+    assert _pinned_draws("rper", resort_every=10) == ("c434fbc360b7faeb", [0, 0, 0, 0, 150, 150, 150, 1])
+
+
+def test_per_draws_are_pinned():
+    assert _pinned_draws("per") == ("daeaf0ffc3f1a34e", [0, 3, 4, 5, 6, 9, 9, 12])
+
+
+def test_compaction_by_hidden_positions_is_the_filtered_ranking():
+    """Above FILTER_BELOW a compaction hides the stale entries of the sorted segment instead of
+    rewriting it; the ranking read through it is the filter's, entry for entry."""
+    rng = np.random.default_rng(8)
+    capacity = 3 * rank_order.FILTER_BELOW
+    order = rank_order.RankOrder(capacity)
+    slots = np.arange(capacity - 100)
+    order.resort(slots, rng.standard_normal(len(slots)))
+    for round_ in range(6):
+        for slot in rng.choice(slots, 50, replace=False):  # evictions (some re-stored at once)
+            order.remove(int(slot))
+            if rng.random() < 0.5:
+                order.admit(int(slot))
+        order.replayed(rng.choice(slots, 700))
+        codes = {"fresh": rank_order.FRESH, "sorted": rank_order.SORTED, "pending": rank_order.PENDING}
+        expected = {name: getattr(order, name) for name in codes}
+        expected = {name: entries[order.segment[entries] == codes[name]] for name, entries in expected.items()}
+        order.compact()
+        for name in codes:
+            np.testing.assert_array_equal(getattr(order, name), expected[name], err_msg=f"{name}, round {round_}")
+        assert len(order) == order.live()
+        ranking = np.concatenate([expected["fresh"], expected["sorted"], expected["pending"]])
+        positions = rng.integers(0, len(ranking), 500)
+        found, live = order.at(positions)
+        np.testing.assert_array_equal(found, ranking[positions])
+        assert live.all()
+
+
+def test_a_ranking_longer_than_the_capacity_extends_the_rank_table():
+    """A slot replayed, evicted, stored again and replayed again before a re-sort has two live
+    pending entries; with fewer free slots than such duplicates the compacted ranking outgrew the
+    capacity and sampling failed (IndexError in 0.2.0). It goes on now, drawing stored transitions."""
+    storage = TransitionStorage(8, (1,), 1, history=1)
+    buffer = RankPrioritizedReplay(storage, seed=0, score=RobustnessScore(), resort_every=1000)
+
+    def add(i):
+        return buffer.add(np.array([i], np.float32), np.zeros(1), 0.0, np.array([i + 1], np.float32), False, False, 0.0)
+
+    slots = [add(i) for i in range(7)]
+    buffer.update_priorities(np.array(slots), np.ones(7))  # all pending
+    for i in range(7, 10):  # each evicts the oldest (pending) slot; the new transition is replayed at once
+        buffer.update_priorities(np.array([add(i)]), np.ones(1))
+    table = buffer.rank_cdf.copy()
+    assert len(buffer.order) == 10 > storage.capacity
+    for _ in range(20):
+        assert storage.is_transition[buffer.sample(4).indices].all()
+    assert len(buffer.rank_cdf) > storage.capacity
+    np.testing.assert_array_equal(buffer.rank_cdf[: len(table)], table)  # the table grew, its entries stayed
+    terms = np.arange(1, len(buffer.rank_cdf) + 1, dtype=np.float64) ** -buffer.alpha
+    np.testing.assert_allclose(buffer.rank_cdf, np.cumsum(terms), rtol=1e-12)
