@@ -97,6 +97,23 @@ class _Parser:
                 hint="remove redundant parentheses or split the spec",
             )
 
+    def parenthesised(self, open_paren: Token) -> s.Node:
+        """What stands between ``open_paren`` (the current token) and its ``)``, which must follow."""
+        self.advance()
+        self.enter()
+        inner = self.implies()
+        self.nesting -= 1
+        if self.token.kind != ")":
+            raise SpecError(
+                f"unbalanced parenthesis: expected ')' but found {self.describe(self.token)}",
+                self.text,
+                open_paren.start,
+                open_paren.end,
+                hint=f"close the '(' at column {open_paren.start + 1}",
+            )
+        self.advance()
+        return inner
+
     def as_formula(self, node: s.Node) -> s.FormulaNode:
         if isinstance(node, s.FormulaNode):
             return node
@@ -212,19 +229,7 @@ class _Parser:
             raise self.error(
                 f"expected '(' with the atom after 'scale[...]' but found {self.describe(open_paren)}", hint=SCALE_HINT
             )
-        self.advance()
-        self.enter()
-        inner = self.implies()
-        self.nesting -= 1
-        if self.token.kind != ")":
-            raise SpecError(
-                f"unbalanced parenthesis: expected ')' but found {self.describe(self.token)}",
-                self.text,
-                open_paren.start,
-                open_paren.end,
-                hint=f"close the '(' at column {open_paren.start + 1}",
-            )
-        self.advance()
+        inner = self.parenthesised(open_paren)
         start, end = inner.span  # type: ignore[attr-defined]
         if not isinstance(inner, s.Compare):
             what = "a number-valued expression" if isinstance(inner, s.Expr) else f"'{_kind(inner)}'"
@@ -378,20 +383,7 @@ class _Parser:
         if token.kind == "name":
             return self.signal()
         if token.kind == "(":
-            self.advance()
-            self.enter()
-            inner = self.implies()
-            self.nesting -= 1
-            if self.token.kind != ")":
-                raise SpecError(
-                    f"unbalanced parenthesis: expected ')' but found {self.describe(self.token)}",
-                    self.text,
-                    token.start,
-                    token.end,
-                    hint=f"close the '(' at column {token.start + 1}",
-                )
-            self.advance()
-            return inner
+            return self.parenthesised(token)
         if token.kind == ")":
             raise self.error("unbalanced parenthesis: ')' without a matching '('")
         if token.kind in SYMBOL_HINTS:

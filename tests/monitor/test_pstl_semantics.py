@@ -16,7 +16,7 @@ import random
 
 import numpy as np
 import pytest
-from pstl_random import SIGNALS, random_formula, random_trace, rtamt_representable, to_rtamt
+from pstl_random import SIGNALS, random_formula, random_trace, rtamt_representable, rtamt_robustness, to_rtamt
 from pstl_reference import robustness, satisfied
 
 from pomsrl import monitor
@@ -54,19 +54,13 @@ def test_online_offline_and_reference_agree_exactly():
 
 
 def test_against_rtamt():
-    rtamt = pytest.importorskip("rtamt")
+    pytest.importorskip("rtamt")
     logging.getLogger().setLevel(logging.ERROR)  # rtamt warns about every implicit declaration
     compared = 0
     for root, trace, offline in _cases(seed=2, count=150):
         if not rtamt_representable(root):
             continue
-        spec = rtamt.StlDiscreteTimeSpecification()
-        for name in (*SIGNALS, "out"):
-            spec.declare_var(name, "float")
-        spec.spec = "out = " + to_rtamt(root)
-        spec.parse()
-        n = len(trace["a"])
-        theirs = np.array([spec.update(i, [(k, float(trace[k][i])) for k in SIGNALS]) for i in range(n)])
+        theirs = rtamt_robustness(root, trace)
         assert np.array_equal(theirs, offline), (to_rtamt(root), theirs, offline)
         compared += 1
     assert compared > 100

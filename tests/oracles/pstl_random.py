@@ -138,3 +138,16 @@ def rtamt_representable(node: s.Node) -> bool:
         if interval is not None and not interval.bounded and interval.low > 0:
             return False
     return True
+
+
+def rtamt_robustness(node: s.Node, trace: dict[str, np.ndarray]) -> np.ndarray:
+    """rtamt's discrete-time online robustness of ``node`` at every sample of ``trace`` (an
+    independent STL implementation; ``node`` must be :func:`rtamt_representable`)."""
+    import rtamt
+
+    spec = rtamt.StlDiscreteTimeSpecification()
+    for name in (*SIGNALS, "out"):
+        spec.declare_var(name, "float")
+    spec.spec = "out = " + to_rtamt(node)
+    spec.parse()
+    return np.array([spec.update(i, [(k, float(trace[k][i])) for k in SIGNALS]) for i in range(len(trace["a"]))])
