@@ -278,9 +278,10 @@ def resume_pack(pack_dir: Path, seeds: Sequence[int]) -> list[TrainResult]:
     """Continue the pack of ``seeds`` in ``pack_dir`` from its last committed checkpoint."""
     if not (pack_dir / manifest_name(seeds)).is_file():
         raise CheckpointError(
-            f"the pack of seeds {', '.join(map(str, seeds))} in {pack_dir} committed no checkpoint yet "
-            f"(it was stopped before its first, at train.checkpoint_every steps); nothing to resume: "
-            f"remove its seed folders and train again"
+            f"{pack_dir} holds no {manifest_name(seeds)}: the pack of seeds {', '.join(map(str, seeds))} committed "
+            f"no checkpoint yet (it was stopped before its first, at train.checkpoint_every steps: remove its seed "
+            f"folders and train again), or this member folder was moved away from its pack (resume the pack where "
+            f"its manifest is)"
         )
     configs = [load_run_config(member_folder(pack_dir, seed)) for seed in seeds]
     return _run(PackTrainer(configs, pack_dir), resume=True)

@@ -111,3 +111,12 @@ def test_compare_keeps_a_started_pack_together_whatever_the_pack_size_now(tmp_pa
         (folder / "pack.json").write_text(json.dumps({"manifest": "../pack-2-3.pt", "seeds": [2, 3]}))
     assert task_packs(tmp_path, "ddpg", [0, 1, 2, 3, 4, 5], 3) == [[2, 3], [0, 1, 4], [5]]
     assert task_packs(tmp_path, "ddpg", [0, 1, 4], 1) == [[0], [1], [4]]
+
+
+def test_a_pack_without_a_committed_checkpoint_says_what_to_do(tmp_path: Path) -> None:
+    from pomsrl.agents.errors import CheckpointError
+
+    for seed in (0, 1):
+        member_folder(tmp_path, seed).mkdir()
+    with pytest.raises(CheckpointError, match=r"holds no pack-0-1\.pt: .* remove its seed folders and train again"):
+        resume_pack(tmp_path, [0, 1])
