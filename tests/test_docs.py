@@ -152,6 +152,22 @@ def test_the_usage_check_finds_what_does_not_exist(parser: argparse.ArgumentPars
     assert usage_problems("pomsrl monitor srve", parser)[0].startswith("'srve' is not a subcommand")
 
 
+_REPO_PATH = re.compile(r"`((?:[A-Za-z0-9_.-]+/)+[A-Za-z0-9_.-]+\.(?:py|json5|c|h|toml|md|sh|yaml))`")
+"""An inline code span naming a file of the checkout (absolute paths are the reader's, not ours)."""
+
+
+def test_files_the_pages_name_exist() -> None:
+    named = [
+        (f"{page.relative_to(REPO)}:{number}", match.group(1))
+        for page in PAGES
+        for number, line in enumerate(page.read_text(encoding="utf-8").splitlines(), start=1)
+        for match in _REPO_PATH.finditer(line)
+    ]
+    missing = [f"{where}: {path}" for where, path in named if not (REPO / path).exists()]
+    assert not missing, "\n".join(missing)
+    assert len(named) > 50
+
+
 # -- a block whose commands each run in a shell of their own ----------------------------------------
 
 

@@ -320,7 +320,7 @@ def write_report(out: Path, algos: Sequence[str], seeds: Sequence[int]) -> dict:
         "# Algorithm comparison",
         "",
         f"{len(algos)} algorithms x {len(seeds)} seeds, {summary['budget_episodes']} training episodes each; "
-        f"threshold {summary['threshold']:.4g} (definitions: `pomsrl/experiments/aggregate.py`).",
+        f"threshold {summary['threshold']:.4g} (definitions: `pomsrl/app/experiments/aggregate.py`).",
         "",
         _markdown_table(summary["rows"]),
         "",

@@ -182,7 +182,7 @@ def _compare_section(folder: Path, figures_dir: Path) -> tuple[str, list[str]]:
         f"{len(config['algos'])} algorithms x {len(config['seeds'])} seeds; budget "
         f"{config['episodes']} full-length episodes of training steps per run, "
         f"{compare['budget_episodes']} episodes common to all runs; return threshold {compare['threshold']:.4g} "
-        "(definitions in `pomsrl/experiments/aggregate.py`).",
+        "(definitions in `pomsrl/app/experiments/aggregate.py`).",
         "",
         *_table(compare["rows"], list(compare["rows"][0])),
         "",
