@@ -142,7 +142,11 @@ class PackTrainer:
             policy_actions = [None] * len(self.members)
         else:
             policy_actions = list(self.agent.act(np.stack(observations)))
-        rows = [row for m, log_, acts in zip(self.members, metrics, policy_actions) for row in m.collect(log_, acts)]
+        rows = [
+            row
+            for member, log_, obs, acts in zip(self.members, metrics, observations, policy_actions)
+            for row in member.collect(log_, obs, acts)
+        ]
         if self.members[0].update_due():
             self.train_round()
         self._finish_steps(metrics, before)

@@ -233,14 +233,16 @@ class Trainer:
             return self.rng.uniform(-1.0, 1.0, (self.n, self.action_dim)).astype(np.float32)
         return np.clip(policy_actions + self.noise(), -1.0, 1.0).astype(np.float32)
 
-    def _vector_step(self, metrics: MetricsLog, policy_actions: np.ndarray | None) -> list[dict[str, Any]]:
+    def _vector_step(
+        self, metrics: MetricsLog, observations: np.ndarray, policy_actions: np.ndarray | None
+    ) -> list[dict[str, Any]]:
         """Act in every environment once, store the n transitions; returns rows of finished episodes.
 
-        :param policy_actions: mu(s^h) of :meth:`observations` (None during the warm-up), computed
-            by the caller: a pack of runs computes all its members' in one pass.
+        :param observations: s^h of every environment (:meth:`observations`).
+        :param policy_actions: mu(s^h) of them (None during the warm-up), computed by the caller: a
+            pack of runs computes all its members' in one pass.
         """
         cfg = self.cfg
-        observations = self.rolling.stacked()
         proposals = self._explore(policy_actions)
         actions = np.empty_like(proposals)
         intervened = np.zeros(self.n, dtype=bool)
@@ -522,8 +524,9 @@ class Trainer:
         Returns the metrics rows of the episodes that finished.
         """
         before = self.step
-        policy_actions = None if self.warming_up else self.agent.act(self.observations())
-        rows = self.collect(metrics, policy_actions)
+        observations = self.observations()
+        policy_actions = None if self.warming_up else self.agent.act(observations)
+        rows = self.collect(metrics, observations, policy_actions)
         if self.update_due():
             self._train_round()
         self.finish_step(metrics, before)
@@ -536,11 +539,13 @@ class Trainer:
             self._start_episodes(list(range(self.n)))
         return self.rolling.stacked()
 
-    def collect(self, metrics: MetricsLog, policy_actions: np.ndarray | None) -> list[dict[str, Any]]:
-        """The vector step (with mu(s^h) of :meth:`observations`, or None while warming up) and its transitions."""
+    def collect(
+        self, metrics: MetricsLog, observations: np.ndarray, policy_actions: np.ndarray | None
+    ) -> list[dict[str, Any]]:
+        """The vector step from :meth:`observations` (with their mu(s^h), or None while warming up)
+        and its transitions."""
         before = self.step
-        self.observations()
-        rows = self._vector_step(metrics, policy_actions)
+        rows = self._vector_step(metrics, observations, policy_actions)
         if before <= self.cfg.train.learning_starts < self.step and self.cfg.agent.input_norm == "warmup":
             # Once, as the warm-up ends (a resumed run past this point has them in its checkpoint).
             self.agent.set_input_statistics(*input_statistics(self.buffer.storage.written_states(), self.history))
