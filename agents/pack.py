@@ -166,21 +166,22 @@ class PackTrainer:
                 member.record_update(critic_losses[index], actor_loss)
 
     def _finish_steps(self, metrics: Sequence[MetricsLog], before: int) -> None:
-        name = _next_name(self.step)
-        for member in self.members:
-            member.checkpoint_name = name
-        for member, log_ in zip(self.members, metrics):
-            member.finish_step(log_, before)
-        if (self.members[0].run_dir / name).exists():
+        self._checkpoint_as_pending()
+        checkpointed = [member.finish_step(log_, before) for member, log_ in zip(self.members, metrics)]
+        if any(checkpointed):  # the members share the schedule: all or none did
             self._commit()
 
     def checkpoint(self) -> None:
         """Every member's checkpoint at the current step, committed as one."""
-        name = _next_name(self.step)
+        self._checkpoint_as_pending()
         for member in self.members:
-            member.checkpoint_name = name
             member.checkpoint()
         self._commit()
+
+    def _checkpoint_as_pending(self) -> None:
+        """Let the members' checkpoints of this step go to its pending name, not ``checkpoint.pt``."""
+        for member in self.members:
+            member.checkpoint_name = _next_name(self.step)
 
     def _commit(self) -> None:
         name = _next_name(self.step)

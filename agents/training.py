@@ -556,14 +556,19 @@ class Trainer:
         train = self.cfg.train
         return self.step > train.learning_starts and self.vector_steps % train.train_freq == 0
 
-    def finish_step(self, metrics: MetricsLog, before: int) -> None:
-        """What is due after the vector step that began at step ``before``: a validation, a checkpoint."""
+    def finish_step(self, metrics: MetricsLog, before: int) -> bool:
+        """What is due after the vector step that began at step ``before``: a validation, a checkpoint.
+
+        Returns whether it wrote a checkpoint (a pack commits its members' together).
+        """
         train = self.cfg.train
         if train.eval_every and self.step // train.eval_every > before // train.eval_every:
             self._validate(metrics)
-        if self.step // train.checkpoint_every > before // train.checkpoint_every:
-            metrics.flush()
-            self.checkpoint()
+        if self.step // train.checkpoint_every <= before // train.checkpoint_every:
+            return False
+        metrics.flush()
+        self.checkpoint()
+        return True
 
     def run(self, metrics: MetricsLog) -> TrainResult:
         """Train until train.total_steps, then choose the best policy and evaluate it on the test seeds."""
