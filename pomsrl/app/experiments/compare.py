@@ -28,7 +28,7 @@ from typing import Any
 import tomli_w
 
 from pomsrl.agents.metrics import training_seconds
-from pomsrl.agents.pack import manifest_name, pack_of
+from pomsrl.agents.pack import manifest_name, member_folder, pack_of
 from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.executors import Executor, LocalExecutor, Task
 from pomsrl.app.experiments.provenance import commit
@@ -63,7 +63,12 @@ class CompareConfig:
 
 
 def run_dir(out: Path, algo: str, seed: int) -> Path:
-    return out / algo / f"seed-{seed}"
+    return member_folder(out / algo, seed)
+
+
+def task_name(seeds: list[int]) -> str:
+    """``seed-3`` for a run alone, ``seeds-0-1-2`` for a pack: its log's name and its name in progress lines."""
+    return f"seed-{seeds[0]}" if len(seeds) == 1 else f"seeds-{'-'.join(map(str, seeds))}"
 
 
 def prepare_config(cfg: CompareConfig, out: Path) -> Path:
@@ -101,7 +106,7 @@ def _train_command(config: Path, algo: str, seeds: list[int], algo_dir: Path) ->
     One seed trains alone (``--seed``, into ``algo_dir/seed-N``), several as a pack (``--seeds``,
     the members in the same folders, :mod:`pomsrl.agents.pack`).
     """
-    members = [algo_dir / f"seed-{seed}" for seed in seeds]
+    members = [member_folder(algo_dir, seed) for seed in seeds]
     base = [sys.executable, "-m", "pomsrl", "train"]
     if len(seeds) == 1 and (members[0] / "checkpoint.pt").exists():
         return [*base, "--resume", str(members[0]), "--no-progress"]
@@ -146,7 +151,7 @@ def train_run(config_text: str, algo: str, seeds: list[int], algo_dir: str) -> l
     config = folder.parent / "train_config.toml"
     if not config.exists() or config.read_text() != config_text:
         config.write_text(config_text)
-    name = f"seed-{seeds[0]}" if len(seeds) == 1 else f"seeds-{'-'.join(map(str, seeds))}"
+    name = task_name(seeds)
     log_path = folder / f"{name}.log"
     environment = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     start = time.perf_counter()
@@ -174,7 +179,7 @@ def train_run(config_text: str, algo: str, seeds: list[int], algo_dir: str) -> l
         )
     results = []
     for seed in seeds:
-        run = folder / f"seed-{seed}"
+        run = member_folder(folder, seed)
         record = {"algo": algo, "seed": seed, "wall_s": training_seconds(run) or wall, "pack": len(seeds)}
         (run / DONE).write_text(json.dumps(record))
         files = {name: (run / name).read_bytes() for name in RESULT_FILES if (run / name).exists()}
@@ -234,7 +239,7 @@ def run_comparison(
     for algo in cfg.algos:
         waiting = [seed for a, seed in pending if a == algo]
         for seeds in task_packs(out, algo, waiting, cfg.seeds_per_process):
-            name = f"seed-{seeds[0]}" if len(seeds) == 1 else f"seeds-{'-'.join(map(str, seeds))}"
+            name = task_name(seeds)
             folder = (out / algo).resolve()
             log = str(folder / f"{name}.log")
             tasks.append(Task(f"{algo} {name}", train_run, (config_text, algo, seeds, str(folder)), log))
