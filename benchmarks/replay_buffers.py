@@ -30,7 +30,6 @@ Times are medians over blocks of calls (the machine is shared). Run:
 
 from __future__ import annotations
 
-import ctypes
 import statistics
 import time
 from collections.abc import Callable
@@ -39,7 +38,8 @@ import numpy as np
 
 from benchmarks.report import Size, argument_parser, format_table, write_report
 from pomsrl.agents.config import ReplayConfig
-from pomsrl.agents.replay import ReplayBuffer, ReplaySample, make_buffer, sample_stacked
+from pomsrl.agents.packed import retain_freed_memory, stack_samples
+from pomsrl.agents.replay import ReplayBuffer, make_buffer, sample_stacked
 
 STATE, ACTIONS, BATCH = 8, 2, 256
 HISTORIES = (1, 41)
@@ -191,27 +191,9 @@ def _full_ring(quick: bool) -> list[dict[str, object]]:
     return rows
 
 
-def _stack(samples: list[ReplaySample]) -> ReplaySample:
-    """What the packed trainer does with K samples (agents.pack.stack_samples)."""
-    fields = {}
-    for name in ReplaySample._fields:
-        values = [getattr(sample, name) for sample in samples]
-        fields[name] = None if values[0] is None else np.stack(values)
-    return ReplaySample(**fields)
-
-
-def _retain_freed_memory() -> bool:
-    """glibc: trim the heap above 256 MiB only, mmap from 32 MiB (the packed trainer's setting)."""
-    try:
-        mallopt = ctypes.CDLL(None).mallopt
-    except (OSError, AttributeError):
-        return False
-    return bool(mallopt(-1, 256 << 20) == 1 and mallopt(-3, 32 << 20) == 1)  # M_TRIM_THRESHOLD, M_MMAP_THRESHOLD
-
-
 def _packs(quick: bool) -> list[dict[str, object]]:
     rows = []
-    retained = _retain_freed_memory()
+    retained = retain_freed_memory()
     n, sizes = PACK_STORED(quick), PACKS(quick)
     td = np.random.default_rng(3).standard_normal((64, BATCH))
     for history in HISTORIES:
@@ -243,7 +225,7 @@ def _packs(quick: bool) -> list[dict[str, object]]:
                         "n_each": n,
                         "K_samples_ms": _median_ms(lambda i, p=pack: [m.sample(BATCH) for m in p], blocks, per_block),
                         "K_samples_stacked_ms": _median_ms(
-                            lambda i, p=pack: _stack([m.sample(BATCH) for m in p]), blocks, per_block
+                            lambda i, p=pack: stack_samples([m.sample(BATCH) for m in p]), blocks, per_block
                         ),
                         "sample_stacked_ms": _median_ms(lambda i, p=pack: sample_stacked(p, BATCH), blocks, per_block),
                         "K_cycles_ms": _median_ms(cycle, blocks, CYCLE_BLOCK),

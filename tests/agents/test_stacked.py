@@ -5,6 +5,7 @@ import pytest
 
 from pomsrl.agents.config import ReplayConfig
 from pomsrl.agents.errors import ReplayError
+from pomsrl.agents.packed import stack_samples
 from pomsrl.agents.replay import ReplaySample, make_buffer, sample_stacked
 
 CONFIGS = {
@@ -28,14 +29,6 @@ def _buffers(kind: str, n_step: int, seeds: list[int], capacity: int = 120, hist
     return buffers
 
 
-def _stack(samples: list[ReplaySample]) -> ReplaySample:
-    fields = {}
-    for name in ReplaySample._fields:
-        values = [getattr(sample, name) for sample in samples]
-        fields[name] = None if values[0] is None else np.stack(values)
-    return ReplaySample(**fields)
-
-
 @pytest.mark.parametrize("n_step", [1, 3])
 @pytest.mark.parametrize("kind", sorted(CONFIGS))
 def test_stacked_sample_equals_the_stack_of_sequential_samples(kind, n_step):
@@ -43,7 +36,7 @@ def test_stacked_sample_equals_the_stack_of_sequential_samples(kind, n_step):
     alone, together = _buffers(kind, n_step, seeds), _buffers(kind, n_step, seeds)
     rng = np.random.default_rng(1)
     for _ in range(12):  # with updates in between: re-sorts, stale entries, compactions
-        expected = _stack([buffer.sample(16) for buffer in alone])
+        expected = stack_samples([buffer.sample(16) for buffer in alone])
         batch = sample_stacked(together, 16)
         for name in ReplaySample._fields:
             want, got = getattr(expected, name), getattr(batch, name)
