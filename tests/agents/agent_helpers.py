@@ -1,6 +1,15 @@
-"""Helpers of the training tests: a tiny config, a Pendulum that reports rho, row comparison."""
+"""Helpers of the training tests: a tiny config, a Pendulum that reports rho, row comparison,
+a training process killed with SIGKILL."""
 
+import json
 import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
 
 import gymnasium as gym
 
@@ -74,3 +83,32 @@ def same_rows(a, b):
         for key in x:
             both_nan = isinstance(x[key], float) and math.isnan(x[key]) and math.isnan(y[key])
             assert both_nan or x[key] == y[key], (key, x[key], y[key])
+
+
+HELPERS = Path(__file__).resolve().parent
+REPO = HELPERS.parents[1]
+
+
+def metrics_rows(run_dir: Path, kind: str = "train") -> list[dict]:
+    """The rows of ``kind`` in a run's metrics.jsonl, without the kind column."""
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    return [{k: v for k, v in row.items() if k != "kind"} for row in rows if row["kind"] == kind]
+
+
+def kill_9_when(arguments: list[str], ready: Callable[[], bool], seconds: float) -> None:
+    """Run ``python -m pomsrl ARGUMENTS`` (these helpers importable, for the env id) and SIGKILL it
+    once ``ready()`` holds; fails if it ends first or makes no progress within ``seconds``."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HELPERS), str(REPO)])}
+    child = subprocess.Popen(
+        [sys.executable, "-m", "pomsrl", *arguments], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+    try:
+        deadline = time.monotonic() + seconds
+        while not ready():
+            assert child.poll() is None, f"training ended before it could be killed: {child.stderr.read()}"
+            assert time.monotonic() < deadline, f"training made no progress in {seconds:g} s"
+            time.sleep(0.02)
+        child.send_signal(signal.SIGKILL)
+        assert child.wait(10) == -signal.SIGKILL
+    finally:
+        child.kill()

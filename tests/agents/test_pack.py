@@ -6,17 +6,12 @@ test_training.py; the oracle for a resumed pack is the same pack trained without
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-import sys
-import time
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
 import tomli_w
-from agent_helpers import same_rows, tiny
+from agent_helpers import kill_9_when, metrics_rows, same_rows, tiny
 
 from pomsrl.agents.checkpoint import BEST_NAME, CHECKPOINT_NAME, load_checkpoint, save_checkpoint
 from pomsrl.agents.config import config_to_dict
@@ -24,15 +19,6 @@ from pomsrl.agents.errors import AgentConfigError
 from pomsrl.agents.pack import manifest_name, member_folder, pack_of, resume_pack, settle_commit, train_pack
 from pomsrl.agents.training import load_agent, train
 from pomsrl.app.experiments.compare import task_packs
-
-HELPERS = Path(__file__).parent
-REPO = HELPERS.parents[1]
-
-
-def _rows(run: Path, kind: str = "train") -> list[dict]:
-    import json
-
-    return [r for r in map(json.loads, (run / "metrics.jsonl").read_text().splitlines()) if r["kind"] == kind]
 
 
 def test_a_pack_writes_one_run_folder_per_seed_as_a_single_run_does(tmp_path: Path) -> None:
@@ -61,19 +47,11 @@ def test_resume_after_kill_9_of_a_pack_equals_the_uninterrupted_pack(tmp_path: P
     config = tmp_path / "cfg.toml"
     config.write_text(tomli_w.dumps(values))
     killed = tmp_path / "killed"
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HELPERS), str(REPO)])}
-    command = [sys.executable, "-m", "pomsrl", "train", "--config", str(config), "--seeds", "0,1", "--out", str(killed)]
-    child = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    try:
-        deadline = time.monotonic() + 120
-        while not ((killed / "seed-1" / "metrics.jsonl").exists() and len(_rows(killed / "seed-1")) >= 3):
-            assert child.poll() is None, f"training ended before it could be killed: {child.stderr.read()}"
-            assert time.monotonic() < deadline, "training made no progress in 120 s"
-            time.sleep(0.02)
-        child.send_signal(signal.SIGKILL)
-        assert child.wait(10) == -signal.SIGKILL
-    finally:
-        child.kill()
+    kill_9_when(
+        ["train", "--config", str(config), "--seeds", "0,1", "--out", str(killed)],
+        lambda: (killed / "seed-1" / "metrics.jsonl").exists() and len(metrics_rows(killed / "seed-1")) >= 3,
+        120,
+    )
     committed = load_checkpoint(killed, manifest_name([0, 1]))["step"]
     assert 400 <= committed < 1600  # really interrupted, after a commit
     resumed = resume_pack(killed.resolve(), [0, 1])
@@ -81,8 +59,9 @@ def test_resume_after_kill_9_of_a_pack_equals_the_uninterrupted_pack(tmp_path: P
     for seed, after, before in zip([0, 1], resumed, reference):
         assert after.evaluation == before.evaluation
         for kind in ("train", "eval", "confirm", "test"):
-            same_rows(_rows(killed / f"seed-{seed}", kind), _rows(tmp_path / "reference" / f"seed-{seed}", kind))
-        assert [r["episode"] for r in _rows(killed / f"seed-{seed}")] == list(range(8))
+            reference_rows = metrics_rows(tmp_path / "reference" / f"seed-{seed}", kind)
+            same_rows(metrics_rows(killed / f"seed-{seed}", kind), reference_rows)
+        assert [r["episode"] for r in metrics_rows(killed / f"seed-{seed}")] == list(range(8))
 
 
 def test_a_torn_commit_is_finished_or_dropped_on_resume(tmp_path: Path) -> None:

@@ -3,17 +3,13 @@
 import json
 import math
 import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import tomli_w
 import torch
-from agent_helpers import same_rows, tiny
+from agent_helpers import kill_9_when, metrics_rows, same_rows, tiny
 
 from pomsrl.agents.checkpoint import load_checkpoint
 from pomsrl.agents.config import config_to_dict
@@ -21,14 +17,6 @@ from pomsrl.agents.errors import CheckpointError, MissingRobustnessError, Traini
 from pomsrl.agents.metrics import MetricsLog, training_seconds
 from pomsrl.agents.seeding import eval_episode_seed, train_episode_seed
 from pomsrl.agents.training import Trainer, resume, train
-
-REPO = Path(__file__).resolve().parents[2]
-HELPERS = Path(__file__).resolve().parent
-
-
-def _rows(run_dir: Path, kind: str = "train"):
-    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
-    return [{k: v for k, v in row.items() if k != "kind"} for row in rows if row["kind"] == kind]
 
 
 @pytest.mark.parametrize(
@@ -50,7 +38,7 @@ def test_every_algorithm_trains_and_writes_its_run_folder(tmp_path, algo, sectio
     for name in ("config.toml", "checkpoint.pt", "best.pt", "metrics.jsonl", "train.csv", "eval.csv", "test.csv"):
         assert (run / name).is_file(), name
     assert any((run / "tensorboard").iterdir())
-    rows = _rows(run)
+    rows = metrics_rows(run)
     assert [r["episode"] for r in rows] == [0, 1]
     assert np.isfinite(rows[1]["critic_loss"]) and -1e4 < rows[1]["return"] < 0
     assert -1.0 <= rows[1]["rho_mean"] <= 1.0  # robustness of cos(theta) > 0 is cos(theta)
@@ -61,7 +49,7 @@ def test_every_algorithm_trains_and_writes_its_run_folder(tmp_path, algo, sectio
 def test_same_seed_twice_gives_identical_results(tmp_path):
     cfg = tiny("pom-sddpg", agent={"history": 2}, train={"total_steps": 400})
     a, b = train(cfg, tmp_path / "a"), train(cfg, tmp_path / "b")
-    same_rows(_rows(tmp_path / "a"), _rows(tmp_path / "b"))
+    same_rows(metrics_rows(tmp_path / "a"), metrics_rows(tmp_path / "b"))
     assert a.evaluation == b.evaluation
     wa, wb = load_checkpoint(tmp_path / "a")["agent"], load_checkpoint(tmp_path / "b")["agent"]
     for key in wa["actor"]:
@@ -144,23 +132,11 @@ def test_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path):
     config = tmp_path / "cfg.toml"
     config.write_text(tomli_w.dumps(values))
     killed = tmp_path / "killed"
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HELPERS), str(REPO)])}
-    child = subprocess.Popen(
-        [sys.executable, "-m", "pomsrl", "train", "--config", str(config), "--out", str(killed)],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
+    kill_9_when(
+        ["train", "--config", str(config), "--out", str(killed)],
+        lambda: (killed / "metrics.jsonl").exists() and len(metrics_rows(killed)) >= 3,
+        60,
     )
-    try:
-        deadline = time.monotonic() + 60
-        while not ((killed / "metrics.jsonl").exists() and len(_rows(killed)) >= 3):
-            assert child.poll() is None, f"training ended before it could be killed: {child.stderr.read()}"
-            assert time.monotonic() < deadline, "training made no progress in 60 s"
-            time.sleep(0.02)
-        child.send_signal(signal.SIGKILL)
-        assert child.wait(10) == -signal.SIGKILL
-    finally:
-        child.kill()
     at_kill = load_checkpoint(killed)["counters"]
     assert 400 <= at_kill["step"] < 1600  # really interrupted, after a checkpoint
     resumed = resume(killed)
@@ -168,12 +144,12 @@ def test_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path):
     assert 0 < at_kill["train_s"] < training_seconds(killed) <= resumed.wall_s
     reference = train(tiny("pom-sddpg", agent={"history": 3}, train=schedule), tmp_path / "reference")
     assert resumed.episodes == reference.episodes == 8
-    same_rows(_rows(killed), _rows(tmp_path / "reference"))
-    assert [r["episode"] for r in _rows(killed)] == list(range(8))
+    same_rows(metrics_rows(killed), metrics_rows(tmp_path / "reference"))
+    assert [r["episode"] for r in metrics_rows(killed)] == list(range(8))
     for kind in ("eval", "confirm", "test"):
-        assert _rows(killed, kind) == _rows(tmp_path / "reference", kind), kind
-    assert [row["step"] for row in _rows(killed, "eval")] == list(range(200, 1601, 200))  # each once
-    assert len(_rows(killed, "confirm")) == 3
+        assert metrics_rows(killed, kind) == metrics_rows(tmp_path / "reference", kind), kind
+    assert [row["step"] for row in metrics_rows(killed, "eval")] == list(range(200, 1601, 200))  # each once
+    assert len(metrics_rows(killed, "confirm")) == 3
     assert resumed.evaluation == reference.evaluation
 
 
