@@ -22,34 +22,37 @@ speed and the IDM baseline's desired speed."""
 LANE_MARGIN = 0.85
 """Largest |lateral offset| (m) at which the ego, 1.8 m wide, is still inside its 3.5 m lane."""
 
-DEFAULT_SPEC = (
+UNSCALED_SPEC = (
     "historically[0, 2]((d_f > d_f_safe) and once[0, 2](d_b > d_b_safe)"
     f" and (lat_offset < {LANE_MARGIN}) and (lat_offset > -{LANE_MARGIN}))"
 )
-"""Formula 16 plus a lane clause: the ego stays inside its lane (:data:`LANE_MARGIN`).
+"""Formula 16 plus a lane clause (the ego stays inside its lane, :data:`LANE_MARGIN`), every
+margin in metres: the default until the scales of :data:`DEFAULT_SPEC`.
 
-Without it the robustness stays positive while a car steers off the road, so shaping and the
-monitor say nothing about the commonest crash of an untrained policy."""
+Its robustness is the lane margin on every sample of the IDM episodes in docs/pstl.md: 0.85 m
+at most, below both gap margins (medians 11 m and 10 m, smallest 1.58 m), so shaping and the
+prioritised replay built on it see the lane offset only."""
 
 GAP_SCALE = 15.0
-"""Scale (m) of the gap clauses of :data:`NORMALISED_SPEC`: the safe distance at the road's
+"""Scale (m) of the gap clauses of :data:`DEFAULT_SPEC`: the safe distance at the road's
 speed limit, ``d_f_safe = d_b_safe = t_react * v = 1 s * 15 m/s`` for cars at equal speeds
 and equal braking limits (the default scenario's: 8 m/s2 each, t_react = 1 s)."""
 
-NORMALISED_SPEC = (
+DEFAULT_SPEC = (
     f"historically[0, 2](scale[{GAP_SCALE:g}](d_f > d_f_safe) and once[0, 2](scale[{GAP_SCALE:g}](d_b > d_b_safe))"
     f" and scale[{LANE_MARGIN}](lat_offset < {LANE_MARGIN}) and scale[{LANE_MARGIN}](lat_offset > -{LANE_MARGIN}))"
 )
-""":data:`DEFAULT_SPEC` with every atom's margin divided by a scale (docs/pstl.md, "Scaled atoms"),
-so that rho is the clause closest to violation *relative to its own range* rather than the one
-with the smallest number of metres. The same Boolean semantics, horizon and signals.
+"""Formula 16 plus a lane clause, every atom's margin divided by a scale (docs/pstl.md, "Scaled
+atoms"), so that rho is the clause closest to violation *relative to its own range* rather than
+the one with the smallest number of metres. The lane clause is there because without it the
+robustness stays positive while a car steers off the road, so shaping and the monitor would say
+nothing about the commonest crash of an untrained policy. The same Boolean semantics, horizon
+and signals as :data:`UNSCALED_SPEC`.
 
 Why these scales: each makes 1 mean "a full, comfortable slack" and 0 the violation.
 
 - Lane clauses, ``scale[0.85]``: :data:`LANE_MARGIN` is the whole slack a car can have, at the
-  lane centre; scaled, the margin runs from 1 (centred) to 0 (a wheel on the line). Unscaled,
-  its 0.85 m is below both gap margins on every sample of the IDM episodes in docs/pstl.md
-  (medians 11 m and 10 m, smallest 1.58 m), which is why it alone sets the default's rho.
+  lane centre; scaled, the margin runs from 1 (centred) to 0 (a wheel on the line).
 - Gap clauses, ``scale[15]`` (:data:`GAP_SCALE`): a gap has no largest slack, so the unit is the
   safe distance at cruise: a scaled margin of 1 is a gap of twice the safe distance at the speed
   limit, i.e. one more reaction time of travel in hand. Smaller scales (a few metres) would make
@@ -57,7 +60,7 @@ Why these scales: each makes 1 mean "a full, comfortable slack" and 0 the violat
   (a relative margin ``d_f / d_f_safe - 1``) is undefined at standstill, where it is 0.
 """
 
-SPECS = {"default": DEFAULT_SPEC, "paper": PAPER_SPEC, "normalised": NORMALISED_SPEC}
+SPECS = {"default": DEFAULT_SPEC, "unscaled": UNSCALED_SPEC, "paper": PAPER_SPEC}
 """Specifications by the name a config or a command may give instead of a formula (:func:`resolve_spec`)."""
 
 _HERE = Path(__file__).resolve().parent

@@ -8,9 +8,17 @@ Public API (see README "The monitor API" and docs/pstl.md)::
     m = monitor.OnlineMonitor(formula, dt, derived=...)    # m.update(sample) -> float
     b = monitor.BatchMonitor(formula, dt, n, derived=...)  # b.update(columns) -> (n,) array
     monitor.clause_shares(formula, trace, dt, derived=...)  # {top-level clause: share of samples}
+    monitor.violation_warnings(formula, trace, dt, derived=...)  # did rho point at the clause then violated?
 """
 
-from pomsrl.monitor.clauses import ClauseAttribution, clause_attribution, clause_robustness, clause_shares
+from pomsrl.monitor.clauses import (
+    ClauseAttribution,
+    ViolationWarnings,
+    clause_attribution,
+    clause_robustness,
+    clause_shares,
+    violation_warnings,
+)
 from pomsrl.monitor.derived import DerivedSignal, ExpressionSignal, expression_signal
 from pomsrl.monitor.errors import KernelError, MonitorError, SignalError, SpecError
 from pomsrl.monitor.formula import Formula, parse
@@ -28,10 +36,12 @@ __all__ = [
     "OnlineMonitor",
     "SignalError",
     "SpecError",
+    "ViolationWarnings",
     "clause_attribution",
     "clause_robustness",
     "clause_shares",
     "evaluate",
     "expression_signal",
     "parse",
+    "violation_warnings",
 ]

@@ -17,6 +17,11 @@ value each clause contributes and is compared here. Other shapes (an ``or``, ``-
 Ties: at a sample where k clauses reach the minimum, each is credited 1/k of it (``share``, so
 the shares sum to 1); ``attains`` counts every clause that reaches the minimum and ``alone``
 only those that reach it alone.
+
+Whether rho *warns about the right thing* (:func:`violation_warnings`): before each violation,
+is the clause that determines rho the one that is about to be violated? A shaping or priority
+signal built on rho points the learner at that clause; if another clause determines rho until
+the violation happens, the warning came from the wrong place.
 """
 
 from __future__ import annotations
@@ -174,6 +179,70 @@ def clause_attribution(
         alone=tuple(fraction(row & (count == 1)) for row in reaches),
         tied=fraction(count > 1),
     )
+
+
+@dataclass(frozen=True)
+class ViolationWarnings:
+    """How often rho pointed at the right clause before the violations of one or more traces.
+
+    A *violation onset* is a sample where rho < 0 after a sample with rho >= 0 (a trace that
+    starts violated has no warning to give and counts no onset). Its *violated clauses* are the
+    clauses below 0 at the onset. Every sample in the ``lead_time`` before an onset at which rho
+    was still >= 0 is a *warning sample*; it is *right* to the extent that the clauses
+    determining rho there are violated ones (ties credit 1/k, as in :class:`ClauseAttribution`).
+    Traces add up: ``a + b`` counts both.
+
+    :param lead_time: length of the window before each onset (s).
+    :param onsets: violation onsets.
+    :param samples: warning samples.
+    :param right: warning samples whose rho came from a violated clause (ties split).
+    """
+
+    lead_time: float
+    onsets: int = 0
+    samples: int = 0
+    right: float = 0.0
+
+    @property
+    def fraction(self) -> float:
+        """Share of the warning samples on which rho came from the clause about to be violated
+        (NaN without any)."""
+        return self.right / self.samples if self.samples else float("nan")
+
+    def __add__(self, other: ViolationWarnings) -> ViolationWarnings:
+        if other.lead_time != self.lead_time:
+            raise ValueError(f"cannot add warnings over {self.lead_time:g} s and {other.lead_time:g} s windows")
+        return ViolationWarnings(
+            self.lead_time, self.onsets + other.onsets, self.samples + other.samples, self.right + other.right
+        )
+
+    def to_dict(self) -> dict[str, float | None]:
+        """A JSON-ready record; ``right`` is the fraction, None without warning samples."""
+        fraction = self.fraction if self.samples else None
+        return {"lead_time": self.lead_time, "onsets": self.onsets, "samples": self.samples, "right": fraction}
+
+
+def violation_warnings(
+    formula: Formula | str,
+    trace: Mapping[str, np.ndarray],
+    dt: float,
+    derived: Iterable[Derived] = (),
+    lead_time: float = 2.0,
+) -> ViolationWarnings:
+    """Before each violation of ``trace``, on how many samples rho came from the clause that is
+    then violated (:class:`ViolationWarnings`); ``lead_time`` seconds before each onset."""
+    values = np.vstack(list(clause_robustness(formula, trace, dt, derived).values()))
+    rho = values.min(axis=0)
+    reaches = values == rho
+    window = max(1, round(lead_time / dt))
+    warnings = ViolationWarnings(lead_time)
+    for onset in np.flatnonzero((rho[1:] < 0) & (rho[:-1] >= 0)) + 1:
+        violated = values[:, onset] < 0
+        before = np.arange(max(0, onset - window), onset)
+        before = before[rho[before] >= 0]
+        right = (reaches[:, before] & violated[:, None]).sum(axis=0) / reaches[:, before].sum(axis=0)
+        warnings = warnings + ViolationWarnings(lead_time, 1, len(before), float(right.sum()))
+    return warnings
 
 
 def clause_shares(

@@ -95,7 +95,7 @@ def test_spec_export_fmu_of_a_named_spec_builds_its_formula_with_the_safe_distan
 def test_a_spec_that_is_neither_a_name_nor_a_formula_names_the_known_specs(command, capsys):
     assert main([*command, "--lifetime", "1"] if command[0] == "monitor" else command) == 1
     err = capsys.readouterr().err
-    assert "did you mean the named spec 'default'? (named specs: default, paper, normalised)" in err
+    assert "did you mean the named spec 'default'? (named specs: default, unscaled, paper)" in err
     assert "Traceback" not in err
 
 

@@ -16,7 +16,7 @@ from pstl_random import random_formula, random_trace
 
 from pomsrl import monitor
 from pomsrl.app.cli import main
-from pomsrl.carfollowing.defaults import DEFAULT_SPEC, NORMALISED_SPEC, SPECS
+from pomsrl.carfollowing.defaults import DEFAULT_SPEC, SPECS, UNSCALED_SPEC
 from pomsrl.carfollowing.safety import SafeDistanceParams, safe_distance_signals
 from pomsrl.monitor import syntax as s
 from pomsrl.monitor.clauses import TIE_RULE, top_level_clauses
@@ -31,7 +31,7 @@ def test_top_level_clauses_strip_the_outer_historically_and_flatten_the_and_chai
     assert [to_text(c) for c in clauses] == ["(a > 0.0)", "(b > 0.0)", "(c > 0.0)"]  # equal clauses count once
     wrappers, clauses = top_level_clauses("a > 0 and once[0, 1](b > 0 and c > 0)")
     assert wrappers == () and [to_text(c) for c in clauses] == ["(a > 0.0)", "once[0.0, 1.0] ((b > 0.0) and (c > 0.0))"]
-    _, clauses = top_level_clauses(DEFAULT_SPEC)
+    _, clauses = top_level_clauses(UNSCALED_SPEC)
     assert [to_text(c) for c in clauses] == [
         "(d_f > d_f_safe)",
         "once[0.0, 2.0] d_b > d_b_safe",
@@ -126,6 +126,31 @@ def test_an_empty_trace_has_no_shares():
     assert result.samples == 0 and result.share == (0.0, 0.0) and result.tied == 0.0
 
 
+
+def test_warnings_count_the_samples_before_each_onset_that_point_at_the_violated_clause():
+    # a falls to -1 at sample 6 (b stays 1); before it, a determines rho on samples 4, 5 (a < b)
+    # and b on 2, 3 (b < a): with a 4-sample window, 2 of 4 warning samples point at a.
+    # Then both recover and b alone is violated at 10, with a tie a == b at sample 9.
+    a = np.array([5, 5, 5, 5, 0.5, 0.5, -1, 3, 3, 2, 4, 4])
+    b = np.array([1, 1, 1, 1, 1.0, 1.0, 1, 3, 3, 2, -1, 3])
+    warnings = monitor.violation_warnings("a > 0 and b > 0", {"a": a, "b": b}, 1.0, lead_time=4.0)
+    # onset 6: window 2..5 -> b, b, a, a -> 2 right; onset 10: window 7..9 (6 is violated) ->
+    # ties a=b at 7, 8 and 9 -> 1/2 each
+    assert (warnings.onsets, warnings.samples) == (2, 7)
+    assert warnings.right == 2 + 1.5 and warnings.fraction == 3.5 / 7
+
+
+def test_warnings_add_up_over_traces_and_skip_a_trace_that_starts_violated():
+    trace = {"a": np.array([-1.0, 1.0, -1.0]), "b": np.array([2.0, 2.0, 2.0])}
+    first = monitor.violation_warnings("a > 0 and b > 0", trace, 1.0, lead_time=1.0)
+    assert (first.onsets, first.samples, first.right) == (1, 1, 1.0)  # the onset at 0 counts none
+    total = first + first
+    assert (total.onsets, total.samples, total.fraction) == (2, 2, 1.0)
+    quiet = monitor.violation_warnings("a > 0 and b > 0", {"a": np.ones(3), "b": np.ones(3)}, 1.0)
+    assert quiet.onsets == 0 and np.isnan(quiet.fraction)
+    with pytest.raises(ValueError, match="2 s and 1 s windows"):
+        _ = quiet + first
+
 # --- the command line ---------------------------------------------------------------------
 
 
@@ -150,6 +175,13 @@ def test_spec_eval_clauses_prints_a_table_and_writes_json(tmp_path, capsys):
     expected = monitor.clause_attribution("a > 0 and b > 0", load_trace(path), 0.1).to_dict()
     assert {k: record[k] for k in expected} == expected
     assert record["trace"] == str(path) and record["dt"] == 0.1 and record["limits"] is None
+    assert "  before violations: no violation onset in the trace\n" in text
+    assert record["before_violations"] == {"lead_time": 2.0, "onsets": 0, "samples": 0, "right": None}
+    # a < 0.5 from sample 3: samples 1 (a alone) and 2 (a tied with b) warned of it
+    assert main(["spec", "eval", "a > 0.5 and b > 0.5", str(path), "--clauses", "--lead-time", "0.2"]) == 0
+    assert "rho came from the clause then violated on 75.0 % of the 2 samples in the 0.2 s before the 1" in (
+        capsys.readouterr().out
+    )
     # --clauses-out alone implies --clauses
     assert main(["spec", "eval", "a > 0 and b > 0", str(path), "--clauses-out", str(out)]) == 0
     assert "ties on 16.7 %" in capsys.readouterr().out
@@ -166,11 +198,11 @@ def test_spec_eval_clauses_refuses_other_shapes_before_any_output(tmp_path, caps
 # --- the named specs on IDM traces ----------------------------------------------------------
 
 
-def test_normalised_is_the_default_formula_with_scales():
-    assert SPECS["normalised"] == NORMALISED_SPEC
-    default, normalised = monitor.parse(DEFAULT_SPEC), monitor.parse(NORMALISED_SPEC)
-    stripped = str(normalised).replace("scale[15.0]", "").replace("scale[0.85]", "")
-    assert monitor.parse(stripped) == default
+def test_the_default_is_the_unscaled_formula_with_scales():
+    assert SPECS["default"] == DEFAULT_SPEC and SPECS["unscaled"] == UNSCALED_SPEC
+    unscaled, default = monitor.parse(UNSCALED_SPEC), monitor.parse(DEFAULT_SPEC)
+    stripped = str(default).replace("scale[15.0]", "").replace("scale[0.85]", "")
+    assert monitor.parse(stripped) == unscaled
 
 
 @pytest.fixture(scope="module")
@@ -181,13 +213,13 @@ def idm_trace(tmp_path_factory) -> tuple:
     return load_trace(run / "trajectory.csv"), safe_distance_signals(SafeDistanceParams.uniform(8.0))
 
 
-def test_on_an_idm_trace_the_lane_clause_decides_default_and_the_gaps_decide_normalised(idm_trace):
+def test_on_an_idm_trace_the_lane_clause_decides_unscaled_and_the_gaps_decide_the_default(idm_trace):
     trace, derived = idm_trace
+    unscaled = monitor.clause_attribution(UNSCALED_SPEC, trace, 0.1, derived)
+    assert unscaled.attains == (0.0, 0.0, 1.0, 1.0)  # the two lane atoms, tied at lat_offset = 0
     default = monitor.clause_attribution(DEFAULT_SPEC, trace, 0.1, derived)
-    assert default.attains == (0.0, 0.0, 1.0, 1.0)  # the two lane atoms, tied at lat_offset = 0
-    normalised = monitor.clause_attribution(NORMALISED_SPEC, trace, 0.1, derived)
-    gaps = normalised.share[0] + normalised.share[1]
-    assert gaps > 0.5 and normalised.share[0] > 0.1 and normalised.share[1] > 0.1
+    gaps = default.share[0] + default.share[1]
+    assert gaps > 0.5 and default.share[0] > 0.1 and default.share[1] > 0.1
     # the same verdicts: scales preserve every margin's sign
-    rho, rho_normalised = (monitor.evaluate(spec, trace, 0.1, derived) for spec in (DEFAULT_SPEC, NORMALISED_SPEC))
-    assert np.array_equal(np.sign(rho), np.sign(rho_normalised))
+    rho_unscaled, rho = (monitor.evaluate(spec, trace, 0.1, derived) for spec in (UNSCALED_SPEC, DEFAULT_SPEC))
+    assert np.array_equal(np.sign(rho), np.sign(rho_unscaled))

@@ -17,7 +17,7 @@ from pstl_random import SIGNALS, random_formula, random_trace, rtamt_representab
 from pstl_reference import robustness
 
 from pomsrl import monitor
-from pomsrl.carfollowing.defaults import DEFAULT_SPEC, NORMALISED_SPEC
+from pomsrl.carfollowing.defaults import DEFAULT_SPEC, UNSCALED_SPEC
 from pomsrl.monitor import program as p
 from pomsrl.monitor import syntax as s
 from pomsrl.monitor.formula import Formula
@@ -130,12 +130,12 @@ def test_the_scale_hint_shows_the_syntax():
 
 
 def test_scales_leave_horizon_and_signals_unchanged():
-    default, normalised = monitor.parse(DEFAULT_SPEC), monitor.parse(NORMALISED_SPEC)
-    assert normalised.horizon() == default.horizon() == 4.0
-    assert normalised.horizon_steps(0.1) == 40
-    assert normalised.signals == default.signals
-    assert _unscaled(normalised.root) == default.root  # the default formula, scales added
-    scales = {n.scale for n in s.walk(normalised.root) if isinstance(n, s.Compare)}
+    unscaled, default = monitor.parse(UNSCALED_SPEC), monitor.parse(DEFAULT_SPEC)
+    assert default.horizon() == unscaled.horizon() == 4.0
+    assert default.horizon_steps(0.1) == 40
+    assert default.signals == unscaled.signals
+    assert _unscaled(default.root) == unscaled.root  # the unscaled formula, scales added
+    scales = {n.scale for n in s.walk(default.root) if isinstance(n, s.Compare)}
     assert scales == {15.0, 0.85}
 
 
@@ -221,8 +221,8 @@ def test_scales_never_change_a_verdict():
 
 
 def test_unscaled_programs_are_unchanged_and_a_scale_is_one_division():
-    default = p.lower(monitor.parse(DEFAULT_SPEC), 0.1)
-    assert p.DIV not in default.code[:, 0]
+    unscaled = p.lower(monitor.parse(UNSCALED_SPEC), 0.1)
+    assert p.DIV not in unscaled.code[:, 0]
     scaled = p.lower(monitor.parse("scale[4](a > b)"), 0.1)
     assert scaled.code[:, 0].tolist() == [p.LOAD, p.LOAD, p.SUB, p.CONST, p.DIV, p.CHECK]
     assert scaled.consts.tolist() == [4.0]

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from pomsrl.carfollowing.defaults import Spec
     from pomsrl.cosim.scenario import Scenario
-    from pomsrl.monitor import Formula
+    from pomsrl.monitor import Formula, ViolationWarnings
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -49,6 +49,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         metavar="FILE.json",
         help="write that table as JSON (implies --clauses)",
+    )
+    evaluate.add_argument(
+        "--lead-time",
+        type=float,
+        default=2.0,
+        metavar="SECONDS",
+        help="with --clauses: the window before each violation in which rho should come from the clause then "
+        "violated (default 2)",
     )
     _derived_argument(evaluate)
     evaluate.set_defaults(handler=_eval)
@@ -269,11 +277,31 @@ def _print_clauses(
     for clause, *fractions in rows:
         print("  " + "  ".join(f"{100 * f:5.1f} %" for f in fractions) + f"  {clause}")
     print(f"  ties on {100 * result.tied:.1f} % of samples ({TIE_RULE})")
+    warnings = monitor.violation_warnings(formula, trace, dt, derived=derived, lead_time=args.lead_time)
+    print("  " + describe_warnings(warnings))
     if args.clauses_out is not None:
-        record = {"trace": str(args.trace), "dt": dt, "limits": limits, **result.to_dict()}
+        record = {
+            "trace": str(args.trace),
+            "dt": dt,
+            "limits": limits,
+            **result.to_dict(),
+            "before_violations": warnings.to_dict(),
+        }
         args.clauses_out.parent.mkdir(parents=True, exist_ok=True)
         args.clauses_out.write_text(json.dumps(record, indent=2) + "\n")
         print(f"wrote {args.clauses_out}")
+
+
+def describe_warnings(warnings: ViolationWarnings) -> str:
+    """One line on whether rho pointed at the clause about to be violated (``--clauses``)."""
+    if not warnings.onsets:
+        return "before violations: no violation onset in the trace"
+    if not warnings.samples:
+        return f"before violations: {warnings.onsets} onset(s), none with a satisfied sample before it"
+    return (
+        f"before violations: rho came from the clause then violated on {100 * warnings.fraction:.1f} % of the "
+        f"{warnings.samples} samples in the {warnings.lead_time:g} s before the {warnings.onsets} violation onset(s)"
+    )
 
 
 def _units(pairs: list[str]) -> dict[str, str]:
