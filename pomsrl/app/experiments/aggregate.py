@@ -32,7 +32,7 @@ import numpy as np
 
 from pomsrl.app.experiments.compare import DONE, run_dir
 from pomsrl.app.experiments.errors import ExperimentError
-from pomsrl.app.experiments.stats import mean_ci, permutation_p_value
+from pomsrl.app.experiments.stats import holm_adjusted, mean_ci, permutation_p_value
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -110,6 +110,19 @@ def band(matrix: np.ndarray, seed: int = 0, resamples: int = 2000) -> tuple[np.n
     return matrix.mean(axis=0), np.quantile(means, 0.025, axis=0), np.quantile(means, 0.975, axis=0)
 
 
+def _total(group: Sequence[Run], key: str) -> int | str:
+    """A count summed over the runs' held-out tests; "n/a" if a run's test did not record it
+    (runs from before ``violating_episodes`` existed)."""
+    if any(key not in r.evaluation for r in group):
+        return "n/a"
+    return int(sum(float(r.evaluation[key]) for r in group))
+
+
+def _crashes(evaluation: dict) -> float:
+    """Collisions and off-road endings of an evaluation summary."""
+    return float(evaluation["collisions"]) + float(evaluation["off_road"])
+
+
 def summarise(runs: dict[str, list[Run]]) -> dict:
     """The table, the threshold and the tests against DDPG (see the module docstring)."""
     budget = min(len(r.returns) for group in runs.values() for r in group)
@@ -146,8 +159,10 @@ def summarise(runs: dict[str, list[Run]]) -> dict:
                 "reached": f"{sum(np.isfinite(episodes))}/{len(group)}",
                 "final_eval_return": str(mean_ci(samples[algo]["final"])),
                 "eval_violation_rate": str(mean_ci([float(r.evaluation["violation_rate"]) for r in group])),
-                "eval_collisions": int(sum(float(r.evaluation["collisions"]) for r in group)),
-                "eval_off_road": int(sum(float(r.evaluation["off_road"]) for r in group)),
+                "eval_collisions": _total(group, "collisions"),
+                "eval_off_road": _total(group, "off_road"),
+                "eval_violating_episodes": _total(group, "violating_episodes"),
+                "seeds_without_eval_crash": f"{sum(_crashes(r.evaluation) == 0 for r in group)}/{len(group)}",
                 "train_collisions": str(mean_ci(collisions)),
                 "train_violation_rate": str(mean_ci([float(r.violation_rate[:budget].mean()) for r in group])),
                 "return_fluctuation": str(mean_ci(fluctuation)),
@@ -184,62 +199,56 @@ def summarise(runs: dict[str, list[Run]]) -> dict:
     }
 
 
+CLAIMS: tuple[tuple[str, str, str, bool, str], ...] = (
+    ("rper-sddpg", "episodes_to_threshold_diff", "episodes_p", True, "RPER-SDDPG becomes stable sooner than DDPG"),
+    ("rrs-sddpg", "episodes_to_threshold_diff", "episodes_p", True, "RRS-SDDPG becomes stable sooner than DDPG"),
+    (
+        "pom-sddpg",
+        "final_return_diff",
+        "final_return_p",
+        False,
+        "POM-SDDPG learns a better strategy than DDPG (final evaluation return)",
+    ),
+    ("pom-sddpg", "episodes_to_threshold_diff", "episodes_p", True, "POM-SDDPG learns in a shorter time than DDPG"),
+    *(
+        (algo, "train_collisions_diff", "collisions_p", True, f"{algo} collides less than DDPG during training")
+        for algo in ("rrs-sddpg", "rper-sddpg", "pom-sddpg")
+    ),
+)
+"""The paper's claims: (algorithm, difference, its p-value, whether lower is better, the claim)."""
+
+
 def conclusion(summary: dict, seeds: int) -> list[str]:
-    """Plain sentences on each of the paper's claims, from the numbers alone."""
+    """Plain sentences on each of the paper's claims, from the numbers alone.
+
+    A claim is confirmed when the difference has the claimed sign and its permutation p-value,
+    Holm-corrected over the claims tested here (:func:`holm_adjusted`), is below 0.05: with seven
+    claims at 0.05 each, one false confirmation would otherwise be likely by chance alone.
+    """
     tests = {t["algo"]: t for t in summary["tests"]}
     scale = (
         f"at {summary['budget_episodes']} training episodes and {seeds} seeds "
         "(the paper: 5 000 episodes, one run each, in CARLA)"
     )
+    raw = [tests[algo][p_key] if algo in tests else float("nan") for algo, _, p_key, _, _ in CLAIMS]
     lines = []
-
-    def verdict(algo: str, key: str, p_key: str, better_if_negative: bool, claim: str) -> str:
-        test = tests.get(algo)
-        if test is None:
-            return f"- {claim}: not tested ({algo} or {BASELINE} not in this comparison)."
-        diff, p = test[key], test[p_key]
+    for (algo, key, _, better_if_negative, claim), p, adjusted in zip(CLAIMS, raw, holm_adjusted(raw), strict=True):
+        if algo not in tests:
+            lines.append(f"- {claim}: not tested ({algo} or {BASELINE} not in this comparison).")
+            continue
+        diff = tests[algo][key]
         better = diff < 0 if better_if_negative else diff > 0
-        if better and p < 0.05:
+        if better and adjusted < 0.05:
             state = "confirmed"
         elif better:
             state = "not confirmed (same direction, not significant)"
+        elif adjusted < 0.05:
+            state = "not confirmed (opposite direction)"
         else:
-            state = "not confirmed (opposite direction)" if p < 0.05 else "not confirmed (no significant difference)"
-        return f"- {claim}: **{state}** {scale}: difference vs {BASELINE} {diff:+.3g}, permutation p = {p:.3g}."
-
-    lines.append(
-        verdict(
-            "rper-sddpg", "episodes_to_threshold_diff", "episodes_p", True, "RPER-SDDPG becomes stable sooner than DDPG"
-        )
-    )
-    lines.append(
-        verdict(
-            "rrs-sddpg", "episodes_to_threshold_diff", "episodes_p", True, "RRS-SDDPG becomes stable sooner than DDPG"
-        )
-    )
-    lines.append(
-        verdict(
-            "pom-sddpg",
-            "final_return_diff",
-            "final_return_p",
-            False,
-            "POM-SDDPG learns a better strategy than DDPG (final evaluation return)",
-        )
-    )
-    lines.append(
-        verdict(
-            "pom-sddpg",
-            "episodes_to_threshold_diff",
-            "episodes_p",
-            True,
-            "POM-SDDPG learns in a shorter time than DDPG",
-        )
-    )
-    for algo in ("rrs-sddpg", "rper-sddpg", "pom-sddpg"):
+            state = "not confirmed (no significant difference)"
         lines.append(
-            verdict(
-                algo, "train_collisions_diff", "collisions_p", True, f"{algo} collides less than DDPG during training"
-            )
+            f"- {claim}: **{state}** {scale}: difference vs {BASELINE} {diff:+.3g}, permutation p = {p:.3g} "
+            f"(Holm-corrected {adjusted:.3g})."
         )
     return lines
 

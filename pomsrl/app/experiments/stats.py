@@ -58,3 +58,21 @@ def permutation_p_value(a: Sequence[float], b: Sequence[float], seed: int = 0) -
     permuted = np.array([rng.permutation(pooled) for _ in range(RESAMPLES)])
     differences = np.abs(permuted[:, : x.size].mean(axis=1) - permuted[:, x.size :].mean(axis=1))
     return float((np.count_nonzero(differences >= observed - 1e-12) + 1) / (RESAMPLES + 1))
+
+
+def holm_adjusted(p_values: Sequence[float]) -> list[float]:
+    """Holm's step-down adjusted p-values (Holm 1979, Scand. J. Statist. 6:65-70), in the input order.
+
+    Sort the m p-values ascending; the k-th smallest (k from 0) is multiplied by m - k, the running
+    maximum keeps the adjusted values monotone, and each is capped at 1. Rejecting where the
+    adjusted value is below alpha controls the family-wise error rate at alpha across the claims,
+    which testing each at alpha does not. NaN (a claim not tested) stays NaN and does not count
+    towards m.
+    """
+    finite = [(p, i) for i, p in enumerate(p_values) if np.isfinite(p)]
+    adjusted = [float("nan")] * len(p_values)
+    running = 0.0
+    for k, (p, i) in enumerate(sorted(finite)):
+        running = max(running, min(1.0, (len(finite) - k) * p))
+        adjusted[i] = running
+    return adjusted
