@@ -99,8 +99,10 @@ class StopController:
 CONTROLLERS = {"idm": IDMController, "stop": StopController, "constant": ConstantController}
 """Baseline controllers by the name ``pomsrl simulate --controller`` accepts."""
 
-BASELINES = ("idm", "stop")
-"""The controllers ``pomsrl evaluate --baseline`` scores an agent against."""
+BASELINES = ("idm", "stop", "mpc", "oracle")
+"""The controllers ``pomsrl evaluate --baseline`` scores an agent against: ``mpc`` and ``oracle``
+(:mod:`pomsrl.carfollowing.mpc`, :mod:`pomsrl.carfollowing.oracle`) are built per environment
+by :func:`pomsrl.carfollowing.baselines.baseline_policy`."""
 
 
 def make_controller(name: str, signal_names: tuple[str, ...], actions: Mapping[str, Action]) -> Controller:

@@ -67,6 +67,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     compare.add_argument(
         "--config", type=Path, default=None, help="shared training config (default: the shipped car_following)"
     )
+    compare.add_argument(
+        "--scenario",
+        default=None,
+        help="scenario every run trains on: a shipped name or a path (default: the config's)",
+    )
     compare.add_argument("--jobs", type=int, default=0, help="parallel runs of the local executor (default: CPU cores)")
     compare.add_argument(
         "--seeds-per-process",
@@ -153,6 +158,7 @@ def _compare(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         executor=args.executor,
         seeds_per_process=args.seeds_per_process,
+        scenario=args.scenario,
     )
     if not args.aggregate_only:
         run_comparison(config, args.out, _make_executor(args, args.jobs or os.cpu_count() or 1))

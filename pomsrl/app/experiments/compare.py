@@ -32,7 +32,7 @@ from pomsrl.agents.pack import manifest_name, member_folder, pack_of
 from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.executors import Executor, LocalExecutor, Task
 from pomsrl.app.experiments.provenance import commit
-from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, config_file
+from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, config_file, scenario_file
 from pomsrl.transport.launch import die_with_parent
 
 logger = logging.getLogger(__name__)
@@ -57,6 +57,8 @@ class CompareConfig:
     """Runs in parallel on the local executor; 0 = the number of CPU cores."""
     executor: str = "local"
     """Where the runs executed: "local" or "ray" (recorded in compare.json and the report)."""
+    scenario: str | None = None
+    """Scenario every run trains on (a shipped name or a path); None = the config's."""
     seeds_per_process: int = 1
     """Seeds of one algorithm trained together in one process, as a pack (:mod:`pomsrl.agents.pack`);
     1 = each run in a process of its own."""
@@ -80,8 +82,13 @@ def prepare_config(cfg: CompareConfig, out: Path) -> Path:
     if not source.is_file():
         raise ExperimentError(f"training config {source} does not exist")
     values = tomllib.loads(source.read_text())
+    if cfg.scenario is not None:  # a shipped name as given, a path made absolute (the config moves into out)
+        path = scenario_file(cfg.scenario)
+        env = dict(values.get("env", {}))
+        env["kwargs"] = {**env.get("kwargs", {}), "scenario": cfg.scenario if path.stem == cfg.scenario else str(path)}
+        values["env"] = env
     scenario = values.get("env", {}).get("kwargs", {}).get("scenario") or DEFAULT_SCENARIO
-    steps_per_episode = load_scenario(scenario).steps
+    steps_per_episode = load_scenario(scenario_file(scenario)).steps
     train = dict(values.get("train", {}))
     train["total_steps"] = cfg.episodes * steps_per_episode
     learning_starts = int(train.get("learning_starts", TrainConfig().learning_starts))
