@@ -26,7 +26,7 @@ the violation happens, the warning came from the wrong place.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -155,6 +155,28 @@ class ClauseAttribution:
         }
 
 
+def pooled(attributions: Sequence[ClauseAttribution]) -> ClauseAttribution:
+    """Several traces' attributions of one spec as one, each weighted by its samples (e.g. the
+    episodes of an evaluation: each is a trace of its own, so none is concatenated)."""
+    if not attributions or any(a.formula != attributions[0].formula for a in attributions):
+        raise ValueError("pooling needs one or more attributions, all of the same spec")
+    samples = np.array([a.samples for a in attributions], dtype=float)
+    weights = samples / samples.sum() if samples.sum() else samples
+
+    def mean(rows: Iterable[tuple[float, ...]]) -> tuple[float, ...]:
+        return tuple((weights @ np.array(list(rows), dtype=float)).tolist())
+
+    return ClauseAttribution(
+        formula=attributions[0].formula,
+        clauses=attributions[0].clauses,
+        samples=int(samples.sum()),
+        share=mean(a.share for a in attributions),
+        attains=mean(a.attains for a in attributions),
+        alone=mean(a.alone for a in attributions),
+        tied=float(weights @ np.array([a.tied for a in attributions])),
+    )
+
+
 def clause_attribution(
     formula: Formula | str, trace: Mapping[str, np.ndarray], dt: float, derived: Iterable[Derived] = ()
 ) -> ClauseAttribution:
@@ -214,6 +236,17 @@ class ViolationWarnings:
             raise ValueError(f"cannot add warnings over {self.lead_time:g} s and {other.lead_time:g} s windows")
         return ViolationWarnings(
             self.lead_time, self.onsets + other.onsets, self.samples + other.samples, self.right + other.right
+        )
+
+    def describe(self) -> str:
+        """One line on whether rho pointed at the clause about to be violated."""
+        if not self.onsets:
+            return "no violation onset"
+        if not self.samples:
+            return f"{self.onsets} violation onset(s), none with a satisfied sample before it"
+        return (
+            f"rho came from the clause then violated on {100 * self.fraction:.1f} % of the {self.samples} samples "
+            f"in the {self.lead_time:g} s before the {self.onsets} violation onset(s)"
         )
 
     def to_dict(self) -> dict[str, float | None]:

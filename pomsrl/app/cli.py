@@ -28,7 +28,19 @@ from pomsrl.errors import PomsrlError
 # Modules that add subcommands, in the order they appear in --help.
 COMMAND_MODULES: tuple[str, ...] = tuple(
     f"pomsrl.app.commands.{name}"
-    for name in ("fmus", "simulate", "scenario", "train", "spec", "derive", "experiment", "serve", "demo", "router")
+    for name in (
+        "fmus",
+        "simulate",
+        "scenario",
+        "train",
+        "evaluate",
+        "spec",
+        "derive",
+        "experiment",
+        "serve",
+        "demo",
+        "router",
+    )
 )
 
 

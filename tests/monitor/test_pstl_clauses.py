@@ -175,7 +175,7 @@ def test_spec_eval_clauses_prints_a_table_and_writes_json(tmp_path, capsys):
     expected = monitor.clause_attribution("a > 0 and b > 0", load_trace(path), 0.1).to_dict()
     assert {k: record[k] for k in expected} == expected
     assert record["trace"] == str(path) and record["dt"] == 0.1 and record["limits"] is None
-    assert "  before violations: no violation onset in the trace\n" in text
+    assert "  before violations: no violation onset\n" in text
     assert record["before_violations"] == {"lead_time": 2.0, "onsets": 0, "samples": 0, "right": None}
     # a < 0.5 from sample 3: samples 1 (a alone) and 2 (a tied with b) warned of it
     assert main(["spec", "eval", "a > 0.5 and b > 0.5", str(path), "--clauses", "--lead-time", "0.2"]) == 0

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from pomsrl.carfollowing.defaults import Spec
     from pomsrl.cosim.scenario import Scenario
-    from pomsrl.monitor import Formula, ViolationWarnings
+    from pomsrl.monitor import Formula
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -278,7 +278,7 @@ def _print_clauses(
         print("  " + "  ".join(f"{100 * f:5.1f} %" for f in fractions) + f"  {clause}")
     print(f"  ties on {100 * result.tied:.1f} % of samples ({TIE_RULE})")
     warnings = monitor.violation_warnings(formula, trace, dt, derived=derived, lead_time=args.lead_time)
-    print("  " + describe_warnings(warnings))
+    print(f"  before violations: {warnings.describe()}")
     if args.clauses_out is not None:
         record = {
             "trace": str(args.trace),
@@ -290,18 +290,6 @@ def _print_clauses(
         args.clauses_out.parent.mkdir(parents=True, exist_ok=True)
         args.clauses_out.write_text(json.dumps(record, indent=2) + "\n")
         print(f"wrote {args.clauses_out}")
-
-
-def describe_warnings(warnings: ViolationWarnings) -> str:
-    """One line on whether rho pointed at the clause about to be violated (``--clauses``)."""
-    if not warnings.onsets:
-        return "before violations: no violation onset in the trace"
-    if not warnings.samples:
-        return f"before violations: {warnings.onsets} onset(s), none with a satisfied sample before it"
-    return (
-        f"before violations: rho came from the clause then violated on {100 * warnings.fraction:.1f} % of the "
-        f"{warnings.samples} samples in the {warnings.lead_time:g} s before the {warnings.onsets} violation onset(s)"
-    )
 
 
 def _units(pairs: list[str]) -> dict[str, str]:

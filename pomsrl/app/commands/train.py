@@ -1,28 +1,21 @@
-"""``pomsrl train`` and ``pomsrl evaluate``: the learners (:mod:`pomsrl.agents`) on the case study."""
+"""``pomsrl train``: the learners (:mod:`pomsrl.agents`) on the case study, one run or a pack of seeds."""
 
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING
 
 from pomsrl.app.commands.simulate import add_step_timeout
-from pomsrl.carfollowing.controllers import BASELINES
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
-
-    import gymnasium as gym
-
     from pomsrl.agents.config import RunConfig
-    from pomsrl.agents.plots import ActionAxis
     from pomsrl.agents.training import TrainResult
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the training and evaluation subcommands to the top-level parser."""
+    """Add ``pomsrl train`` to the top-level parser."""
     train = subparsers.add_parser("train", help="train a DDPG-family agent (ddpg, rrs-sddpg, rper-sddpg, pom-sddpg)")
     train.add_argument("--algo", default=None, help="algorithm name (default: the config's, else ddpg)")
     train.add_argument(
@@ -54,59 +47,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     add_step_timeout(train)
     train.set_defaults(handler=_train)
-
-    evaluate = subparsers.add_parser(
-        "evaluate", help="evaluate a trained run's deterministic policy (or the baselines alone) on the held-out seeds"
-    )
-    evaluate.add_argument(
-        "run_dir",
-        nargs="?",
-        default=None,
-        metavar="POLICY",
-        help="run folder written by pomsrl train, or a shipped policy by name (pom-sddpg); "
-        "without one, the baselines alone are scored",
-    )
-    evaluate.add_argument(
-        "--out",
-        type=Path,
-        default=None,
-        help="where evaluation.json and .png go (default: the run folder; runs/evaluate-NAME for a shipped policy; "
-        f"{BASELINES_OUT} without a policy)",
-    )
-    evaluate.add_argument(
-        "--scenario",
-        default=None,
-        help="evaluate on this scenario (a shipped name or a TOML path) instead of the run's (default config's)",
-    )
-    evaluate.add_argument(
-        "--seeds",
-        type=seed_list,
-        default=None,
-        metavar="LIST",
-        help="which held-out episodes (e.g. 0,3,7: episode j resets with eval_episode_seed(eval_seed, j); "
-        "default 0..episodes-1)",
-    )
-    evaluate.add_argument(
-        "--clauses",
-        action="store_true",
-        help="per top-level clause of the spec, on how many samples it determines rho (printed and in evaluation.json)",
-    )
-    evaluate.add_argument("--episodes", type=int, default=None, help="episodes (default: the config's eval_episodes)")
-    evaluate.add_argument(
-        "--last",
-        action="store_true",
-        help="the policy at the end of training instead of the best one on the validation seeds",
-    )
-    evaluate.add_argument(
-        "--baseline",
-        action="append",
-        type=baseline_list,
-        default=[],
-        metavar="NAME[,NAME]",
-        help=f"also score these baseline controllers on the same seeds and reward ({', '.join(BASELINES)}; "
-        "repeatable or a comma list)",
-    )
-    evaluate.set_defaults(handler=_evaluate)
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -155,21 +95,6 @@ def _train(args: argparse.Namespace) -> int:
     for result in results:
         print_result(result)
     return 0
-
-
-BASELINES_OUT = "runs/evaluate-baselines"
-"""Where ``pomsrl evaluate`` without a policy writes by default."""
-
-
-def baseline_list(text: str) -> list[str]:
-    """``--baseline idm,stop``: baseline names, each one of :data:`BASELINES`."""
-    names = [item.strip() for item in text.split(",") if item.strip()]
-    unknown = [name for name in names if name not in BASELINES]
-    if not names or unknown:
-        raise argparse.ArgumentTypeError(
-            f"unknown baseline {', '.join(unknown) or repr(text)}; choose from {', '.join(BASELINES)}"
-        )
-    return names
 
 
 def seed_list(text: str) -> list[int]:
@@ -239,177 +164,3 @@ def with_scenario(cfg: RunConfig, scenario: str) -> RunConfig:
     value = scenario if path.parent == SCENARIOS_DIR and path.stem == scenario else str(path)
     env = dataclasses.replace(cfg.env, kwargs={**cfg.env.kwargs, "scenario": value})
     return dataclasses.replace(cfg, env=env)
-
-
-def _evaluate(args: argparse.Namespace) -> int:
-    from pomsrl.carfollowing.defaults import POLICIES_DIR, config_file, policy_folder
-
-    names = list(dict.fromkeys(name for group in args.baseline for name in group))
-    if args.run_dir is None:
-        if not names:
-            from pomsrl.agents.errors import AgentConfigError
-
-            raise AgentConfigError(
-                "nothing to evaluate: give a POLICY (a run folder or a shipped policy) or --baseline"
-            )
-        run_dir = None
-    else:
-        run_dir = policy_folder(args.run_dir)  # before torch loads (seconds): a mistyped name fails at once
-    from pomsrl.agents.config import load_config
-    from pomsrl.agents.evaluation import evaluate_policy, summarise
-    from pomsrl.agents.gym_setup import make_env
-    from pomsrl.agents.plots import plot_trajectories
-    from pomsrl.agents.training import load_agent
-
-    if run_dir is None:
-        out = args.out or Path(BASELINES_OUT)
-        trainer, cfg = None, load_config(config_file("car_following"))
-    else:
-        out = args.out or (Path("runs") / f"evaluate-{run_dir.name}" if run_dir.parent == POLICIES_DIR else run_dir)
-        trainer = load_agent(run_dir, "last" if args.last else "best")
-        cfg = trainer.cfg
-    if args.scenario is not None:
-        cfg = with_scenario(cfg, args.scenario)
-    episodes: int | list[int] = args.seeds if args.seeds is not None else args.episodes or cfg.train.eval_episodes
-    count = episodes if isinstance(episodes, int) else len(episodes)
-    out.mkdir(parents=True, exist_ok=True)
-    envs = [make_env(cfg.env) for _ in range(max(1, min(cfg.train.n_envs, count)))]
-    run = {"eval_seed": cfg.train.eval_seed, "rho_key": cfg.train.rho_key}
-    signals = _signal_reader(envs[0]) if args.clauses else None
-    results: dict = {"episodes_evaluated": list(range(count)) if isinstance(episodes, int) else episodes}
-    if args.scenario is not None:
-        results["scenario"] = cfg.env.kwargs["scenario"]
-    series: dict[str, list] = {}
-    clauses: dict[str, dict] = {}
-    try:
-        if trainer is not None:
-            policy = f"{cfg.algo} ({'last' if args.last else 'best'} policy)"
-            series[policy] = []
-            rows = evaluate_policy(
-                envs,
-                trainer.agent.act,
-                history=trainer.history,
-                episodes=episodes,
-                shield=trainer.shield,
-                trajectories=series[policy],
-                signals=signals,
-                **run,
-            )
-            summary = summarise(rows)
-            results.update(policy="last" if args.last else "best", summary=summary, episodes=rows)
-            if trainer.shield is not None:
-                honest = evaluate_policy(envs, trainer.agent.act, history=trainer.history, episodes=episodes, **run)
-                results["unshielded"] = summarise(honest)
-            print(
-                f"{policy}: "
-                + format_summary(
-                    {**summary, **{f"unshielded_{k}": v for k, v in results.get("unshielded", {}).items()}}
-                )
-            )
-            if signals is not None:
-                clauses[policy] = _clauses(envs[0], series[policy])
-        history = trainer.history if trainer is not None else 1
-        returns: dict[str, list[float]] = {}
-        if trainer is not None:
-            returns["summary"] = [row["return"] for row in results["episodes"]]
-        for name in names:
-            from pomsrl.carfollowing.baselines import baseline_policy
-
-            label = f"baseline {name}"
-            series[label] = []
-            baseline = baseline_policy(name, envs[0].unwrapped)
-            baseline_rows = evaluate_policy(
-                envs, baseline, history=history, episodes=episodes, trajectories=series[label], signals=signals, **run
-            )
-            results[f"baseline_{name}"] = {**summarise(baseline_rows), **getattr(baseline, "diagnostics", dict)()}
-            returns[f"baseline_{name}"] = [row["return"] for row in baseline_rows]
-            print(f"{label}: " + format_summary(results[f"baseline_{name}"]))
-            if signals is not None:
-                clauses[label] = _clauses(envs[0], series[label])
-        if "oracle" in names:  # every return as a share of the oracle's on the same episodes
-            oracle = sum(returns["baseline_oracle"])
-            for key, values in returns.items():
-                results[key]["return_pct_oracle"] = 100.0 * sum(values) / oracle if oracle else float("nan")
-            print(
-                "return as % of the oracle's: "
-                + ", ".join(
-                    f"{key.removeprefix('baseline_')} {results[key]['return_pct_oracle']:.1f}" for key in returns
-                )
-            )
-        if clauses:
-            results["clauses"] = clauses
-            for label, record in clauses.items():
-                shares = ", ".join(f"{item['clause']}: {item['share']:.3f}" for item in record["clauses"])
-                print(f"clauses determining rho, {label} ({record['samples']} samples): {shares}")
-        for trajectory in (t for values in series.values() for t in values):
-            trajectory.pop("signals", None)
-        path = out / "evaluation.json"
-        path.write_text(json.dumps(results, indent=2))
-        title = f"{cfg.algo} on {cfg.env.id}" if trainer is not None else f"baselines on {cfg.env.id}"
-        plot = plot_trajectories(series, out / "evaluation.png", f"{title}: evaluation episodes", _action_axes(envs[0]))
-    finally:
-        if trainer is not None:
-            trainer.close()
-        for env in envs:
-            env.close()
-    print(f"wrote {path} and {plot}")
-    return 0
-
-
-def _signal_reader(env: gym.Env) -> Callable[[gym.Env], tuple[float, ...]]:
-    """What the clause attribution needs of each sample: the scenario's named signals, in order."""
-    from pomsrl.carfollowing.env import CarFollowingEnv
-
-    if not isinstance(env.unwrapped, CarFollowingEnv):
-        from pomsrl.agents.errors import AgentConfigError
-
-        raise AgentConfigError("--clauses reads the named signals of the car-following environment")
-    return lambda each: tuple(cast(CarFollowingEnv, each.unwrapped).signals.values())
-
-
-def _clauses(env: gym.Env, trajectories: list[dict]) -> dict:
-    """Clause attribution (:func:`pomsrl.monitor.clauses.clause_attribution`) per episode, pooled by samples."""
-    import numpy as np
-
-    from pomsrl.carfollowing.env import CarFollowingEnv
-    from pomsrl.monitor.clauses import TIE_RULE, clause_attribution
-
-    unwrapped = cast(CarFollowingEnv, env.unwrapped)
-    names = list(unwrapped.scenario.signals)
-    total, pooled, tied = 0, None, 0.0
-    formula = ""
-    for trajectory in trajectories:
-        values = trajectory["signals"]
-        trace = {name: values[:, index] for index, name in enumerate(names)}
-        found = clause_attribution(unwrapped.formula, trace, unwrapped.scenario.dt, unwrapped.derived_signals)
-        weights = np.array([found.share, found.attains, found.alone]) * found.samples
-        pooled = weights if pooled is None else pooled + weights
-        tied += found.tied * found.samples
-        total += found.samples
-        formula, clause_names = found.formula, found.clauses
-    assert pooled is not None
-    share, attains, alone = pooled / max(total, 1)
-    return {
-        "formula": formula,
-        "samples": total,
-        "tie_rule": TIE_RULE,
-        "tied": tied / max(total, 1),
-        "clauses": [
-            {"clause": c, "share": float(s), "attains": float(a), "alone": float(o)}
-            for c, s, a, o in zip(clause_names, share, attains, alone, strict=True)
-        ],
-    }
-
-
-def _action_axes(env: gym.Env) -> list[ActionAxis] | None:
-    """The case study's actions as the plot draws them: named, in the scenario's units; None
-    (normalised values) for an environment that does not name its actions."""
-    from pomsrl.agents.plots import ActionAxis
-    from pomsrl.carfollowing.env import CarFollowingEnv
-
-    if not isinstance(env.unwrapped, CarFollowingEnv):
-        return None
-    return [
-        ActionAxis(f"{action.name} [{action.unit}]" if action.unit else action.name, action.scale)
-        for action in env.unwrapped.actions
-    ]
