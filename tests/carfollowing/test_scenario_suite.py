@@ -1,5 +1,6 @@
 """The shipped scenario suite: every scenario loads into the environment, says its hazard, and
-the hazardous ones are hard for the IDM baseline on the 20 held-out evaluation episodes."""
+IDM collides (rear-ended) on at least a fifth of the 20 held-out evaluation episodes of the
+hazardous ones."""
 
 from __future__ import annotations
 
@@ -41,15 +42,11 @@ def test_scenario_loads_with_the_default_signals_and_states_its_hazard(name: str
 
 
 @pytest.mark.parametrize("name", HAZARDOUS)
-def test_idm_collides_or_violates_on_a_fifth_of_the_held_out_episodes(name: str) -> None:
+def test_idm_is_rear_ended_on_a_fifth_of_the_held_out_episodes(name: str) -> None:
+    # IDM answers a short gap ahead with its hardest brake; the tailgater behind cannot follow.
     rows = idm_rows(name)
-    unsafe = [row for row in rows if row["collision"] or row["violation_rate"] > 0]
-    assert len(unsafe) >= 0.2 * EPISODES, f"{name}: IDM unsafe on only {len(unsafe)} of {EPISODES} episodes"
-
-
-def test_tailgater_rear_ends_idm() -> None:
-    rows = idm_rows("tailgater")
-    assert sum(row["ended_by"] == "collision_rear" for row in rows) >= 0.2 * EPISODES
+    rear_ended = sum(row["ended_by"] == "collision_rear" for row in rows)
+    assert rear_ended >= 0.2 * EPISODES, f"{name}: IDM rear-ended on only {rear_ended} of {EPISODES} episodes"
 
 
 def test_cut_in_gap_is_the_nearest_in_lane_car() -> None:
@@ -71,6 +68,6 @@ def test_cut_in_gap_is_the_nearest_in_lane_car() -> None:
             if in_lane and t_enter is None:
                 t_enter = sim.time
         assert seen_both == {0.0, 1.0}
-        assert t_enter is not None and 2.0 <= t_enter <= 4.6
+        assert t_enter is not None and 2.0 <= t_enter <= 3.6
     finally:
         env.close()
