@@ -23,6 +23,8 @@ command line (``--algo``, ``--seed``).
 from __future__ import annotations
 
 import dataclasses
+import math
+import os
 import tomllib
 import typing
 from collections.abc import Callable, Mapping
@@ -388,8 +390,42 @@ def config_from_dict(values: Mapping[str, Any], algo: str | None = None, seed: i
 
 def _check_ranges(cfg: RunConfig) -> None:
     a, t, r = cfg.agent, cfg.train, cfg.replay
+    _check_finite(cfg)
     rules = [
+        (cfg.seed >= 0, f"seed must be >= 0, got {cfg.seed}"),
         (a.history >= 0, f"agent.history must be >= 1 (or 0: from the spec), got {a.history}"),
+        (
+            a.history <= r.capacity // max(t.n_envs, 1),
+            f"agent.history = {a.history} states cannot be stacked from a replay lane of "
+            f"{r.capacity // max(t.n_envs, 1)} slots (replay.capacity / train.n_envs); lower it",
+        ),
+        (a.actor_lr > 0, f"agent.actor_lr must be > 0, got {a.actor_lr}"),
+        (a.critic_lr > 0, f"agent.critic_lr must be > 0, got {a.critic_lr}"),
+        (all(n >= 1 for n in a.actor_hidden), f"agent.actor_hidden sizes must be >= 1, got {list(a.actor_hidden)}"),
+        (all(n >= 1 for n in a.critic_hidden), f"agent.critic_hidden sizes must be >= 1, got {list(a.critic_hidden)}"),
+        (
+            a.batch_size <= r.capacity,
+            f"agent.batch_size = {a.batch_size} exceeds replay.capacity = {r.capacity}: a minibatch is drawn "
+            "from the buffer; lower it",
+        ),
+        (a.noise_std >= 0, f"agent.noise_std must be >= 0, got {a.noise_std}"),
+        (a.ou_theta >= 0, f"agent.ou_theta must be >= 0, got {a.ou_theta}"),
+        (a.ou_dt > 0, f"agent.ou_dt must be > 0 (the OU noise's time step), got {a.ou_dt}"),
+        (r.alpha >= 0, f"replay.alpha must be >= 0, got {r.alpha}"),
+        (0 <= r.beta0 <= 1, f"replay.beta0 must be in [0, 1], got {r.beta0}"),
+        (r.beta_steps >= 0, f"replay.beta_steps must be >= 0 (0 = the whole run), got {r.beta_steps}"),
+        (r.eps >= 0, f"replay.eps must be >= 0 (added to |TD|), got {r.eps}"),
+        (r.resort_every >= 1, f"replay.resort_every must be >= 1 update, got {r.resort_every}"),
+        (r.score_floor > 0, f"replay.score_floor must be > 0, got {r.score_floor}"),
+        (
+            cfg.env.max_episode_steps >= 0,
+            f"env.max_episode_steps must be >= 0 (0 = the env's own), got {cfg.env.max_episode_steps}",
+        ),
+        (t.learning_starts >= 0, f"train.learning_starts must be >= 0, got {t.learning_starts}"),
+        (
+            min(t.validation_seed, t.confirm_seed, t.eval_seed) >= 0,
+            "train.validation_seed, confirm_seed and eval_seed must be >= 0",
+        ),
         (
             a.history_encoder == "dense" or a.history != 1,
             f'agent.history_encoder = "{a.history_encoder}" reads an h-history; with agent.history = 1 use "dense"',
@@ -435,7 +471,11 @@ def _check_ranges(cfg: RunConfig) -> None:
             "episodes of its own (pick another root seed)",
         ),
         (t.total_steps >= 1, f"train.total_steps must be >= 1, got {t.total_steps}"),
-        (t.torch_threads >= 1, f"train.torch_threads must be >= 1, got {t.torch_threads}"),
+        (
+            1 <= t.torch_threads <= MAX_TORCH_THREADS,
+            f"train.torch_threads must be in [1, {MAX_TORCH_THREADS}] (1 is fastest for these networks), "
+            f"got {t.torch_threads}",
+        ),
         (
             r.priority != "inverse-score" or r.score_norm == "printed",
             'replay.priority = "inverse-score" is the printed reading: pair it with score_norm = "printed"',
@@ -444,6 +484,83 @@ def _check_ranges(cfg: RunConfig) -> None:
     for ok, message in rules:
         if not ok:
             raise AgentConfigError(message)
+
+
+MAX_TORCH_THREADS = 256
+"""More CPU threads than any machine here has: torch's thread pool fails to start them (a crash)."""
+
+
+def _check_finite(cfg: RunConfig) -> None:
+    """Every float of the config is a number: NaN passes no range check unnoticed, inf none usefully."""
+    sections: dict[str, Any] = {
+        "": cfg,
+        "env.": cfg.env,
+        "agent.": cfg.agent,
+        "replay.": cfg.replay,
+        "train.": cfg.train,
+    }
+    for prefix, section in sections.items():
+        for item in dataclasses.fields(section):
+            value = getattr(section, item.name)
+            values = value if isinstance(value, tuple) else (value,)
+            if any(isinstance(v, float) and not math.isfinite(v) for v in values):
+                raise AgentConfigError(f"config key {prefix}{item.name} must be a finite number, got {value!r}")
+
+
+def memory_estimate(cfg: RunConfig, state_size: int, action_dim: int, history: int) -> dict[str, int]:
+    """Bytes a run of ``cfg`` allocates, by part, for states of ``state_size`` numbers (the replay
+    buffer, the networks with their targets, gradients and Adam moments, one update's minibatch)."""
+    a, r = cfg.agent, cfg.replay
+    obs = history * state_size
+    per_slot = 4 * state_size + 4 * action_dim + 4 * 2 + 2 + 8 + (8 * 4 if r.kind != "uniform" else 0)
+    actor = _parameters([obs, *a.actor_hidden, action_dim])
+    critic = _parameters([obs + action_dim, *a.critic_hidden, 1]) * (2 if a.twin_critics else 1)
+    width = max((*a.actor_hidden, *a.critic_hidden, 1))
+    batch = a.batch_size * (4 * (2 * obs + action_dim + 4) * 3 + 4 * width * 16)
+    return {"replay buffer": r.capacity * per_slot, "networks": 4 * 5 * (actor + critic), "minibatch": batch}
+
+
+def _parameters(sizes: list[int]) -> int:
+    return sum((fan_in + 1) * fan_out for fan_in, fan_out in zip(sizes, sizes[1:]))
+
+
+def check_memory(cfg: RunConfig, state_size: int, action_dim: int, history: int) -> None:
+    """Refuse, with the estimate, a run that would need more memory than this machine has free
+    (the kernel would kill it mid-run without a message)."""
+    parts = memory_estimate(cfg, state_size, action_dim, history)
+    needed, available = sum(parts.values()), available_memory()
+    if available is not None and needed > available:
+        detail = ", ".join(f"{name} {size / 2**30:.3g} GiB" for name, size in parts.items())
+        raise AgentConfigError(
+            f"this run needs about {needed / 2**30:.3g} GiB ({detail}) but {available / 2**30:.3g} GiB are "
+            "available; lower replay.capacity, agent.batch_size, agent.history or the hidden sizes"
+        )
+
+
+def available_memory() -> int | None:
+    """Bytes this process may still allocate: free memory, or its address-space limit if lower."""
+    free = None
+    try:
+        with open("/proc/meminfo") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    free = int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    if free is None and hasattr(os, "sysconf"):
+        try:
+            free = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError):
+            free = None
+    try:
+        import resource
+
+        limit = resource.getrlimit(resource.RLIMIT_AS)[0]
+        if limit != resource.RLIM_INFINITY:
+            free = limit if free is None else min(free, limit)
+    except (ImportError, OSError):
+        pass
+    return free
 
 
 FILE_SUFFIXES = (".toml", ".ssp", ".json", ".json5", ".yaml", ".yml", ".fmu", ".csv", ".npz", ".pt")

@@ -45,7 +45,14 @@ from pomsrl.agents.metrics import MetricsLog
 from pomsrl.agents.packed import PackedDDPG, member_generator
 from pomsrl.agents.replay import sample_stacked
 from pomsrl.agents.seeding import global_rng_states, set_global_rng_states
-from pomsrl.agents.training import CONFIG_NAME, Trainer, TrainingProgress, TrainResult, load_run_config
+from pomsrl.agents.training import (
+    CONFIG_NAME,
+    Trainer,
+    TrainingProgress,
+    TrainResult,
+    load_run_config,
+    restart_in_place,
+)
 
 log = logging.getLogger(__name__)
 
@@ -200,7 +207,14 @@ class PackTrainer:
         for member in self.members:
             settle_commit(member.run_dir, step)
         for member in self.members:
-            member.restore(load_checkpoint(member.run_dir))
+            payload = load_checkpoint(member.run_dir)
+            member.restore(payload)
+            if member.step != step:  # each file checks itself; this checks that they belong together
+                raise CheckpointError(
+                    f"{member.run_dir / CHECKPOINT_NAME} is of step {member.step}, the pack's manifest "
+                    f"{self.pack_dir / self.manifest} of step {step}: the files of this pack do not belong together "
+                    "(copied in from elsewhere?); restore the member's file of that step, or train the pack again"
+                )
         set_global_rng_states(manifest["rng"])  # the pack's, after each member set its own
 
     def run(self, metrics: Sequence[MetricsLog]) -> list[TrainResult]:
@@ -280,15 +294,22 @@ def pack_of(run_dir: Path) -> tuple[Path, list[int]] | None:
 
 
 def resume_pack(pack_dir: Path, seeds: Sequence[int]) -> list[TrainResult]:
-    """Continue the pack of ``seeds`` in ``pack_dir`` from its last committed checkpoint."""
+    """Continue the pack of ``seeds`` in ``pack_dir`` from its last committed checkpoint; a pack
+    stopped before its first commit starts again from step 0 (as a single run does)."""
+    folders = [member_folder(pack_dir, seed) for seed in seeds]
     if not (pack_dir / manifest_name(seeds)).is_file():
-        raise CheckpointError(
-            f"{pack_dir} holds no {manifest_name(seeds)}: the pack of seeds {', '.join(map(str, seeds))} committed "
-            f"no checkpoint yet (it was stopped before its first, at train.checkpoint_every steps: remove its seed "
-            f"folders and train again), or this member folder was moved away from its pack (resume the pack where "
-            f"its manifest is)"
-        )
-    configs = [load_run_config(member_folder(pack_dir, seed)) for seed in seeds]
+        started = all((folder / CONFIG_NAME).is_file() for folder in folders)
+        if not started or any((folder / CHECKPOINT_NAME).exists() for folder in folders):
+            raise CheckpointError(
+                f"{pack_dir} holds no {manifest_name(seeds)}: the pack of seeds {', '.join(map(str, seeds))} "
+                f"committed no checkpoint yet and its seed folders are incomplete: remove its seed folders and train "
+                f"again; or this member folder was moved away from its pack (resume the pack where its manifest is)"
+            )
+        configs = [load_run_config(folder) for folder in folders]
+        for folder in folders:
+            restart_in_place(folder)  # pending checkpoint files included: no step was committed
+        return _run(PackTrainer(configs, pack_dir), resume=False)
+    configs = [load_run_config(folder) for folder in folders]
     return _run(PackTrainer(configs, pack_dir), resume=True)
 
 

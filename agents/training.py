@@ -17,14 +17,23 @@ kill -9 continues exactly as the uninterrupted run would have: networks, optimis
 (with priorities), noise, every random generator and the counters are restored, and the
 episodes that were running are replayed to the same state from their seeds and the actions
 taken (the environments are deterministic given both; a mismatch is refused).
+
+A run stopped before its first checkpoint (a kill -9 in the warm-up, a full disk) has nothing to
+continue from: ``resume`` then starts it again from step 0 in the same folder, with its own
+config, after removing every output the stopped process wrote (metrics, TensorBoard events,
+best.pt, unfinished checkpoint files), so nothing of the two attempts mixes. It logs that it did.
 """
 
 from __future__ import annotations
 
+import errno
 import logging
 import math
+import shutil
 import time
 import tomllib
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,16 +47,17 @@ from pomsrl.agents.checkpoint import (
     CHECKPOINT_NAME,
     check_compatible,
     load_checkpoint,
+    require,
     save_checkpoint,
 )
-from pomsrl.agents.config import RunConfig, config_from_dict, config_to_dict
+from pomsrl.agents.config import RunConfig, check_memory, config_from_dict, config_to_dict
 from pomsrl.agents.ddpg import DDPG
 from pomsrl.agents.episode import OUTCOMES, EpisodeStats, outcome, read_rho
 from pomsrl.agents.errors import AgentConfigError, CheckpointError, TrainingDivergedError
 from pomsrl.agents.evaluation import evaluate_policy, summarise
 from pomsrl.agents.gym_setup import ActionScaler, boxes, make_env, make_vector_env
 from pomsrl.agents.history import RollingHistory, resolve_history
-from pomsrl.agents.metrics import MetricsLog, write_timing
+from pomsrl.agents.metrics import TIMING_NAME, MetricsLog, write_timing
 from pomsrl.agents.networks import input_statistics
 from pomsrl.agents.noise import NOISES, per_action_sigma
 from pomsrl.agents.replay import make_buffer
@@ -65,6 +75,24 @@ from pomsrl.agents.shield import Shield, make_shield, shielded
 log = logging.getLogger(__name__)
 
 CONFIG_NAME = "config.toml"
+_CHECKPOINT_KEYS = (
+    *("compatibility", "agent", "buffer", "noise", "rng", "running", "states", "rolling", "losses", "counters"),
+    "best_evaluation",
+)
+_COUNTER_KEYS = ("step", "vector_steps", "updates", "episodes_started", "episodes_done", "shield_interventions")
+"""What :meth:`Trainer.restore` reads from a checkpoint (refused, naming the file, when missing)."""
+RUN_OUTPUTS = (
+    "metrics.jsonl",
+    "train.csv",
+    "eval.csv",
+    "confirm.csv",
+    "test.csv",
+    TIMING_NAME,
+    "tensorboard",
+    BEST_NAME,
+)
+"""What training writes into a run folder besides config.toml and the checkpoints."""
+_FULL = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)
 _INFO_KEYS = ("terminated_by", "fmu_error", "monitor_error")
 
 
@@ -141,6 +169,11 @@ class Trainer:
         self.obs_dim = self.history * int(np.prod(state_shape))
         self.scaler = ActionScaler(action_space)
         self.rolling = RollingHistory(state_shape, self.history, self.n)
+        try:  # before any large allocation: an out-of-memory kill says nothing
+            check_memory(cfg, int(np.prod(state_shape)), self.action_dim, self.history)
+        except BaseException:
+            self.envs.close()
+            raise
         self.agent = DDPG(self.obs_dim, self.action_dim, cfg.agent, history=self.history)
         rounds = max(1, (train.total_steps - train.learning_starts) // (self.n * train.train_freq))
         self.buffer = make_buffer(
@@ -475,7 +508,10 @@ class Trainer:
         )
 
     def restore(self, payload: dict[str, Any]) -> None:
-        check_compatible(self.run_dir / CHECKPOINT_NAME, payload["compatibility"], self.compatibility())
+        path = self.run_dir / CHECKPOINT_NAME
+        require(path, payload, _CHECKPOINT_KEYS)
+        require(path, payload["counters"], (*_COUNTER_KEYS, "best_score"), what="the counters of checkpoint")
+        check_compatible(path, payload["compatibility"], self.compatibility())
         self.agent.load_state_dict(payload["agent"])
         self.buffer.load_state_dict(payload["buffer"])
         self.noise.load_state_dict(payload["noise"])
@@ -667,12 +703,22 @@ def train(cfg: RunConfig, run_dir: str | Path, shield: Shield | None = None) -> 
     """Start a new run in ``run_dir`` (created; refused if it already holds a run)."""
     run_dir = Path(run_dir)
     if (run_dir / CONFIG_NAME).exists() or (run_dir / CHECKPOINT_NAME).exists():
+        stopped = (
+            ""
+            if (run_dir / CHECKPOINT_NAME).exists()
+            else (" (stopped before its first checkpoint: --resume starts it again from step 0 with its config)")
+        )
         raise AgentConfigError(
-            f"run folder {run_dir} already holds a run; continue it with resume (--resume {run_dir}) "
+            f"run folder {run_dir} already holds a run{stopped}; continue it with resume (--resume {run_dir}) "
             f"or choose a new output folder"
         )
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / CONFIG_NAME).write_text(tomli_w.dumps(config_to_dict(cfg)))
+    with _naming_the_folder(run_dir):
+        (run_dir / CONFIG_NAME).write_text(tomli_w.dumps(config_to_dict(cfg)))
+        return _train_from_start(cfg, run_dir, shield)
+
+
+def _train_from_start(cfg: RunConfig, run_dir: Path, shield: Shield | None) -> TrainResult:
     trainer = Trainer(cfg, run_dir, shield)
     metrics = MetricsLog(run_dir)
     try:
@@ -682,18 +728,45 @@ def train(cfg: RunConfig, run_dir: str | Path, shield: Shield | None = None) -> 
         trainer.close()
 
 
+@contextmanager
+def _naming_the_folder(run_dir: Path) -> Iterator[None]:
+    """Give a full disk's error (a write call's ENOSPC or EFBIG carries no file name) the run
+    folder's name, so the command line says where and why in one line instead of a traceback."""
+    try:
+        yield
+    except OSError as error:
+        if error.filename is None and error.errno in _FULL:
+            raise OSError(error.errno, error.strerror, str(run_dir)) from error
+        raise
+
+
 def load_run_config(run_dir: Path) -> RunConfig:
     """The resolved configuration a run folder was started with."""
     path = run_dir / CONFIG_NAME
     if not path.is_file():
         raise CheckpointError(f"{run_dir} is not a run folder: {CONFIG_NAME} is missing")
-    return config_from_dict(tomllib.loads(path.read_text()))
+    try:
+        values = tomllib.loads(path.read_bytes().decode("utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
+        raise CheckpointError(
+            f"{path} is corrupt ({error}); it is the config this run was started with: restore it, or start a "
+            "new run folder"
+        ) from None
+    try:
+        return config_from_dict(values)
+    except AgentConfigError as error:
+        raise CheckpointError(f"{path} is not a usable run config: {error}") from None
 
 
 def resume(run_dir: str | Path, shield: Shield | None = None) -> TrainResult:
-    """Continue the run in ``run_dir`` from its last checkpoint."""
+    """Continue the run in ``run_dir`` from its last checkpoint; one stopped before its first
+    checkpoint starts again from step 0 (see the module's docstring)."""
     run_dir = Path(run_dir)
     cfg = load_run_config(run_dir)
+    if not (run_dir / CHECKPOINT_NAME).exists():
+        restart_in_place(run_dir)
+        with _naming_the_folder(run_dir):
+            return _train_from_start(cfg, run_dir, shield)
     payload = load_checkpoint(run_dir)
     trainer = Trainer(cfg, run_dir, shield)
     try:
@@ -701,11 +774,32 @@ def resume(run_dir: str | Path, shield: Shield | None = None) -> TrainResult:
         log.info("resuming %s at step %d (%d episodes done)", run_dir, trainer.step, trainer.episodes_done)
         metrics = MetricsLog(run_dir, keep_until=trainer.step)
         try:
-            return trainer.run(metrics)
+            with _naming_the_folder(run_dir):
+                return trainer.run(metrics)
         finally:
             metrics.close()
     finally:
         trainer.close()
+
+
+def restart_in_place(run_dir: Path) -> None:
+    """Clear what a run stopped before its first checkpoint wrote, keeping its config.toml."""
+    removed = []
+    for path in sorted(run_dir.iterdir()):
+        ours = path.name in RUN_OUTPUTS or path.name.startswith((".checkpoint-", "checkpoint.next-"))
+        if not ours:
+            continue
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+        removed.append(path.name)
+    log.warning(
+        "%s holds no checkpoint (the run was stopped before its first one): starting it again from step 0 with its "
+        "config%s",
+        run_dir,
+        f"; removed what the stopped run wrote ({', '.join(removed)})" if removed else "",
+    )
 
 
 def load_agent(run_dir: str | Path, which: str = "best") -> Trainer:
@@ -715,10 +809,12 @@ def load_agent(run_dir: str | Path, which: str = "best") -> Trainer:
     try:
         if which == "best" and (run_dir / BEST_NAME).exists():
             payload = load_checkpoint(run_dir, BEST_NAME)
+            require(run_dir / BEST_NAME, payload, ("compatibility", "actor"))
             check_compatible(run_dir / BEST_NAME, payload["compatibility"], trainer.compatibility())
             trainer.agent.load_policy(payload)
         else:
             payload = load_checkpoint(run_dir)
+            require(run_dir / CHECKPOINT_NAME, payload, ("compatibility", "agent"))
             check_compatible(run_dir / CHECKPOINT_NAME, payload["compatibility"], trainer.compatibility())
             trainer.agent.load_state_dict(payload["agent"])
     except BaseException:
@@ -727,4 +823,4 @@ def load_agent(run_dir: str | Path, which: str = "best") -> Trainer:
     return trainer
 
 
-__all__ = ["TrainResult", "Trainer", "train", "resume", "load_agent", "load_run_config"]
+__all__ = ["TrainResult", "Trainer", "train", "resume", "restart_in_place", "load_agent", "load_run_config"]

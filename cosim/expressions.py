@@ -34,6 +34,30 @@ FUNCTIONS: Mapping[str, Callable[..., float]] = {
 }
 """Functions an expression may call, by name."""
 
+ARITY: Mapping[str, tuple[int, int | None]] = {
+    "abs": (1, 1),
+    "min": (2, None),
+    "max": (2, None),
+    "sqrt": (1, 1),
+    "exp": (1, 1),
+    "sin": (1, 1),
+    "cos": (1, 1),
+    "clamp": (3, 3),
+}
+"""How many arguments each function takes: (least, most; None = any number)."""
+
+MAX_DEPTH = 100
+"""Deepest nesting of operators and calls an expression may have (Python's own parser and
+compiler recurse per level; a scenario needs a handful)."""
+MAX_LENGTH = 10_000
+"""Longest expression text, in characters."""
+
+
+def _power(base: float, exponent: float) -> float:
+    """``base ** exponent`` over the reals: a negative base to a fractional power is a domain
+    error (Python's ``**`` would return a complex number), an overflow an OverflowError."""
+    return math.pow(base, exponent)
+
 
 class ValueBuffer(Protocol):
     """What a compiled expression reads as ``v[i]``: the master's ctypes array, or any float sequence."""
@@ -84,7 +108,11 @@ def compile_tuple(sources: Sequence[str], name: str) -> Callable[[ValueBuffer], 
     """
     body = ", ".join(sources) + ("," if len(sources) == 1 else "")
     code = compile(f"lambda v: ({body})", f"<{name}>", "eval")
-    return eval(code, {"__builtins__": {}, **FUNCTIONS})
+    return eval(code, {"__builtins__": {}, **FUNCTIONS, _POWER: _power})
+
+
+_POWER = "__power"
+"""The name ``**`` compiles to (not callable from a scenario: not in FUNCTIONS, and dunder)."""
 
 
 def parse_expression(
@@ -97,8 +125,14 @@ def parse_expression(
     """
     if not isinstance(text, str) or not text.strip():
         raise ScenarioError(f"{where}: expected an expression string, got {text!r}")
+    if len(text) > MAX_LENGTH:
+        raise ScenarioError(f"{where}: expression of {len(text)} characters; at most {MAX_LENGTH} are allowed")
     try:
         tree = ast.parse(text.strip(), mode="eval").body
+    except (RecursionError, MemoryError):
+        raise ScenarioError(
+            f"{where}: expression {text[:40]!r}... nests too deeply; at most {MAX_DEPTH} levels are allowed"
+        ) from None
     except SyntaxError as error:
         column = (error.offset or 1) - 1
         raise ScenarioError(
@@ -107,6 +141,7 @@ def parse_expression(
     if names:
         tree = _BareNames(set(names), names_instance).visit(tree)
     references: list[VariableRef] = []
+    _check_depth(tree, text, where)
     _check(tree, text, where, references, sorted(names))
     return Expression(text=text.strip(), tree=tree, references=tuple(dict.fromkeys(references)))
 
@@ -128,9 +163,32 @@ class _BareNames(ast.NodeTransformer):
         return node
 
 
+def _check_depth(tree: ast.AST, text: str, where: str) -> None:
+    """Refuse nesting deeper than MAX_DEPTH (walked without recursion)."""
+    stack = [(tree, 1)]
+    while stack:
+        node, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise ScenarioError(
+                f"{where}: expression {text.strip()[:40]!r}... nests {MAX_DEPTH}+ levels deep; at most {MAX_DEPTH} "
+                "are allowed (simplify it, e.g. '- - x' is 'x')"
+            )
+        stack.extend((child, depth + 1) for child in ast.iter_child_nodes(node))
+
+
 def _check(node: ast.AST, text: str, where: str, references: list[VariableRef], names: list[str]) -> None:
     """Reject everything outside the whitelist, collecting variable references."""
-    if isinstance(node, ast.Constant) and type(node.value) in (int, float):
+    if isinstance(node, ast.Constant) and isinstance(node.value, int | float) and not isinstance(node.value, bool):
+        try:
+            finite = math.isfinite(float(node.value))
+        except OverflowError:  # an integer beyond the doubles
+            finite = False
+        if not finite:
+            number = ast.get_source_segment(text.strip(), node) or repr(node.value)
+            raise ScenarioError(
+                f"{where}: the number {number} in {text.strip()!r} is beyond the range of doubles (about 1.8e308); "
+                "write a finite number"
+            )
         return
     if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
         references.append(VariableRef(node.value.id, node.attr))
@@ -147,6 +205,13 @@ def _check(node: ast.AST, text: str, where: str, references: list[VariableRef], 
             raise ScenarioError(
                 f"{where}: unknown function {node.func.id!r} in {text!r}; known: {', '.join(sorted(FUNCTIONS))}"
             )
+        least, most = ARITY[node.func.id]
+        if len(node.args) < least or (most is not None and len(node.args) > most) or _starred(node):
+            wanted = f"{least}" if least == most else f"at least {least}" if most is None else f"{least}-{most}"
+            raise ScenarioError(
+                f"{where}: {node.func.id}() takes {wanted} argument{'s' if wanted != '1' else ''}, "
+                f"{ast.unparse(node)!r} in {text.strip()!r} gives {len(node.args)}"
+            )
         for argument in node.args:
             _check(argument, text, where, references, names)
         return
@@ -161,12 +226,18 @@ def _check(node: ast.AST, text: str, where: str, references: list[VariableRef], 
     )
 
 
+def _starred(node: ast.Call) -> bool:
+    return any(isinstance(argument, ast.Starred) for argument in node.args)
+
+
 def _to_source(node: ast.expr, slots: Mapping[VariableRef, int]) -> str:
     """Python source of the validated tree with references replaced by buffer reads."""
     if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)):
         return repr(float(node.value))
     if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
         return f"v[{slots[VariableRef(node.value.id, node.attr)]}]"
+    if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
+        return f"{_POWER}({_to_source(node.left, slots)}, {_to_source(node.right, slots)})"
     if isinstance(node, ast.BinOp):
         op = _BINARY[type(node.op)]
         return f"({_to_source(node.left, slots)} {op} {_to_source(node.right, slots)})"

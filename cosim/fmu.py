@@ -25,7 +25,7 @@ from pomsrl.cosim.errors import FMULoadError, FMUStepError, ScenarioError
 from pomsrl.cosim.scenario import StartValue
 from pomsrl.cosim.start_values import settable_names, start_value_problem
 from pomsrl.fmi import PLATFORM_FOLDERS
-from pomsrl.paths import fmu_dir
+from pomsrl.paths import REGULAR_FILE, file_kind, fmu_dir
 
 logger = logging.getLogger(__name__)
 
@@ -320,9 +320,12 @@ class FMUInstance:
 def _read_description(name: str, path: Path) -> Any:
     from fmpy import read_model_description
 
-    if not path.is_file():
+    kind = file_kind(path)
+    if kind is None:
         hint = " (build pomsrl's own FMUs with `pomsrl fmus build`)" if fmu_dir().resolve() in path.parents else ""
         raise FMULoadError(f"instance {name!r}: FMU file {path} does not exist{hint}")
+    if kind != REGULAR_FILE:
+        raise FMULoadError(f"instance {name!r}: FMU file {path} is {kind}, not a regular file; give the .fmu file")
     try:
         return read_model_description(str(path))
     except zipfile.BadZipFile:

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import csv
 import json
-from collections.abc import Sequence
+import os
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +30,11 @@ class Recorder:
         else:  # rows land in the page cache as they are written: they outlive a crash of this process
             spill.with_suffix(".json").write_text(json.dumps(self.columns))
             mapped = np.lib.format.open_memmap(spill, mode="w+", dtype=float, shape=(capacity, len(self.columns)))
+            with spill.open("r+b") as handle:  # the blocks now: a full disk would kill the process at a page write
+                try:
+                    os.posix_fallocate(handle.fileno(), 0, mapped.offset + mapped.nbytes)
+                except OSError as error:
+                    raise OSError(error.errno, error.strerror, str(spill)) from error
             mapped[:] = np.nan
             # a plain array over the same pages: indexing a np.memmap builds a memmap object per row (~8 us)
             self._rows = mapped.view(np.ndarray)
@@ -61,11 +68,12 @@ class Recorder:
         """Write ``trajectory.csv`` and ``trajectory.npz`` into ``out_dir``."""
         out_dir.mkdir(parents=True, exist_ok=True)
         csv_path, npz_path = out_dir / "trajectory.csv", out_dir / "trajectory.npz"
-        with csv_path.open("w", newline="") as handle:
+        with _naming(csv_path), csv_path.open("w", newline="") as handle:
             writer = csv.writer(handle)
             writer.writerow(self.columns)
             writer.writerows(self._rows[: self._count].tolist())
-        np.savez(npz_path, **self.as_dict())  # type: ignore[arg-type]  # numpy's stub matches **arrays against allow_pickle: bool
+        with _naming(npz_path):
+            np.savez(npz_path, **self.as_dict())  # type: ignore[arg-type]  # numpy's stub matches **arrays against allow_pickle: bool
         return csv_path, npz_path
 
     def discard_spill(self) -> None:
@@ -77,6 +85,17 @@ class Recorder:
             self.spill.unlink(missing_ok=True)
             self.spill.with_suffix(".json").unlink(missing_ok=True)
             self.spill = None
+
+
+@contextmanager
+def _naming(path: Path) -> Iterator[None]:
+    """A failed write (a full disk's ENOSPC or EFBIG names no file) raised naming ``path``."""
+    try:
+        yield
+    except OSError as error:
+        if error.filename is not None:
+            raise
+        raise OSError(error.errno, error.strerror, str(path)) from error
 
 
 def recover(spill: Path, out_dir: Path) -> int:

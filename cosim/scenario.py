@@ -32,7 +32,7 @@ from typing import Any
 from pomsrl.cosim.errors import ScenarioError
 from pomsrl.cosim.expressions import Expression, VariableRef, parse_expression
 from pomsrl.cosim.ssp import read_ssp_table
-from pomsrl.paths import resolve_fmu_location
+from pomsrl.paths import read_text, resolve_fmu_location
 
 StartValue = float | int | bool
 
@@ -199,10 +199,9 @@ def load_scenario(path: str | Path) -> Scenario:
     if path.suffix.lower() == ".ssp":
         raw, folder = read_ssp_table(path)
         return scenario_from_dict(raw, base_dir=folder, name=path.stem, path=path)
-    if not path.is_file():
-        raise ScenarioError(f"scenario file {path} does not exist")
+    text = read_text(path, "scenario file", ScenarioError)
     try:
-        raw = tomllib.loads(path.read_text())
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise ScenarioError(f"{path}: malformed TOML: {error}") from None
     return scenario_from_dict(raw, base_dir=path.parent, name=path.stem, path=path)
@@ -317,7 +316,11 @@ def _instances(table: Mapping[str, Any], base_dir: Path, where: str) -> dict[str
         parameters = spec.get("parameters", {})
         if not isinstance(parameters, dict) or not all(isinstance(v, (int, float, bool)) for v in parameters.values()):
             raise ScenarioError(f"{at}: 'parameters' must map variable names to numbers or booleans")
-        instances[name] = Instance(name, resolve_fmu_location(spec["fmu"], base_dir), dict(parameters))
+        try:
+            location = resolve_fmu_location(spec["fmu"], base_dir)
+        except ValueError as error:
+            raise ScenarioError(f"{at}: fmu {error}") from None
+        instances[name] = Instance(name, location, dict(parameters))
     if not instances:
         raise ScenarioError(f"{where}: [instances] is empty; declare at least one FMU")
     return instances

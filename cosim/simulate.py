@@ -9,6 +9,7 @@ passes a plot of its own) and ``summary.json``.
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
 import math
@@ -21,7 +22,7 @@ import numpy as np
 import tomli_w
 
 from pomsrl.cosim.controller import Controller
-from pomsrl.cosim.errors import FMUStepError, ScenarioError
+from pomsrl.cosim.errors import CosimError, FMUStepError, ScenarioError
 from pomsrl.cosim.master import CoSimulation
 from pomsrl.cosim.plots import plot_signals
 from pomsrl.cosim.recording import Recorder
@@ -108,6 +109,30 @@ def simulate(
     logger.info(
         "simulating %s under the %s controller, seed %d, into %s", scenario.name, controller_name, seed, out_dir
     )
+    try:
+        return _simulate(scenario, controller, controller_name, seed, out_dir, plot, spill)
+    except OSError as error:
+        if error.errno not in _FULL:
+            raise
+        kept = sorted(path.name for path in out_dir.iterdir() if path.is_file() and path.stat().st_size)
+        raise CosimError(
+            f"cannot write {error.filename or out_dir}: {error.strerror} (the disk is full or a file size limit is "
+            f"reached); kept what was written so far in {out_dir}: {', '.join(kept) or 'nothing'}"
+        ) from None
+
+
+_FULL = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)
+
+
+def _simulate(
+    scenario: Scenario,
+    controller: Controller,
+    controller_name: str,
+    seed: int,
+    out_dir: Path,
+    plot: Plot | None,
+    spill: bool,
+) -> SimulationResult:
     with CoSimulation(scenario) as sim:
         start_values = sim.start_values(seed)
         _write_config(out_dir / "config.toml", scenario, controller_name, seed, start_values)
@@ -131,7 +156,8 @@ def simulate(
         error=error,
         min_signals={name: float(min(columns[name], default=math.nan)) for name in scenario.signals},
     )
-    (out_dir / "summary.json").write_text(json.dumps(asdict(result), indent=2))
+    with (out_dir / "summary.json").open("w") as handle:
+        handle.write(json.dumps(asdict(result), indent=2))
     return result
 
 

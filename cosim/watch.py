@@ -66,8 +66,11 @@ class WatchFile:
 
     def __init__(self, path: Path) -> None:
         self.path = path
-        with open(path, "wb") as handle:
-            handle.write(bytes(SIZE))
+        try:
+            with open(path, "wb") as handle:
+                handle.write(bytes(SIZE))
+        except OSError as error:  # a full disk: the write's error names no file
+            raise OSError(error.errno, error.strerror, str(path)) from error
         self._handle = open(path, "r+b")  # noqa: SIM115 (kept open for the mmap's life)
         self._map = mmap.mmap(self._handle.fileno(), SIZE)
         self.progress = (ctypes.c_int64 * HEADER).from_buffer(self._map)

@@ -117,7 +117,17 @@ def evaluate_all(
     formula: Formula | str, trace: Mapping[str, np.ndarray], dt: float, derived: Iterable[Derived] = ()
 ) -> tuple[Resolved, p.Program, list[np.ndarray]]:
     """What :func:`evaluate` computes, every slot kept: the robustness of subformula ``f`` of
-    ``formula`` (as given) is ``slots[program.slots[resolved.nodes[f]]]``."""
+    ``formula`` (as given) is ``slots[program.slots[resolved.nodes[f]]]``.
+
+    A derived signal named like a signal of the trace is refused: it would replace the measured
+    values without a word."""
+    derived = tuple(derived)
+    shadowed = sorted(d.name for d in derived if d.name in trace)
+    if shadowed:
+        raise SignalError(
+            f"derived signal(s) {', '.join(map(repr, shadowed))} have the name of a signal the trace measures; a "
+            f"derived signal cannot replace a measured one: give it another name (e.g. {shadowed[0]}_derived)"
+        )
     resolved = resolve(formula, derived)
     program = p.lower(resolved.formula, dt)
     columns = _columns(trace, resolved.measured)

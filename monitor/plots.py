@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pomsrl.monitor.errors import MonitorError
+
 
 def plot_robustness(times: np.ndarray, robustness: np.ndarray, title: str, path: Path) -> Path:
     """Write a two-panel PNG (satisfied = robustness >= 0, and robustness) to ``path``."""
@@ -14,6 +16,7 @@ def plot_robustness(times: np.ndarray, robustness: np.ndarray, title: str, path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    check_plot_path(path)
     figure, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(8, 4.5), gridspec_kw={"height_ratios": [1, 2]})
     top.step(times, (robustness >= 0).astype(int), where="post", color="tab:green")
     top.set_yticks([0, 1], ["violated", "satisfied"])
@@ -27,7 +30,24 @@ def plot_robustness(times: np.ndarray, robustness: np.ndarray, title: str, path:
     bottom.legend(loc="best")
     top.set_title(title if len(title) < 90 else title[:87] + "...", fontsize=9)
     figure.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        figure.savefig(path, dpi=120)
+    except OSError as error:  # a full disk: savefig's error names no file
+        raise OSError(error.errno, error.strerror, str(path)) from error
+    finally:
+        plt.close(figure)
     return path
+
+
+def check_plot_path(path: Path) -> None:
+    """Refuse, before any work, a plot file whose suffix matplotlib cannot write (``x.xyz``)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    formats = FigureCanvasBase.get_supported_filetypes()
+    suffix = path.suffix.lower().lstrip(".")
+    if suffix not in formats:
+        raise MonitorError(
+            f"cannot plot to {path}: {'no suffix' if not suffix else f'.{suffix} is not an image format'}; "
+            f"use one of {', '.join('.' + name for name in sorted(formats))} (e.g. {path.with_suffix('.png').name})"
+        )

@@ -4,40 +4,46 @@ from __future__ import annotations
 
 import csv
 import math
+import zipfile
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
-from pomsrl.monitor.errors import SignalError
+from pomsrl.monitor.errors import MonitorError, SignalError
+from pomsrl.paths import REGULAR_FILE, file_kind, read_text
 
 TIME_COLUMNS = ("time", "t")
+
+
+MAX_COLUMNS = 10_000
+"""Most signals a trace may have (a header row longer than this is not a trace)."""
+MAX_TRACE_BYTES = 1024 * 2**20
+"""Largest trace file read: 1 GiB."""
 
 
 def load_trace(path: Path) -> dict[str, np.ndarray]:
     """Columns of a ``trajectory.csv`` (as ``pomsrl simulate`` writes) or ``.npz`` file.
 
-    Refused, naming file, line and column: a file that is not UTF-8 text, a duplicate column
-    name (which one would be meant?), and a number beyond the doubles (``1e400``: the spec
-    parser refuses it too, and reading it as inf would report a violation that is not there).
-    An empty cell is NaN (refused later by the monitor's NaN policy); a UTF-8 BOM is skipped.
+    Refused, naming file, line and column: a path that is not a regular file (a FIFO or a device
+    would hang), a file over MAX_TRACE_BYTES or with more than MAX_COLUMNS columns, a file that
+    is not UTF-8 text, a duplicate column name (which one would be meant?), and a number beyond
+    the doubles (``1e400``: the spec parser refuses it too, and reading it as inf would report a
+    violation that is not there). An empty cell is NaN (refused later by the monitor's NaN
+    policy); a UTF-8 BOM is skipped. An .npz must hold 1-D numeric arrays of one length.
+    Reading is linear in the file's size.
     """
-    if not path.exists():
-        raise SignalError(f"trace file {path} does not exist")
     if path.suffix == ".npz":
-        with np.load(path) as data:
-            return {key: np.asarray(data[key], dtype=float) for key in data.files}
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as error:
-        raise SignalError(
-            f"{path} is not UTF-8 text (byte {error.start}: {error.reason}); a trace is a CSV file with a "
-            "header row of signal names (save it as UTF-8), or a .npz file"
-        ) from None
-    reader = csv.reader(text.splitlines())
+        return _load_npz(path)
+    text = read_text(path, "trace file", SignalError, max_bytes=MAX_TRACE_BYTES)
+    lines = text.splitlines()
+    reader = csv.reader(lines)
     header = [name.strip() for name in next(reader, [])]
     if not header or not any(header):
         raise SignalError(f"{path} is empty; expected a header row of signal names")
-    duplicates = sorted({name for name in header if header.count(name) > 1})
+    if len(header) > MAX_COLUMNS:
+        raise SignalError(f"{path}:1: {len(header)} columns; a trace may have at most {MAX_COLUMNS} signals")
+    duplicates = sorted(name for name, count in Counter(header).items() if count > 1)
     if duplicates:
         raise SignalError(f"{path}:1: column(s) {', '.join(map(repr, duplicates))} appear more than once")
     rows = []
@@ -47,6 +53,76 @@ def load_trace(path: Path) -> dict[str, np.ndarray]:
         rows.append([_cell(x, path, line, header[i]) for i, x in enumerate(row)])
     table = np.array(rows, dtype=float).reshape(-1, len(header))
     return {name: table[:, i] for i, name in enumerate(header)}
+
+
+def _load_npz(path: Path) -> dict[str, np.ndarray]:
+    kind = file_kind(path)
+    if kind is None:
+        raise SignalError(f"trace file {path} does not exist")
+    if kind != REGULAR_FILE:
+        raise SignalError(f"trace file {path} is {kind}, not a regular file; give the path of a file")
+    if path.stat().st_size > MAX_TRACE_BYTES:
+        raise SignalError(f"trace file {path} is larger than {MAX_TRACE_BYTES / 2**20:g} MiB")
+    columns: dict[str, np.ndarray] = {}
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if len(data.files) > MAX_COLUMNS:
+                raise SignalError(f"{path}: {len(data.files)} arrays; a trace may have at most {MAX_COLUMNS} signals")
+            for key in data.files:
+                array = data[key]
+                if array.dtype.kind not in "biuf":
+                    raise SignalError(
+                        f"{path}: array {key!r} holds {array.dtype} values, not numbers; a trace's arrays are numeric"
+                    )
+                if array.ndim != 1:
+                    raise SignalError(f"{path}: array {key!r} has shape {array.shape}; a trace's arrays are 1-D")
+                columns[key] = np.asarray(array, dtype=float)
+    except SignalError:
+        raise
+    except ValueError as error:  # object arrays (they would need pickle), a malformed array header
+        if "allow_pickle" in str(error):
+            raise SignalError(
+                f"{path} holds an array of Python objects: loading it would need pickle, which can run code, so it "
+                "is not read; a trace's arrays are numeric (save them with a float dtype)"
+            ) from None
+        raise SignalError(f"{path} cannot be read as a trace: {error}") from None
+    except (OSError, EOFError, zipfile.BadZipFile, KeyError) as error:
+        raise SignalError(f"{path} is not a readable .npz file ({error}); it is corrupt or of another kind") from None
+    lengths = {key: len(column) for key, column in columns.items()}
+    if len(set(lengths.values())) > 1:
+        listed = ", ".join(f"{key}: {length}" for key, length in lengths.items())
+        raise SignalError(
+            f"{path}: the arrays have different lengths ({listed}); a trace has one sample of every signal per step"
+        )
+    return columns
+
+
+def write_robustness(path: Path, times: np.ndarray, rho: np.ndarray, satisfied: np.ndarray) -> Path:
+    """Write ``time,robustness,satisfied`` per sample as CSV (``spec eval --out``).
+
+    Refused before anything is written: a path that exists and is not a regular file
+    (``/proc/version``, a device, a folder). A failed write (a full disk, a file size limit)
+    raises :class:`~pomsrl.monitor.errors.MonitorError` saying how far it got; the rows written
+    before stay in the file.
+    """
+    kind = file_kind(path)
+    if kind is not None and kind != REGULAR_FILE:
+        raise MonitorError(f"cannot write {path}: it is {kind}, not a regular file; choose another --out")
+    table = np.column_stack([times, rho, np.asarray(satisfied, dtype=float)])
+    written = 0
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("w") as handle:
+            handle.write("time,robustness,satisfied\n")
+            for row in table:
+                handle.write(",".join(format(float(value), ".17g") for value in row) + "\n")
+                written += 1
+    except OSError as error:
+        raise MonitorError(
+            f"cannot write {path}: {error.strerror or error} after {written} of {len(table)} rows (kept in the "
+            "file); free space or choose another --out"
+        ) from None
+    return path
 
 
 _INFINITE = {"inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"}

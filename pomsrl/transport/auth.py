@@ -39,7 +39,7 @@ import stat
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from pomsrl.paths import cache_dir
+from pomsrl.paths import cache_dir, read_text
 from pomsrl.transport.errors import ZenohConfigError
 
 if TYPE_CHECKING:
@@ -108,7 +108,8 @@ def read(path: Path) -> dict[str, str]:
             f"run `chmod 600 {path}`; its passwords let anyone drive your runs"
         )
     table: dict[str, str] = {}
-    for number, line in enumerate(path.read_text().splitlines(), start=1):
+    text = read_text(path, "credentials file", ZenohConfigError, max_bytes=64 * 1024)  # a few short lines
+    for number, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
             continue
         user, sep, password = line.partition(":")
