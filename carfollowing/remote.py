@@ -131,6 +131,7 @@ class RemoteBackend:
         self._reply: _Reply | None = None
         self._rho: float | np.ndarray | None = None  # an array answers a batch request
         self._error: protocol.Error | None = None
+        self._busy: tuple[protocol.Busy, float] | None = None  # the cosim's last "still in an FMI call", and when
         self._gone: protocol.Error | None = None  # a report that the cosim is gone outlives the request it came in
         self._cosim_alive = False
         self._supervisor_seen = False  # a cosim started by `pomsrl cosim serve` has a supervisor
@@ -262,6 +263,9 @@ class RemoteBackend:
             if isinstance(message, protocol.Error):
                 self._error = message
                 self._done.set()
+            elif isinstance(message, protocol.Busy):
+                self._busy = (message, time.monotonic())
+                self._done.set()
 
     def _supervisor_report(self, data: bytes) -> protocol.Error | None:
         """A report that the cosim is gone, for the current episode whatever its step: the
@@ -318,16 +322,22 @@ class RemoteBackend:
     def _exchange(self, request: protocol.Message) -> tuple[_Reply, float | np.ndarray]:
         with self._lock:
             self._expect = (request.episode, request.step)
-            self._reply, self._rho, self._error = None, None, self._gone
+            self._reply, self._rho, self._error, self._busy = None, None, self._gone, None
             self._done.clear()
         self._actions.put(protocol.encode(request))
         deadline = time.monotonic() + self.config.reply_timeout_s
         while True:
+            with self._lock:
+                busy = self._busy
+            if busy is not None:  # the cosim's supervisor says an FMI call is under way: silence starts anew
+                deadline = max(deadline, busy[1] + self.config.reply_timeout_s)
             remaining = deadline - time.monotonic()
             signalled = remaining > 0 and self._done.wait(remaining)
             with self._lock:
                 self._done.clear()
                 reply, rho, error = self._reply, self._rho, self._error
+                if self._busy is not busy:
+                    continue  # a newer report: wait on
                 where = (
                     f"episode {request.episode} step {request.step} of run {self.keys.run} worker {self.keys.worker}"
                 )
@@ -358,7 +368,8 @@ class RemoteBackend:
                 if not signalled:
                     missing = "the cosim's signals" if reply is None else "the monitor's robustness"
                     error_type = CosimUnavailable if reply is None else MonitorUnavailable
-                    raise error_type(f"{where}: no reply ({missing}) within {self.config.reply_timeout_s:g} s")
+                    last = f"; the cosim last said: {busy[0].text}" if busy is not None and reply is None else ""
+                    raise error_type(f"{where}: no reply ({missing}) within {self.config.reply_timeout_s:g} s{last}")
 
     def _crash_report(self) -> str:
         """Why the cosim is gone: its supervisor's report naming the FMU, if it comes soon."""

@@ -287,7 +287,7 @@ def supervise(config: CosimServiceConfig, verbosity: int = 0) -> int:
 
         previous = {number: signal.signal(number, forward) for number in (signal.SIGTERM, signal.SIGINT)}
         try:
-            trouble = _wait_child(child, progress, config, stop_at)
+            trouble = _wait_child(child, progress, config, stop_at, lambda busy: _report_busy(session, keys, busy))
         finally:
             for number, handler in previous.items():
                 signal.signal(number, handler)
@@ -307,6 +307,10 @@ STOP_GRACE_S = 2.0
 """How long the child gets to stop after SIGTERM/SIGINT or the lifetime before it is killed."""
 LIFETIME_SLACK_S = 5.0
 """The child counts its lifetime from when it is up (FMUs loaded); the supervisor allows this much more."""
+BUSY_REPORT_S = 0.5
+"""An FMI call that has lasted this long is reported (BUSY, naming the instance) to the agent, and
+again every BUSY_REPORT_S: well within the agent's reply timeout (2 s), so the agent keeps waiting
+for a slow FMU, and learns which one it is, until --step-timeout ends the call."""
 
 
 def _wait_child(
@@ -314,10 +318,14 @@ def _wait_child(
     progress: ctypes.Array[ctypes.c_int64],
     config: CosimServiceConfig,
     stop_at: list[float],
+    busy: Callable[[protocol.Busy], None] = lambda report: None,
 ) -> str | None:
-    """Wait for the child to end; kill it when it hangs in an FMU or is stopped (returns why)."""
+    """Wait for the child to end; kill it when it hangs in an FMU or is stopped (returns why).
+
+    :param busy: called with a BUSY report every BUSY_REPORT_S while one FMI call lasts.
+    """
     started = time.monotonic()
-    last, since = (progress[0], progress[3]), started
+    last, since, reported = (progress[0], progress[3]), started, started
     while child.exitcode is None:
         child.join(WATCH_S)
         now = time.monotonic()
@@ -334,8 +342,16 @@ def _wait_child(
             return f"{protocol.FROZEN_REPORT_PREFIX} (stopped by a signal, e.g. SIGSTOP), so it was killed"
         state = (progress[0], progress[3])
         if state != last or state[0] < 0:
-            last, since = state, now
-        elif now - since > config.step_timeout_s:
+            last, since, reported = state, now, now
+        elif now - since <= config.step_timeout_s:
+            if now - reported >= BUSY_REPORT_S:
+                reported = now
+                text = (
+                    f"{_instance(config, state[0])} has been in an FMI call for {now - since:.1f} s; "
+                    f"the cosim supervisor kills it at --step-timeout {config.step_timeout_s:g} s"
+                )
+                busy(protocol.Busy(int(progress[1]), int(progress[2]), now - since, config.step_timeout_s, text))
+        else:
             child.kill()
             child.join()
             return (
@@ -374,21 +390,28 @@ def _report(
     time.sleep(CRASH_REPORT_S)  # let it be delivered before the session closes
 
 
+def _report_busy(session: zenoh.Session, keys: Keys, report: protocol.Busy) -> None:
+    """Tell the agent which FMU its pending request waits on (see BUSY_REPORT_S)."""
+    logger.warning("episode %d step %d: %s", report.episode, report.step, report.text)
+    session.put(keys.error, protocol.encode(report))
+
+
 def _supervisor_settings(settings: ZenohSettings) -> tuple[ZenohSettings, ZenohSettings]:
     """The supervisor's settings and its child's.
 
     The supervisor listens on a free port of the child's listen host and connects to the same
     peers; the child connects to it. So the link between the two is up as soon as the child
-    is, and the child's peers (the agent) learn the supervisor from the child by gossip and
-    open the link to it; the supervisor itself dials no gossiped peer, since two sides dialling
-    each other at once can end with no link. (The other way round -- the supervisor connecting
-    to a child that is not listening yet -- left the agent without the supervisor's link in
-    about one start in five.)
+    is. The supervisor learns the child's peers (the agent) from the child by gossip and opens
+    the link to each: it is the only pomsrl process that dials gossiped peers, so the agent
+    knows its role (the link is one the agent accepted), and only one side of the pair dials
+    (two sides dialling each other at once can end with no link). It subscribes to nothing, so
+    a stranger it dials cannot make it do anything. (The supervisor connecting to a child not
+    listening yet left the agent without the supervisor's link in about one start in five.)
     """
     host = settings.listen[0].rsplit(":", 1)[0] if settings.listen else LOOPBACK_ANY_PORT.rsplit(":", 1)[0]
     own = f"{host}:{free_port(host.split('/', 1)[1])}"
-    supervisor = replace(settings, listen=(own,), dials_gossiped_peers=False)
-    return supervisor, replace(settings, connect=(*settings.connect, own))
+    supervisor = replace(settings, listen=(own,), dials_gossiped_peers=True)
+    return supervisor, replace(settings, connect=(*settings.connect, own), dials_gossiped_peers=False)
 
 
 def _serve_child(config: CosimServiceConfig, progress: ctypes.Array[ctypes.c_int64], verbosity: int) -> None:

@@ -121,6 +121,12 @@ class _Episode:
     monitor: OnlineMonitor
     index: tuple[int, ...]
     names: tuple[str, ...]
+    size: int = 0
+    """Bytes of the monitor's state arrays (:func:`_state_bytes`)."""
+
+
+EVICTED_KEPT = 4096
+"""How many evicted episodes the monitor remembers, to tell their agents why their steps fail."""
 
 
 @dataclass
@@ -149,6 +155,8 @@ class MonitorService:
         """Signals every episode start must name (known before any monitor is built)."""
         self.state_bytes = 0
         """Memory of the live and pooled monitor states (bounded by max_state_mb)."""
+        self.evicted: OrderedDict[tuple[str, str], tuple[int, str]] = OrderedDict()
+        """(run, worker) -> (episode, why) of the last EVICTED_KEPT episodes dropped for the bounds."""
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._sender = _DelayedSender(self._put, config.faults) if config.faults.delay_max_s > 0 else None
 
@@ -207,6 +215,12 @@ class MonitorService:
             )
         state = self.episodes.get(worker)
         if state is None or state.episode != message.episode:
+            dropped = self.evicted.get(worker)
+            if dropped is not None and dropped[0] == message.episode:
+                raise ProtocolError(
+                    f"step {message.step} of episode {message.episode} of {keys.run}/{keys.worker}: this monitor "
+                    f"dropped the episode's state earlier ({dropped[1]}); start a new episode"
+                )
             raise ProtocolError(
                 f"step {message.step} of episode {message.episode}, whose EPISODE_START this "
                 "monitor never saw (was it started mid-episode?): the episode cannot be "
@@ -240,7 +254,7 @@ class MonitorService:
         monitor.reset()
         names = tuple(monitor.signals)
         index = tuple(message.signal_names.index(name) for name in names)
-        return _Episode(message.episode, 0, monitor, index, names), built
+        return _Episode(message.episode, 0, monitor, index, names, _state_bytes(monitor)), built
 
     def _first(self, state: _Episode, message: protocol.EpisodeStart) -> protocol.Robustness:
         """ROBUSTNESS of the first sample of a new episode (not yet kept)."""
@@ -249,21 +263,52 @@ class MonitorService:
         return protocol.Robustness(message.episode, 0, rho)
 
     def _keep(self, worker: tuple[str, str], state: _Episode) -> None:
-        """Make ``state`` the worker's episode; drop the least recently used beyond the bounds."""
+        """Make ``state`` the worker's episode; beyond the bounds, drop episodes of the run that
+        holds the most (see :meth:`_victim`)."""
         self.episodes[worker] = state
+        self.evicted.pop(worker, None)
         limit = self.config.max_state_mb * 2**20
         while self._free and self.state_bytes > limit:  # pooled states go first
             _, pool = self._free.popitem(last=False)
             self.state_bytes -= sum(_state_bytes(m) for m in pool)
-        while len(self.episodes) > 1 and (len(self.episodes) > self.config.max_workers or self.state_bytes > limit):
-            oldest = next(iter(self.episodes))
-            logger.warning(
-                "more than %d live episodes or %.0f MB of monitor state: dropping the state of %s/%s",
-                self.config.max_workers,
-                self.config.max_state_mb,
-                *oldest,
+        while len(self.episodes) > 1:
+            by_memory = self.state_bytes > limit
+            if not by_memory and len(self.episodes) <= self.config.max_workers:
+                break
+            victim, run_holds = self._victim(worker, by_memory)
+            dropped = self.episodes.pop(victim)
+            bound = (
+                f"--max-state-mb {self.config.max_state_mb:g}"
+                if by_memory
+                else f"--max-workers {self.config.max_workers}"
             )
-            self._discard(self.episodes.pop(oldest).monitor)
+            why = (
+                f"the monitor's bound {bound} was reached and run {victim[0]}, holding the most "
+                f"({run_holds}), gave up its least recently used episode"
+            )
+            logger.warning("dropping the state of %s/%s episode %d: %s", *victim, dropped.episode, why)
+            self.evicted[victim] = (dropped.episode, why)
+            while len(self.evicted) > EVICTED_KEPT:
+                self.evicted.popitem(last=False)
+            self._discard(dropped.monitor)
+
+    def _victim(self, newest: tuple[str, str], by_memory: bool) -> tuple[tuple[str, str], str]:
+        """The episode to drop beyond a bound, fairly across runs: the least recently used one of
+        the run holding the most state (bytes when over ``max_state_mb``, episodes when over
+        ``max_workers``), never the one just started while another can go. So a run that floods
+        the monitor with starts evicts its own episodes, not those of the other runs."""
+        held: dict[str, list[int]] = {}
+        for (run, _), episode in self.episodes.items():
+            totals = held.setdefault(run, [0, 0])
+            totals[0] += episode.size
+            totals[1] += 1
+        order = sorted(held, key=lambda run: held[run][0 if by_memory else 1], reverse=True)
+        for run in order:
+            for candidate in self.episodes:  # least recently used first
+                if candidate[0] == run and candidate != newest:
+                    size, count = held[run]
+                    return candidate, f"{size / 2**20:.1f} MB in {count} episode(s)"
+        return newest, f"{held[newest[0]][0] / 2**20:.1f} MB in 1 episode"
 
     def _release(self, monitor: OnlineMonitor) -> None:
         """Back to the pool (at most POOL_SIZE monitors in all; the oldest dt goes first)."""

@@ -12,8 +12,12 @@ services with SIGTERM. Files written (docs/protocol.md, "The demo"):
 - ``logs/monitor.log``, ``logs/cosim.log`` — the services' own logs.
 
 The three processes authenticate with a credentials file made for this demo only
-(:mod:`pomsrl.transport.auth`), in a private temporary folder removed at the end: no other
-user's process can connect to them, and no process outside the demo can drive its run.
+(:mod:`pomsrl.transport.auth`), in a private temporary folder: no other user's process can
+connect to them, and no process outside the demo can drive its run. Each session reads the
+file when it opens, so the folder is removed as soon as the three are open (and, should this
+process die before, by a watcher that waits for it: :func:`pomsrl.transport.launch.remove_when_gone`).
+The services die with the demo: they get SIGTERM when this process ends, even by kill -9
+(PR_SET_PDEATHSIG, ``with_parent`` of :func:`pomsrl.transport.launch.start`).
 
 Rows are written as episodes finish, so a failure (a service lost mid-run) keeps what was
 recorded so far, and the summary names the error.
@@ -83,6 +87,7 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
     trained = _load_trained(policy_folder(config.agent)) if config.agent else None
     env_config = CarFollowingConfig(**{**(trained.env_kwargs if trained else {}), **config.env})
     private = Path(tempfile.mkdtemp(prefix="pomsrl-demo-"))  # 0700: this user's processes only
+    cleaner = launch.remove_when_gone(private)  # even when this process is killed
     credentials = str(auth.create(private / "zenoh-users.txt"))
     lifetime = ["--lifetime", str(config.lifetime_s), "--credentials", credentials]
     started = time.monotonic()
@@ -90,7 +95,12 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
     summary: dict[str, Any] = {"episodes": [], "error": None}
     try:
         services.append(
-            launch.start("monitor", env_config.monitor_arguments() + lifetime, f"tcp/127.0.0.1:{launch.free_port()}")
+            launch.start(
+                "monitor",
+                env_config.monitor_arguments() + lifetime,
+                f"tcp/127.0.0.1:{launch.free_port()}",
+                with_parent=True,
+            )
         )
         services.append(
             launch.start(
@@ -106,11 +116,13 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
                     *lifetime,
                 ],
                 f"tcp/127.0.0.1:{launch.free_port()}",
+                with_parent=True,
             )
         )
         summary["startup_s"] = time.monotonic() - started
         zenoh = {"run": config.run, "connect": [s.endpoint for s in services], "credentials": credentials}
         env = CarFollowingEnv(env_config, zenoh=zenoh)
+        shutil.rmtree(private, ignore_errors=True)  # every session has read it: no secret stays on disk
         resolved = {"demo": {k: v for k, v in asdict(config).items() if k != "env"}, "env": _plain(asdict(env.config))}
         (out / "config.toml").write_text(tomli_w.dumps(resolved))
         policy = _policy(config, env, trained)
@@ -148,6 +160,7 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
             summary["services"][service.name] = {"exit_code": code, "stop_s": service.stop_seconds}
             shutil.copy(service.log_path, out / "logs" / f"{service.name}.log")
         shutil.rmtree(private, ignore_errors=True)
+        launch.stop_cleaner(cleaner)
         summary["wall_s"] = time.monotonic() - started
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
@@ -198,6 +211,7 @@ class _DemoPolicy:
 
 def _policy(config: DemoConfig, env: CarFollowingEnv, trained: _Trained | None) -> _DemoPolicy:
     """The configured policy: the trained agent, the IDM baseline, or uniform random actions."""
+    from pomsrl.agents.evaluation import EpisodePolicy
     from pomsrl.carfollowing.baselines import baseline_policy
 
     shape = env.observation_space.shape or (0,)
@@ -208,7 +222,10 @@ def _policy(config: DemoConfig, env: CarFollowingEnv, trained: _Trained | None) 
         return _DemoPolicy(
             lambda obs: rng.uniform(-1.0, 1.0, (len(obs), len(env.backend.action_names))), RollingHistory(shape, 1)
         )
-    return _DemoPolicy(baseline_policy("idm", env), RollingHistory(shape, 1))
+    idm = baseline_policy("idm", env)
+    if isinstance(idm, EpisodePolicy):  # only the optimising baselines are; IDM is a plain policy
+        raise TypeError("the IDM baseline is expected to be a plain policy over observations")
+    return _DemoPolicy(idm, RollingHistory(shape, 1))
 
 
 def _episode(

@@ -22,6 +22,7 @@ import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from pomsrl.transport.errors import TransportError
 
@@ -34,15 +35,18 @@ _LIBC = ctypes.CDLL(None)
 """libc, loaded before any fork: a child between fork and exec may only make the prctl call."""
 
 
-def die_with_parent() -> None:
-    """Get SIGKILL when the process that started this one dies (Linux; elsewhere nothing).
+def die_with_parent(signal_number: int = signal.SIGKILL) -> None:
+    """Get ``signal_number`` (SIGKILL) when the process that started this one dies (Linux;
+    elsewhere nothing).
 
     For a child doing work its parent owns (a supervised command, a sweep's run, the cosim's FMU
-    process): killing the parent, even with kill -9 or while an FMU hangs, must end it too, not
-    leave it writing into a run folder. Safe as ``preexec_fn`` (one libc call, libc loaded here).
+    process, a demo's services): killing the parent, even with kill -9 or while an FMU hangs,
+    must end it too, not leave it writing into a run folder. Safe as ``preexec_fn`` (one libc
+    call, libc loaded here). The signal comes when the parent *thread* that started this process
+    ends, so start such children from a thread that lives as long as they should.
     """
     with contextlib.suppress(AttributeError):  # no prctl outside Linux
-        _LIBC.prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+        _LIBC.prctl(1, int(signal_number))  # PR_SET_PDEATHSIG
 
 
 def free_port(host: str = "127.0.0.1") -> int:
@@ -53,6 +57,40 @@ def free_port(host: str = "127.0.0.1") -> int:
     with socket.socket(family, socket.SOCK_STREAM) as probe:
         probe.bind((host, 0))
         return probe.getsockname()[1]
+
+
+_REMOVER = """
+import shutil, sys
+sys.stdin.buffer.read()  # returns at end of file: the parent closed the pipe or died
+shutil.rmtree(sys.argv[1], ignore_errors=True)
+"""
+
+
+def remove_when_gone(path: Path) -> subprocess.Popen:
+    """Start a watcher that removes the folder ``path`` when this process ends, however it ends.
+
+    The watcher reads a pipe whose only writer is this process: kill -9 closes it as well as a
+    normal exit, so a secret written there does not outlive its owner (``pomsrl demo``'s
+    credentials). :func:`stop_cleaner` ends it at once.
+    """
+    return subprocess.Popen(
+        [sys.executable, "-c", _REMOVER, str(path)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        close_fds=True,
+    )
+
+
+def stop_cleaner(cleaner: subprocess.Popen, timeout_s: float = 5.0) -> None:
+    """Close the pipe of a :func:`remove_when_gone` watcher: it removes its folder and exits."""
+    if cleaner.stdin is not None:
+        cleaner.stdin.close()
+    try:
+        cleaner.wait(timeout_s)
+    except subprocess.TimeoutExpired:
+        cleaner.kill()
+        cleaner.wait()
 
 
 @dataclass
@@ -79,9 +117,21 @@ def start(
     ready_timeout_s: float = 60.0,
     prefix: Sequence[str] = (),
     verbose: bool = True,
+    with_parent: bool = False,
 ) -> ServiceProcess:
-    """Start ``python -m pomsrl ARGUMENTS --listen ENDPOINT`` and wait for its ready line."""
+    """Start ``python -m pomsrl ARGUMENTS --listen ENDPOINT`` and wait for its ready line.
+
+    :param with_parent: the service gets SIGTERM (it stops cleanly) when this process dies, even
+        by kill -9 (:func:`die_with_parent`); call from the main thread then.
+    """
     command = [*prefix, sys.executable, "-m", "pomsrl", *(["-v"] if verbose else []), *arguments, "--listen", endpoint]
+    parent = os.getpid()
+
+    def stop_with_parent() -> None:
+        die_with_parent(signal.SIGTERM)
+        if os.getppid() != parent:  # the parent died before the call above: nobody would signal
+            os._exit(1)
+
     # the child writes the log; this process only needs the file's name (closed once the child has it)
     with tempfile.NamedTemporaryFile("w", prefix=f"pomsrl-{name}-", suffix=".log", delete=False) as log:
         process = subprocess.Popen(
@@ -91,6 +141,7 @@ def start(
             stdin=subprocess.DEVNULL,
             text=True,
             env={**os.environ, "PYTHONUNBUFFERED": "1"},
+            preexec_fn=stop_with_parent if with_parent else None,  # only prctl and getppid
         )
     _RUNNING.add(process)
     service = ServiceProcess(name, process, endpoint, log.name)

@@ -24,6 +24,7 @@ import enum
 import functools
 import json
 import math
+import re
 import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -42,11 +43,18 @@ _RESET = struct.Struct("<Bq")
 _STEP = struct.Struct("<dBH")
 _START = struct.Struct("<dH")
 _SOURCE = struct.Struct("<B")
+_BUSY = struct.Struct("<dd")
 MAX_VALUES = 4096
 """Upper bound of a value array; a larger count is refused as corrupt."""
 MAX_OVERRIDES = 256
 """Upper bound of the start-value overrides of one RESET."""
 _MAX_NAME = 256
+MAX_JSON_BYTES = 256 * 1024
+"""Upper bound of the JSON part of a message (RESET overrides, start metadata): 256 overrides
+or 4096 signal names of about 60 characters fit."""
+MAX_JSON_DEPTH = 8
+"""Deepest nesting of arrays and objects a JSON part may have (the protocol's need 2). Checked
+before parsing: Python's parser recurses, and 5 000 nested arrays raised RecursionError."""
 
 
 class Kind(enum.IntEnum):
@@ -62,6 +70,7 @@ class Kind(enum.IntEnum):
     BATCH_ACTION = 8
     BATCH_STEP = 9
     BATCH_ROBUSTNESS = 10
+    BUSY = 11
 
 
 CRASH_REPORT_PREFIX = "the cosim process died"
@@ -159,6 +168,19 @@ class Error:
     text: str
 
 
+@dataclass(frozen=True, slots=True)
+class Busy:
+    """cosim supervisor -> the agent's error key: the request (episode, step) is still being
+    served, one FMI call has lasted ``elapsed_s`` (the supervisor kills the FMU process at
+    ``limit_s``); ``text`` names the instance and its FMU. Not an error: the agent keeps waiting."""
+
+    episode: int
+    step: int
+    elapsed_s: float
+    limit_s: float
+    text: str
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class BatchReset:
     """agent -> cosim: start an episode in each of ``len(seeds)`` environments of the worker."""
@@ -212,6 +234,7 @@ Message = (
     | BatchAction
     | BatchStep
     | BatchRobustness
+    | Busy
 )
 BATCH_MAX = 4096
 """Upper bound of environments per batch message."""
@@ -281,6 +304,12 @@ def encode(message: Message) -> bytes:
             + _COUNT.pack(len(message.rho))
             + np.ascontiguousarray(message.rho, dtype="<f8").tobytes()
         )
+    if isinstance(message, Busy):
+        return (
+            _header(Kind.BUSY, message.episode, message.step)
+            + _BUSY.pack(message.elapsed_s, message.limit_s)
+            + message.text.encode()
+        )
     if isinstance(message, BatchReset):
         return (
             _header(Kind.BATCH_RESET, message.episode, 0)
@@ -337,11 +366,15 @@ def decode(data: bytes) -> Message:
         signals = reader.array(n, "signals")
         meta = reader.json_object(reader.text("metadata"), "metadata")
         names = meta.get("signals")
-        if not isinstance(names, list) or len(names) != n or not all(isinstance(x, str) for x in names):
-            raise reader.error(f"metadata 'signals' must list {n} names, got {names!r}")
-        if not isinstance(meta.get("dt"), (int, float)) or not isinstance(meta.get("steps"), int):
-            raise reader.error(f"metadata needs a number 'dt' and an integer 'steps', got {meta!r}")
-        message = EpisodeStart(episode, time, signals, tuple(names), float(meta["dt"]), meta["steps"], step)
+        if not isinstance(names, list) or len(names) != n or not all(_is_name(x) for x in names):
+            raise reader.error(
+                f"metadata 'signals' must list {n} names (printable, at most {_MAX_NAME} characters), "
+                f"got {_clip(repr(names))}"
+            )
+        dt, steps = meta.get("dt"), meta.get("steps")
+        if not isinstance(dt, int | float) or not isinstance(steps, int) or abs(dt) > 1e300:
+            raise reader.error(f"metadata needs a number 'dt' and an integer 'steps', got {_clip(repr(meta))}")
+        message = EpisodeStart(episode, time, signals, tuple(names), float(dt), steps, step)
     elif kind is Kind.BATCH_ACTION:
         n, m = reader.unpack(_SHAPE, "shape")
         message = BatchAction(episode, step, reader.matrix(n, m, "<f8", "actions"))
@@ -361,6 +394,9 @@ def decode(data: bytes) -> Message:
         if n > BATCH_MAX:
             raise reader.error(f"seeds: count {n} exceeds {BATCH_MAX}", back=2)
         message = BatchReset(episode, reader.unpack(struct.Struct(f"<{n}q"), f"seeds ({n} int64)"), step)
+    elif kind is Kind.BUSY:
+        elapsed, limit = reader.unpack(_BUSY, "elapsed, limit")
+        message = Busy(episode, step, elapsed, limit, reader.text("text"))
     else:
         (source,) = reader.unpack(_SOURCE, "source")
         try:
@@ -380,7 +416,10 @@ def _overrides(reader: _Reader, table: dict[str, Any]) -> dict[str, float | int 
         if len(name) > _MAX_NAME:
             raise reader.error(f"overrides: a name of {len(name)} characters, at most {_MAX_NAME}")
         if not isinstance(value, int | float) or (isinstance(value, float) and not math.isfinite(value)):
-            raise reader.error(f"overrides: {name!r} = {value!r} is not a finite number or a boolean (JSON true/false)")
+            raise reader.error(
+                f"overrides: {_clip(repr(name))} = {_clip(repr(value))} is not a finite number or a boolean "
+                "(JSON true/false)"
+            )
     return table
 
 
@@ -439,10 +478,16 @@ class _Reader:
         return text
 
     def json_object(self, text: str, name: str) -> dict[str, Any]:
+        if len(text) > MAX_JSON_BYTES:
+            raise self.error(f"{name}: {len(text)} characters of JSON, at most {MAX_JSON_BYTES}")
+        if _nested_deeper(text, MAX_JSON_DEPTH):
+            raise self.error(f"{name}: JSON nested deeper than {MAX_JSON_DEPTH} arrays or objects")
         try:
             value = json.loads(text)
         except json.JSONDecodeError as error:
             raise self.error(f"{name} is not JSON: {error.msg} at character {error.pos}") from None
+        except ValueError as error:  # e.g. an integer of more digits than Python converts
+            raise self.error(f"{name} is not usable JSON: {error}") from None
         if not isinstance(value, dict):
             raise self.error(f"{name} must be a JSON object, got {type(value).__name__}")
         return value
@@ -450,3 +495,41 @@ class _Reader:
     def done(self) -> None:
         if self.offset != len(self.data):
             raise self.error(f"{len(self.data) - self.offset} unexpected trailing byte(s)")
+
+
+def _is_name(value: object) -> bool:
+    return isinstance(value, str) and len(value) <= _MAX_NAME and value.isprintable()
+
+
+def _clip(text: str, limit: int = 200) -> str:
+    """``text`` cut to ``limit`` characters for an error message (a hostile value can be huge)."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
+_JSON_SPECIAL = re.compile(r'[\\"\[\]{}]')
+
+
+def _nested_deeper(text: str, limit: int) -> bool:
+    """Whether ``text`` opens more than ``limit`` arrays/objects inside each other (brackets in
+    strings do not count); linear in the text, and exact for valid JSON."""
+    if text.count("[") + text.count("{") <= limit:
+        return False
+    depth, in_string, escaped_at = 0, False, -1
+    for match in _JSON_SPECIAL.finditer(text):
+        at, char = match.start(), match.group()
+        if at == escaped_at:
+            continue
+        if in_string:
+            if char == "\\":
+                escaped_at = at + 1
+            elif char == '"':
+                in_string = False
+        elif char == '"':
+            in_string = True
+        elif char in "[{":
+            depth += 1
+            if depth > limit:
+                return True
+        elif char in "]}":
+            depth -= 1
+    return False

@@ -28,6 +28,13 @@ if TYPE_CHECKING:
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 DEFAULT_CONFIG = CONFIG_DIR / "default.json5"
 LOOPBACK_ANY_PORT = "tcp/127.0.0.1:0"
+LINK_LIMITS = {"accept_timeout": 5000, "accept_pending": 2000}
+"""What ``transport/unicast`` gets in place of Zenoh's defaults (10 000 ms, 100): idle TCP
+connections that never authenticate wait at most 5 s each, and 2 000 may wait at once. With
+Zenoh's 100, 400 idle connections from anyone filled the queue; the service then closed each new
+connection at once, the flood re-opened them, and the churn starved the service's threads: a
+running agent timed out, a new one could not connect (docs/protocol.md, "Threat model")."""
+_ZENOH_LINK_DEFAULTS = {"accept_timeout": 10000, "accept_pending": 100}
 _ENDPOINT = re.compile(r"(tcp|udp|tls|quic|unixsock-stream|ws)/\S+")
 
 
@@ -45,10 +52,14 @@ class ZenohSettings:
     """Who this process is to the others (:data:`pomsrl.transport.auth.ROLES`)."""
     credentials: str | None = None
     """Credentials file (:mod:`pomsrl.transport.auth`); None = the per-user default, "none" = off."""
-    dials_gossiped_peers: bool = True
-    """Whether this session opens links to the peers that gossip tells it of. The cosim supervisor
-    does not: when both sides of a gossiped pair dial at once, Zenoh may close both links (the
-    agent was left without the supervisor's link in 1 start of 20, under load)."""
+    dials_gossiped_peers: bool = False
+    """Whether this session opens links to the peers that gossip tells it of. Only the cosim
+    supervisor does (it subscribes to nothing: it only reports, and must reach the agent of its
+    worker). The role rules apply only on links the *other* side opened (Zenoh's user/password
+    scheme authenticates the connecting side), so a process that dialled what gossip named would
+    take the messages of any stranger with a password: a monitor-role session linked only to the
+    monitor drove the cosim, an agent-role one forged robustness. And when both sides of a
+    gossiped pair dial at once, Zenoh may close both links."""
 
 
 def check_endpoints(what: str, endpoints: Sequence[str]) -> tuple[str, ...]:
@@ -78,6 +89,10 @@ def build_config(settings: ZenohSettings) -> zenoh.Config:
             config.insert_json5(key, json.dumps(list(check_endpoints(key.split("/")[0], endpoints))))
     if not json.loads(config.get_json("listen/endpoints") or "[]"):
         config.insert_json5("listen/endpoints", json.dumps([LOOPBACK_ANY_PORT]))
+    for name, value in LINK_LIMITS.items():  # only where the file left Zenoh's default
+        key = f"transport/unicast/{name}"
+        if json.loads(config.get_json(key)) == _ZENOH_LINK_DEFAULTS[name]:
+            config.insert_json5(key, json.dumps(value))
     if not settings.dials_gossiped_peers:
         config.insert_json5("scouting/gossip/autoconnect", json.dumps({"router": [], "peer": []}))
     auth.apply(config, settings.role, settings.credentials)

@@ -49,8 +49,10 @@ def _drive_into_the_hang(run: str, service: launch.ServiceProcess) -> tuple[list
     arrived = threading.Event()
 
     def on_error(sample) -> None:
-        errors.append(protocol.decode(sample.payload.to_bytes()))
-        arrived.set()
+        message = protocol.decode(sample.payload.to_bytes())
+        if isinstance(message, protocol.Error):  # not the BUSY reports that come before
+            errors.append(message)
+            arrived.set()
 
     started = threading.Event()
     session = open_session(ZenohSettings(connect=(service.endpoint,), role="agent"))
@@ -169,8 +171,9 @@ def test_the_child_connects_to_its_supervisors_own_listener(host):
     assert own.startswith(f"{host}:") and own != f"{host}:7447"
     assert supervisor.connect == given.connect  # the monitor and other peers, as the child
     assert child.listen == given.listen and child.connect == (*given.connect, own)
-    # only the agent dials the supervisor: two sides dialling at once could leave no link
-    assert not supervisor.dials_gossiped_peers and child.dials_gossiped_peers
-    autoconnect = json.loads(build_config(supervisor).get_json("scouting/gossip/autoconnect"))
+    # only the supervisor dials the agent: the agent knows its role (it accepted the link), and
+    # two sides dialling at once could leave no link
+    assert supervisor.dials_gossiped_peers and not child.dials_gossiped_peers
+    autoconnect = json.loads(build_config(child).get_json("scouting/gossip/autoconnect"))
     assert autoconnect == {"router": [], "peer": []}
-    assert json.loads(build_config(child).get_json("scouting/gossip/autoconnect") or "null") is None
+    assert json.loads(build_config(supervisor).get_json("scouting/gossip/autoconnect") or "null") is None

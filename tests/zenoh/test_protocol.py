@@ -90,7 +90,7 @@ def test_bad_bytes_are_refused_with_field_and_offset(data, message):
 def test_episode_start_metadata_must_name_every_signal():
     good = protocol.encode(protocol.EpisodeStart(1, 0.0, (1.0, 2.0), ("a", "b"), 0.1, 10))
     bad = good.replace(b'"signals":["a","b"]', b'"signals":["a"]')
-    with pytest.raises(ProtocolError, match=r"metadata 'signals' must list 2 names, got \['a'\]"):
+    with pytest.raises(ProtocolError, match=r"metadata 'signals' must list 2 names .*got \['a'\]"):
         protocol.decode(bad)
 
 
