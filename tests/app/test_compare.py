@@ -53,10 +53,30 @@ def test_every_run_trains_in_its_own_folder(comparison) -> None:
     assert "total_steps = 600" in train_config  # 2 episodes x 300 steps
 
 
+def test_the_references_are_scored_on_the_runs_test_episodes(comparison, tmp_path: Path) -> None:
+    from pomsrl.app.cli import main
+    from pomsrl.app.experiments.references import REFERENCE_BASELINES
+
+    out, cfg, messages = comparison
+    baselines = json.loads((out / "baselines.json").read_text())
+    assert set(REFERENCE_BASELINES) <= set(baselines) and baselines["episodes"] == 1
+    assert "scoring the oracle baseline on the 1 test episodes" in messages
+    # the same episode as `pomsrl evaluate` scores (the tiny config keeps the shipped eval_seed)
+    assert main(["evaluate", "--baseline", "idm", "--episodes", "1", "--out", str(tmp_path)]) == 0
+    alone = json.loads((tmp_path / "evaluation.json").read_text())["baseline_idm"]
+    assert baselines["idm"]["return_mean"] == alone["return_mean"]
+    for algo in cfg.algos:
+        for seed in cfg.seeds:
+            shielded = json.loads((out / algo / f"seed-{seed}" / "shielded_test.json").read_text())
+            assert shielded["episodes"] == 1 and shielded["shield_interventions"] >= 0
+
+
 def test_packs_of_seeds_train_every_run_in_its_own_folder(tmp_path: Path) -> None:
     config = tmp_path / "tiny.toml"
     config.write_text(TINY)
-    cfg = CompareConfig(algos=("ddpg",), seeds=(0, 1, 2), episodes=2, config=str(config), jobs=1, seeds_per_process=2)
+    cfg = CompareConfig(
+        algos=("ddpg",), seeds=(0, 1, 2), episodes=2, config=str(config), jobs=1, seeds_per_process=2, baselines=()
+    )
     messages: list[str] = []
     run_comparison(cfg, tmp_path / "out", report=messages.append)
     assert [m.split("] ", 1)[-1] for m in messages[1:]] == ["ddpg seeds-0-1 finished", "ddpg seed-2 finished"]
@@ -171,12 +191,14 @@ def test_results_page_is_assembled_from_the_summaries(comparison, tmp_path: Path
     write_report(out, cfg.algos, cfg.seeds)
     study = tmp_path / "disturbance"
     run_disturbance_study(DisturbanceConfig(eps=(0.0, 3.0), seeds=(0,)), study, progress=False)
-    page_path, left_out = write_results(study, out, tmp_path / "docs" / "results.md")
+    page_path, left_out = write_results(study, [out], tmp_path / "docs" / "results.md")
     page = page_path.read_text()
     assert left_out == [] and "Left out" not in page
     assert "pomsrl experiment disturbance --eps 0,3 --seeds 0" in page
     assert "pomsrl experiment compare --algos ddpg,rrs-sddpg --seeds 0,1 --episodes 2" in page
-    assert "### Conclusion" in page and "RRS-SDDPG becomes stable sooner" in page
+    assert "### Conclusion: car_following" in page and "RRS-SDDPG becomes stable sooner" in page
+    assert "Holm-corrected" in page and "Baseline controllers on the same test episodes:" in page
+    assert "| oracle | " in page and "shielded_seeds_without_crash" in page
     assert "- Robustness shrinks as eps grows: **" in page
     assert "4 runs of 2 episodes through the `local` executor" in page and "CPU-hours" in page
     assert "--executor ray --address HEAD:6379" in page
@@ -184,8 +206,8 @@ def test_results_page_is_assembled_from_the_summaries(comparison, tmp_path: Path
     shell = [block for block in blocks(page_path) if block.language == "sh"]
     assert [bool(block.marker("skip")) for block in shell] == [False, False, True]
     assert "--eps 0,5 --seeds 1 " in shell[0].runnable_text(tmp_path)
-    assert "--algos ddpg,pom-sddpg --seeds 1 --episodes 2 " in shell[1].runnable_text(tmp_path)
-    for figure in ("disturbance_fig7_monitoring.png", "compare_fig8_returns.png"):
+    assert "--algos ddpg,pom-sddpg --seeds 1 --episodes 2 --baselines idm " in shell[1].runnable_text(tmp_path)
+    for figure in ("disturbance_fig7_monitoring.png", "compare_car_following_fig8_returns.png"):
         assert f"results/{figure}" in page and (tmp_path / "docs" / "results" / figure).exists()
 
 
@@ -193,7 +215,7 @@ def test_results_page_needs_the_experiments(tmp_path: Path) -> None:
     from pomsrl.app.experiments.report import write_results
 
     with pytest.raises(ExperimentError, match=r"has no summary.json; run the experiment first"):
-        write_results(tmp_path / "none", tmp_path / "none", tmp_path / "results.md")
+        write_results(tmp_path / "none", [tmp_path / "none"], tmp_path / "results.md")
 
 
 def test_returns_figure_has_one_panel_per_algorithm(comparison) -> None:
@@ -229,7 +251,8 @@ def test_a_budget_of_fewer_episodes_than_environments_still_compares(
     from pomsrl.app.cli import main
 
     out = tmp_path / "compare"
-    assert main(["experiment", "compare", "--algos", "ddpg", "--seeds", "1", "--episodes", "2", "--out", str(out)]) == 0
+    command = ["experiment", "compare", "--algos", "ddpg", "--seeds", "1", "--episodes", "2", "--baselines", "idm"]
+    assert main([*command, "--out", str(out)]) == 0
     assert "ddpg: episodes to threshold" in capsys.readouterr().out
     summary = json.loads((out / "summary.json").read_text())
     assert summary["budget_episodes"] >= 2 and [row["algo"] for row in summary["rows"]] == ["ddpg"]

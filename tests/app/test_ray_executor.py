@@ -137,6 +137,8 @@ def _compare(
         str(config),
         "--out",
         str(out),
+        "--baselines",
+        "none",
         *extra,
     ]
     if namespace:

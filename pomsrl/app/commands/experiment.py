@@ -7,6 +7,9 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from pomsrl.app.commands.evaluate import baseline_list
+from pomsrl.app.experiments.references import REFERENCE_BASELINES
+
 if TYPE_CHECKING:
     from pomsrl.app.experiments.executors import Executor
 
@@ -16,6 +19,11 @@ def _floats(text: str) -> tuple[float, ...]:
         return tuple(float(x) for x in text.split(",") if x.strip())
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+
+
+def _baselines(text: str) -> tuple[str, ...]:
+    """``--baselines idm,oracle`` (each a known baseline) or ``none``."""
+    return () if text.strip() == "none" else tuple(baseline_list(text))
 
 
 def _seeds(text: str) -> tuple[int, ...]:
@@ -80,6 +88,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="K",
         help="train up to K seeds of an algorithm in one process, their updates batched (default: 1, each alone)",
     )
+    compare.add_argument(
+        "--baselines",
+        type=_baselines,
+        default=REFERENCE_BASELINES,
+        metavar="LIST",
+        help=f"baselines scored on the runs' test episodes (default {','.join(REFERENCE_BASELINES)}; none for none)",
+    )
     _executor_arguments(compare)
     compare.add_argument("--aggregate-only", action="store_true", help="only rebuild the report from the run folders")
     compare.add_argument("--out", type=Path, default=Path("runs/compare"), help="comparison folder")
@@ -93,7 +108,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="disturbance study folder (default: runs/disturbance, left out if it has no results)",
     )
     report.add_argument(
-        "--compare", type=Path, default=None, help="comparison folder (default: runs/compare, left out if it has none)"
+        "--compare",
+        type=Path,
+        action="append",
+        default=None,
+        help="comparison folder, repeatable: one section each, e.g. one per scenario "
+        "(default: runs/compare, left out if it has none)",
     )
     report.add_argument("--out", type=Path, default=Path("docs/results.md"), help="markdown file to write")
     report.set_defaults(handler=_report)
@@ -159,6 +179,7 @@ def _compare(args: argparse.Namespace) -> int:
         executor=args.executor,
         seeds_per_process=args.seeds_per_process,
         scenario=args.scenario,
+        baselines=args.baselines,
     )
     if not args.aggregate_only:
         run_comparison(config, args.out, _make_executor(args, args.jobs or os.cpu_count() or 1))

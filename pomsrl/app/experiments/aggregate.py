@@ -32,6 +32,7 @@ import numpy as np
 
 from pomsrl.app.experiments.compare import DONE, run_dir
 from pomsrl.app.experiments.errors import ExperimentError
+from pomsrl.app.experiments.references import BASELINES_FILE, SHIELDED_FILE
 from pomsrl.app.experiments.stats import holm_adjusted, mean_ci, permutation_p_value
 
 if TYPE_CHECKING:
@@ -55,6 +56,8 @@ class Run:
     evaluation: dict
     """The held-out test of the run's best policy (``test`` row), else its last evaluation."""
     wall_s: float
+    shielded: dict | None = None
+    """The same test under the car-following shield (``shielded_test.json``), if scored."""
 
 
 def load_run(folder: Path, algo: str, seed: int) -> Run:
@@ -82,6 +85,7 @@ def load_run(folder: Path, algo: str, seed: int) -> Run:
         column("violation_rate"),
         evaluations[-1],
         json.loads((folder / DONE).read_text())["wall_s"],
+        json.loads((folder / SHIELDED_FILE).read_text()) if (folder / SHIELDED_FILE).exists() else None,
     )
 
 
@@ -123,8 +127,12 @@ def _crashes(evaluation: dict) -> float:
     return float(evaluation["collisions"]) + float(evaluation["off_road"])
 
 
-def summarise(runs: dict[str, list[Run]]) -> dict:
-    """The table, the threshold and the tests against DDPG (see the module docstring)."""
+def summarise(runs: dict[str, list[Run]], baselines: dict | None = None) -> dict:
+    """The table, the threshold and the tests against DDPG (see the module docstring); with the
+    ``baselines`` scored on the same test episodes (``baselines.json``), their table too and every
+    test return as a share of the oracle's."""
+    baselines = baselines or {}
+    oracle = baselines.get("oracle", {}).get("return_mean")
     budget = min(len(r.returns) for group in runs.values() for r in group)
     window = max(1, budget // 20)
     start = min(max(r.first_learning_episode for group in runs.values() for r in group), budget - 1)
@@ -163,6 +171,12 @@ def summarise(runs: dict[str, list[Run]]) -> dict:
                 "eval_off_road": _total(group, "off_road"),
                 "eval_violating_episodes": _total(group, "violating_episodes"),
                 "seeds_without_eval_crash": f"{sum(_crashes(r.evaluation) == 0 for r in group)}/{len(group)}",
+                **_shielded_columns(group),
+                **(
+                    {"eval_return_pct_oracle": str(mean_ci([100.0 * f / oracle for f in samples[algo]["final"]]))}
+                    if oracle
+                    else {}
+                ),
                 "train_collisions": str(mean_ci(collisions)),
                 "train_violation_rate": str(mean_ci([float(r.violation_rate[:budget].mean()) for r in group])),
                 "return_fluctuation": str(mean_ci(fluctuation)),
@@ -196,6 +210,33 @@ def summarise(runs: dict[str, list[Run]]) -> dict:
         "threshold": threshold,
         "rows": rows,
         "tests": tests,
+        "baselines": [
+            _baseline_row(name, score, oracle) for name, score in baselines.items() if isinstance(score, dict)
+        ],
+    }
+
+
+def _shielded_columns(group: Sequence[Run]) -> dict[str, int | str]:
+    """The test under the shield: crashes summed and seeds without one ("n/a" unless every run has it)."""
+    if any(r.shielded is None for r in group):
+        return {"shielded_eval_crashes": "n/a", "shielded_seeds_without_crash": "n/a"}
+    scored = [r.shielded for r in group if r.shielded is not None]
+    return {
+        "shielded_eval_crashes": int(sum(_crashes(s) for s in scored)),
+        "shielded_seeds_without_crash": f"{sum(_crashes(s) == 0 for s in scored)}/{len(scored)}",
+    }
+
+
+def _baseline_row(name: str, score: dict, oracle: float | None) -> dict[str, object]:
+    """One baseline controller on the test episodes, in the columns of the algorithms' table."""
+    return {
+        "controller": name,
+        "eval_return": float(score["return_mean"]),
+        "eval_return_pct_oracle": 100.0 * float(score["return_mean"]) / oracle if oracle else "n/a",
+        "eval_collisions": int(score["collisions"]),
+        "eval_off_road": int(score["off_road"]),
+        "eval_violating_episodes": int(score.get("violating_episodes", 0)),
+        "episodes": int(score["episodes"]),
     }
 
 
@@ -321,7 +362,8 @@ def plot_comparison(runs: dict[str, list[Run]], summary: dict, out: Path) -> lis
 def write_report(out: Path, algos: Sequence[str], seeds: Sequence[int]) -> dict:
     """Aggregate the run folders of a comparison into ``summary.json``, figures and ``report.md``."""
     runs = load_runs(out, algos, seeds)
-    summary = summarise(runs)
+    baselines = json.loads((out / BASELINES_FILE).read_text()) if (out / BASELINES_FILE).exists() else {}
+    summary = summarise(runs, baselines)
     summary["conclusion"] = conclusion(summary, len(seeds))
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     figures = plot_comparison(runs, summary, out)
@@ -333,6 +375,11 @@ def write_report(out: Path, algos: Sequence[str], seeds: Sequence[int]) -> dict:
         "",
         _markdown_table(summary["rows"]),
         "",
+        *(
+            ["Baseline controllers on the same test episodes:", "", _markdown_table(summary["baselines"]), ""]
+            if summary["baselines"]
+            else []
+        ),
         "Against DDPG (permutation tests):",
         "",
         _markdown_table(summary["tests"]) if summary["tests"] else "(no DDPG baseline in this comparison)",

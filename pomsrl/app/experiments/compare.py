@@ -32,6 +32,7 @@ from pomsrl.agents.pack import manifest_name, member_folder, pack_of
 from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.executors import Executor, LocalExecutor, Task
 from pomsrl.app.experiments.provenance import commit
+from pomsrl.app.experiments.references import REFERENCE_BASELINES, score_baselines, score_shielded
 from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, config_file, scenario_file
 from pomsrl.transport.launch import die_with_parent
 
@@ -62,6 +63,9 @@ class CompareConfig:
     seeds_per_process: int = 1
     """Seeds of one algorithm trained together in one process, as a pack (:mod:`pomsrl.agents.pack`);
     1 = each run in a process of its own."""
+    baselines: tuple[str, ...] = REFERENCE_BASELINES
+    """Baseline controllers scored on the runs' test episodes after the training
+    (:mod:`pomsrl.app.experiments.references`)."""
 
 
 def run_dir(out: Path, algo: str, seed: int) -> Path:
@@ -268,3 +272,7 @@ def run_comparison(
                     (folder / name).write_bytes(data)
     if failures:
         raise ExperimentError(f"{len(failures)} run(s) failed:\n" + "\n".join(failures))
+    score_baselines(out, cfg.baselines, report)
+    for algo in cfg.algos:
+        for seed in cfg.seeds:
+            score_shielded(run_dir(out, algo, seed))

@@ -11,10 +11,12 @@ from __future__ import annotations
 import json
 import shutil
 import statistics
+from collections.abc import Sequence
 from pathlib import Path
 
 from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.provenance import commit, versions
+from pomsrl.app.experiments.references import REFERENCE_BASELINES
 
 
 def _copy_figures(source: Path, names: list[str], target: Path, prefix: str) -> list[str]:
@@ -165,56 +167,94 @@ def _disturbance_section(folder: Path, figures_dir: Path) -> tuple[str, list[str
     return config.get("commit", "not recorded"), lines
 
 
-def _compare_section(folder: Path, figures_dir: Path) -> tuple[str, list[str]]:
-    """The commits the comparison ran at, and its section of the page (with the full-scale estimate)."""
+def _compare_command(folder: Path, config: dict) -> str:
+    """The ``pomsrl experiment compare`` line that produced (and resumes) ``folder``."""
+    parts = [f"--algos {','.join(config['algos'])} --seeds {','.join(map(str, config['seeds']))}"]
+    parts.append(f"--episodes {config['episodes']}")
+    if config.get("scenario"):
+        parts.append(f"--scenario {config['scenario']}")
+    if config.get("seeds_per_process", 1) != 1:
+        parts.append(f"--seeds-per-process {config['seeds_per_process']}")
+    baselines = config.get("baselines")
+    if baselines is not None and tuple(baselines) != REFERENCE_BASELINES:
+        parts.append(f"--baselines {','.join(baselines) or 'none'}")
+    return " ".join(parts)
+
+
+def _compare_section(folder: Path, figures_dir: Path, full: bool) -> tuple[str, list[str]]:
+    """The commits the comparison ran at, and its section of the page (with the full-scale
+    estimate when ``full``: once per page)."""
     compare = json.loads((folder / "summary.json").read_text())
     config = json.loads((folder / "compare.json").read_text())
-    seeds = ",".join(map(str, config["seeds"]))
-    runs = f"--algos {','.join(config['algos'])} --seeds {seeds} --episodes {config['episodes']}"
+    scenario = config.get("scenario") or "car_following"
+    runs = _compare_command(folder, config)
+    short = (
+        f"--algos ddpg,pom-sddpg --seeds 1 --episodes 2{f' --scenario {scenario}' if config.get('scenario') else ''}"
+    )
     lines = [
-        "## Algorithm comparison (Fig. 8)",
+        f"## Algorithm comparison: {scenario} (Fig. 8)",
         "",
-        *_short_budget({runs: "--algos ddpg,pom-sddpg --seeds 1 --episodes 2", f"--out {folder}": "--out {tmp}/c"}),
+        *_short_budget({runs: f"{short} --baselines idm", f"--out {folder}": "--out {tmp}/c"}),
         "```sh",
         f"pomsrl experiment compare {runs} --out {folder}",
         "```",
         "",
-        f"{len(config['algos'])} algorithms x {len(config['seeds'])} seeds; budget "
+        f"Scenario `{scenario}`; {len(config['algos'])} algorithms x {len(config['seeds'])} seeds; budget "
         f"{config['episodes']} full-length episodes of training steps per run, "
         f"{compare['budget_episodes']} episodes common to all runs; return threshold {compare['threshold']:.4g} "
-        "(definitions in `pomsrl/app/experiments/aggregate.py`).",
+        "(definitions in `pomsrl/app/experiments/aggregate.py`). `eval_*`: the best policy of each run on the "
+        "held-out test episodes, unshielded (the runs train without a shield); `shielded_*`: the same policy "
+        "and episodes under the car-following shield; `seeds_without_*`: runs with no crash (collision or "
+        "off-road) on any test episode.",
         "",
         *_table(compare["rows"], list(compare["rows"][0])),
         "",
+        *(
+            [
+                "Baseline controllers on the same test episodes:",
+                "",
+                *_table(compare["baselines"], list(compare["baselines"][0])),
+                "",
+            ]
+            if compare.get("baselines")
+            else []
+        ),
         "Against DDPG (two-sided permutation tests on the difference of means):",
         "",
         *(_table(compare["tests"], list(compare["tests"][0])) if compare["tests"] else ["(no DDPG baseline)"]),
         "",
-        "### Conclusion",
+        f"### Conclusion: {scenario}",
         "",
         *compare["conclusion"],
         "",
         *[
             f"![{Path(p).stem}]({p})"
-            for p in _copy_figures(folder, ["fig8_returns.png", "fig_safety.png"], figures_dir, "compare_")
+            for p in _copy_figures(folder, ["fig8_returns.png", "fig_safety.png"], figures_dir, f"compare_{scenario}_")
         ],
         "",
-        *full_scale(folder, config),
+        *(full_scale(folder, config) if full else []),
     ]
     return ", ".join(config.get("commits", [config.get("commit", "not recorded")])), lines
 
 
-def write_results(disturbance_dir: Path | None, compare_dir: Path | None, out: Path) -> tuple[Path, list[str]]:
+def write_results(
+    disturbance_dir: Path | None, compare_dirs: Sequence[Path] | None, out: Path
+) -> tuple[Path, list[str]]:
     """Assemble ``out`` (a markdown file) and its figure folder next to it, from the experiments
     that have results: a folder given must have them, one not given (None) is looked for in
-    :data:`DEFAULT_DISTURBANCE` / :data:`DEFAULT_COMPARE`. Returns the page and, per section left
-    out, why (the page says it too)."""
+    :data:`DEFAULT_DISTURBANCE` / :data:`DEFAULT_COMPARE`. Several comparisons (one per
+    scenario) give one section each. Returns the page and, per section left out, why (the page
+    says it too)."""
     left_out: list[str] = []
     disturbance_dir = _experiment_folder(
         disturbance_dir, DEFAULT_DISTURBANCE, "the disturbance study", "disturbance", left_out
     )
-    compare_dir = _experiment_folder(compare_dir, DEFAULT_COMPARE, "the algorithm comparison", "compare", left_out)
-    if disturbance_dir is None and compare_dir is None:
+    compares = [
+        folder
+        for given in (compare_dirs or [None])
+        if (folder := _experiment_folder(given, DEFAULT_COMPARE, "the algorithm comparison", "compare", left_out))
+    ]
+    if disturbance_dir is None and not compares:
         raise ExperimentError(f"nothing to report: {'; '.join(left_out)}")
     figures_dir = out.parent / "results"
     commits, sections = [], []
@@ -222,9 +262,9 @@ def write_results(disturbance_dir: Path | None, compare_dir: Path | None, out: P
         ran_at, lines = _disturbance_section(disturbance_dir, figures_dir)
         commits.append(f"disturbance `{ran_at}` (`config.json`)")
         sections += lines
-    if compare_dir is not None:
-        ran_at, lines = _compare_section(compare_dir, figures_dir)
-        commits.append(f"comparison `{ran_at}` (`compare.json`)")
+    for index, folder in enumerate(compares):
+        ran_at, lines = _compare_section(folder, figures_dir, full=index == len(compares) - 1)
+        commits.append(f"comparison {folder.name} `{ran_at}` (`compare.json`)")
         sections += lines
     lines = [
         "# Results: reproducing the paper's experiments",
