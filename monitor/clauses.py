@@ -269,7 +269,7 @@ def violation_warnings(
     reaches = values == rho
     window = max(1, round(lead_time / dt))
     warnings = ViolationWarnings(lead_time)
-    for onset in np.flatnonzero((rho[1:] < 0) & (rho[:-1] >= 0)) + 1:
+    for onset in (np.flatnonzero((rho[1:] < 0) & (rho[:-1] >= 0)) + 1).tolist():
         violated = values[:, onset] < 0
         before = np.arange(max(0, onset - window), onset)
         before = before[rho[before] >= 0]

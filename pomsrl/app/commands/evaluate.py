@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING, Any, cast
 
 from pomsrl.app.commands.train import format_summary, seed_list, with_scenario
 from pomsrl.carfollowing.controllers import BASELINES
@@ -128,7 +128,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     count = episodes if isinstance(episodes, int) else len(episodes)
     out.mkdir(parents=True, exist_ok=True)
     envs = [make_env(cfg.env) for _ in range(max(1, min(cfg.train.n_envs, count)))]
-    run = {"eval_seed": cfg.train.eval_seed, "rho_key": cfg.train.rho_key}
+    run: dict[str, Any] = {"eval_seed": cfg.train.eval_seed, "rho_key": cfg.train.rho_key}
     signals = _signal_reader(envs[0]) if args.clauses else None
     results: dict = {"episodes_evaluated": list(range(count)) if isinstance(episodes, int) else episodes}
     if args.scenario is not None:
@@ -168,10 +168,11 @@ def _evaluate(args: argparse.Namespace) -> int:
             returns["summary"] = [row["return"] for row in results["episodes"]]
         for name in names:
             from pomsrl.carfollowing.baselines import baseline_policy
+            from pomsrl.carfollowing.env import CarFollowingEnv
 
             label = f"baseline {name}"
             series[label] = []
-            baseline = baseline_policy(name, envs[0].unwrapped)
+            baseline = baseline_policy(name, cast(CarFollowingEnv, envs[0].unwrapped))
             baseline_rows = evaluate_policy(
                 envs, baseline, history=history, episodes=episodes, trajectories=series[label], signals=signals, **run
             )

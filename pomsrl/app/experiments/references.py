@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 BASELINES_FILE = "baselines.json"
 SHIELDED_FILE = "shielded_test.json"
@@ -37,6 +37,7 @@ def score_baselines(
     from pomsrl.agents.evaluation import EpisodePolicy, evaluate_policy, summarise
     from pomsrl.agents.gym_setup import make_env
     from pomsrl.carfollowing.baselines import baseline_policy
+    from pomsrl.carfollowing.env import CarFollowingEnv
 
     cfg = load_config(out / "train_config.toml")
     test = cfg.train
@@ -45,7 +46,7 @@ def score_baselines(
     try:
         for name in missing:
             report(f"scoring the {name} baseline on the {test.eval_episodes} test episodes")
-            policy = baseline_policy(name, envs[0].unwrapped)
+            policy = baseline_policy(name, cast(CarFollowingEnv, envs[0].unwrapped))
             rows = evaluate_policy(
                 envs, policy, history=1, episodes=test.eval_episodes, eval_seed=test.eval_seed, rho_key=test.rho_key
             )

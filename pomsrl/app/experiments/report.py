@@ -251,7 +251,7 @@ def write_results(
     )
     compares = [
         folder
-        for given in (compare_dirs or [None])
+        for given in (list(compare_dirs) if compare_dirs else [None])
         if (folder := _experiment_folder(given, DEFAULT_COMPARE, "the algorithm comparison", "compare", left_out))
     ]
     if disturbance_dir is None and not compares:
