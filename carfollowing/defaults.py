@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pomsrl.carfollowing.errors import CarFollowingError
+from pomsrl.paths import file_kind
 
 PAPER_SPEC = "historically[0, 2]((d_f > d_f_safe) and once[0, 2](d_b > d_b_safe))"
 """The paper's formula 16 with its bounds made explicit (DESIGN.md): safe distances only."""
@@ -85,6 +86,9 @@ def find_file(name_or_path: str | Path, folder: Path, kind: str) -> Path:
     files = shipped(folder)
     if str(name_or_path) in files:
         return files[str(name_or_path)]
+    what = file_kind(path)
+    if what is not None:  # something is there, but no file to read: say what it is
+        raise CarFollowingError(f"{kind} {path}: it is {what}, not a regular file; give a {kind} TOML file")
     raise CarFollowingError(
         f"{kind} {str(name_or_path)!r}: no such file (looked for {path.resolve()}) and no shipped {kind} of "
         f"that name (shipped: {', '.join(files) or 'none'})"

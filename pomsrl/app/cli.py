@@ -154,6 +154,8 @@ def describe_os_error(error: OSError) -> str:
         errno.EROFS: "the file system is read-only: choose another --out",
         errno.EPERM: "the folder is not writable by you: choose another --out or fix its permissions",
         errno.ENOSPC: "the disk is full: free space or choose another --out",
+        errno.EDQUOT: "your disk quota is used up: free space or choose another --out",
+        errno.EFBIG: "the file would exceed the largest file allowed (ulimit -f): raise it or choose another --out",
         errno.ENOENT: "check the path",
     }.get(error.errno or 0, "check the path and its permissions")
     return f"cannot use {path}: {reason}; {hint} (what was written before is kept)"

@@ -30,3 +30,33 @@ def test_flag_types_accept_their_range_and_refuse_the_rest(kind, good, bad, caps
         assert exit_.value.code == 2
         error = capsys.readouterr().err.strip().splitlines()[-1]
         assert error.startswith("pomsrl x: error: argument --value: expected"), error
+
+
+@pytest.mark.parametrize(
+    ("argv", "flag"),
+    [
+        (["train", "--seed", "-3"], "--seed"),
+        (["train", "--seed", "1e23"], "--seed"),
+        (["evaluate", "--episodes", "-1"], "--episodes"),
+        (["evaluate", "--episodes", "0"], "--episodes"),
+        (["demo", "--episodes", "0"], "--episodes"),
+        (["simulate", "--step-timeout", "nan"], "--step-timeout"),
+        (["cosim", "serve", "--step-timeout", "-1"], "--step-timeout"),
+        (["monitor", "serve", "--max-state-mb", "nan"], "--max-state-mb"),
+        (["monitor", "serve", "--max-workers", "0"], "--max-workers"),
+        (["monitor", "serve", "--lifetime", "-5"], "--lifetime"),
+        (["monitor", "serve", "--lifetime", "nan"], "--lifetime"),
+        (["monitor", "serve", "--inject-stale", "2"], "--inject-stale"),
+        (["router", "--lifetime", "0"], "--lifetime"),
+        (["experiment", "compare", "--seeds-per-process", "0"], "--seeds-per-process"),
+        (["spec", "eval", "default", "t.csv", "--lead-time", "0"], "--lead-time"),
+    ],
+)
+def test_the_commands_refuse_bad_numbers_in_one_line_before_any_work(argv, flag, capsys):
+    from pomsrl.app.cli import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert f"error: argument {flag}: expected" in error[-1] and "Traceback" not in "\n".join(error)

@@ -5,14 +5,15 @@ from __future__ import annotations
 import argparse
 
 from pomsrl.app.demo import POLICIES
+from pomsrl.app.numbers import positive_int, seed
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``pomsrl demo`` to the top-level parser."""
     demo = subparsers.add_parser("demo", help="start monitor and cosim processes, run a short session over Zenoh")
     demo.add_argument("--out", default="runs/demo", help="output folder (default: runs/demo)")
-    demo.add_argument("--episodes", type=int, default=3, help="episodes to run (default: 3)")
-    demo.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
+    demo.add_argument("--episodes", type=positive_int, default=3, help="episodes to run (default: 3)")
+    demo.add_argument("--seed", type=seed, default=0, help="seed of the first episode (default: 0)")
     demo.add_argument(
         "--policy",
         default=None,

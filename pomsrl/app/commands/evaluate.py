@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 from pomsrl.app.commands.train import format_summary, seed_list, with_scenario
+from pomsrl.app.numbers import positive_int
 from pomsrl.carfollowing.controllers import BASELINES
 
 if TYPE_CHECKING:
@@ -77,7 +78,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="per top-level clause of the spec, on how many samples it determines rho (printed and in evaluation.json)",
     )
-    evaluate.add_argument("--episodes", type=int, default=None, help="episodes (default: the config's eval_episodes)")
+    evaluate.add_argument(
+        "--episodes", type=positive_int, default=None, help="episodes (default: the config's eval_episodes)"
+    )
     evaluate.add_argument(
         "--last",
         action="store_true",
@@ -109,6 +112,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         run_dir = None
     else:
         run_dir = policy_folder(args.run_dir)  # before torch loads (seconds): a mistyped name fails at once
+    from pomsrl.agents.checkpoint import BEST_NAME
     from pomsrl.agents.config import load_config
     from pomsrl.agents.evaluation import evaluate_policy, summarise
     from pomsrl.agents.gym_setup import make_env
@@ -117,10 +121,13 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     if run_dir is None:
         out = args.out or Path(BASELINES_OUT)
-        trainer, cfg = None, load_config(config_file("car_following"))
+        trainer, cfg, which = None, load_config(config_file("car_following")), ""
     else:
         out = args.out or (Path("runs") / f"evaluate-{run_dir.name}" if run_dir.parent == POLICIES_DIR else run_dir)
-        trainer = load_agent(run_dir, "last" if args.last else "best")
+        which = "last" if args.last or not (run_dir / BEST_NAME).exists() else "best"
+        if which == "last" and not args.last:
+            print(f"{run_dir} has no {BEST_NAME} (it stopped before its first validation): scoring its last checkpoint")
+        trainer = load_agent(run_dir, which)
         cfg = trainer.cfg
     if args.scenario is not None:
         cfg = with_scenario(cfg, args.scenario)
@@ -137,7 +144,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     clauses: dict[str, dict] = {}
     try:
         if trainer is not None:
-            policy = f"{cfg.algo} ({'last' if args.last else 'best'} policy)"
+            policy = f"{cfg.algo} ({which} policy)"
             series[policy] = []
             rows = evaluate_policy(
                 envs,
@@ -150,7 +157,7 @@ def _evaluate(args: argparse.Namespace) -> int:
                 **run,
             )
             summary = summarise(rows)
-            results.update(policy="last" if args.last else "best", summary=summary, episodes=rows)
+            results.update(policy=which, summary=summary, episodes=rows)
             if trainer.shield is not None:
                 honest = evaluate_policy(envs, trainer.agent.act, history=trainer.history, episodes=episodes, **run)
                 results["unshielded"] = summarise(honest)

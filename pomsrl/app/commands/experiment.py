@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 
 from pomsrl.app.commands.evaluate import baseline_list
 from pomsrl.app.experiments.references import REFERENCE_BASELINES
+from pomsrl.app.numbers import non_negative_int, positive_int
 
 if TYPE_CHECKING:
     from pomsrl.app.experiments.executors import Executor
@@ -71,7 +72,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--algos", default="ddpg,rrs-sddpg,rper-sddpg,pom-sddpg", help="comma-separated algorithms (default: all four)"
     )
     compare.add_argument("--seeds", type=_seeds, default=tuple(range(5)), help="seed count or list (default 5)")
-    compare.add_argument("--episodes", type=int, default=60, help="training episodes per run (default 60)")
+    compare.add_argument("--episodes", type=positive_int, default=60, help="training episodes per run (default 60)")
     compare.add_argument(
         "--config", type=Path, default=None, help="shared training config (default: the shipped car_following)"
     )
@@ -80,10 +81,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="scenario every run trains on: a shipped name or a path (default: the config's)",
     )
-    compare.add_argument("--jobs", type=int, default=0, help="parallel runs of the local executor (default: CPU cores)")
+    compare.add_argument(
+        "--jobs", type=non_negative_int, default=0, help="parallel runs of the local executor (default: CPU cores)"
+    )
     compare.add_argument(
         "--seeds-per-process",
-        type=int,
+        type=positive_int,
         default=1,
         metavar="K",
         help="train up to K seeds of an algorithm in one process, their updates batched (default: 1, each alone)",

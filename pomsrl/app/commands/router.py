@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from pomsrl.app.numbers import positive_float
 from pomsrl.transport.session import add_arguments
 
 
@@ -11,7 +12,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``pomsrl router`` to the top-level parser."""
     router = subparsers.add_parser("router", help="a Zenoh router (no zenohd needed) for processes on several hosts")
     router.add_argument(
-        "--lifetime", type=float, default=None, metavar="S", help="stop after S seconds (default: until SIGTERM/SIGINT)"
+        "--lifetime",
+        type=positive_float,
+        default=None,
+        metavar="S",
+        help="stop after S seconds (default: until SIGTERM/SIGINT)",
     )
     add_arguments(router)
     router.set_defaults(handler=_router)

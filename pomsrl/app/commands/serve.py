@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 
+from pomsrl.app.numbers import fraction, non_negative_float, positive_float, positive_int
 from pomsrl.transport.session import add_arguments as add_zenoh_arguments
 
 
@@ -35,7 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     serve.add_argument("--worker", default="0", help="worker name within the run (default: 0)")
     serve.add_argument(
         "--step-timeout",
-        type=float,
+        type=non_negative_float,
         default=10.0,
         metavar="S",
         help="kill the FMU process and report the instance when one FMI call takes longer than S seconds (default: 10)",
@@ -76,23 +77,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="NAME=VALUE",
         help="override a SafeDistanceParams field, e.g. t_react=1.2 (repeatable)",
     )
-    serve.add_argument("--max-workers", type=int, default=4096, help="bound on live episode states")
+    serve.add_argument("--max-workers", type=positive_int, default=4096, help="bound on live episode states")
     serve.add_argument(
         "--max-state-mb",
-        type=float,
+        type=positive_float,
         default=64.0,
         help="bound on the memory of all episode states (least recently used dropped beyond it; default: 64)",
     )
     serve.add_argument(
         "--inject-delay",
-        type=float,
+        type=non_negative_float,
         default=0.0,
         metavar="S",
         help="fault injection: delay each reply by a random time up to S seconds",
     )
     serve.add_argument(
         "--inject-stale",
-        type=float,
+        type=fraction,
         default=0.0,
         metavar="P",
         help="fault injection: with probability P send a forged stale reply first",
@@ -103,7 +104,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _add_lifetime(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--lifetime", type=float, default=None, metavar="S", help="stop after S seconds (default: until SIGTERM/SIGINT)"
+        "--lifetime",
+        type=positive_float,
+        default=None,
+        metavar="S",
+        help="stop after S seconds (default: until SIGTERM/SIGINT)",
     )
     add_zenoh_arguments(parser)
 

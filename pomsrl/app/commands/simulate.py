@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+from pomsrl.app.numbers import non_negative_float, seed
+
 AUTO = "auto"
 """The default controller: IDM for a car-following scenario (signals d_f, d_b, v), else constant."""
 
@@ -30,7 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=(AUTO, *CONTROLLERS),
         help="baseline controller of the actions (default: auto = idm for a car-following scenario, else constant)",
     )
-    simulate.add_argument("--seed", type=int, default=0, help="episode seed (randomised start values)")
+    simulate.add_argument("--seed", type=seed, default=0, help="episode seed (randomised start values)")
     simulate.add_argument("--out", type=Path, default=None, help="run folder (default: runs/simulate-<time>)")
     add_step_timeout(simulate)
     simulate.set_defaults(handler=_simulate)
@@ -42,7 +44,7 @@ def add_step_timeout(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument(
         "--step-timeout",
-        type=float,
+        type=non_negative_float,
         default=DEFAULT_STEP_TIMEOUT_S,
         metavar="S",
         help="stop with an error naming the FMU when one FMI call takes longer than S seconds of wall "

@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from pomsrl.app.numbers import positive_float
+
 if TYPE_CHECKING:
     from pomsrl.carfollowing.defaults import Spec
     from pomsrl.cosim.scenario import Scenario
@@ -52,7 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     evaluate.add_argument(
         "--lead-time",
-        type=float,
+        type=positive_float,
         default=2.0,
         metavar="SECONDS",
         help="with --clauses: the window before each violation in which rho should come from the clause then "
@@ -218,8 +220,11 @@ def _eval(args: argparse.Namespace) -> int:
     from pomsrl import monitor
     from pomsrl.carfollowing.defaults import resolve_spec
     from pomsrl.monitor.formula import check_dt
-    from pomsrl.monitor.traces import check_time_column, infer_dt, load_trace, time_column
+    from pomsrl.monitor.plots import check_plot_path
+    from pomsrl.monitor.traces import check_time_column, infer_dt, load_trace, time_column, write_robustness
 
+    if args.plot is not None:
+        check_plot_path(args.plot)  # a format matplotlib cannot write is refused before any work
     spec = resolve_spec(args.formula)
     trace = load_trace(args.trace)
     dt = check_dt(args.dt) if args.dt is not None else infer_dt(trace)
@@ -249,9 +254,7 @@ def _eval(args: argparse.Namespace) -> int:
         print("first violation: " + (f"t = {times[violated[0]]:g} s" if len(violated) else "none"))
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        table = np.column_stack([times, rho, satisfied.astype(float)])
-        np.savetxt(args.out, table, delimiter=",", header="time,robustness,satisfied", comments="", fmt="%.17g")
-        print(f"wrote {args.out}")
+        print(f"wrote {write_robustness(args.out, times, rho, satisfied)}")
     if args.plot is not None:
         from pomsrl.monitor.plots import plot_robustness
 

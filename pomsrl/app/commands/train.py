@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from pomsrl.app.commands.simulate import add_step_timeout
+from pomsrl.app.numbers import seed
 
 if TYPE_CHECKING:
     from pomsrl.agents.config import RunConfig
@@ -21,9 +22,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument(
         "--config", default=None, help="training config TOML, or the name of a shipped one (default: car_following)"
     )
-    seed = train.add_mutually_exclusive_group()
-    seed.add_argument("--seed", type=int, default=None, help="root seed (overrides the config)")
-    seed.add_argument(
+    seeding = train.add_mutually_exclusive_group()
+    seeding.add_argument("--seed", type=seed, default=None, help="root seed (overrides the config)")
+    seeding.add_argument(
         "--seeds",
         type=seed_list,
         default=None,
