@@ -205,3 +205,44 @@ def test_any_trace_file_is_columns_of_one_length_or_a_signal_error(header, rows,
     assert len({len(column) for column in trace.values()}) <= 1
     assert all(column.dtype == np.float64 and column.ndim == 1 for column in trace.values())
     _TRACE_OUTCOMES[f"{kind} read"] += 1
+
+
+# -- command-line numbers ----------------------------------------------------------------------
+
+NUMBER_FLAGS = {
+    ("train", "--seed"): lambda v: isinstance(v, int) and v >= 0,
+    ("evaluate", "--episodes"): lambda v: isinstance(v, int) and v >= 1,
+    ("simulate", "--step-timeout"): lambda v: math.isfinite(v) and v >= 0,
+    ("monitor serve", "--lifetime"): lambda v: math.isfinite(v) and v > 0,
+    ("monitor serve", "--inject-stale"): lambda v: 0 <= v <= 1,
+    ("experiment compare", "--seeds-per-process"): lambda v: isinstance(v, int) and v >= 1,
+}
+_NUMBER_OUTCOMES: Counter = Counter()
+
+
+@SETTINGS
+@given(
+    flag=st.sampled_from(sorted(NUMBER_FLAGS)),
+    text=st.one_of(
+        st.integers(-(2**70), 2**70).map(str),
+        st.floats(allow_nan=True, allow_infinity=True).map(repr),
+        st.text(max_size=12),
+    ),
+)
+def test_number_flags_take_a_valid_value_or_refuse_it_in_one_line(flag, text, capsys) -> None:
+    from pomsrl.app.cli import build_parser
+
+    command, option = flag
+    try:
+        args = build_parser().parse_args([*command.split(), f"{option}={text}"])
+    except SystemExit as exit_:
+        error = capsys.readouterr().err.strip().splitlines()
+        assert exit_.code == 2 and f"error: argument {option}:" in error[-1], error
+        _NUMBER_OUTCOMES["refused"] += 1
+        return
+    assert NUMBER_FLAGS[flag](getattr(args, option.lstrip("-").replace("-", "_")))
+    _NUMBER_OUTCOMES["accepted"] += 1
+
+
+def test_number_flag_outcomes_report() -> None:
+    _report("command-line numbers", _NUMBER_OUTCOMES)
