@@ -7,6 +7,7 @@ wheel. Commands take either a path or the name of a shipped file (``car_followin
 from __future__ import annotations
 
 import difflib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -78,12 +79,11 @@ def shipped(folder: Path) -> dict[str, Path]:
     return {path.stem: path for path in sorted(folder.glob("*.toml"))}
 
 
-def find_file(name_or_path: str | Path, folder: Path, kind: str) -> Path:
-    """A path as given if it exists, else the shipped file of that name; refused naming both."""
+def find_file(name_or_path: str | Path, files: Mapping[str, Path], kind: str) -> Path:
+    """A path as given if it exists, else the shipped file of that name (``files``); refused naming both."""
     path = Path(name_or_path).expanduser()
     if path.is_file():
         return path.resolve()
-    files = shipped(folder)
     if str(name_or_path) in files:
         return files[str(name_or_path)]
     what = file_kind(path)
@@ -142,8 +142,11 @@ def resolve_spec(name_or_formula: str) -> Spec:
 
 
 def scenario_file(name_or_path: str | Path) -> Path:
-    """A scenario path, or the path of a shipped scenario by name (e.g. ``car_following``)."""
-    return find_file(name_or_path, SCENARIOS_DIR, "scenario")
+    """A scenario path, or the path of a shipped scenario by name: the case study's (``car_following``,
+    ``tailgater``, ...) or the engine's own (``cartpole``, :mod:`pomsrl.cosim.shipped`)."""
+    from pomsrl.cosim.shipped import shipped_scenarios
+
+    return find_file(name_or_path, {**shipped(SCENARIOS_DIR), **shipped_scenarios()}, "scenario")
 
 
 def policy_folder(name_or_path: str | Path) -> Path:
@@ -162,4 +165,4 @@ def policy_folder(name_or_path: str | Path) -> Path:
 
 def config_file(name_or_path: str | Path) -> Path:
     """A training config path, or the path of a shipped config by name (e.g. ``quickstart``)."""
-    return find_file(name_or_path, CONFIGS_DIR, "training config")
+    return find_file(name_or_path, shipped(CONFIGS_DIR), "training config")

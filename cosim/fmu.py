@@ -6,6 +6,11 @@ on every call, which is most of the per-step cost; here the master pre-allocates
 value-reference and value arrays once and calls the bound C functions directly, checking the
 status itself. FMI 2.0 and FMI 3.0 Co-Simulation differ only in a handful of calls, kept in
 two small classes with the same interface.
+
+A Model Exchange FMU (one without Co-Simulation, or one with both when the scenario names a
+solver) is opened as such, and its "doStep" is the integration of
+:class:`~pomsrl.cosim.model_exchange.ModelExchangeStepper` with the scenario's solver; the
+rest of the hot path (set inputs, get outputs) is the same C calls.
 """
 
 from __future__ import annotations
@@ -22,7 +27,8 @@ from pathlib import Path
 from typing import Any
 
 from pomsrl.cosim.errors import FMULoadError, FMUStepError, ScenarioError
-from pomsrl.cosim.scenario import StartValue
+from pomsrl.cosim.model_exchange import ModelExchangeStepper
+from pomsrl.cosim.scenario import SOLVERS, SolverOptions, StartValue
 from pomsrl.cosim.start_values import settable_names, start_value_problem
 from pomsrl.fmi import PLATFORM_FOLDERS
 from pomsrl.paths import REGULAR_FILE, file_kind, fmu_dir
@@ -84,31 +90,30 @@ class FMUInstance:
     :param name: instance name in the scenario (used in every message).
     :param path: the ``.fmu`` file.
     :param unzip_dir: where to extract it (once; resets never re-extract).
+    :param solver: the scenario's solver for a Model Exchange FMU (None: Co-Simulation).
     """
 
-    def __init__(self, name: str, path: Path, unzip_dir: Path) -> None:
+    def __init__(self, name: str, path: Path, unzip_dir: Path, solver: SolverOptions | None = None) -> None:
         self.name = name
         self.path = path
         self.model_description = _read_description(name, path)
         md = self.model_description
         self.fmi_version = md.fmiMajorVersion
-        if md.coSimulation is None:
-            kinds = "Model Exchange" if md.modelExchange else "no known interface"
-            raise FMULoadError(
-                f"instance {name!r}: {path} is a {kinds} FMU without Co-Simulation; pomsrl steps FMUs "
-                "as Co-Simulation slaves. Export the model as Co-Simulation (FMI 2.0 or 3.0)."
-            )
         if self.fmi_version not in (2, 3):
             raise FMULoadError(
-                f"instance {name!r}: {path} is FMI {md.fmiVersion}; supported: FMI 2.0 and 3.0 Co-Simulation"
+                f"instance {name!r}: {path} is FMI {md.fmiVersion}; supported: FMI 2.0 and 3.0 "
+                "(Co-Simulation, or Model Exchange with a solver)"
             )
+        self.solver = solver
+        interface = _interface(name, path, md, solver)
         self.variables = {v.name: v for v in md.modelVariables}
-        self._unzip_dir = _extract(name, path, unzip_dir, md.coSimulation.modelIdentifier, self.fmi_version)
+        self._unzip_dir = _extract(name, path, unzip_dir, interface.modelIdentifier, self.fmi_version)
         logger.info(
-            "instance %s: loaded %s (FMI %s Co-Simulation, made by %s), extracted to %s",
+            "instance %s: loaded %s (FMI %s %s, made by %s), extracted to %s",
             name,
             path,
             md.fmiVersion,
+            "Co-Simulation" if solver is None else f"Model Exchange, solver {solver.method}",
             md.generationTool or "an unnamed tool",
             self._unzip_dir,
         )
@@ -291,8 +296,23 @@ class FMUInstance:
         return cached
 
     def finish_initialization(self, start_time: float) -> None:
-        """Leave initialisation mode once the master has set consistent inputs."""
+        """Leave initialisation mode once the master has set consistent inputs.
+
+        A Model Exchange instance then runs its initial event iteration and enters
+        continuous-time mode with a fresh solver.
+        """
         self._check("exit initialization mode", self._api.exit_initialization(), start_time)
+        stepper = self._api.stepper
+        if stepper is not None:
+            try:
+                stepper.start(start_time, self._api.dt)
+            except Exception as error:
+                raise FMUStepError(
+                    f"instance {self.name!r} ({self.path.name}): starting Model Exchange with solver "
+                    f"{stepper.options.method} failed at t={start_time:g} s: {error}",
+                    instance=self.name,
+                    time=start_time,
+                ) from error
 
     def get_reals(self, names: list[str]) -> list[float]:
         """Read variables by name (slow path for diagnostics and tests)."""
@@ -315,6 +335,27 @@ class FMUInstance:
                 instance=self.name,
                 time=time,
             )
+
+
+def _interface(name: str, path: Path, md: Any, solver: SolverOptions | None) -> Any:
+    """The interface to open: Co-Simulation, unless the scenario names a solver (Model Exchange)."""
+    where = f"instance {name!r}: {path.name}"
+    if solver is None:
+        if md.coSimulation is not None:
+            return md.coSimulation
+        if md.modelExchange is not None:
+            raise FMULoadError(
+                f"{where} is a Model Exchange FMU without Co-Simulation, so the master integrates it itself: "
+                f"name a solver in [instances.{name}], solver = {' or '.join(repr(s) for s in SOLVERS)} "
+                "(docs/scenarios.md, 'Model Exchange FMUs')"
+            )
+        raise FMULoadError(f"{where} declares neither Co-Simulation nor Model Exchange")
+    if md.modelExchange is None:
+        raise FMULoadError(
+            f"{where} has no Model Exchange interface, but [instances.{name}] names solver {solver.method!r}; "
+            "remove solver (and its options) to run it as Co-Simulation"
+        )
+    return md.modelExchange
 
 
 def _read_description(name: str, path: Path) -> Any:
@@ -401,21 +442,34 @@ def _fmi2_callbacks() -> Any:
     return _FMI2_CALLBACKS
 
 
+def _me_hot_step(stepper: ModelExchangeStepper, dt: float) -> tuple[Any, list]:
+    """A ``doStep`` stand-in with the master's argument layout: ``args[1]`` is the communication point."""
+
+    def step(_component: Any, time: ctypes.c_double, h: float) -> int:
+        return stepper.step(time.value, h)
+
+    return step, [None, ctypes.c_double(0.0), dt]
+
+
 class _Fmi2Api:
-    """The FMI 2.0 calls the master needs, on fmpy's ``FMU2Slave``."""
+    """The FMI 2.0 calls the master needs, on fmpy's ``FMU2Slave`` (or ``FMU2Model`` for Model Exchange)."""
 
     def __init__(self, fmu: FMUInstance) -> None:
-        from fmpy.fmi2 import FMU2Slave
+        from fmpy.fmi2 import FMU2Model, FMU2Slave
 
         md = fmu.model_description
         self.fmu = fmu
-        self.slave = FMU2Slave(
+        exchange = fmu.solver is not None
+        interface = md.modelExchange if exchange else md.coSimulation
+        self.slave = (FMU2Model if exchange else FMU2Slave)(
             guid=md.guid,
             unzipDirectory=str(fmu._unzip_dir),
-            modelIdentifier=md.coSimulation.modelIdentifier,
+            modelIdentifier=interface.modelIdentifier,
             instanceName=fmu.name,
         )
         self.dll = self.slave.dll
+        self.stepper = None if fmu.solver is None else ModelExchangeStepper(fmu.name, self.slave, md, fmu.solver)
+        self.dt = 0.0
 
     def instantiate(self) -> None:
         name = self.fmu.name
@@ -467,11 +521,17 @@ class _Fmi2Api:
 
     def hot_calls(self, dt, in_vrs, n_in, in_values, out_vrs, n_out, out_target) -> HotCalls:  # noqa: ANN001
         c, dll = ctypes.c_void_p(self.component), self.dll
+        self.dt = dt
+        step, step_args = (
+            (_unchecked(dll.fmi2DoStep), [c, ctypes.c_double(0.0), ctypes.c_double(dt), ctypes.c_int(1)])
+            if self.stepper is None
+            else _me_hot_step(self.stepper, dt)
+        )
         return HotCalls(
             _unchecked(dll.fmi2SetReal),
             (c, in_vrs, ctypes.c_size_t(n_in), in_values),
-            _unchecked(dll.fmi2DoStep),
-            [c, ctypes.c_double(0.0), ctypes.c_double(dt), ctypes.c_int(1)],
+            step,
+            step_args,
             _unchecked(dll.fmi2GetReal),
             (c, out_vrs, ctypes.c_size_t(n_out), out_target),
             n_out > 0,
@@ -487,20 +547,24 @@ class _Fmi2Api:
 
 
 class _Fmi3Api:
-    """The FMI 3.0 calls the master needs, on fmpy's ``FMU3Slave``."""
+    """The FMI 3.0 calls the master needs, on fmpy's ``FMU3Slave`` (or ``FMU3Model`` for Model Exchange)."""
 
     def __init__(self, fmu: FMUInstance) -> None:
-        from fmpy.fmi3 import FMU3Slave
+        from fmpy.fmi3 import FMU3Model, FMU3Slave
 
         md = fmu.model_description
         self.fmu = fmu
-        self.slave = FMU3Slave(
+        exchange = fmu.solver is not None
+        interface = md.modelExchange if exchange else md.coSimulation
+        self.slave = (FMU3Model if exchange else FMU3Slave)(
             guid=md.guid,
             unzipDirectory=str(fmu._unzip_dir),
-            modelIdentifier=md.coSimulation.modelIdentifier,
+            modelIdentifier=interface.modelIdentifier,
             instanceName=fmu.name,
         )
         self.dll = self.slave.dll
+        self.stepper = None if fmu.solver is None else ModelExchangeStepper(fmu.name, self.slave, md, fmu.solver)
+        self.dt = 0.0
         self._flags = [ctypes.c_bool() for _ in range(3)]
         self._last_time = ctypes.c_double()
 
@@ -512,9 +576,8 @@ class _Fmi3Api:
                 logMessage=lambda env, status, category, message: _fmu_log(name, status, category, message),
             )
         except Exception as error:
-            raise FMULoadError(
-                f"instance {name!r}: fmi3InstantiateCoSimulation failed for {self.fmu.path}: {error}"
-            ) from error
+            function = "fmi3InstantiateCoSimulation" if self.stepper is None else "fmi3InstantiateModelExchange"
+            raise FMULoadError(f"instance {name!r}: {function} failed for {self.fmu.path}: {error}") from error
         self.component = self.slave.component
 
     def bind_life_cycle(self) -> None:
@@ -554,11 +617,27 @@ class _Fmi3Api:
     def hot_calls(self, dt, in_vrs, n_in, in_values, out_vrs, n_out, out_target) -> HotCalls:  # noqa: ANN001
         c, dll = ctypes.c_void_p(self.component), self.dll
         flags = [ctypes.byref(f) for f in self._flags]
+        self.dt = dt
+        step, step_args = (
+            (
+                _unchecked(dll.fmi3DoStep),
+                [
+                    c,
+                    ctypes.c_double(0.0),
+                    ctypes.c_double(dt),
+                    ctypes.c_bool(True),
+                    *flags,
+                    ctypes.byref(self._last_time),
+                ],
+            )
+            if self.stepper is None
+            else _me_hot_step(self.stepper, dt)
+        )
         return HotCalls(
             _unchecked(dll.fmi3SetFloat64),
             (c, in_vrs, ctypes.c_size_t(n_in), in_values, ctypes.c_size_t(n_in)),
-            _unchecked(dll.fmi3DoStep),
-            [c, ctypes.c_double(0.0), ctypes.c_double(dt), ctypes.c_bool(True), *flags, ctypes.byref(self._last_time)],
+            step,
+            step_args,
             _unchecked(dll.fmi3GetFloat64),
             (c, out_vrs, ctypes.c_size_t(n_out), out_target, ctypes.c_size_t(n_out)),
             n_out > 0,

@@ -91,7 +91,7 @@ class CoSimulation:
         self.instances: dict[str, FMUInstance] = {}
         try:
             for name, spec in scenario.instances.items():
-                self.instances[name] = FMUInstance(name, spec.fmu, self._unzip_dir)
+                self.instances[name] = FMUInstance(name, spec.fmu, self._unzip_dir, spec.solver)
             self._resolve()
         except BaseException:
             self.close()

@@ -4,7 +4,8 @@ A scenario is a TOML file (see ``pomsrl/carfollowing/scenarios/car_following.tom
 ``docs/scenarios.md``)::
 
     [simulation]      dt, stop_time, order = "gauss-seidel" | "jacobi"
-    [instances.NAME]  fmu = "path.fmu" or "pomsrl:Vehicle.fmu", parameters = {...}
+    [instances.NAME]  fmu = "path.fmu" or "pomsrl:Vehicle.fmu", parameters = {...},
+                      solver = "cvode" | "euler" (Model Exchange), step, tolerance, max_step
     connections       ["ego.x -> rear.x_lead", {from = "...", to = "...", gain = ..., ...}]
     [actions.NAME]    range = [low, high], unit = "m/s2", to = "ego.a_cmd" (or a list of
                       targets, each with an adapter or an expression of the action)
@@ -150,13 +151,40 @@ class Action:
         return max(-1.0, (physical - middle) / (middle - self.low))
 
 
+SOLVERS = ("cvode", "euler")
+"""Solvers the master integrates a Model Exchange FMU with (fmpy's CVodeSolver and ForwardEuler)."""
+SOLVER_KEYS = {"solver", "step", "tolerance", "max_step"}
+DEFAULT_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """How the master integrates a Model Exchange instance over each communication step.
+
+    :param method: ``"cvode"`` (variable step, :class:`fmpy.sundials.CVodeSolver`) or ``"euler"``
+        (fixed step, :class:`fmpy.simulation.ForwardEuler`).
+    :param step: Euler's step; the communication step dt must be a whole number of them
+        (default: dt, one Euler step per communication step).
+    :param tolerance: CVode's relative tolerance (its absolute tolerance is this times each
+        state's nominal value).
+    :param max_step: CVode's largest internal step (default: dt).
+    """
+
+    method: str
+    step: float | None = None
+    tolerance: float = DEFAULT_TOLERANCE
+    max_step: float | None = None
+
+
 @dataclass(frozen=True)
 class Instance:
-    """One FMU instance: its file and the start values applied at every reset."""
+    """One FMU instance: its file, the start values applied at every reset, and for a Model
+    Exchange FMU the solver the master integrates it with (None: Co-Simulation)."""
 
     name: str
     fmu: Path
     parameters: Mapping[str, StartValue] = field(default_factory=dict)
+    solver: SolverOptions | None = None
 
 
 @dataclass(frozen=True)
@@ -227,7 +255,7 @@ def scenario_from_dict(
             f"{', '.join(repr(o) for o in ORDERS)} (docs/scenarios.md, 'Step order')"
         )
 
-    instances = _instances(_table(raw, "instances", where, required=True), base_dir, where)
+    instances = _instances(_table(raw, "instances", where, required=True), base_dir, where, dt)
     scenario = Scenario(
         name=name,
         path=path,
@@ -297,7 +325,39 @@ def _check_steps(dt: float, stop_time: float, where: str) -> None:
         )
 
 
-def _instances(table: Mapping[str, Any], base_dir: Path, where: str) -> dict[str, Instance]:
+def _solver(spec: Mapping[str, Any], dt: float, where: str) -> SolverOptions | None:
+    """The Model Exchange solver options of one instance, or None when it names no solver."""
+    given = SOLVER_KEYS & set(spec)
+    if not given:
+        return None
+    method = spec.get("solver")
+    if method not in SOLVERS:
+        raise ScenarioError(
+            f"{where}: solver {method!r} is not one of {', '.join(repr(s) for s in SOLVERS)}"
+            + (f" ({', '.join(sorted(given))} given without solver)" if method is None else "")
+        )
+    own = {"euler": {"step"}, "cvode": {"tolerance", "max_step"}}[method]
+    foreign = sorted(given - own - {"solver"})
+    if foreign:
+        raise ScenarioError(
+            f"{where}: {', '.join(foreign)} do(es) not apply to solver {method!r}; it takes {', '.join(sorted(own))}"
+        )
+    numbers = {key: _positive(spec, key, where, default=1.0) for key in given & {"step", "max_step"}}
+    tolerance = spec.get("tolerance", DEFAULT_TOLERANCE)
+    if isinstance(tolerance, bool) or not isinstance(tolerance, int | float) or not 0.0 < tolerance < 1.0:
+        raise ScenarioError(f"{where}: tolerance must be a relative tolerance in (0, 1), got {tolerance!r}")
+    step = numbers.get("step")
+    if step is not None:
+        ratio = dt / step
+        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+            raise ScenarioError(
+                f"{where}: Euler step {step:g} s must divide the communication step dt = {dt:g} s into a whole "
+                f"number of steps (e.g. step = {dt / max(1, round(ratio)):g})"
+            )
+    return SolverOptions(method, step, float(tolerance), numbers.get("max_step"))
+
+
+def _instances(table: Mapping[str, Any], base_dir: Path, where: str, dt: float) -> dict[str, Instance]:
     instances = {}
     for name, spec in table.items():
         at = f"{where} [instances.{name}]"
@@ -307,7 +367,7 @@ def _instances(table: Mapping[str, Any], base_dir: Path, where: str) -> dict[str
             raise ScenarioError(f"{at}: {ACTION_INSTANCE!r} is reserved for the actions; rename the instance")
         if not isinstance(spec, dict):
             raise ScenarioError(f"{at}: must be a table with an 'fmu' path")
-        _check_keys(spec, {"fmu", "parameters"}, at)
+        _check_keys(spec, {"fmu", "parameters"} | SOLVER_KEYS, at)
         if not isinstance(spec.get("fmu"), str):
             raise ScenarioError(
                 f"{at}: missing 'fmu' (path to the .fmu file, relative to the scenario, "
@@ -320,7 +380,7 @@ def _instances(table: Mapping[str, Any], base_dir: Path, where: str) -> dict[str
             location = resolve_fmu_location(spec["fmu"], base_dir)
         except ValueError as error:
             raise ScenarioError(f"{at}: fmu {error}") from None
-        instances[name] = Instance(name, location, dict(parameters))
+        instances[name] = Instance(name, location, dict(parameters), _solver(spec, dt, at))
     if not instances:
         raise ScenarioError(f"{where}: [instances] is empty; declare at least one FMU")
     return instances

@@ -1,10 +1,13 @@
-"""Generate modelDescription.xml (FMI 2.0 and FMI 3.0 Co-Simulation) from a model spec.
+"""Generate modelDescription.xml (FMI 2.0 and FMI 3.0, Co-Simulation and/or Model Exchange) from a model spec.
 
 What fmpy's validation wants (DESIGN.md, measured): inputs with start values, calculated
 outputs without, parameters with initial="exact", every unit defined in UnitDefinitions,
 a complete ModelStructure; FMI 3 also needs exactly one independent variable (time, vr 0).
 Outputs list no dependencies because no model has direct feedthrough: an output changes only
 in doStep. At initialisation they may depend on anything (InitialUnknowns without a list).
+A model with ``states`` declares them through its generated ``der_<state>`` locals
+(``derivative`` attribute, ModelStructure Derivatives / ContinuousStateDerivative); an output
+that is a state depends on itself (the state) only, the derivatives on every known.
 """
 
 from __future__ import annotations
@@ -70,9 +73,18 @@ def _attributes(variable: Variable) -> dict[str, str]:
     }
     if variable.causality == "parameter":
         attributes["initial"] = "exact"
-    elif variable.causality == "output":
+    elif variable.causality in ("output", "local"):
         attributes["initial"] = "calculated"
     return attributes
+
+
+def _output_dependencies(spec: ModelSpec, variable: Variable, index: int) -> str:
+    """No input reaches an output within a step; an output that is a state depends on that state."""
+    return str(index) if variable.value_reference in spec.states else ""
+
+
+def _initial_unknowns(spec: ModelSpec) -> tuple[Variable, ...]:
+    return tuple(sorted(spec.outputs + spec.derivatives, key=lambda v: v.value_reference))
 
 
 def _serialize(root: ET.Element) -> str:
@@ -92,15 +104,26 @@ def fmi2_model_description(spec: ModelSpec, guid: str) -> str:
         variableNamingConvention="flat",
         numberOfEventIndicators="0",
     )
-    ET.SubElement(
-        root,
-        "CoSimulation",
-        modelIdentifier=spec.name,
-        canHandleVariableCommunicationStepSize=str(spec.variable_step).lower(),
-        canGetAndSetFMUstate="true",
-        canSerializeFMUstate="true",
-        canNotUseMemoryManagementFunctions="true",
-    )
+    if spec.model_exchange:
+        ET.SubElement(
+            root,
+            "ModelExchange",
+            modelIdentifier=spec.name,
+            completedIntegratorStepNotNeeded="true",
+            canGetAndSetFMUstate="true",
+            canSerializeFMUstate="true",
+            canNotUseMemoryManagementFunctions="true",
+        )
+    if spec.co_simulation:
+        ET.SubElement(
+            root,
+            "CoSimulation",
+            modelIdentifier=spec.name,
+            canHandleVariableCommunicationStepSize=str(spec.variable_step).lower(),
+            canGetAndSetFMUstate="true",
+            canSerializeFMUstate="true",
+            canNotUseMemoryManagementFunctions="true",
+        )
     _common_header(root, spec)
     if spec.annotation is not None:
         _annotation(ET.SubElement(ET.SubElement(root, "VendorAnnotations"), "Tool", name="pomsrl"), spec)
@@ -113,14 +136,21 @@ def fmi2_model_description(spec: ModelSpec, guid: str) -> str:
         typed.update(_bound_attributes(variable))
         if variable.unit:
             typed["unit"] = variable.unit
+        if variable.derivative_of is not None:
+            typed["derivative"] = str(variable.derivative_of)
         ET.SubElement(scalar, variable.type, typed)
     structure = ET.SubElement(root, "ModelStructure")
     # FMI 2 refers to variables by 1-based index in ModelVariables, which equals our value reference.
     outputs = ET.SubElement(structure, "Outputs")
     for variable in spec.outputs:
-        ET.SubElement(outputs, "Unknown", index=str(variable.value_reference), dependencies="")
+        index = variable.value_reference
+        ET.SubElement(outputs, "Unknown", index=str(index), dependencies=_output_dependencies(spec, variable, index))
+    if spec.derivatives:
+        derivatives = ET.SubElement(structure, "Derivatives")
+        for variable in spec.derivatives:
+            ET.SubElement(derivatives, "Unknown", index=str(variable.value_reference))
     initial = ET.SubElement(structure, "InitialUnknowns")
-    for variable in spec.outputs:
+    for variable in _initial_unknowns(spec):
         ET.SubElement(initial, "Unknown", index=str(variable.value_reference))
     return _serialize(root)
 
@@ -131,7 +161,7 @@ def _bound_attributes(variable: Variable) -> dict[str, str]:
 
 
 def fmi3_model_description(spec: ModelSpec, token: str) -> str:
-    """modelDescription.xml for FMI 3.0 Co-Simulation (Float64/Int32 variables)."""
+    """modelDescription.xml for FMI 3.0 (Float64/Int32/Boolean variables)."""
     root = ET.Element(
         "fmiModelDescription",
         fmiVersion="3.0",
@@ -141,16 +171,26 @@ def fmi3_model_description(spec: ModelSpec, token: str) -> str:
         generationTool=GENERATION_TOOL,
         variableNamingConvention="flat",
     )
-    ET.SubElement(
-        root,
-        "CoSimulation",
-        modelIdentifier=spec.name,
-        canHandleVariableCommunicationStepSize=str(spec.variable_step).lower(),
-        canGetAndSetFMUState="true",
-        canSerializeFMUState="true",
-        hasEventMode="false",
-        providesIntermediateUpdate="false",
-    )
+    if spec.model_exchange:
+        ET.SubElement(
+            root,
+            "ModelExchange",
+            modelIdentifier=spec.name,
+            needsCompletedIntegratorStep="false",
+            canGetAndSetFMUState="true",
+            canSerializeFMUState="true",
+        )
+    if spec.co_simulation:
+        ET.SubElement(
+            root,
+            "CoSimulation",
+            modelIdentifier=spec.name,
+            canHandleVariableCommunicationStepSize=str(spec.variable_step).lower(),
+            canGetAndSetFMUState="true",
+            canSerializeFMUState="true",
+            hasEventMode="false",
+            providesIntermediateUpdate="false",
+        )
     _common_header(root, spec, extra_units=("s",))
     variables = ET.SubElement(root, "ModelVariables")
     ET.SubElement(
@@ -170,11 +210,18 @@ def fmi3_model_description(spec: ModelSpec, token: str) -> str:
         attributes.update(_bound_attributes(variable))
         if variable.unit:
             attributes["unit"] = variable.unit
+        if variable.derivative_of is not None:
+            attributes["derivative"] = str(variable.derivative_of)
         ET.SubElement(variables, _FMI3_TYPES[variable.type], attributes)
     structure = ET.SubElement(root, "ModelStructure")
     for variable in spec.outputs:
-        ET.SubElement(structure, "Output", valueReference=str(variable.value_reference), dependencies="")
-    for variable in spec.outputs:
+        vr = variable.value_reference
+        ET.SubElement(
+            structure, "Output", valueReference=str(vr), dependencies=_output_dependencies(spec, variable, vr)
+        )
+    for variable in spec.derivatives:
+        ET.SubElement(structure, "ContinuousStateDerivative", valueReference=str(variable.value_reference))
+    for variable in _initial_unknowns(spec):
         ET.SubElement(structure, "InitialUnknown", valueReference=str(variable.value_reference))
     if spec.annotation is not None:
         _annotation(ET.SubElement(ET.SubElement(root, "Annotations"), "Annotation", type="pomsrl"), spec)

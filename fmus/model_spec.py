@@ -25,6 +25,10 @@ UNITS: dict[str, dict[str, int]] = {
     "m/s2": {"m": 1, "s": -2},
     "s": {"s": 1},
     "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "kg": {"kg": 1},
+    "N": {"kg": 1, "m": 1, "s": -2},
 }
 
 SI_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
@@ -42,6 +46,12 @@ VARIABILITIES = {
 C_TYPES = ("double", "int32_t", "int64_t", "uint64_t")
 VARIABLE_KEYS = {"name", "causality", "variability", "type", "unit", "start", "min", "max", "description"}
 INTERNAL_KEYS = {"name", "ctype", "length", "description"}
+STATE_KEYS = {"name", "derivative_unit"}
+CO_SIMULATION, MODEL_EXCHANGE = "co-simulation", "model-exchange"
+INTERFACES = (CO_SIMULATION, MODEL_EXCHANGE)
+"""FMI interfaces a model can be built with; Model Exchange needs ``states``."""
+DERIVATIVE_PREFIX = "der_"
+"""The generated derivative of state ``x`` is the local variable ``der_x``."""
 MODEL_KEYS = {
     "description",
     "fmi3",
@@ -53,6 +63,8 @@ MODEL_KEYS = {
     "annotation",
     "variables",
     "internal",
+    "interfaces",
+    "states",
 }
 
 
@@ -72,6 +84,8 @@ class Variable:
     """Declared lower bound (FMI ``min``): an importer refuses start values below it."""
     max: float | int | None = None
     """Declared upper bound (FMI ``max``)."""
+    derivative_of: int | None = None
+    """For a generated state derivative (causality ``local``): the value reference of its state."""
 
     @property
     def c_type(self) -> str:
@@ -102,6 +116,9 @@ class ModelSpec:
         and ``offset``); an empty mapping declares the unit without a BaseUnit.
     :param annotation: ``(tag, attributes)`` written as the tool annotation ``pomsrl`` of the
         model description, or None.
+    :param interfaces: the FMI interfaces built (:data:`INTERFACES`); one binary serves all.
+    :param states: value references of the continuous states (Real outputs), in state-vector
+        order; each has a generated local ``der_<name>`` in ``variables`` (after the declared ones).
     """
 
     name: str
@@ -116,10 +133,25 @@ class ModelSpec:
     nonfinite_inputs: bool = False
     unit_definitions: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     annotation: tuple[str, tuple[tuple[str, str], ...]] | None = None
+    interfaces: tuple[str, ...] = (CO_SIMULATION,)
+    states: tuple[int, ...] = ()
 
     @property
     def outputs(self) -> tuple[Variable, ...]:
         return tuple(v for v in self.variables if v.causality == "output")
+
+    @property
+    def derivatives(self) -> tuple[Variable, ...]:
+        """The generated state derivatives, in state order."""
+        return tuple(v for v in self.variables if v.derivative_of is not None)
+
+    @property
+    def model_exchange(self) -> bool:
+        return MODEL_EXCHANGE in self.interfaces
+
+    @property
+    def co_simulation(self) -> bool:
+        return CO_SIMULATION in self.interfaces
 
     @property
     def units(self) -> list[str]:
@@ -267,6 +299,57 @@ def _parse_internal(entry: object, where: str) -> InternalField:
     return InternalField(name=entry["name"], ctype=ctype, description=str(entry.get("description", "")), length=length)
 
 
+def _parse_interfaces(value: object, path: Path) -> tuple[str, ...]:
+    if value is None:
+        return (CO_SIMULATION,)
+    if not (isinstance(value, list) and value and all(item in INTERFACES for item in value)):
+        raise FMUBuildError(f"{path}: interfaces must be a non-empty list of {list(INTERFACES)}, got {value!r}")
+    return tuple(item for item in INTERFACES if item in value)
+
+
+def _parse_states(
+    entries: object, variables: tuple[Variable, ...], units: Mapping[str, object], path: Path
+) -> tuple[Variable, ...]:
+    """The derivative variables ``der_<state>`` of the declared states (Real continuous outputs)."""
+    if entries is None:
+        return ()
+    if not isinstance(entries, list):
+        raise FMUBuildError(f"{path}: states must be a list of {{ name = ..., derivative_unit = ... }} tables")
+    by_name = {v.name: v for v in variables}
+    derivatives = []
+    for index, entry in enumerate(entries):
+        where = f"{path}: states[{index}]"
+        if not isinstance(entry, dict) or set(entry) - STATE_KEYS:
+            raise FMUBuildError(f"{where}: each state is a table with keys {sorted(STATE_KEYS)}, got {entry!r}")
+        state = by_name.get(entry.get("name"))  # type: ignore[arg-type]
+        if state is None or state.causality != "output" or state.type != "Real" or state.variability != "continuous":
+            raise FMUBuildError(
+                f"{where}: state {entry.get('name')!r} must name a continuous Real output of this model "
+                f"(outputs: {[v.name for v in variables if v.causality == 'output']})"
+            )
+        unit = entry.get("derivative_unit")
+        if unit is not None and unit not in units:
+            raise FMUBuildError(
+                f"{where} ({state.name}): derivative_unit {unit!r} is not defined; known: {sorted(units)}"
+            )
+        derivatives.append(
+            Variable(
+                name=DERIVATIVE_PREFIX + state.name,
+                causality="local",
+                variability="continuous",
+                type="Real",
+                value_reference=len(variables) + index + 1,
+                unit=unit,
+                description=f"Time derivative of {state.name}",
+                derivative_of=state.value_reference,
+            )
+        )
+    states = [d.derivative_of for d in derivatives]
+    if len(set(states)) != len(states):
+        raise FMUBuildError(f"{path}: a state is listed twice in states")
+    return tuple(derivatives)
+
+
 def load_model_spec(path: Path) -> ModelSpec:
     """Parse and check ``fmus/<Model>/model.toml``; the folder name is the model identifier."""
     folder = path.parent
@@ -287,6 +370,11 @@ def load_model_spec(path: Path) -> ModelSpec:
         _parse_variable(entry, f"{path}: variables[{i}]", i + 1, units)
         for i, entry in enumerate(model.get("variables", []))
     )
+    derivatives = _parse_states(model.get("states"), variables, units, path)
+    variables += derivatives
+    interfaces = _parse_interfaces(model.get("interfaces"), path)
+    if MODEL_EXCHANGE in interfaces and not derivatives:
+        raise FMUBuildError(f"{path}: interfaces lists {MODEL_EXCHANGE!r}, which needs continuous states: add 'states'")
     internal = tuple(
         _parse_internal(entry, f"{path}: internal[{i}]") for i, entry in enumerate(model.get("internal", []))
     )
@@ -309,4 +397,6 @@ def load_model_spec(path: Path) -> ModelSpec:
         nonfinite_inputs=bool(model.get("nonfinite_inputs", False)),
         unit_definitions={v.unit: units[v.unit] for v in variables if v.unit},
         annotation=_parse_annotation(model.get("annotation"), path),
+        interfaces=interfaces,
+        states=tuple(d.derivative_of for d in derivatives if d.derivative_of is not None),
     )

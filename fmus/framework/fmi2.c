@@ -1,6 +1,7 @@
-/* FMI 2.0 Co-Simulation front end: every function of fmi2Functions.h is exported
- * (importers such as fmpy bind them all at load), each a thin adapter over fw_core.c.
- * Functions outside this FMU's capabilities log why and return fmi2Error. */
+/* FMI 2.0 front end (Co-Simulation, and Model Exchange for models with continuous states):
+ * every function of fmi2Functions.h is exported (importers such as fmpy bind them all at
+ * load), each a thin adapter over fw_core.c. Functions outside this FMU's capabilities log
+ * why and return fmi2Error. */
 #include "fmi2Functions.h"
 #include "fw.h"
 
@@ -42,12 +43,18 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     (void)fmuResourceLocation;
     (void)visible;
     if (!functions || !functions->logger) return NULL; /* nowhere to report: the importer must pass a logger */
-    if (fmuType != fmi2CoSimulation) {
+    if ((fmuType == fmi2CoSimulation && !FW_CO_SIMULATION) || (fmuType == fmi2ModelExchange && !FW_MODEL_EXCHANGE) ||
+        (fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange)) {
         functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
-                          "fmi2Instantiate: this FMU supports Co-Simulation only (fmuType=fmi2CoSimulation).");
+                          FW_MODEL_EXCHANGE && FW_CO_SIMULATION ? "fmi2Instantiate: unknown fmuType."
+                          : FW_MODEL_EXCHANGE ? "fmi2Instantiate: this FMU supports Model Exchange only "
+                                                "(fmuType=fmi2ModelExchange)."
+                                              : "fmi2Instantiate: this FMU supports Co-Simulation only "
+                                                "(fmuType=fmi2CoSimulation).");
         return NULL;
     }
-    return fw_instantiate(instanceName, fmuGUID, fmi2_sink, functions, NULL, NULL, loggingOn);
+    return fw_instantiate(instanceName, fmuGUID, fmi2_sink, functions, NULL, NULL, loggingOn,
+                          fmuType == fmi2ModelExchange);
 }
 
 void fmi2FreeInstance(fmi2Component c) { fw_free(INST); }
@@ -149,53 +156,57 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     return (fmi2Status)fw_unsupported(INST, "fmi2GetDirectionalDerivative");
 }
 
-/* ---- Model Exchange: not provided (CoSimulation only) ---- */
+/* ---- Model Exchange (refused by a Co-Simulation instance) ---- */
 
-fmi2Status fmi2EnterEventMode(fmi2Component c) { return (fmi2Status)fw_unsupported(INST, "fmi2EnterEventMode"); }
+fmi2Status fmi2EnterEventMode(fmi2Component c) { return (fmi2Status)fw_enter_event_mode(INST, "fmi2EnterEventMode"); }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
-    (void)eventInfo;
-    return (fmi2Status)fw_unsupported(INST, "fmi2NewDiscreteStates");
+    FwStatus status = fw_update_discrete_states(INST, "fmi2NewDiscreteStates");
+    if (status == FW_OK && eventInfo) {
+        eventInfo->newDiscreteStatesNeeded = fmi2False;
+        eventInfo->terminateSimulation = fmi2False;
+        eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
+        eventInfo->valuesOfContinuousStatesChanged = fmi2False;
+        eventInfo->nextEventTimeDefined = fmi2False;
+        eventInfo->nextEventTime = 0.0;
+    }
+    return (fmi2Status)status;
 }
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
-    return (fmi2Status)fw_unsupported(INST, "fmi2EnterContinuousTimeMode");
+    return (fmi2Status)fw_enter_continuous_time_mode(INST, "fmi2EnterContinuousTimeMode");
 }
 
 fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
-    (void)noSetFMUStatePriorToCurrentPoint, (void)enterEventMode, (void)terminateSimulation;
-    return (fmi2Status)fw_unsupported(INST, "fmi2CompletedIntegratorStep");
+    FwStatus status = fw_completed_integrator_step(INST, "fmi2CompletedIntegratorStep");
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (enterEventMode) *enterEventMode = fmi2False;
+    if (terminateSimulation) *terminateSimulation = fmi2False;
+    return (fmi2Status)status;
 }
 
-fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
-    (void)time;
-    return (fmi2Status)fw_unsupported(INST, "fmi2SetTime");
-}
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) { return (fmi2Status)fw_set_time(INST, "fmi2SetTime", time); }
 
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
-    (void)x, (void)nx;
-    return (fmi2Status)fw_unsupported(INST, "fmi2SetContinuousStates");
+    return (fmi2Status)fw_set_states(INST, "fmi2SetContinuousStates", x, nx);
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
-    (void)derivatives, (void)nx;
-    return (fmi2Status)fw_unsupported(INST, "fmi2GetDerivatives");
+    return (fmi2Status)fw_get_derivatives(INST, "fmi2GetDerivatives", derivatives, nx);
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
-    (void)eventIndicators, (void)ni;
-    return (fmi2Status)fw_unsupported(INST, "fmi2GetEventIndicators");
+    (void)eventIndicators;
+    return (fmi2Status)fw_get_event_indicators(INST, "fmi2GetEventIndicators", ni);
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
-    (void)x, (void)nx;
-    return (fmi2Status)fw_unsupported(INST, "fmi2GetContinuousStates");
+    return (fmi2Status)fw_get_states(INST, "fmi2GetContinuousStates", x, nx);
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
-    (void)x_nominal, (void)nx;
-    return (fmi2Status)fw_unsupported(INST, "fmi2GetNominalsOfContinuousStates");
+    return (fmi2Status)fw_get_nominals(INST, "fmi2GetNominalsOfContinuousStates", x_nominal, nx);
 }
 
 /* ---- Co-Simulation ---- */

@@ -1,7 +1,8 @@
-/* FMI 3.0 Co-Simulation front end: all 75 functions of fmi3Functions.h are exported
- * (fmpy binds every one at load), each a thin adapter over fw_core.c. The models use
- * Float64 and Int32 only; the other value types, clocks, event mode, Model Exchange
- * and Scheduled Execution log why they are refused and return fmi3Error. */
+/* FMI 3.0 front end (Co-Simulation, and Model Exchange for models with continuous states):
+ * all 75 functions of fmi3Functions.h are exported (fmpy binds every one at load), each a
+ * thin adapter over fw_core.c. The models use Float64, Int32 and Boolean only; the other
+ * value types, clocks, Co-Simulation event mode and Scheduled Execution log why they are
+ * refused and return fmi3Error. */
 #include "fmi3Functions.h"
 #include "fw.h"
 
@@ -34,12 +35,15 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
-    (void)instantiationToken, (void)resourcePath, (void)visible, (void)loggingOn;
-    if (logMessage)
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                   "fmi3InstantiateModelExchange: this FMU supports Co-Simulation only.");
-    (void)instanceName;
-    return NULL;
+    (void)resourcePath, (void)visible;
+    if (!FW_MODEL_EXCHANGE) {
+        if (logMessage)
+            logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                       "fmi3InstantiateModelExchange: this FMU supports Co-Simulation only.");
+        return NULL;
+    }
+    return fw_instantiate(instanceName, instantiationToken, fmi3_sink, NULL, instanceEnvironment,
+                          (void (*)(void))logMessage, loggingOn, 1);
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
@@ -52,6 +56,12 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
     (void)resourcePath, (void)visible, (void)earlyReturnAllowed, (void)requiredIntermediateVariables;
     (void)nRequiredIntermediateVariables, (void)intermediateUpdate;
+    if (!FW_CO_SIMULATION) {
+        if (logMessage)
+            logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                       "fmi3InstantiateCoSimulation: this FMU supports Model Exchange only.");
+        return NULL;
+    }
     if (eventModeUsed) {
         if (logMessage)
             logMessage(instanceEnvironment, fmi3Error, "logStatusError",
@@ -60,7 +70,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
         return NULL;
     }
     return fw_instantiate(instanceName, instantiationToken, fmi3_sink, NULL, instanceEnvironment,
-                          (void (*)(void))logMessage, loggingOn);
+                          (void (*)(void))logMessage, loggingOn, 0);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
@@ -74,7 +84,7 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
     (void)clockUpdate, (void)lockPreemption, (void)unlockPreemption;
     if (logMessage)
         logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                   "fmi3InstantiateScheduledExecution: this FMU supports Co-Simulation only.");
+                   "fmi3InstantiateScheduledExecution: this FMU does not support Scheduled Execution.");
     return NULL;
 }
 
@@ -91,7 +101,7 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
-    return (fmi3Status)fw_unsupported(INST, "fmi3EnterEventMode");
+    return (fmi3Status)fw_enter_event_mode(INST, "fmi3EnterEventMode");
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) { return (fmi3Status)fw_terminate(INST, "fmi3Terminate"); }
@@ -321,65 +331,73 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsOfContinuousStatesChanged,
                                     fmi3Boolean *valuesOfContinuousStatesChanged, fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime) {
-    (void)discreteStatesNeedUpdate, (void)terminateSimulation, (void)nominalsOfContinuousStatesChanged;
-    (void)valuesOfContinuousStatesChanged, (void)nextEventTimeDefined, (void)nextEventTime;
-    return (fmi3Status)fw_unsupported(INST, "fmi3UpdateDiscreteStates");
+    FwStatus status = fw_update_discrete_states(INST, "fmi3UpdateDiscreteStates");
+    if (status == FW_OK) {
+        if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = fmi3False;
+        if (terminateSimulation) *terminateSimulation = fmi3False;
+        if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = fmi3False;
+        if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = fmi3False;
+        if (nextEventTimeDefined) *nextEventTimeDefined = fmi3False;
+        if (nextEventTime) *nextEventTime = 0.0;
+    }
+    return (fmi3Status)status;
 }
 
-/* ---- Model Exchange: not provided ---- */
+/* ---- Model Exchange (refused by a Co-Simulation instance) ---- */
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
-    return (fmi3Status)fw_unsupported(INST, "fmi3EnterContinuousTimeMode");
+    return (fmi3Status)fw_enter_continuous_time_mode(INST, "fmi3EnterContinuousTimeMode");
 }
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation) {
-    (void)noSetFMUStatePriorToCurrentPoint, (void)enterEventMode, (void)terminateSimulation;
-    return (fmi3Status)fw_unsupported(INST, "fmi3CompletedIntegratorStep");
+    FwStatus status = fw_completed_integrator_step(INST, "fmi3CompletedIntegratorStep");
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (enterEventMode) *enterEventMode = fmi3False;
+    if (terminateSimulation) *terminateSimulation = fmi3False;
+    return (fmi3Status)status;
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
-    (void)time;
-    return (fmi3Status)fw_unsupported(INST, "fmi3SetTime");
+    return (fmi3Status)fw_set_time(INST, "fmi3SetTime", time);
 }
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
-    (void)continuousStates, (void)nContinuousStates;
-    return (fmi3Status)fw_unsupported(INST, "fmi3SetContinuousStates");
+    return (fmi3Status)fw_set_states(INST, "fmi3SetContinuousStates", continuousStates, nContinuousStates);
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nContinuousStates) {
-    (void)derivatives, (void)nContinuousStates;
-    return (fmi3Status)fw_unsupported(INST, "fmi3GetContinuousStateDerivatives");
+    return (fmi3Status)fw_get_derivatives(INST, "fmi3GetContinuousStateDerivatives", derivatives,
+                                          nContinuousStates);
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators) {
-    (void)eventIndicators, (void)nEventIndicators;
-    return (fmi3Status)fw_unsupported(INST, "fmi3GetEventIndicators");
+    (void)eventIndicators;
+    return (fmi3Status)fw_get_event_indicators(INST, "fmi3GetEventIndicators", nEventIndicators);
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
-    (void)continuousStates, (void)nContinuousStates;
-    return (fmi3Status)fw_unsupported(INST, "fmi3GetContinuousStates");
+    return (fmi3Status)fw_get_states(INST, "fmi3GetContinuousStates", continuousStates, nContinuousStates);
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t nContinuousStates) {
-    (void)nominals, (void)nContinuousStates;
-    return (fmi3Status)fw_unsupported(INST, "fmi3GetNominalsOfContinuousStates");
+    return (fmi3Status)fw_get_nominals(INST, "fmi3GetNominalsOfContinuousStates", nominals, nContinuousStates);
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
-    (void)nEventIndicators;
-    return (fmi3Status)fw_unsupported(INST, "fmi3GetNumberOfEventIndicators");
+    if (!fw_allowed(INST, "fmi3GetNumberOfEventIndicators", FW_ANY_STATE) || !nEventIndicators) return fmi3Error;
+    *nEventIndicators = 0;
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
-    (void)nContinuousStates;
-    return (fmi3Status)fw_unsupported(INST, "fmi3GetNumberOfContinuousStates");
+    if (!fw_allowed(INST, "fmi3GetNumberOfContinuousStates", FW_ANY_STATE) || !nContinuousStates) return fmi3Error;
+    *nContinuousStates = INST->model_exchange ? FW_NUM_STATES : 0;
+    return fmi3OK;
 }
 
 /* ---- Co-Simulation ---- */

@@ -25,13 +25,17 @@ typedef enum {
     FW_INIT_MODE = 1u << 1,
     FW_STEP_MODE = 1u << 2,
     FW_TERMINATED = 1u << 3,
-    FW_ERROR_STATE = 1u << 4
+    FW_ERROR_STATE = 1u << 4,
+    FW_EVENT_MODE = 1u << 5,    /* Model Exchange only */
+    FW_CONT_TIME_MODE = 1u << 6 /* Model Exchange only */
 } FwState;
 
-#define FW_ANY_STATE (FW_INSTANTIATED | FW_INIT_MODE | FW_STEP_MODE | FW_TERMINATED | FW_ERROR_STATE)
+#define FW_ANY_STATE                                                                                       \
+    (FW_INSTANTIATED | FW_INIT_MODE | FW_STEP_MODE | FW_TERMINATED | FW_ERROR_STATE | FW_EVENT_MODE |      \
+     FW_CONT_TIME_MODE)
 
 typedef enum { FW_REAL, FW_INTEGER, FW_BOOLEAN } FwType; /* Booleans are int32_t 0/1 in ModelData */
-typedef enum { FW_INDEPENDENT, FW_PARAMETER, FW_INPUT, FW_OUTPUT } FwCausality;
+typedef enum { FW_INDEPENDENT, FW_PARAMETER, FW_INPUT, FW_OUTPUT, FW_LOCAL } FwCausality;
 typedef enum { FW_FIXED, FW_TUNABLE, FW_DISCRETE, FW_CONTINUOUS } FwVariability;
 
 /* One row per value reference; row 0 is the independent variable time. */
@@ -43,9 +47,16 @@ typedef struct {
     size_t offset; /* byte offset of the value inside ModelData */
 } FwVariable;
 
-#include "model_vars.h" /* generated: MODEL_IDENTIFIER, INSTANTIATION_TOKEN, ValueReference, ModelData */
+#include "model_vars.h" /* generated: MODEL_IDENTIFIER, INSTANTIATION_TOKEN, ValueReference, ModelData,
+                          * FW_CO_SIMULATION, FW_MODEL_EXCHANGE, FW_NUM_STATES */
 
 extern const FwVariable FW_VARIABLES[FW_NUM_VARIABLES];
+#if FW_NUM_STATES > 0
+/* Byte offsets in ModelData of the continuous states and of their derivatives (der_<state>),
+ * in the order of model.toml's `states`: the state vector of Model Exchange. */
+extern const size_t FW_STATE_OFFSETS[FW_NUM_STATES];
+extern const size_t FW_DERIVATIVE_OFFSETS[FW_NUM_STATES];
+#endif
 
 struct FwInstance;
 /* Version adapter that hands one finished message to the importer's logger. */
@@ -58,6 +69,8 @@ typedef struct FwInstance {
     double time;
     int logging_on;
     int init_dirty;          /* a value changed in initialization mode: outputs need recomputing */
+    int model_exchange;      /* instantiated for Model Exchange (else Co-Simulation) */
+    int derivatives_dirty;   /* Model Exchange: time, a state or an input changed since model_derivatives */
     FwLogSink sink;
     const void *callbacks;   /* FMI 2: const fmi2CallbackFunctions*; FMI 3: unused */
     void *environment;       /* FMI 3: instanceEnvironment */
@@ -83,6 +96,14 @@ FwStatus model_initialize(FwInstance *inst, ModelData *m);
 /* Advance the model from t to t + h with inputs held constant. */
 FwStatus model_do_step(FwInstance *inst, ModelData *m, double t, double h);
 
+#if FW_NUM_STATES > 0
+/* Compute every der_<state> field (and any output that is a function of the states, inputs
+ * and time) from ModelData at time inst->time. Model Exchange calls it, lazily, before
+ * derivatives or variables are read after a change; a Co-Simulation model_do_step may call it
+ * for its own integration. */
+FwStatus model_derivatives(FwInstance *inst, ModelData *m);
+#endif
+
 /* ---- generated (model_vars.c) ---- */
 void model_set_start_values(ModelData *m);
 
@@ -99,7 +120,7 @@ void fw_log(const FwInstance *inst, FwStatus status, const char *fmt, ...)
 int fw_allowed(const FwInstance *inst, const char *function, unsigned allowed);
 
 FwInstance *fw_instantiate(const char *name, const char *token, FwLogSink sink, const void *callbacks,
-                           void *environment, void (*log_message)(void), int logging_on);
+                           void *environment, void (*log_message)(void), int logging_on, int model_exchange);
 void fw_free(FwInstance *inst);
 FwStatus fw_enter_init(FwInstance *inst, const char *function, double start_time);
 FwStatus fw_exit_init(FwInstance *inst, const char *function);
@@ -120,6 +141,20 @@ FwStatus fw_no_such_type(FwInstance *inst, const char *function, const char *typ
                          size_t n);
 /* For optional FMI functions this framework does not provide. */
 FwStatus fw_unsupported(const FwInstance *inst, const char *function);
+
+/* ---- Model Exchange (each refuses unless the instance is a Model Exchange one) ---- */
+/* Time events, state events and event indicators are not supported: the event update
+ * always converges at once and reports no next event. */
+FwStatus fw_enter_event_mode(FwInstance *inst, const char *function);
+FwStatus fw_update_discrete_states(FwInstance *inst, const char *function);
+FwStatus fw_enter_continuous_time_mode(FwInstance *inst, const char *function);
+FwStatus fw_completed_integrator_step(FwInstance *inst, const char *function);
+FwStatus fw_set_time(FwInstance *inst, const char *function, double time);
+FwStatus fw_set_states(FwInstance *inst, const char *function, const double x[], size_t nx);
+FwStatus fw_get_states(FwInstance *inst, const char *function, double x[], size_t nx);
+FwStatus fw_get_derivatives(FwInstance *inst, const char *function, double dx[], size_t nx);
+FwStatus fw_get_nominals(FwInstance *inst, const char *function, double nominals[], size_t nx);
+FwStatus fw_get_event_indicators(FwInstance *inst, const char *function, size_t ni);
 
 FwStatus fw_get_snapshot(FwInstance *inst, const char *function, FwSnapshot **snapshot);
 FwStatus fw_set_snapshot(FwInstance *inst, const char *function, const FwSnapshot *snapshot);

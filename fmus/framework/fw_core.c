@@ -8,7 +8,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define FW_GETTABLE (FW_INIT_MODE | FW_STEP_MODE | FW_TERMINATED | FW_ERROR_STATE)
+#define FW_GETTABLE (FW_INIT_MODE | FW_STEP_MODE | FW_TERMINATED | FW_ERROR_STATE | FW_EVENT_MODE | FW_CONT_TIME_MODE)
+#define FW_ME_RUNNING (FW_EVENT_MODE | FW_CONT_TIME_MODE)
 
 static const char *state_name(FwState state) {
     switch (state) {
@@ -16,6 +17,8 @@ static const char *state_name(FwState state) {
     case FW_INIT_MODE: return "InitializationMode";
     case FW_STEP_MODE: return "StepMode";
     case FW_TERMINATED: return "Terminated";
+    case FW_EVENT_MODE: return "EventMode";
+    case FW_CONT_TIME_MODE: return "ContinuousTimeMode";
     default: return "Error";
     }
 }
@@ -62,7 +65,7 @@ static char *copy_string(const char *text) {
 }
 
 FwInstance *fw_instantiate(const char *name, const char *token, FwLogSink sink, const void *callbacks,
-                           void *environment, void (*log_message)(void), int logging_on) {
+                           void *environment, void (*log_message)(void), int logging_on, int model_exchange) {
     FwInstance probe; /* a stack instance so errors can be logged before allocation */
     FwInstance *inst;
     memset(&probe, 0, sizeof probe);
@@ -93,6 +96,7 @@ FwInstance *fw_instantiate(const char *name, const char *token, FwLogSink sink, 
     inst->environment = environment;
     inst->log_message = log_message;
     inst->logging_on = logging_on;
+    inst->model_exchange = model_exchange;
     inst->state = FW_INSTANTIATED;
     model_set_start_values(&inst->m);
     fw_log(inst, FW_OK, "Instantiated %s.", MODEL_IDENTIFIER);
@@ -119,8 +123,23 @@ static FwStatus refresh_initial_outputs(FwInstance *inst) {
     if (inst->state != FW_INIT_MODE || !inst->init_dirty) return FW_OK;
     status = model_initialize(inst, &inst->m);
     if (status <= FW_WARNING) inst->init_dirty = 0;
+    inst->derivatives_dirty = 1;
     return status;
 }
+
+#if FW_MODEL_EXCHANGE
+/* Model Exchange: derivatives (and outputs computed from states) follow the latest time,
+ * states and inputs; recomputed only when one of them changed. */
+static FwStatus refresh_derivatives(FwInstance *inst) {
+    FwStatus status = refresh_initial_outputs(inst);
+    if (status > FW_WARNING || !inst->model_exchange || !inst->derivatives_dirty) return status;
+    status = model_derivatives(inst, &inst->m);
+    if (status <= FW_WARNING) inst->derivatives_dirty = 0;
+    return status;
+}
+#else
+static FwStatus refresh_derivatives(FwInstance *inst) { return refresh_initial_outputs(inst); }
+#endif
 
 FwStatus fw_exit_init(FwInstance *inst, const char *function) {
     FwStatus status;
@@ -130,7 +149,8 @@ FwStatus fw_exit_init(FwInstance *inst, const char *function) {
         inst->state = FW_ERROR_STATE;
         return status;
     }
-    inst->state = FW_STEP_MODE;
+    inst->state = inst->model_exchange ? FW_EVENT_MODE : FW_STEP_MODE;
+    inst->derivatives_dirty = 1;
     return status;
 }
 
@@ -158,7 +178,7 @@ FwStatus fw_do_step(FwInstance *inst, const char *function, double t, double h) 
 }
 
 FwStatus fw_terminate(FwInstance *inst, const char *function) {
-    if (!fw_allowed(inst, function, FW_STEP_MODE | FW_INIT_MODE | FW_ERROR_STATE)) return FW_ERROR;
+    if (!fw_allowed(inst, function, FW_STEP_MODE | FW_INIT_MODE | FW_ERROR_STATE | FW_ME_RUNNING)) return FW_ERROR;
     inst->state = FW_TERMINATED;
     return FW_OK;
 }
@@ -195,21 +215,24 @@ static int settable(FwInstance *inst, const char *function, unsigned vr, const F
     const char *hint;
     switch (v->causality) {
     case FW_INPUT:
-        allowed = FW_INSTANTIATED | FW_INIT_MODE | FW_STEP_MODE;
+        allowed = FW_INSTANTIATED | FW_INIT_MODE | FW_STEP_MODE | FW_ME_RUNNING;
         hint = "inputs can be set before doStep";
         break;
     case FW_PARAMETER:
         if (v->variability == FW_TUNABLE) {
-            allowed = FW_INSTANTIATED | FW_INIT_MODE | FW_STEP_MODE;
-            hint = "tunable parameters can be set before doStep";
+            allowed = FW_INSTANTIATED | FW_INIT_MODE | FW_STEP_MODE | FW_EVENT_MODE;
+            hint = "tunable parameters can be set before doStep (Model Exchange: in event mode)";
         } else {
             allowed = FW_INSTANTIATED | FW_INIT_MODE;
             hint = "fixed parameters can be set only before exitInitializationMode (reset the FMU to change them)";
         }
         break;
     default:
-        fw_log(inst, FW_ERROR, "%s: variable \"%s\" (value reference %u) is an %s and cannot be set.", function,
-               v->name, vr, v->causality == FW_OUTPUT ? "output" : "independent variable");
+        fw_log(inst, FW_ERROR, "%s: variable \"%s\" (value reference %u) is %s and cannot be set.", function,
+               v->name, vr,
+               v->causality == FW_OUTPUT  ? "an output"
+               : v->causality == FW_LOCAL ? "a state derivative"
+                                          : "the independent variable");
         return 0;
     }
     if (inst->state & allowed) return 1;
@@ -239,7 +262,7 @@ static FwStatus transfer(FwInstance *inst, const char *function, FwType type, co
         fw_log(inst, FW_ERROR, "%s: null value reference or value array for %zu values.", function, n);
         return FW_ERROR;
     }
-    if (!writing && (status = refresh_initial_outputs(inst)) > FW_WARNING) return status;
+    if (!writing && (status = refresh_derivatives(inst)) > FW_WARNING) return status;
     for (i = 0; i < n; i++) {
         const FwVariable *v = lookup(inst, function, vr[i], type);
         unsigned char *slot = (unsigned char *)values + i * elem;
@@ -265,6 +288,7 @@ static FwStatus transfer(FwInstance *inst, const char *function, FwType type, co
             else
                 memcpy((unsigned char *)&inst->m + v->offset, slot, elem);
             if (inst->state == FW_INIT_MODE) inst->init_dirty = 1;
+            inst->derivatives_dirty = 1;
         } else if (type == FW_BOOLEAN) {
             copy_bool(slot, elem, (int32_t *)(void *)((unsigned char *)&inst->m + v->offset), 0);
         } else {
@@ -309,8 +333,121 @@ FwStatus fw_no_such_type(FwInstance *inst, const char *function, const char *typ
 }
 
 FwStatus fw_unsupported(const FwInstance *inst, const char *function) {
-    fw_log(inst, FW_ERROR, "%s is not supported by %s (a Co-Simulation FMU without this capability).", function,
+    fw_log(inst, FW_ERROR, "%s is not supported by %s (an FMU without this capability).", function,
            MODEL_IDENTIFIER);
+    return FW_ERROR;
+}
+
+/* ---- Model Exchange ---- */
+
+/* The instance is a Model Exchange one in an allowed state; logs why not otherwise. */
+static int me_allowed(FwInstance *inst, const char *function, unsigned allowed) {
+    if (!inst) return 0;
+    if (!inst->model_exchange) {
+        fw_log(inst, FW_ERROR, "%s is a Model Exchange function, but this instance of %s is a Co-Simulation one.",
+               function, MODEL_IDENTIFIER);
+        return 0;
+    }
+    return fw_allowed(inst, function, allowed);
+}
+
+/* The importer's vector length must be the model's number of continuous states. */
+static int states_match(FwInstance *inst, const char *function, const void *values, size_t n) {
+    if (n == FW_NUM_STATES && (values || n == 0)) return 1;
+    fw_log(inst, FW_ERROR, "%s: %s has %d continuous states; got a vector of %zu%s.", function, MODEL_IDENTIFIER,
+           FW_NUM_STATES, n, values ? "" : " (null)");
+    return 0;
+}
+
+FwStatus fw_enter_event_mode(FwInstance *inst, const char *function) {
+    if (!me_allowed(inst, function, FW_ME_RUNNING)) return FW_ERROR;
+    inst->state = FW_EVENT_MODE;
+    return FW_OK;
+}
+
+FwStatus fw_update_discrete_states(FwInstance *inst, const char *function) {
+    return me_allowed(inst, function, FW_EVENT_MODE) ? FW_OK : FW_ERROR;
+}
+
+FwStatus fw_enter_continuous_time_mode(FwInstance *inst, const char *function) {
+    if (!me_allowed(inst, function, FW_EVENT_MODE)) return FW_ERROR;
+    inst->state = FW_CONT_TIME_MODE;
+    return FW_OK;
+}
+
+FwStatus fw_completed_integrator_step(FwInstance *inst, const char *function) {
+    return me_allowed(inst, function, FW_CONT_TIME_MODE) ? FW_OK : FW_ERROR;
+}
+
+FwStatus fw_set_time(FwInstance *inst, const char *function, double time) {
+    if (!me_allowed(inst, function, FW_ME_RUNNING)) return FW_ERROR;
+    if (!isfinite(time)) {
+        fw_log(inst, FW_ERROR, "%s: time %g is not finite.", function, time);
+        return FW_ERROR;
+    }
+    inst->time = time;
+    inst->derivatives_dirty = 1;
+    return FW_OK;
+}
+
+#if FW_NUM_STATES > 0
+#define STATE(i) (*(double *)(void *)((unsigned char *)&inst->m + FW_STATE_OFFSETS[i]))
+#define DERIVATIVE(i) (*(double *)(void *)((unsigned char *)&inst->m + FW_DERIVATIVE_OFFSETS[i]))
+#endif
+
+FwStatus fw_set_states(FwInstance *inst, const char *function, const double x[], size_t nx) {
+    size_t i;
+    if (!me_allowed(inst, function, FW_ME_RUNNING) || !states_match(inst, function, x, nx)) return FW_ERROR;
+    for (i = 0; i < nx; i++) {
+        if (!isfinite(x[i])) {
+            fw_log(inst, FW_ERROR, "%s: state %zu = %g is not finite.", function, i, x[i]);
+            return FW_ERROR;
+        }
+    }
+#if FW_NUM_STATES > 0
+    for (i = 0; i < nx; i++) STATE(i) = x[i];
+#endif
+    inst->derivatives_dirty = 1;
+    return FW_OK;
+}
+
+FwStatus fw_get_states(FwInstance *inst, const char *function, double x[], size_t nx) {
+    FwStatus status;
+    size_t i;
+    if (!me_allowed(inst, function, FW_GETTABLE) || !states_match(inst, function, x, nx)) return FW_ERROR;
+    if ((status = refresh_initial_outputs(inst)) > FW_WARNING) return status;
+#if FW_NUM_STATES > 0
+    for (i = 0; i < nx; i++) x[i] = STATE(i);
+#else
+    (void)i;
+#endif
+    return status;
+}
+
+FwStatus fw_get_derivatives(FwInstance *inst, const char *function, double dx[], size_t nx) {
+    FwStatus status;
+    size_t i;
+    if (!me_allowed(inst, function, FW_GETTABLE) || !states_match(inst, function, dx, nx)) return FW_ERROR;
+    if ((status = refresh_derivatives(inst)) > FW_WARNING) return status;
+#if FW_NUM_STATES > 0
+    for (i = 0; i < nx; i++) dx[i] = DERIVATIVE(i);
+#else
+    (void)i;
+#endif
+    return status;
+}
+
+FwStatus fw_get_nominals(FwInstance *inst, const char *function, double nominals[], size_t nx) {
+    size_t i;
+    if (!me_allowed(inst, function, FW_ANY_STATE) || !states_match(inst, function, nominals, nx)) return FW_ERROR;
+    for (i = 0; i < nx; i++) nominals[i] = 1.0;
+    return FW_OK;
+}
+
+FwStatus fw_get_event_indicators(FwInstance *inst, const char *function, size_t ni) {
+    if (!me_allowed(inst, function, FW_GETTABLE)) return FW_ERROR;
+    if (ni == 0) return FW_OK;
+    fw_log(inst, FW_ERROR, "%s: %s has no event indicators (asked for %zu).", function, MODEL_IDENTIFIER, ni);
     return FW_ERROR;
 }
 
@@ -341,6 +478,7 @@ FwStatus fw_set_snapshot(FwInstance *inst, const char *function, const FwSnapsho
     inst->time = snapshot->time;
     inst->init_dirty = snapshot->init_dirty;
     inst->m = snapshot->m;
+    inst->derivatives_dirty = 1;
     return FW_OK;
 }
 

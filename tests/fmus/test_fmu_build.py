@@ -18,7 +18,15 @@ from pomsrl.fmus.errors import FMUBuildError
 from pomsrl.fmus.model_spec import load_model_spec
 from pomsrl.paths import fmu_dir
 
-EXPECTED = {("FrontDriver", 2), ("RearDriver", 2), ("Sensor", 2), ("Vehicle", 2), ("Vehicle", 3)}
+EXPECTED = {
+    ("CartPole", 2),
+    ("CartPole", 3),
+    ("FrontDriver", 2),
+    ("RearDriver", 2),
+    ("Sensor", 2),
+    ("Vehicle", 2),
+    ("Vehicle", 3),
+}
 SRC = SOURCE_DIR
 
 
