@@ -145,3 +145,26 @@ def test_demo_applies_the_runs_shield(tmp_path):
     )
     train(cfg, tmp_path / "run")
     assert isinstance(_load_trained(tmp_path / "run").shield, CarFollowingShield)
+
+
+def test_every_hazardous_scenario_demos_over_zenoh_as_it_runs_in_process(tmp_path):
+    """``--scenario tailgater``: the cosim process runs that scenario, so IDM is rear-ended as in
+    process (the same episode stepped by the in-process environment ends the same way)."""
+    from pomsrl.app.cli import main
+    from pomsrl.carfollowing.baselines import baseline_policy
+    from pomsrl.carfollowing.env import CarFollowingConfig
+
+    out = tmp_path / "demo"
+    assert main(["demo", "--scenario", "tailgater", "--episodes", "1", "--out", str(out)]) == 0
+    (episode,) = json.loads((out / "summary.json").read_text())["episodes"]
+    env = CarFollowingEnv(CarFollowingConfig(scenario="tailgater"))
+    try:
+        policy = baseline_policy("idm", env)
+        observation, _ = env.reset(seed=episode["seed"])
+        steps, ended = 0, False
+        while not ended and steps < 300:
+            observation, _, terminated, truncated, info = env.step(policy(observation[None])[0])
+            steps, ended = steps + 1, terminated or truncated
+    finally:
+        env.close()
+    assert episode["ended_by"] == info["terminated_by"] == "collision_rear" and episode["steps"] == steps

@@ -27,15 +27,29 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="drive the ego with the best policy of this training run, or of a shipped one by name "
         "(pom-sddpg: trained with the car_following config)",
     )
+    demo.add_argument(
+        "--scenario",
+        default=None,
+        help="scenario the cosim process runs: a shipped name (e.g. tailgater) or a TOML path "
+        "(default: the agent's, else car_following)",
+    )
     demo.set_defaults(handler=_demo)
 
 
 def _demo(args: argparse.Namespace) -> int:
     from pomsrl.app.demo import DemoConfig, run_demo
+    from pomsrl.carfollowing.defaults import scenario_file
 
     policy = args.policy or ("agent" if args.agent else "idm")
     summary = run_demo(
-        DemoConfig(out=args.out, episodes=args.episodes, seed=args.seed, policy=policy, agent=args.agent)
+        DemoConfig(
+            out=args.out,
+            episodes=args.episodes,
+            seed=args.seed,
+            policy=policy,
+            agent=args.agent,
+            env={} if args.scenario is None else {"scenario": str(scenario_file(args.scenario))},
+        )
     )
     for row in summary["episodes"]:
         print(
