@@ -117,6 +117,5 @@ class ReferencePolicy(EpisodePolicy):
 
         merged = SolveStats()
         for controller in self._controllers.values():
-            merged.times += controller.stats.times
-            merged.unconverged += controller.stats.unconverged
+            merged.merge(controller.stats)
         return merged.summary() if merged.times else {}

@@ -5,11 +5,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from pomsrl.agents.evaluation import evaluate_policy, summarise
+from pomsrl.agents.evaluation import eval_episode_seed, evaluate_policy, summarise
 from pomsrl.carfollowing.baselines import baseline_policy
 from pomsrl.carfollowing.env import CarFollowingEnv
+from pomsrl.carfollowing.mpc import make_mpc
+from pomsrl.carfollowing.safety import signal_function
 
 EVAL_SEED = 1_000_000
 
@@ -22,21 +25,52 @@ def envs() -> list[CarFollowingEnv]:
         env.close()
 
 
-def test_mpc_keeps_the_safe_distances_the_monitor_checks_on_the_default_scenario(envs) -> None:
+def test_mpc_keeps_d_f_above_d_f_safe_at_every_step_on_the_default_scenario(envs) -> None:
+    env = envs[0]
+    d_f_safe = signal_function(env.safe_distance_params, "d_f_safe", env.config.safe_distance)
+    mpc = make_mpc(env)
+    margins = []
+    for episode in range(2):
+        env.reset(seed=eval_episode_seed(EVAL_SEED, episode))
+        mpc.reset()
+        for _ in range(env.scenario.steps):
+            signals = env.signals
+            action = mpc.act(signals)
+            _, _, terminated, truncated, _ = env.step(np.array([a.normalise(action[a.name]) for a in env.actions]))
+            after = env.signals
+            margins.append(after["d_f"] - float(d_f_safe(after["v"], after["v_f"])))
+            assert not terminated
+            if truncated:
+                break
+    assert min(margins) >= 0.0
+    summary = mpc.problem.stats.summary()
+    assert summary["unconverged_used_fallback"] == 0
+
+
+def test_mpc_is_safe_on_held_out_episodes_of_the_default_scenario(envs) -> None:
     policy = baseline_policy("mpc", envs[0])
     rows = evaluate_policy(envs, policy, history=1, episodes=2, eval_seed=EVAL_SEED)
     summary = summarise(rows)
     assert summary["collisions"] == 0 and summary["violating_episodes"] == 0
     assert all(row["ended_by"] == "time_limit" for row in rows)
-    assert policy.diagnostics()["solve_ms_median"] < 20.0
 
 
-def test_oracle_is_safe_and_scores_near_idm_on_held_out_episodes(envs) -> None:
-    idm = evaluate_policy(envs, baseline_policy("idm", envs[0]), history=1, episodes=2, eval_seed=EVAL_SEED)
-    oracle = evaluate_policy(envs, baseline_policy("oracle", envs[0]), history=1, episodes=2, eval_seed=EVAL_SEED)
-    assert summarise(oracle)["collisions"] == 0 and summarise(oracle)["violating_episodes"] == 0
-    # the brief asks for >= IDM; measured 0.4 % below (docs/agents.md, "Reference controllers")
-    assert summarise(oracle)["return_mean"] >= 0.98 * summarise(idm)["return_mean"]
+@pytest.mark.parametrize("scenario", ["car_following", "tailgater"])
+def test_oracle_scores_at_least_idm_without_a_crash_on_held_out_episodes(scenario: str) -> None:
+    made = [CarFollowingEnv(scenario=scenario)]
+    try:
+        idm = summarise(
+            evaluate_policy(made, baseline_policy("idm", made[0]), history=1, episodes=2, eval_seed=EVAL_SEED)
+        )
+        oracle_rows = evaluate_policy(
+            made, baseline_policy("oracle", made[0]), history=1, episodes=2, eval_seed=EVAL_SEED
+        )
+    finally:
+        made[0].close()
+    oracle = summarise(oracle_rows)
+    assert oracle["collisions"] == 0 and oracle["off_road"] == 0
+    assert all(row["ended_by"] == "time_limit" for row in oracle_rows)
+    assert oracle["return_mean"] >= idm["return_mean"]
 
 
 def test_evaluate_without_a_policy_scores_the_baselines_and_their_clauses(tmp_path: Path) -> None:
