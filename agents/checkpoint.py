@@ -200,8 +200,13 @@ def from_plain(value: Any) -> Any:
     return value
 
 
+ABSENT_MEANS: dict[str, Any] = {"learner": "ddpg"}
+"""Compatibility keys that checkpoints of earlier versions lack, with the value they had then."""
+
+
 def check_compatible(path: Path, saved: dict[str, Any], current: dict[str, Any]) -> None:
-    """Refuse a checkpoint whose shapes/algorithm differ from the run that wants to load it."""
+    """Refuse a checkpoint whose shapes/algorithm/learner differ from the run that wants to load it."""
+    saved = {**ABSENT_MEANS, **saved}
     problems = [
         f"{key}: checkpoint has {saved.get(key)!r}, this run {value!r}"
         for key, value in current.items()

@@ -1,7 +1,8 @@
 """Typed training configuration, loaded from TOML, and the four algorithms as presets.
 
 A run is one :class:`RunConfig`. The algorithm name does not select different code: it sets
-defaults and then checks that the configuration really is that algorithm (the paper's four):
+defaults and then checks that the configuration really is that algorithm (the paper's four;
+their table, :data:`~pomsrl.agents.algorithms.ALGORITHMS`, is the one list of the names):
 
 =============  ======================  ===========  ===================
 algo           reward                  replay       observation
@@ -27,12 +28,14 @@ import math
 import os
 import tomllib
 import typing
-from collections.abc import Callable, Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pomsrl.agents.algorithms import ALGORITHMS, BASELINE
 from pomsrl.agents.errors import AgentConfigError
+from pomsrl.agents.learners import LEARNERS
 from pomsrl.agents.losses import CRITIC_LOSSES
 from pomsrl.agents.networks import HISTORY_ENCODERS, INPUT_NORMS
 from pomsrl.agents.noise import NOISES
@@ -40,6 +43,7 @@ from pomsrl.agents.replay import BUFFERS
 from pomsrl.agents.replay.robustness_score import SCORE_NORMS
 from pomsrl.agents.replay.rper import PRIORITY_READINGS
 from pomsrl.agents.shaping import SHAPINGS
+from pomsrl.errors import check_known_keys
 
 
 @dataclass(frozen=True)
@@ -56,7 +60,7 @@ class EnvConfig:
 
 @dataclass(frozen=True)
 class AgentConfig:
-    """DDPG networks, optimisation, stabilisers and exploration.
+    """The learner, its networks, optimisation, stabilisers and exploration.
 
     The stabilisers are off by default (plain DDPG, Lillicrap et al. 2016); the shipped
     car-following config turns on those that measured best (docs/agents.md, "Learning").
@@ -129,6 +133,9 @@ class AgentConfig:
     """Mean reversion rate of OU noise."""
     ou_dt: float = 1e-2
     """Time step of OU noise."""
+    learner: str = "ddpg"
+    """Which learner trains (pomsrl.agents.learners.LEARNERS): "ddpg", DDPG with TD3's options
+    above, the learner of all four algorithms; another package may register its own."""
 
 
 @dataclass(frozen=True)
@@ -216,8 +223,8 @@ class TrainConfig:
 class RunConfig:
     """One training run."""
 
-    algo: str = "ddpg"
-    """One of ALGORITHMS."""
+    algo: str = BASELINE
+    """One of ALGORITHMS (:mod:`pomsrl.agents.algorithms`)."""
     seed: int = 0
     """Root seed of networks, noise, replay sampling and training episodes."""
     eta: float = 0.0
@@ -237,51 +244,9 @@ class RunConfig:
         return self.eta != 0 or (self.replay.kind == "rper" and self.replay.k3 != 0)
 
 
-@dataclass(frozen=True)
-class Algorithm:
-    """Defaults an algorithm sets and the check that a configuration is that algorithm."""
-
-    defaults: Mapping[str, Mapping[str, Any] | Any]
-    check: Callable[[RunConfig], str | None]
-
-
-def _shaping(cfg: RunConfig, wanted: bool) -> str | None:
-    if wanted and cfg.eta <= 0:
-        return f"reward shaping needs eta > 0, the config sets eta = {cfg.eta}"
-    if not wanted and cfg.eta != 0:
-        return f"no reward shaping means eta = 0, the config sets eta = {cfg.eta}"
-    return None
-
-
-def _replay(cfg: RunConfig, rper: bool) -> str | None:
-    if rper and cfg.replay.kind != "rper":
-        return f'it replays with replay.kind = "rper", the config sets {cfg.replay.kind!r}'
-    if not rper and cfg.replay.kind == "rper":
-        return 'replay.kind = "rper" belongs to rper-sddpg / pom-sddpg'
-    return None
-
-
-def _plain_state(cfg: RunConfig) -> str | None:
-    if cfg.agent.history != 1:
-        return f"the h-history belongs to pom-sddpg; agent.history must be 1, is {cfg.agent.history}"
-    return None
-
-
-ALGORITHMS: dict[str, Algorithm] = {
-    "ddpg": Algorithm({}, lambda c: _shaping(c, False) or _replay(c, False) or _plain_state(c)),
-    "rrs-sddpg": Algorithm({"eta": 1.0}, lambda c: _shaping(c, True) or _replay(c, False) or _plain_state(c)),
-    "rper-sddpg": Algorithm(
-        {"replay": {"kind": "rper", "alpha": 0.7, "beta0": 0.5}},
-        lambda c: _shaping(c, False) or _replay(c, True) or _plain_state(c),
-    ),
-    "pom-sddpg": Algorithm(
-        {"eta": 1.0, "replay": {"kind": "rper", "alpha": 0.7, "beta0": 0.5}, "agent": {"history": 0}},
-        lambda c: _shaping(c, True) or _replay(c, True),
-    ),
-}
-
 _SECTIONS = {"env": EnvConfig, "agent": AgentConfig, "replay": ReplayConfig, "train": TrainConfig}
-_CHOICES = {
+_CHOICES: dict[tuple[str, str], Collection[str]] = {
+    ("agent", "learner"): LEARNERS,  # the table itself: learners registered later count too
     ("agent", "noise"): tuple(NOISES),
     ("replay", "kind"): tuple(BUFFERS),
     ("replay", "score_norm"): SCORE_NORMS,
@@ -313,13 +278,9 @@ def _coerce(value: Any, kind: Any, where: str) -> Any:
 def _build(cls: type, values: Mapping[str, Any], section: str) -> Any:
     hints = typing.get_type_hints(cls)
     valid = [f.name for f in dataclasses.fields(cls) if f.name not in _SECTIONS]
-    unknown = sorted(set(values) - set(valid) - (set(_SECTIONS) if cls is RunConfig else set()))
-    if unknown:
-        where = f"[{section}]" if section else "the top level"
-        listed = valid + ([*_SECTIONS, PER_ALGORITHM] if cls is RunConfig else [])
-        raise AgentConfigError(
-            f"unknown config key(s) {', '.join(unknown)} in {where}; valid keys: {', '.join(listed)}"
-        )
+    listed = valid + ([*_SECTIONS, PER_ALGORITHM] if cls is RunConfig else [])
+    where = f"in [{section}]" if section else "in the top level"
+    check_known_keys(values, listed, where, AgentConfigError, what="config key")
     kwargs = {}
     for name in valid:
         if name in values:
@@ -367,7 +328,7 @@ def _own_values(values: Mapping[str, Any], algo: str) -> Mapping[str, Any]:
 
 def config_from_dict(values: Mapping[str, Any], algo: str | None = None, seed: int | None = None) -> RunConfig:
     """Build and check a RunConfig; ``algo``/``seed`` (command-line flags) override the file."""
-    algo = algo or values.get("algo", "ddpg")
+    algo = algo or values.get("algo", BASELINE)
     if algo not in ALGORITHMS:
         raise AgentConfigError(f"unknown algorithm {algo!r}; valid: {', '.join(ALGORITHMS)}")
     shared = {k: v for k, v in values.items() if k != PER_ALGORITHM}

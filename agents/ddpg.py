@@ -13,13 +13,12 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Sequence
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import torch
 
 from pomsrl.agents.action_factors import per_action_factors
-from pomsrl.agents.config import AgentConfig
 from pomsrl.agents.errors import AgentConfigError, CheckpointError
 from pomsrl.agents.losses import CRITIC_LOSSES
 from pomsrl.agents.networks import (
@@ -33,6 +32,9 @@ from pomsrl.agents.networks import (
 )
 from pomsrl.agents.optim import Adam
 from pomsrl.agents.replay import ReplaySample
+
+if TYPE_CHECKING:  # agents.config imports the learners' table, which imports this module
+    from pomsrl.agents.config import AgentConfig
 
 
 class UpdateResult(NamedTuple):

@@ -2,7 +2,8 @@
 
 On this machine a run's time goes mostly to its learning updates, and an update of these small
 networks is bound by per-operation overhead (ddpg) or by the first layer's products (pom-sddpg);
-K updates as one batched update (:class:`~pomsrl.agents.packed.PackedDDPG`) share that overhead
+K updates as one batched update (:class:`~pomsrl.agents.packed.PackedDDPG`, the packed variant
+the learners' table names for ``"ddpg"``, :mod:`pomsrl.agents.learners`) share that overhead
 and run the products at a better rate. Everything else stays per run: each member is a
 :class:`~pomsrl.agents.training.Trainer` with its own environments, replay buffer, noise,
 generators, counters, validation, confirmation, metrics and run folder, and its network starts
@@ -41,9 +42,10 @@ import torch
 from pomsrl.agents.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_checkpoint
 from pomsrl.agents.config import RunConfig, config_to_dict
 from pomsrl.agents.errors import AgentConfigError, CheckpointError
+from pomsrl.agents.learners import PackedLearner, UpdateResult, pack_factory
 from pomsrl.agents.metrics import MetricsLog
-from pomsrl.agents.packed import PackedDDPG, member_generator
-from pomsrl.agents.replay import sample_stacked
+from pomsrl.agents.packed import member_generator
+from pomsrl.agents.replay import ReplaySample, sample_stacked
 from pomsrl.agents.seeding import global_rng_states, set_global_rng_states
 from pomsrl.agents.training import (
     CONFIG_NAME,
@@ -74,17 +76,20 @@ def manifest_name(seeds: Sequence[int]) -> str:
 
 
 class PackMember:
-    """Member ``index`` of a :class:`PackedDDPG`, with the interface a Trainer expects of its DDPG.
+    """Member ``index`` of a packed learner, as the :class:`~pomsrl.agents.learners.Learner` its Trainer calls.
 
     The trainer acts with it in evaluations, saves and loads its state in single-run formats, and
     sets its input statistics; its updates are the pack's (:meth:`PackTrainer.train_round`).
     """
 
-    def __init__(self, pack: PackedDDPG, index: int) -> None:
+    def __init__(self, pack: PackedLearner, index: int) -> None:
         self.pack, self.index = pack, index
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         return self.pack.act_member(self.index, obs)
+
+    def update(self, batch: ReplaySample) -> UpdateResult:
+        raise TypeError("a pack member updates with its pack, all members at once (PackTrainer.train_round)")
 
     def policy_state(self) -> dict[str, Any]:
         return self.pack.member_policy_state(self.index)
@@ -127,12 +132,13 @@ class PackTrainer:
             for cfg in configs:  # each seeds the global generators before building its networks, as a run does
                 self.members.append(Trainer(cfg, member_folder(pack_dir, cfg.seed)))
                 generators.append(member_generator())  # the noise stream its single run would draw
-            self.agent = PackedDDPG.from_members([member.agent for member in self.members], generators)
+            pack = pack_factory(configs[0].agent.learner)
+            self.agent = pack([member.agent for member in self.members], generators)
         except BaseException:
             self.close()
             raise
         for index, member in enumerate(self.members):
-            member.agent = PackMember(self.agent, index)  # type: ignore[assignment]
+            member.agent = PackMember(self.agent, index)
         self.cfg = configs[0]
 
     @property
@@ -257,6 +263,7 @@ def _check_packable(configs: Sequence[RunConfig]) -> None:
     """Members must differ in their seed only (one schedule, one network shape, one algorithm)."""
     if not configs:
         raise AgentConfigError("a pack needs at least one seed")
+    pack_factory(configs[0].agent.learner)  # refuses a learner without a packed variant before any env starts
     seeds = [cfg.seed for cfg in configs]
     if len(set(seeds)) != len(seeds):
         raise AgentConfigError(f"a pack trains each seed once; got seeds {seeds}")
@@ -270,6 +277,7 @@ def train_pack(cfg: RunConfig, seeds: Sequence[int], pack_dir: str | Path) -> li
     """Train ``cfg`` once per seed, as one pack, into ``pack_dir/seed-N`` (each refused if it holds a run)."""
     pack_dir = Path(pack_dir)
     configs = [replace(cfg, seed=seed) for seed in seeds]
+    _check_packable(configs)  # before any folder is written
     folders = [member_folder(pack_dir, seed) for seed in seeds]
     taken = [str(folder) for folder in folders if (folder / CONFIG_NAME).exists()]
     if taken:

@@ -52,18 +52,20 @@ import ctypes
 import hashlib
 from collections import OrderedDict
 from collections.abc import Sequence
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import torch
 
-from pomsrl.agents.config import AgentConfig
 from pomsrl.agents.ddpg import DDPG, actor_penalty_weights, make_history_encoding, target_value
 from pomsrl.agents.errors import CheckpointError
 from pomsrl.agents.losses import CRITIC_LOSSES
 from pomsrl.agents.networks import HistoryPooling
 from pomsrl.agents.optim import Adam
 from pomsrl.agents.replay import ReplaySample
+
+if TYPE_CHECKING:  # agents.config imports the learners' table, which imports this module
+    from pomsrl.agents.config import AgentConfig
 
 __all__ = ["PackedDDPG", "PackedUpdateResult", "member_generator", "retain_freed_memory", "stack_samples"]
 

@@ -51,12 +51,12 @@ from pomsrl.agents.checkpoint import (
     save_checkpoint,
 )
 from pomsrl.agents.config import RunConfig, check_memory, config_from_dict, config_to_dict
-from pomsrl.agents.ddpg import DDPG
 from pomsrl.agents.episode import OUTCOMES, EpisodeStats, outcome, read_rho
 from pomsrl.agents.errors import AgentConfigError, CheckpointError, TrainingDivergedError
 from pomsrl.agents.evaluation import evaluate_policy, summarise
 from pomsrl.agents.gym_setup import ActionScaler, boxes, make_env, make_vector_env
 from pomsrl.agents.history import RollingHistory, resolve_history
+from pomsrl.agents.learners import Learner, make_learner
 from pomsrl.agents.metrics import TIMING_NAME, MetricsLog, write_timing
 from pomsrl.agents.networks import input_statistics
 from pomsrl.agents.noise import NOISES, per_action_sigma
@@ -140,7 +140,10 @@ class RunningEpisode:
 
 
 class Trainer:
-    """Everything of one run: environments, agent, buffer, noise, generators and counters.
+    """Everything of one run: environments, learner, buffer, noise, generators and counters.
+
+    The learner is the one ``agent.learner`` names (:mod:`pomsrl.agents.learners`); the trainer
+    calls only what :class:`~pomsrl.agents.learners.Learner` declares.
 
     :param cfg: the resolved configuration.
     :param run_dir: the run folder (must exist).
@@ -171,10 +174,12 @@ class Trainer:
         self.rolling = RollingHistory(state_shape, self.history, self.n)
         try:  # before any large allocation: an out-of-memory kill says nothing
             check_memory(cfg, int(np.prod(state_shape)), self.action_dim, self.history)
+            self.agent: Learner = make_learner(
+                cfg.agent.learner, self.obs_dim, self.action_dim, cfg.agent, self.history
+            )
         except BaseException:
             self.envs.close()
             raise
-        self.agent = DDPG(self.obs_dim, self.action_dim, cfg.agent, history=self.history)
         rounds = max(1, (train.total_steps - train.learning_starts) // (self.n * train.train_freq))
         self.buffer = make_buffer(
             cfg.replay,
@@ -229,6 +234,7 @@ class Trainer:
             "replay_capacity": cfg.replay.capacity,
             "n_envs": self.n,
             "noise": cfg.agent.noise,
+            "learner": cfg.agent.learner,  # absent in checkpoints before the learners' table: "ddpg"
             # named only when not "dense", so runs from before history encoders stay compatible
             **({"history_encoder": cfg.agent.history_encoder} if cfg.agent.history_encoder != "dense" else {}),
         }

@@ -35,6 +35,7 @@ from pomsrl.carfollowing.rewards import REWARD_SIGNALS, make_reward
 from pomsrl.cosim.errors import FMUStepError, ScenarioError
 from pomsrl.cosim.master import CoSimulation
 from pomsrl.cosim.scenario import load_scenario
+from pomsrl.errors import check_known_keys
 from pomsrl.fmus import ensure_built
 from pomsrl.monitor import OnlineMonitor
 from pomsrl.transport.errors import MonitorUnavailable
@@ -280,8 +281,6 @@ def _make_config(
         base, values = config, dict(overrides)
     else:
         base, values = CarFollowingConfig(), {**(config or {}), **overrides}
-    known = {f.name for f in fields(CarFollowingConfig)}
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise ScenarioError(f"unknown car-following option(s) {', '.join(unknown)}; valid: {', '.join(sorted(known))}")
+    known = sorted(f.name for f in fields(CarFollowingConfig))
+    check_known_keys(values, known, "", ScenarioError, what="car-following option")
     return replace(base, **values)

@@ -30,6 +30,7 @@ import numpy as np
 from pomsrl.carfollowing.backends import Outcome
 from pomsrl.cosim.errors import FMUStepError
 from pomsrl.cosim.scenario import Scenario, StartValue
+from pomsrl.errors import check_known_keys
 from pomsrl.transport import protocol
 from pomsrl.transport.errors import CosimUnavailable, MonitorUnavailable, ProtocolError, RemoteRefused, TransportError
 from pomsrl.transport.keys import MONITOR_TOKENS, Keys
@@ -79,10 +80,8 @@ class RemoteConfig:
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> RemoteConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise TransportError(f"unknown zenoh option(s) {', '.join(unknown)}; valid: {', '.join(sorted(known))}")
+        known = sorted(f.name for f in fields(cls))
+        check_known_keys(values, known, "", TransportError, what="zenoh option")
         values = dict(values)
         for name in ("listen", "connect"):
             if isinstance(values.get(name), str):

@@ -31,6 +31,7 @@ from typing import Any, Protocol
 
 from pomsrl.carfollowing.defaults import ROAD_SPEED_LIMIT
 from pomsrl.cosim.errors import ScenarioError
+from pomsrl.errors import check_known_keys
 
 REWARD_SIGNALS = ("v_true", "d_f_true", "lat_offset")
 """Signals of the scenario a reward reads: the ego's true speed, true front gap, lateral offset."""
@@ -96,12 +97,7 @@ def make_reward(table: Mapping[str, Any], episode_steps: int) -> Reward:
     if kind not in REWARDS:
         raise ScenarioError(f"unknown reward kind {kind!r}; valid: {', '.join(REWARDS)}")
     cls = REWARDS[kind]
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise ScenarioError(
-            f"unknown option(s) {', '.join(unknown)} of reward {kind!r}; valid: {', '.join(sorted(known))}"
-        )
+    check_known_keys(values, sorted(f.name for f in fields(cls)), f"of reward {kind!r}", ScenarioError, what="option")
     reward = cls(**values)
     if reward.crash_penalty is None:
         reward = cls(**{**values, "crash_penalty": -float(episode_steps)})

@@ -33,6 +33,7 @@ from typing import Any
 from pomsrl.cosim.errors import ScenarioError
 from pomsrl.cosim.expressions import Expression, VariableRef, parse_expression
 from pomsrl.cosim.ssp import read_ssp_table
+from pomsrl.errors import check_known_keys
 from pomsrl.paths import read_text, resolve_fmu_location
 
 StartValue = float | int | bool
@@ -276,11 +277,7 @@ def scenario_from_dict(
 
 
 def _check_keys(table: Mapping[str, Any], allowed: set[str], where: str) -> None:
-    for key in table:
-        if key not in allowed:
-            close = difflib.get_close_matches(key, allowed, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ScenarioError(f"{where}: unknown key {key!r}{hint} (allowed: {', '.join(sorted(allowed))})")
+    check_known_keys(table, sorted(allowed), f"in {where}", ScenarioError)
 
 
 def _table(raw: Mapping[str, Any], key: str, where: str, *, required: bool = False) -> dict:

@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
 
+from pomsrl.errors import check_known_keys
 from pomsrl.monitor.safety.errors import SafeDistanceError
 from pomsrl.monitor.safety.kinematics import PairParams
 
@@ -85,10 +86,7 @@ class SafeDistanceParams:
     @classmethod
     def from_mapping(cls, table: Mapping[str, Any], where: str = "safe-distance parameters") -> SafeDistanceParams:
         """Build from a TOML-like table; unknown or missing keys are refused by name."""
-        known = [f.name for f in fields(cls)]
-        unknown = sorted(set(table) - set(known))
-        if unknown:
-            raise SafeDistanceError(f"{where}: unknown keys {unknown}; known: {known}")
+        check_known_keys(table, [f.name for f in fields(cls)], f"in {where}", SafeDistanceError)
         missing = [name for name in BRAKING_LIMITS if name not in table]
         if missing:
             raise SafeDistanceError(
@@ -108,10 +106,7 @@ class SafeDistanceParams:
         overrides in messages.
         """
         overrides = dict(overrides or {})
-        known = [f.name for f in fields(cls)]
-        unknown = sorted(set(overrides) - set(known))
-        if unknown:
-            raise SafeDistanceError(f"{where}: unknown keys {unknown}; known: {known}")
+        check_known_keys(overrides, [f.name for f in fields(cls)], f"in {where}", SafeDistanceError)
         randomised = {f"{item.target.instance}.{item.target.variable}" for item in scenario.randomize}
         table: dict[str, Any] = {}
         for name, reference in SCENARIO_LIMITS.items():

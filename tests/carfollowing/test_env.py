@@ -164,14 +164,18 @@ def test_vector_environments_reproduce_the_single_environment(vector: str) -> No
 
 
 def test_unknown_option_lists_the_valid_ones() -> None:
-    with pytest.raises(ScenarioError, match=r"unknown car-following option\(s\) specs; valid: .*spec"):
+    with pytest.raises(
+        ScenarioError, match=r"unknown car-following option\(s\) specs; valid options: .*spec.*; did you mean 'spec'\?"
+    ):
         CarFollowingEnv(specs="historically(d_f > 0)")
 
 
 def test_unknown_safe_distance_parameter_is_refused() -> None:
     from pomsrl.monitor.safety import SafeDistanceError
 
-    with pytest.raises(SafeDistanceError, match=r"safe_distance_params: unknown keys \['t_reaction'\]"):
+    with pytest.raises(
+        SafeDistanceError, match=r"unknown key\(s\) t_reaction in safe_distance_params; valid keys: b_ego_min"
+    ):
         CarFollowingEnv(safe_distance_params={"t_reaction": 1.0})
 
 

@@ -93,7 +93,7 @@ def test_reward_formulas() -> None:
     assert paper(15.01, 1.0, -0.5, True) == pytest.approx(-1.0 + np.exp(-0.5) - 1000.0)
     assert make_reward({}, 300).crash_penalty == -300.0
     with pytest.raises(
-        ScenarioError, match=r"unknown option\(s\) headway of reward 'following'; valid: .*time_headway"
+        ScenarioError, match=r"unknown option\(s\) headway of reward 'following'; valid options: .*time_headway"
     ):
         make_reward({"headway": 2.0}, 300)
     with pytest.raises(ScenarioError, match="unknown reward kind 'speed'; valid: following, paper"):

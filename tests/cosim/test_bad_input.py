@@ -29,7 +29,9 @@ def test_malformed_toml_reports_line(tmp_path: Path) -> None:
 
 def test_unknown_key_suggests_the_close_one(force_car_scenario) -> None:
     path = force_car_scenario(append='\n[termnation]\nx = "car.position"\n')
-    with pytest.raises(ScenarioError, match=r"unknown key 'termnation'; did you mean 'termination'"):
+    with pytest.raises(
+        ScenarioError, match=r"unknown key\(s\) termnation in .*; valid keys: .*; did you mean 'termination'\?"
+    ):
         load_scenario(path)
 
 

@@ -140,5 +140,5 @@ def test_monitor_descriptions_match_however_the_limits_are_spelled():
 
     assert described() == described(b_ego_min=8.0)
     assert described() != described(t_react=0.5)
-    with pytest.raises(SafeDistanceError, match=r"unknown keys \['foo'\]"):
+    with pytest.raises(SafeDistanceError, match=r"unknown key\(s\) foo in "):
         described(foo=1.0)

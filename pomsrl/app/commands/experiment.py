@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from pomsrl.agents.algorithms import ALGORITHMS
 from pomsrl.app.commands.evaluate import baseline_list
 from pomsrl.app.experiments.references import REFERENCE_BASELINES
 from pomsrl.app.numbers import non_negative_int, positive_int
@@ -69,7 +70,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     compare = kinds.add_parser("compare", help="train every algorithm over the same seeds and compare them")
     compare.add_argument(
-        "--algos", default="ddpg,rrs-sddpg,rper-sddpg,pom-sddpg", help="comma-separated algorithms (default: all four)"
+        "--algos",
+        default=",".join(ALGORITHMS),
+        help=f"comma-separated algorithms, of {', '.join(ALGORITHMS)} (default: all)",
     )
     compare.add_argument("--seeds", type=_seeds, default=tuple(range(5)), help="seed count or list (default 5)")
     compare.add_argument("--episodes", type=positive_int, default=60, help="training episodes per run (default 60)")

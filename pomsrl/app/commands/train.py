@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from pomsrl.agents.algorithms import ALGORITHMS, BASELINE
 from pomsrl.app.commands.simulate import add_step_timeout
 from pomsrl.app.numbers import seed
 
@@ -17,8 +18,11 @@ if TYPE_CHECKING:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``pomsrl train`` to the top-level parser."""
-    train = subparsers.add_parser("train", help="train a DDPG-family agent (ddpg, rrs-sddpg, rper-sddpg, pom-sddpg)")
-    train.add_argument("--algo", default=None, help="algorithm name (default: the config's, else ddpg)")
+    names = ", ".join(ALGORITHMS)
+    train = subparsers.add_parser("train", help=f"train a DDPG-family agent ({names})")
+    train.add_argument(
+        "--algo", default=None, help=f"algorithm: one of {names} (default: the config's, else {BASELINE})"
+    )
     train.add_argument(
         "--config", default=None, help="training config TOML, or the name of a shipped one (default: car_following)"
     )

@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pomsrl.agents.algorithms import ALGORITHMS, BASELINE
 from pomsrl.app.experiments.compare import DONE, run_dir
 from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.references import BASELINES_FILE, SHIELDED_FILE
@@ -37,8 +38,6 @@ from pomsrl.app.experiments.stats import holm_adjusted, mean_ci, permutation_p_v
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
-
-BASELINE = "ddpg"
 
 
 @dataclass
@@ -253,10 +252,12 @@ CLAIMS: tuple[tuple[str, str, str, bool, str], ...] = (
     ("pom-sddpg", "episodes_to_threshold_diff", "episodes_p", True, "POM-SDDPG learns in a shorter time than DDPG"),
     *(
         (algo, "train_collisions_diff", "collisions_p", True, f"{algo} collides less than DDPG during training")
-        for algo in ("rrs-sddpg", "rper-sddpg", "pom-sddpg")
+        for algo in ALGORITHMS
+        if algo != BASELINE
     ),
 )
-"""The paper's claims: (algorithm, difference, its p-value, whether lower is better, the claim)."""
+"""The paper's claims: (algorithm, difference, its p-value, whether lower is better, the claim); each
+algorithm a name of :data:`~pomsrl.agents.algorithms.ALGORITHMS` (``tests/agents/test_learners.py``)."""
 
 
 def conclusion(summary: dict, seeds: int) -> list[str]:

@@ -27,6 +27,7 @@ from typing import Any
 
 import tomli_w
 
+from pomsrl.agents.algorithms import ALGORITHMS
 from pomsrl.agents.metrics import training_seconds
 from pomsrl.agents.pack import manifest_name, member_folder, pack_of
 from pomsrl.app.experiments.errors import ExperimentError
@@ -39,7 +40,6 @@ from pomsrl.transport.launch import die_with_parent
 logger = logging.getLogger(__name__)
 
 DEFAULT_CONFIG = config_file("car_following")
-ALGORITHMS = ("ddpg", "rrs-sddpg", "rper-sddpg", "pom-sddpg")
 DONE = "done.json"
 
 
@@ -47,7 +47,8 @@ DONE = "done.json"
 class CompareConfig:
     """What the comparison runs; written to ``OUT/compare.json``."""
 
-    algos: tuple[str, ...] = ALGORITHMS
+    algos: tuple[str, ...] = tuple(ALGORITHMS)
+    """Every algorithm of the table (pomsrl.agents.algorithms) by default, the baseline first."""
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
     episodes: int = 60
     """Training budget in full-length episodes (``train.total_steps`` = episodes x episode length,
@@ -229,11 +230,9 @@ def run_comparison(
 ) -> None:
     """Train every missing (algo, seed) run on ``executor`` (default: local processes); resumes
     interrupted ones. Failed runs are reported with their logs after the others finished."""
-    from pomsrl.agents.config import ALGORITHMS as KNOWN
-
-    unknown = [a for a in cfg.algos if a not in KNOWN]
+    unknown = [a for a in cfg.algos if a not in ALGORITHMS]
     if unknown:
-        raise ExperimentError(f"unknown algorithm(s) {', '.join(unknown)}; valid: {', '.join(KNOWN)}")
+        raise ExperimentError(f"unknown algorithm(s) {', '.join(unknown)}; valid: {', '.join(ALGORITHMS)}")
     if cfg.seeds_per_process < 1:
         raise ExperimentError(f"--seeds-per-process must be at least 1, got {cfg.seeds_per_process}")
     if cfg.episodes < 2:

@@ -75,7 +75,7 @@ def test_cli_refuses_unknown_parameter(tmp_path, capsys):
     params = tmp_path / "params.toml"
     params.write_text("a_max = 6.0\n")
     assert main(["derive", "--params", str(params), "--out", str(tmp_path)]) == 1
-    assert "unknown keys ['a_max']" in capsys.readouterr().err
+    assert "unknown key(s) a_max in safe-distance parameters; valid keys: b_ego_min," in capsys.readouterr().err
 
 
 def test_the_shipped_scenario_states_one_braking_limit_so_both_variants_build():
