@@ -17,6 +17,7 @@ from pomsrl.monitor.clauses import (
     clause_attribution,
     clause_robustness,
     clause_shares,
+    pooled,
     violation_warnings,
 )
 from pomsrl.monitor.derived import DerivedSignal, ExpressionSignal, expression_signal
@@ -43,5 +44,6 @@ __all__ = [
     "evaluate",
     "expression_signal",
     "parse",
+    "pooled",
     "violation_warnings",
 ]

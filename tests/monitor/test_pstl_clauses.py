@@ -126,7 +126,6 @@ def test_an_empty_trace_has_no_shares():
     assert result.samples == 0 and result.share == (0.0, 0.0) and result.tied == 0.0
 
 
-
 def test_warnings_count_the_samples_before_each_onset_that_point_at_the_violated_clause():
     # a falls to -1 at sample 6 (b stays 1); before it, a determines rho on samples 4, 5 (a < b)
     # and b on 2, 3 (b < a): with a 4-sample window, 2 of 4 warning samples point at a.
@@ -150,6 +149,7 @@ def test_warnings_add_up_over_traces_and_skip_a_trace_that_starts_violated():
     assert quiet.onsets == 0 and np.isnan(quiet.fraction)
     with pytest.raises(ValueError, match="2 s and 1 s windows"):
         _ = quiet + first
+
 
 # --- the command line ---------------------------------------------------------------------
 
@@ -223,3 +223,18 @@ def test_on_an_idm_trace_the_lane_clause_decides_unscaled_and_the_gaps_decide_th
     # the same verdicts: scales preserve every margin's sign
     rho_unscaled, rho = (monitor.evaluate(spec, trace, 0.1, derived) for spec in (UNSCALED_SPEC, DEFAULT_SPEC))
     assert np.array_equal(np.sign(rho), np.sign(rho_unscaled))
+
+
+def test_pooled_attributions_weigh_each_trace_by_its_samples():
+    short = {"a": np.array([1.0, 3.0]), "b": np.array([2.0, 2.0])}  # a, then b: shares 1/2, 1/2
+    long = {"a": np.array([5.0, 5.0, 5.0, 5.0]), "b": np.array([1.0, 1.0, 1.0, 1.0])}  # b alone: 0, 1
+    pooled = monitor.pooled([monitor.clause_attribution("a > 0 and b > 0", t, 0.1) for t in (short, long)])
+    assert pooled.samples == 6 and pooled.tied == 0.0
+    np.testing.assert_allclose(pooled.share, (1 / 6, 5 / 6), rtol=1e-15)
+    with pytest.raises(ValueError, match="same spec"):
+        monitor.pooled(
+            [
+                monitor.clause_attribution("a > 0 and b > 0", short, 0.1),
+                monitor.clause_attribution("b > 0 and a > 0", short, 0.1),
+            ]
+        )
