@@ -9,6 +9,10 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
+from typing import TypeVar
+
+N = TypeVar("N", int, float)
 
 MAX_SEED = 2**63 - 1
 """Largest seed: what TOML and the run's config.toml can hold."""
@@ -31,54 +35,29 @@ def _number(text: str) -> float:
     return value
 
 
-def positive_int(text: str) -> int:
-    """A whole number >= 1 (episodes, workers)."""
-    value = _integer(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
-    return value
+def _checked(parse: Callable[[str], N], accept: Callable[[N], bool], expected: str) -> Callable[[str], N]:
+    """An argparse type: ``parse`` the text, then refuse a value ``accept`` rejects as not ``expected``."""
+
+    def convert(text: str) -> N:
+        value = parse(text)
+        if not accept(value):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+        return value
+
+    return convert
 
 
-def non_negative_int(text: str) -> int:
-    """A whole number >= 0."""
-    value = _integer(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}")
-    return value
-
-
-def seed(text: str) -> int:
-    """A seed: a whole number in [0, 2**63 - 1] (``1e23`` is not one)."""
-    value = _integer(text)
-    if not 0 <= value <= MAX_SEED:
-        raise argparse.ArgumentTypeError(f"expected a seed in [0, {MAX_SEED}], got {text!r}")
-    return value
-
-
-def finite_float(text: str) -> float:
-    """Any finite number (no nan, no inf)."""
-    return _number(text)
-
-
-def non_negative_float(text: str) -> float:
-    """A finite number >= 0 (a timeout where 0 means off, a size limit)."""
-    value = _number(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
-    return value
-
-
-def positive_float(text: str) -> float:
-    """A finite number > 0 (a lifetime, a period)."""
-    value = _number(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return value
-
-
-def fraction(text: str) -> float:
-    """A finite number in [0, 1] (a probability such as --inject-stale)."""
-    value = _number(text)
-    if not 0 <= value <= 1:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}")
-    return value
+positive_int = _checked(_integer, lambda v: v >= 1, "a whole number >= 1")
+"""A whole number >= 1 (episodes, workers)."""
+non_negative_int = _checked(_integer, lambda v: v >= 0, "a whole number >= 0")
+"""A whole number >= 0."""
+seed = _checked(_integer, lambda v: 0 <= v <= MAX_SEED, f"a seed in [0, {MAX_SEED}]")
+"""A seed: a whole number in [0, 2**63 - 1] (``1e23`` is not one)."""
+finite_float = _number
+"""Any finite number (no nan, no inf)."""
+non_negative_float = _checked(_number, lambda v: v >= 0, "a finite number >= 0")
+"""A finite number >= 0 (a timeout where 0 means off, a size limit)."""
+positive_float = _checked(_number, lambda v: v > 0, "a finite number > 0")
+"""A finite number > 0 (a lifetime, a period)."""
+fraction = _checked(_number, lambda v: 0 <= v <= 1, "a number in [0, 1]")
+"""A finite number in [0, 1] (a probability such as --inject-stale)."""

@@ -8,26 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from docs_blocks import blocks
+from tiny_run import tiny_config
 
 from pomsrl.app.experiments.aggregate import smooth, summarise, write_report
 from pomsrl.app.experiments.compare import CompareConfig, ExperimentError, _train_command, run_comparison
 
-TINY = """
-seed = 0
-
-[env]
-id = "pomsrl.carfollowing:pomsrl/CarFollowing-v0"
-
-[agent]
-actor_hidden = [16, 16]
-critic_hidden = [16, 16]
-batch_size = 32
-
-[train]
-learning_starts = 100
-checkpoint_every = 1
-eval_episodes = 1
-"""
+TINY = tiny_config(learning_starts=100, checkpoint_every=1, eval_episodes=1)
 
 
 @pytest.fixture(scope="module")

@@ -21,23 +21,12 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from tiny_run import tiny_config
 
 pytest.importorskip("ray", reason="the Ray executor is an optional extra: pip install 'pomsrl[ray]'")
 
 RAY = str(Path(sys.executable).parent / "ray")
-CONFIG = """
-seed = 0
-[env]
-id = "pomsrl.carfollowing:pomsrl/CarFollowing-v0"
-[agent]
-actor_hidden = [16, 16]
-critic_hidden = [16, 16]
-batch_size = 32
-[train]
-learning_starts = 200
-eval_episodes = 2
-checkpoint_every = 300
-"""
+CONFIG = tiny_config(learning_starts=200, eval_episodes=2, checkpoint_every=300)
 
 
 def _stop_processes_in(namespaces: tuple[str, ...]) -> None:

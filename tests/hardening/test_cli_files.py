@@ -7,28 +7,13 @@ import os
 from pathlib import Path
 
 import pytest
+from tiny_run import tiny_config
 
 from pomsrl.app.cli import main
 
-TINY = """
-seed = 0
-
-[env]
-id = "pomsrl.carfollowing:pomsrl/CarFollowing-v0"
-
-[agent]
-actor_hidden = [16, 16]
-critic_hidden = [16, 16]
-batch_size = 32
-
-[train]
-total_steps = 300
-learning_starts = 100
-n_envs = 1
-eval_episodes = 1
-checkpoint_every = 300
-progress = false
-"""
+TINY = tiny_config(
+    total_steps=300, learning_starts=100, n_envs=1, eval_episodes=1, checkpoint_every=300, progress=False
+)
 
 
 def test_a_named_pipe_given_as_scenario_is_named_for_what_it_is(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
