@@ -94,6 +94,13 @@ def trace(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return folder / "trajectory.csv"
 
 
+def _terminal_sigint() -> None:
+    """Give the job the default SIGINT a terminal gives it. A CI runner that starts the tests in
+    the background of a non-interactive shell hands them SIGINT ignored, which every child would
+    inherit, and then no Ctrl-C could be tested."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _interrupt_when_under_way(process: subprocess.Popen[str], marker: str, log: Path) -> None:
     """Wait for ``marker`` in the output (the job is under way), then press Ctrl-C."""
     deadline = time.monotonic() + TIMEOUT_S
@@ -119,6 +126,7 @@ def test_subcommand_with_its_defaults(command: str, tmp_path: Path, trace: Path)
             stderr=subprocess.STDOUT,
             text=True,
             start_new_session=True,  # Ctrl-C reaches the whole job, as in a terminal
+            preexec_fn=_terminal_sigint,
         )
         if case.interrupt_after is not None:
             _interrupt_when_under_way(process, case.interrupt_after, log)
