@@ -409,7 +409,13 @@ def _supervisor_settings(settings: ZenohSettings) -> tuple[ZenohSettings, ZenohS
     listening yet left the agent without the supervisor's link in about one start in five.)
     """
     host = settings.listen[0].rsplit(":", 1)[0] if settings.listen else LOOPBACK_ANY_PORT.rsplit(":", 1)[0]
-    own = f"{host}:{free_port(host.split('/', 1)[1])}"
+    taken = {endpoint.rsplit(":", 1)[1] for endpoint in settings.listen}
+    # the child's port is free until the child binds it, so the kernel may offer it again: skip it
+    own = next(
+        endpoint
+        for endpoint in (f"{host}:{free_port(host.split('/', 1)[1])}" for _ in range(100))
+        if endpoint.rsplit(":", 1)[1] not in taken
+    )
     supervisor = replace(settings, listen=(own,), dials_gossiped_peers=True)
     return supervisor, replace(settings, connect=(*settings.connect, own), dials_gossiped_peers=False)
 
