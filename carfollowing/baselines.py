@@ -14,12 +14,12 @@ state with perfect preview, :mod:`pomsrl.carfollowing.oracle`).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
-from pomsrl.agents.evaluation import EpisodePolicy, Policy
+from pomsrl.agents.evaluation import EpisodePolicy, Policy, evaluate_policy, summarise
 from pomsrl.carfollowing.controllers import BASELINES, make_controller
 from pomsrl.carfollowing.env import FEATURES, CarFollowingEnv
 
@@ -28,7 +28,7 @@ if TYPE_CHECKING:
 
     from pomsrl.carfollowing.mpc import SolveStats
 
-__all__ = ["BASELINES", "baseline_policy"]
+__all__ = ["BASELINES", "baseline_policy", "score_baseline"]
 
 
 def _decode(observations: np.ndarray) -> list[dict[str, float]]:
@@ -55,6 +55,18 @@ def baseline_policy(name: str, env: CarFollowingEnv) -> Policy | EpisodePolicy:
         return np.array(rows, dtype=np.float32)
 
     return act
+
+
+def score_baseline(
+    name: str, envs: Sequence[gym.Env], episodes: int | Sequence[int], **evaluation: Any
+) -> tuple[list[dict[str, Any]], dict[str, float]]:
+    """The baseline ``name`` on evaluation episodes of ``envs``: its rows and its summary, the
+    summary with the policy's own figures (an optimiser's solve times). ``evaluation``: the other
+    keywords of :func:`~pomsrl.agents.evaluation.evaluate_policy` (eval_seed, rho_key, ...)."""
+    policy = baseline_policy(name, cast(CarFollowingEnv, envs[0].unwrapped))
+    rows = evaluate_policy(envs, policy, history=1, episodes=episodes, **evaluation)
+    diagnostics = policy.diagnostics() if isinstance(policy, EpisodePolicy) else {}
+    return rows, {**summarise(rows), **diagnostics}
 
 
 class _MeasuredMPC:

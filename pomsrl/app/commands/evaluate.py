@@ -169,21 +169,17 @@ def _evaluate(args: argparse.Namespace) -> int:
             )
             if signals is not None:
                 clauses[policy] = _clauses(envs[0], series[policy])
-        history = trainer.history if trainer is not None else 1
         returns: dict[str, list[float]] = {}
         if trainer is not None:
             returns["summary"] = [row["return"] for row in results["episodes"]]
         for name in names:
-            from pomsrl.carfollowing.baselines import baseline_policy
-            from pomsrl.carfollowing.env import CarFollowingEnv
+            from pomsrl.carfollowing.baselines import score_baseline
 
             label = f"baseline {name}"
             series[label] = []
-            baseline = baseline_policy(name, cast(CarFollowingEnv, envs[0].unwrapped))
-            baseline_rows = evaluate_policy(
-                envs, baseline, history=history, episodes=episodes, trajectories=series[label], signals=signals, **run
+            baseline_rows, results[f"baseline_{name}"] = score_baseline(
+                name, envs, episodes, trajectories=series[label], signals=signals, **run
             )
-            results[f"baseline_{name}"] = {**summarise(baseline_rows), **getattr(baseline, "diagnostics", dict)()}
             returns[f"baseline_{name}"] = [row["return"] for row in baseline_rows]
             print(f"{label}: " + format_summary(results[f"baseline_{name}"]))
             if signals is not None:

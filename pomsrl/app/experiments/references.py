@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 BASELINES_FILE = "baselines.json"
 SHIELDED_FILE = "shielded_test.json"
@@ -34,10 +34,8 @@ def score_baselines(
     if not missing:
         return scores
     from pomsrl.agents.config import load_config
-    from pomsrl.agents.evaluation import EpisodePolicy, evaluate_policy, summarise
     from pomsrl.agents.gym_setup import make_env
-    from pomsrl.carfollowing.baselines import baseline_policy
-    from pomsrl.carfollowing.env import CarFollowingEnv
+    from pomsrl.carfollowing.baselines import score_baseline
 
     cfg = load_config(out / "train_config.toml")
     test = cfg.train
@@ -46,12 +44,10 @@ def score_baselines(
     try:
         for name in missing:
             report(f"scoring the {name} baseline on the {test.eval_episodes} test episodes")
-            policy = baseline_policy(name, cast(CarFollowingEnv, envs[0].unwrapped))
-            rows = evaluate_policy(
-                envs, policy, history=1, episodes=test.eval_episodes, eval_seed=test.eval_seed, rho_key=test.rho_key
+            rows, summary = score_baseline(
+                name, envs, test.eval_episodes, eval_seed=test.eval_seed, rho_key=test.rho_key
             )
-            diagnostics = policy.diagnostics() if isinstance(policy, EpisodePolicy) else {}
-            scores[name] = {**summarise(rows), **diagnostics, "returns": [row["return"] for row in rows]}
+            scores[name] = {**summary, "returns": [row["return"] for row in rows]}
     finally:
         for env in envs:
             env.close()
