@@ -281,6 +281,8 @@ def supervise(config: CosimServiceConfig, verbosity: int = 0) -> int:
         stop_at: list[float] = []
 
         def forward(number: int, _frame: FrameType | None) -> None:
+            if stop_at:  # passed on once: the rest of a burst (see ServiceLoop._on_signal) is the same request
+                return
             stop_at.append(time.monotonic())
             if child.is_alive() and child.pid is not None:
                 os.kill(child.pid, number)
@@ -289,8 +291,9 @@ def supervise(config: CosimServiceConfig, verbosity: int = 0) -> int:
         try:
             trouble = _wait_child(child, progress, config, stop_at, lambda busy: _report_busy(session, keys, busy))
         finally:
-            for number, handler in previous.items():
-                signal.signal(number, handler)
+            if not stop_at:  # after a signal, the rest of its burst must not reach the CLI's handler (ServiceLoop.run)
+                for number, handler in previous.items():
+                    signal.signal(number, handler)
         code = child.exitcode if child.exitcode is not None else 1
         if trouble is not None:
             _report(session, config, progress, trouble)

@@ -514,10 +514,7 @@ def serve(config: MonitorServiceConfig, ready: Callable[[str], None] | None = No
     zid = str(loop.session.zid())
     info = json.dumps(service.config.describe()).encode()
     info_key = f"{monitor_token(zid)}/info"
-    queryable = loop.session.declare_queryable(  # noqa: F841 (kept: dropping it undeclares the queryable)
-        info_key,
-        lambda query: query.reply(info_key, info),
-    )
+    loop.answer(info_key, lambda query: query.reply(info_key, info))
     loop.subscribe(ALL_SIGNALS)
     token = loop.session.liveliness().declare_token(monitor_token(zid))  # noqa: F841
     logger.info("monitor %s serves %s", zid, service.formula)

@@ -94,6 +94,8 @@ def run(
     stop_requested: list[float] = []
 
     def forward(number: int, _frame: FrameType | None) -> None:
+        if stop_requested:  # passed on once: the rest of a burst is the same request
+            return
         stop_requested.append(time.monotonic())
         if child.poll() is None:
             child.send_signal(number)
@@ -108,8 +110,9 @@ def run(
         elif error is not None:
             code = 1
     finally:
-        for number, handler in previous.items():
-            signal.signal(number, handler)
+        if not stop_requested:  # after a signal, the rest of a burst must not cut this cleanup short
+            for number, handler in previous.items():
+                signal.signal(number, handler)
         for relay in relays:
             relay.join(timeout=5.0)
         watched.close()

@@ -43,7 +43,9 @@ def die_with_parent(signal_number: int = signal.SIGKILL) -> None:
     process, a demo's services): killing the parent, even with kill -9 or while an FMU hangs,
     must end it too, not leave it writing into a run folder. Safe as ``preexec_fn`` (one libc
     call, libc loaded here). The signal comes when the parent *thread* that started this process
-    ends, so start such children from a thread that lives as long as they should.
+    ends, so start such children from a thread that lives as long as they should; and it comes
+    again for every other thread of the parent that ends after it (each one the child is handed
+    to), so a child must take a burst of them as one request to stop.
     """
     with contextlib.suppress(AttributeError):  # no prctl outside Linux
         _LIBC.prctl(1, int(signal_number))  # PR_SET_PDEATHSIG

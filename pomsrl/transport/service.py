@@ -55,7 +55,8 @@ class ServiceLoop:
         self._handle = handle
         self._lock = threading.Lock()
         self._stop = threading.Event()
-        self._subscribers: list[zenoh.Subscriber[None]] = []
+        self._signalled = False
+        self._declared: list[zenoh.Subscriber[None] | zenoh.Queryable[None]] = []
 
     def subscribe(self, key_expr: str) -> None:
         """Handle every sample on ``key_expr`` (the subscriber lives as long as the loop)."""
@@ -65,7 +66,12 @@ class ServiceLoop:
                 if not self._stop.is_set():
                     self._handle(str(sample.key_expr), sample.payload.to_bytes())
 
-        self._subscribers.append(self.session.declare_subscriber(key_expr, on_sample))
+        self._declared.append(self.session.declare_subscriber(key_expr, on_sample))
+
+    def answer(self, key_expr: str, reply: Callable[[zenoh.Query], None]) -> None:
+        """Answer queries on ``key_expr`` with ``reply`` (the queryable lives as long as the loop,
+        and is undeclared with the subscriptions when it stops)."""
+        self._declared.append(self.session.declare_queryable(key_expr, reply))
 
     def publisher(self, key_expr: str) -> zenoh.Publisher:
         """A publisher tuned for lockstep messages: express (no batching), reliable, blocking."""
@@ -73,9 +79,15 @@ class ServiceLoop:
 
         return self.session.declare_publisher(key_expr, express=True, congestion_control=zenoh.CongestionControl.BLOCK)
 
-    def stop(self, *_: object) -> None:
-        """Ask the loop to finish (safe from signal handlers and other threads)."""
+    def stop(self) -> None:
+        """Ask the loop to finish (from another thread; a signal sets :attr:`_signalled`)."""
         self._stop.set()
+
+    def _on_signal(self, _number: int, _frame: object) -> None:
+        # no lock here (Event.set takes one): a parent that dies sends PR_SET_PDEATHSIG once per
+        # thread of its that ends, and a handler interrupted by the next signal while holding a
+        # lock waits for it forever (seen: a monitor hung after the demo's kill -9)
+        self._signalled = True
 
     def run(
         self,
@@ -93,12 +105,12 @@ class ServiceLoop:
         previous = {}
         if threading.current_thread() is threading.main_thread():
             for number in (signal.SIGTERM, signal.SIGINT):
-                previous[number] = signal.signal(number, self.stop)
+                previous[number] = signal.signal(number, self._on_signal)
         deadline = None if lifetime_s is None else time.monotonic() + lifetime_s
         try:
             if ready is not None:
                 ready(describe(self._config))
-            while not self._stop.wait(POLL_S):
+            while not self._stop.wait(POLL_S) and not self._signalled:
                 if tick is not None:
                     tick()
                 if deadline is not None and time.monotonic() > deadline:
@@ -106,22 +118,31 @@ class ServiceLoop:
                     break
         finally:
             self._stop.set()
-            for number, handler in previous.items():
-                signal.signal(number, handler)
-            # let a message being handled finish, but not forever: a handler stuck in native code
-            # (an FMU that never returns) must not keep the service from stopping
-            if not self._lock.acquire(timeout=STUCK_S):
-                logger.error(
-                    "a message handler has been busy for over %.0f s (stuck in native code?): exiting without it",
-                    STUCK_S,
-                )
-                os._exit(STUCK_EXIT)
-            try:
-                for subscriber in self._subscribers:
-                    subscriber.undeclare()
-            finally:
-                self._lock.release()
-            self.session.close()
+            self._close()
+            # after a signal, more of its burst may come (see _on_signal) while the process ends:
+            # the caller's handler (the CLI raises Terminated) would cut a close short (a session
+            # left open keeps zenoh-python's callback threads, and so the process, alive) or print
+            # a traceback from the interpreter's exit, so ours stays
+            if not self._signalled:
+                for number, handler in previous.items():
+                    signal.signal(number, handler)
+
+    def _close(self) -> None:
+        """Undeclare what the loop declared and close the session."""
+        # let a message being handled finish, but not forever: a handler stuck in native code
+        # (an FMU that never returns) must not keep the service from stopping
+        if not self._lock.acquire(timeout=STUCK_S):
+            logger.error(
+                "a message handler has been busy for over %.0f s (stuck in native code?): exiting without it",
+                STUCK_S,
+            )
+            os._exit(STUCK_EXIT)
+        try:
+            for entity in self._declared:
+                entity.undeclare()
+        finally:
+            self._lock.release()
+        self.session.close()
 
 
 def error_reply(source: protocol.Source, payload: bytes, text: str) -> protocol.Error:
