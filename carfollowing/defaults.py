@@ -7,12 +7,11 @@ wheel. Commands take either a path or the name of a shipped file (``car_followin
 from __future__ import annotations
 
 import difflib
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 from pomsrl.carfollowing.errors import CarFollowingError
-from pomsrl.paths import file_kind
+from pomsrl.paths import find_file, shipped
 
 PAPER_SPEC = "historically[0, 2]((d_f > d_f_safe) and once[0, 2](d_b > d_b_safe))"
 """The paper's formula 16 with its bounds made explicit (DESIGN.md): safe distances only."""
@@ -74,27 +73,6 @@ DEFAULT_SCENARIO = SCENARIOS_DIR / "car_following.toml"
 """The paper's case study: ego between a front car that brakes hard and an IDM rear car."""
 
 
-def shipped(folder: Path) -> dict[str, Path]:
-    """The TOML files of a shipped folder by name (file name without ``.toml``)."""
-    return {path.stem: path for path in sorted(folder.glob("*.toml"))}
-
-
-def find_file(name_or_path: str | Path, files: Mapping[str, Path], kind: str) -> Path:
-    """A path as given if it exists, else the shipped file of that name (``files``); refused naming both."""
-    path = Path(name_or_path).expanduser()
-    if path.is_file():
-        return path.resolve()
-    if str(name_or_path) in files:
-        return files[str(name_or_path)]
-    what = file_kind(path)
-    if what is not None:  # something is there, but no file to read: say what it is
-        raise CarFollowingError(f"{kind} {path}: it is {what}, not a regular file; give a {kind} TOML file")
-    raise CarFollowingError(
-        f"{kind} {str(name_or_path)!r}: no such file (looked for {path.resolve()}) and no shipped {kind} of "
-        f"that name (shipped: {', '.join(files) or 'none'})"
-    )
-
-
 @dataclass(frozen=True)
 class Spec:
     """A safety specification as a command or a config gives it: a :data:`SPECS` name or a formula."""
@@ -146,7 +124,7 @@ def scenario_file(name_or_path: str | Path) -> Path:
     ``tailgater``, ...) or the engine's own (``cartpole``, :mod:`pomsrl.cosim.shipped`)."""
     from pomsrl.cosim.shipped import shipped_scenarios
 
-    return find_file(name_or_path, {**shipped(SCENARIOS_DIR), **shipped_scenarios()}, "scenario")
+    return find_file(name_or_path, {**shipped(SCENARIOS_DIR), **shipped_scenarios()}, "scenario", CarFollowingError)
 
 
 def policy_folder(name_or_path: str | Path) -> Path:
@@ -165,4 +143,4 @@ def policy_folder(name_or_path: str | Path) -> Path:
 
 def config_file(name_or_path: str | Path) -> Path:
     """A training config path, or the path of a shipped config by name (e.g. ``quickstart``)."""
-    return find_file(name_or_path, shipped(CONFIGS_DIR), "training config")
+    return find_file(name_or_path, shipped(CONFIGS_DIR), "training config", CarFollowingError)

@@ -29,7 +29,6 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 import numpy as np
 
-from pomsrl.carfollowing.backends import InProcessBackend, SimulationBackend
 from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, resolve_spec, scenario_file
 from pomsrl.carfollowing.rewards import REWARD_SIGNALS, make_reward
 from pomsrl.cosim.errors import FMUStepError, ScenarioError
@@ -38,6 +37,7 @@ from pomsrl.cosim.scenario import load_scenario
 from pomsrl.errors import check_known_keys
 from pomsrl.fmus import ensure_built
 from pomsrl.monitor import OnlineMonitor
+from pomsrl.tasks.backends import InProcessBackend, SimulationBackend
 from pomsrl.transport.errors import MonitorUnavailable
 
 if TYPE_CHECKING:

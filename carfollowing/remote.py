@@ -27,10 +27,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pomsrl.carfollowing.backends import Outcome
 from pomsrl.cosim.errors import FMUStepError
 from pomsrl.cosim.scenario import Scenario, StartValue
 from pomsrl.errors import check_known_keys
+from pomsrl.tasks.backends import Outcome
 from pomsrl.transport import protocol
 from pomsrl.transport.errors import CosimUnavailable, MonitorUnavailable, ProtocolError, RemoteRefused, TransportError
 from pomsrl.transport.keys import MONITOR_TOKENS, Keys

@@ -15,7 +15,7 @@ from __future__ import annotations
 import codecs
 import os
 import stat
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 BUILTIN_FMU_PREFIX = "pomsrl:"
@@ -79,6 +79,30 @@ def file_kind(path: Path) -> str | None:
         (stat.S_ISSOCK, "a socket"),
     )
     return next((name for test, name in kinds if test(mode)), "not a regular file")
+
+
+def shipped(folder: Path) -> dict[str, Path]:
+    """The TOML files of a shipped folder by name (file name without ``.toml``)."""
+    return {path.stem: path for path in sorted(folder.glob("*.toml"))}
+
+
+def find_file(
+    name_or_path: str | Path, files: Mapping[str, Path], kind: str, error: Callable[[str], Exception]
+) -> Path:
+    """A path as given if it exists, else the shipped file of that name (``files``); else ``error``
+    raised naming both (``kind`` says what was looked for: "scenario", "task")."""
+    path = Path(name_or_path).expanduser()
+    if path.is_file():
+        return path.resolve()
+    if str(name_or_path) in files:
+        return files[str(name_or_path)]
+    what = file_kind(path)
+    if what is not None:  # something is there, but no file to read: say what it is
+        raise error(f"{kind} {path}: it is {what}, not a regular file; give a {kind} TOML file")
+    raise error(
+        f"{kind} {str(name_or_path)!r}: no such file (looked for {path.resolve()}) and no shipped {kind} of "
+        f"that name (shipped: {', '.join(files) or 'none'})"
+    )
 
 
 REGULAR_FILE = "a regular file"

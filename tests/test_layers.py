@@ -1,11 +1,11 @@
 """The package's layers import only downward, engines do not import each other, no import cycles.
 
 DESIGN.md, "Packages and layers": 1 bottom (errors, paths, FMI facts, transport), 2 engines
-(fmus, cosim, monitor, agents; each usable alone), 3 the car-following case study, 4 the
-application. The import graph is read from the source with ``ast`` (every ``import``, also
-those inside functions, except under ``if TYPE_CHECKING:``), so a lazy upward import fails
-here as surely as a top-level one. ``python tests/test_layers.py`` prints the graph between
-components.
+(fmus, cosim, monitor, agents; each usable alone), 3 tasks (any scenario + spec as an
+environment), 4 the car-following case study, 5 the application. The import graph is read
+from the source with ``ast`` (every ``import``, also those inside functions, except under
+``if TYPE_CHECKING:``), so a lazy upward import fails here as surely as a top-level one.
+``python tests/test_layers.py`` prints the graph between components.
 """
 
 from __future__ import annotations
@@ -30,9 +30,10 @@ COMPONENTS: dict[str, int] = {
     "pomsrl.cosim": 2,
     "pomsrl.monitor": 2,
     "pomsrl.agents": 2,
-    "pomsrl.carfollowing": 3,
-    "pomsrl.app": 4,
-    "pomsrl.__main__": 4,
+    "pomsrl.tasks": 3,
+    "pomsrl.carfollowing": 4,
+    "pomsrl.app": 5,
+    "pomsrl.__main__": 5,
 }
 """Each component of the package and its layer."""
 
@@ -159,7 +160,7 @@ def test_no_import_cycles() -> None:
     assert not cycles, cycles
 
 
-@pytest.mark.parametrize("layer", [1, 2, 3])
+@pytest.mark.parametrize("layer", [1, 2, 3, 4])
 def test_each_layer_imports_without_the_layers_above(layer: int) -> None:
     """A fresh interpreter that refuses every module above ``layer`` imports all of the layer."""
     below = sorted(

@@ -49,6 +49,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument(
         "--scenario", default=None, help="scenario: a shipped name or a TOML path (sets env.scenario of the config)"
     )
+    train.add_argument(
+        "--task",
+        default=None,
+        metavar="NAME_OR_PATH",
+        help="train on a task file (docs/tasks.md; shipped: cartpole), env pomsrl/Task-v0; the config "
+        "defaults to the task's [training] config",
+    )
     train.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     add_step_timeout(train)
     train.set_defaults(handler=_train)
@@ -73,6 +80,7 @@ def _train(args: argparse.Namespace) -> int:
                 ("--seeds", args.seeds),
                 ("--out", args.out),
                 ("--scenario", args.scenario),
+                ("--task", args.task),
             )
             if value is not None
         ]
@@ -86,7 +94,12 @@ def _train(args: argparse.Namespace) -> int:
         pack = pack_of(args.resume)
         results = [resume(args.resume)] if pack is None else resume_pack(*pack)
     else:
-        cfg = load_config(config_file(args.config or "car_following"), args.algo, args.seed)
+        if args.task is not None:
+            if args.scenario is not None:
+                raise AgentConfigError("--task names its own scenario (its [task] scenario); drop --scenario")
+            cfg = with_task(args.task, args.config, args.algo, args.seed)
+        else:
+            cfg = load_config(config_file(args.config or "car_following"), args.algo, args.seed)
         if args.scenario is not None:
             cfg = with_scenario(cfg, args.scenario)
         if args.no_progress:
@@ -157,6 +170,27 @@ def format_summary(summary: dict) -> str:
             {**honest, "failures": 0}
         )
     return line
+
+
+def with_task(task: str, config: str | None, algo: str | None, seed: int | None) -> RunConfig:
+    """The training config of ``pomsrl train --task``: ``config`` (default: the task's own
+    ``[training] config``), its env the task's ``pomsrl/Task-v0``."""
+    import dataclasses
+
+    from pomsrl.agents.config import load_config
+    from pomsrl.agents.errors import AgentConfigError
+    from pomsrl.carfollowing.defaults import config_file
+    from pomsrl.tasks import TASK_ENV_ID, load_task
+
+    loaded = load_task(task)
+    path = config_file(config) if config is not None else loaded.training_config
+    if path is None:
+        raise AgentConfigError(
+            f"task {loaded.name} ({loaded.path}) names no training config ([training] config); give one with --config"
+        )
+    cfg = load_config(path, algo, seed)
+    kwargs = {**cfg.env.kwargs, "task": loaded.env_kwarg}
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, id=f"pomsrl.tasks:{TASK_ENV_ID}", kwargs=kwargs))
 
 
 def with_scenario(cfg: RunConfig, scenario: str) -> RunConfig:

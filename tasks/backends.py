@@ -1,12 +1,13 @@
-"""Where the environment's steps run: in this process, or over Zenoh in three processes.
+"""Where an environment's steps run: in this process, or over Zenoh in three processes.
 
-:class:`~agents.car_following_env.CarFollowingEnv` talks to a backend only through
-:class:`SimulationBackend`: ``reset`` and ``step`` return the co-simulation's signals and the
-monitor's robustness for that step. :class:`InProcessBackend` wires the
-:class:`~cosim.master.CoSimulation` and the :class:`~monitor.online.OnlineMonitor` directly;
-:class:`agents.remote.RemoteBackend` sends the same requests to ``pomsrl cosim serve`` and gets
-the robustness from ``pomsrl monitor serve``. Both run the same classes on the same float64
-values, so an episode is identical step by step (tests/zenoh/test_equivalence.py).
+An environment (:class:`~pomsrl.tasks.env.TaskEnv`, :class:`~pomsrl.carfollowing.env.CarFollowingEnv`)
+talks to a backend only through :class:`SimulationBackend`: ``reset`` and ``step`` return the
+co-simulation's signals and the monitor's robustness for that step. :class:`InProcessBackend`
+wires the :class:`~pomsrl.cosim.master.CoSimulation` and the :class:`~pomsrl.monitor.online.OnlineMonitor`
+directly; :class:`pomsrl.carfollowing.remote.RemoteBackend` sends the same requests to ``pomsrl
+cosim serve`` and gets the robustness from ``pomsrl monitor serve``. Both run the same classes on
+the same float64 values, so an episode is identical step by step (tests/zenoh/test_equivalence.py).
+Nothing here knows a case study: any scenario and any spec.
 """
 
 from __future__ import annotations
