@@ -23,6 +23,8 @@ if TYPE_CHECKING:
     import gymnasium as gym
 
     from pomsrl.agents.plots import ActionAxis
+    from pomsrl.carfollowing.env import CarFollowingEnv
+    from pomsrl.tasks.env import TaskEnv
 
 
 BASELINES_OUT = "runs/evaluate-baselines"
@@ -215,24 +217,31 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _monitored(env: gym.Env) -> CarFollowingEnv | TaskEnv | None:
+    """The environment under the wrappers if it co-simulates a scenario under a monitor, else None."""
+    from pomsrl.carfollowing.env import CarFollowingEnv
+    from pomsrl.tasks.env import TaskEnv
+
+    return env.unwrapped if isinstance(env.unwrapped, CarFollowingEnv | TaskEnv) else None
+
+
 def _signal_reader(env: gym.Env) -> Callable[[gym.Env], tuple[float, ...]]:
     """What the clause attribution needs of each sample: the scenario's named signals, in order."""
-    from pomsrl.carfollowing.env import CarFollowingEnv
-
-    if not isinstance(env.unwrapped, CarFollowingEnv):
+    if _monitored(env) is None:
         from pomsrl.agents.errors import AgentConfigError
 
-        raise AgentConfigError("--clauses reads the named signals of the car-following environment")
-    return lambda each: tuple(cast(CarFollowingEnv, each.unwrapped).signals.values())
+        raise AgentConfigError(
+            "--clauses reads the named signals of a monitored scenario (pomsrl/CarFollowing-v0, pomsrl/Task-v0)"
+        )
+    return lambda each: tuple(cast("CarFollowingEnv | TaskEnv", _monitored(each)).signals.values())
 
 
 def _clauses(env: gym.Env, trajectories: list[dict]) -> dict:
     """Clause attribution and violation warnings over the episodes (:mod:`pomsrl.monitor.clauses`),
     each episode a trace of its own (the temporal operators do not run across episodes)."""
-    from pomsrl.carfollowing.env import CarFollowingEnv
     from pomsrl.monitor.clauses import ViolationWarnings, clause_attribution, pooled, violation_warnings
 
-    unwrapped = cast(CarFollowingEnv, env.unwrapped)
+    unwrapped = cast("CarFollowingEnv | TaskEnv", _monitored(env))
     names = list(unwrapped.scenario.signals)
     dt, derived = unwrapped.scenario.dt, unwrapped.derived_signals
     traces = [{name: t["signals"][:, i] for i, name in enumerate(names)} for t in trajectories]
@@ -247,11 +256,11 @@ def _action_axes(env: gym.Env) -> list[ActionAxis] | None:
     """The case study's actions as the plot draws them: named, in the scenario's units; None
     (normalised values) for an environment that does not name its actions."""
     from pomsrl.agents.plots import ActionAxis
-    from pomsrl.carfollowing.env import CarFollowingEnv
 
-    if not isinstance(env.unwrapped, CarFollowingEnv):
+    monitored = _monitored(env)
+    if monitored is None:
         return None
     return [
         ActionAxis(f"{action.name} [{action.unit}]" if action.unit else action.name, action.scale)
-        for action in env.unwrapped.actions
+        for action in monitored.actions
     ]

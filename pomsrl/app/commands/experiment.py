@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 
 from pomsrl.agents.algorithms import ALGORITHMS
 from pomsrl.app.commands.evaluate import baseline_list
+from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.references import REFERENCE_BASELINES
 from pomsrl.app.numbers import non_negative_int, positive_int
 
@@ -85,6 +86,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="scenario every run trains on: a shipped name or a path (default: the config's)",
     )
     compare.add_argument(
+        "--task",
+        default=None,
+        metavar="NAME_OR_PATH",
+        help="task file every run trains on (docs/tasks.md; shipped: cartpole); the config defaults to the "
+        "task's [training] config and the baselines to none",
+    )
+    compare.add_argument(
         "--jobs", type=non_negative_int, default=0, help="parallel runs of the local executor (default: CPU cores)"
     )
     compare.add_argument(
@@ -97,9 +105,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     compare.add_argument(
         "--baselines",
         type=_baselines,
-        default=REFERENCE_BASELINES,
+        default=None,
         metavar="LIST",
-        help=f"baselines scored on the runs' test episodes (default {','.join(REFERENCE_BASELINES)}; none for none)",
+        help=f"baselines scored on the runs' test episodes (default {','.join(REFERENCE_BASELINES)}, none with "
+        "--task; none for none)",
     )
     _executor_arguments(compare)
     compare.add_argument("--aggregate-only", action="store_true", help="only rebuild the report from the run folders")
@@ -176,16 +185,30 @@ def _compare(args: argparse.Namespace) -> int:
     from pomsrl.app.experiments.compare import DEFAULT_CONFIG, CompareConfig, run_comparison
 
     algos = tuple(a.strip() for a in args.algos.split(",") if a.strip())
+    config_path, baselines = args.config or DEFAULT_CONFIG, args.baselines
+    if args.task is not None:
+        from pomsrl.tasks import load_task
+
+        task = load_task(args.task)
+        config_path = args.config or task.training_config
+        if config_path is None:
+            raise ExperimentError(f"task {task.name} names no training config ([training] config); give --config")
+        if baselines:
+            raise ExperimentError(
+                f"the baselines ({', '.join(baselines)}) are car-following controllers; a task trains without them "
+                "(drop --baselines)"
+            )
     config = CompareConfig(
         algos=algos,
         seeds=args.seeds,
         episodes=args.episodes,
-        config=str(args.config or DEFAULT_CONFIG),
+        config=str(config_path),
         jobs=args.jobs,
         executor=args.executor,
         seeds_per_process=args.seeds_per_process,
         scenario=args.scenario,
-        baselines=args.baselines,
+        task=args.task,
+        baselines=REFERENCE_BASELINES if baselines is None and args.task is None else baselines or (),
     )
     if not args.aggregate_only:
         run_comparison(config, args.out, _make_executor(args, args.jobs or os.cpu_count() or 1))

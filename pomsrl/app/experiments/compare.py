@@ -61,6 +61,8 @@ class CompareConfig:
     """Where the runs executed: "local" or "ray" (recorded in compare.json and the report)."""
     scenario: str | None = None
     """Scenario every run trains on (a shipped name or a path); None = the config's."""
+    task: str | None = None
+    """Task file every run trains on (``pomsrl/Task-v0``, docs/tasks.md); None = the config's env."""
     seeds_per_process: int = 1
     """Seeds of one algorithm trained together in one process, as a pack (:mod:`pomsrl.agents.pack`);
     1 = each run in a process of its own."""
@@ -82,18 +84,28 @@ def prepare_config(cfg: CompareConfig, out: Path) -> Path:
     """The shared config with the episode budget applied, written once into ``out``."""
     from pomsrl.agents.config import TrainConfig
     from pomsrl.cosim.scenario import load_scenario
+    from pomsrl.tasks import TASK_ENV_ID, load_task
 
     source = Path(cfg.config)
     if not source.is_file():
         raise ExperimentError(f"training config {source} does not exist")
     values = tomllib.loads(source.read_text())
-    if cfg.scenario is not None:  # a shipped name as given, a path made absolute (the config moves into out)
-        path = scenario_file(cfg.scenario)
-        env = dict(values.get("env", {}))
-        env["kwargs"] = {**env.get("kwargs", {}), "scenario": cfg.scenario if path.stem == cfg.scenario else str(path)}
+    env = dict(values.get("env", {}))
+    if cfg.task is not None:
+        if cfg.scenario is not None:
+            raise ExperimentError("--task names its own scenario (its [task] scenario); drop --scenario")
+        task = load_task(cfg.task)
+        env.update(id=f"pomsrl.tasks:{TASK_ENV_ID}", kwargs={**env.get("kwargs", {}), "task": task.env_kwarg})
         values["env"] = env
-    scenario = values.get("env", {}).get("kwargs", {}).get("scenario") or DEFAULT_SCENARIO
-    steps_per_episode = load_scenario(scenario_file(scenario)).steps
+        steps_per_episode = task.steps_per_episode()
+    else:
+        if cfg.scenario is not None:  # a shipped name as given, a path made absolute (the config moves into out)
+            path = scenario_file(cfg.scenario)
+            given = cfg.scenario if path.stem == cfg.scenario else str(path)
+            env["kwargs"] = {**env.get("kwargs", {}), "scenario": given}
+            values["env"] = env
+        scenario = env.get("kwargs", {}).get("scenario") or DEFAULT_SCENARIO
+        steps_per_episode = load_scenario(scenario_file(scenario)).steps
     train = dict(values.get("train", {}))
     train["total_steps"] = cfg.episodes * steps_per_episode
     learning_starts = int(train.get("learning_starts", TrainConfig().learning_starts))
@@ -272,6 +284,7 @@ def run_comparison(
     if failures:
         raise ExperimentError(f"{len(failures)} run(s) failed:\n" + "\n".join(failures))
     score_baselines(out, cfg.baselines, report)
-    for algo in cfg.algos:
-        for seed in cfg.seeds:
-            score_shielded(run_dir(out, algo, seed))
+    if cfg.task is None:  # the shield is car following's (a task names none yet)
+        for algo in cfg.algos:
+            for seed in cfg.seeds:
+                score_shielded(run_dir(out, algo, seed))
