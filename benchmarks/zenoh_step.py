@@ -99,7 +99,7 @@ def env_steps(env, steps: int, timer) -> list[float]:
 
 def batched(config, monitor, steps: int) -> dict[str, float]:
     """Env-step latency and throughput with BATCH environments per message."""
-    from pomsrl.carfollowing.remote import BatchRemote, RemoteConfig
+    from pomsrl.tasks.remote import BatchRemote, RemoteConfig
     from pomsrl.cosim.scenario import load_scenario
     from pomsrl.transport import launch
 

@@ -81,7 +81,7 @@ class CarFollowingConfig:
     (:mod:`pomsrl.carfollowing.rewards`)."""
     zenoh: Mapping[str, Any] = field(default_factory=dict)
     """Empty: co-simulation and monitor run in this process. Otherwise the fields of
-    :class:`pomsrl.carfollowing.remote.RemoteConfig` (run, worker, connect, ...): the steps go over Zenoh to
+    :class:`pomsrl.tasks.remote.RemoteConfig` (run, worker, connect, ...): the steps go over Zenoh to
     ``pomsrl cosim serve`` and ``pomsrl monitor serve`` (docs/protocol.md), with identical results."""
 
     def limits(self, scenario: Scenario) -> SafeDistanceParams:
@@ -229,7 +229,7 @@ class CarFollowingEnv(gym.Env):
             from pomsrl.monitor import OnlineMonitor
 
             return InProcessBackend(self.scenario, OnlineMonitor(self.formula, self.scenario.dt, derived=derived))
-        from pomsrl.carfollowing.remote import RemoteBackend, RemoteConfig
+        from pomsrl.tasks.remote import RemoteBackend, RemoteConfig
         from pomsrl.monitor.service import describe_monitor
 
         expected = describe_monitor(resolve_spec(self.config.spec).text, derived)

@@ -4,7 +4,7 @@ An environment (:class:`~pomsrl.tasks.env.TaskEnv`, :class:`~pomsrl.carfollowing
 talks to a backend only through :class:`SimulationBackend`: ``reset`` and ``step`` return the
 co-simulation's signals and the monitor's robustness for that step. :class:`InProcessBackend`
 wires the :class:`~pomsrl.cosim.master.CoSimulation` and the :class:`~pomsrl.monitor.online.OnlineMonitor`
-directly; :class:`pomsrl.carfollowing.remote.RemoteBackend` sends the same requests to ``pomsrl
+directly; :class:`pomsrl.tasks.remote.RemoteBackend` sends the same requests to ``pomsrl
 cosim serve`` and gets the robustness from ``pomsrl monitor serve``. Both run the same classes on
 the same float64 values, so an episode is identical step by step (tests/zenoh/test_equivalence.py).
 Nothing here knows a case study: any scenario and any spec.

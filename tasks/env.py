@@ -2,7 +2,8 @@
 
 ``gymnasium.make("pomsrl/Task-v0", task="cartpole")`` (a shipped name or a path) loads the task
 (:mod:`pomsrl.tasks.task`), co-simulates its scenario's FMUs and runs the online monitor of its
-spec on the signals of every step, in this process (:class:`~pomsrl.tasks.backends.InProcessBackend`).
+spec on the signals of every step, in this process (:class:`~pomsrl.tasks.backends.InProcessBackend`)
+or, with a ``zenoh`` table, in the cosim and monitor processes (:class:`~pomsrl.tasks.remote.RemoteBackend`).
 One ``step(action)``: the action in [-1, 1]^n is mapped onto the scenario's action ranges, the
 co-simulation advances one communication step, and the env returns
 
@@ -21,7 +22,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,8 +32,9 @@ import numpy as np
 from pomsrl.cosim.errors import FMUStepError
 from pomsrl.cosim.expressions import VariableRef, compile_tuple, parse_expression
 from pomsrl.fmus import ensure_built
-from pomsrl.tasks.backends import InProcessBackend
+from pomsrl.tasks.backends import InProcessBackend, SimulationBackend
 from pomsrl.tasks.task import Task, TaskError, load_task
+from pomsrl.transport.errors import MonitorUnavailable
 
 logger = logging.getLogger(__name__)
 
@@ -55,12 +57,15 @@ class TaskEnv(gym.Env):
     """Gymnasium environment ``pomsrl/Task-v0`` (see the module docstring).
 
     :param task: a shipped task's name, a task file, or a loaded :class:`~pomsrl.tasks.task.Task`.
+    :param zenoh: empty: co-simulation and monitor in this process; else the fields of
+        :class:`~pomsrl.tasks.remote.RemoteConfig` (run, connect, ...): the steps go over Zenoh to
+        ``pomsrl cosim serve SCENARIO`` and ``pomsrl monitor serve --task TASK`` (docs/tasks.md).
     """
 
     metadata = {"render_modes": []}
 
-    def __init__(self, task: str | Path | Task = "cartpole") -> None:
-        from pomsrl.monitor import OnlineMonitor, expression_signal, parse
+    def __init__(self, task: str | Path | Task = "cartpole", zenoh: Mapping[str, Any] | None = None) -> None:
+        from pomsrl.monitor import expression_signal, parse
 
         self.task = task if isinstance(task, Task) else load_task(task)
         self.scenario = self.task.load_scenario()
@@ -70,9 +75,7 @@ class TaskEnv(gym.Env):
         """The spec's derived signals (for offline checks of recorded episodes, e.g. ``--clauses``)."""
         self.spec_horizon_steps = self.formula.horizon_steps(self.scenario.dt)
         """The spec's horizon in steps: a learner's h-history holds this many past states + 1."""
-        self.backend = InProcessBackend(
-            self.scenario, OnlineMonitor(self.formula, self.scenario.dt, derived=self.derived_signals)
-        )
+        self.backend = self._make_backend(dict(zenoh or {}))
         names = self.backend.signal_names
         self.signal_names = names
         self._observed = np.array([names.index(signal) for signal, _ in self.task.observation])
@@ -110,6 +113,12 @@ class TaskEnv(gym.Env):
             logger.error("episode %s ended by an FMU failure: %s", self.episode_seed, failure)
             info = {"rho": math.nan, "sat": False, "fmu_error": str(failure), "t": failure.time}
             return self._observation, 0.0, True, False, info
+        except MonitorUnavailable as lost:
+            if not self.backend.waits_for_monitor:
+                raise
+            logger.error("episode %s ended: %s", self.episode_seed, lost)
+            info = {"rho": math.nan, "sat": False, "monitor_error": str(lost), "t": math.nan}
+            return self._observation, 0.0, False, True, info
         signals = outcome.signals
         ended_by = outcome.terminated_by or self._task_termination(signals, outcome.time)
         terms = self._evaluate(self._terms, signals, "reward", outcome.time)
@@ -129,6 +138,19 @@ class TaskEnv(gym.Env):
     def close(self) -> None:
         self.backend.close()
         super().close()
+
+    def _make_backend(self, zenoh: dict[str, Any]) -> SimulationBackend:
+        """In process without a ``zenoh`` table, else over Zenoh to the cosim and monitor processes."""
+        if not zenoh:
+            from pomsrl.monitor import OnlineMonitor
+
+            monitor = OnlineMonitor(self.formula, self.scenario.dt, derived=self.derived_signals)
+            return InProcessBackend(self.scenario, monitor)
+        from pomsrl.monitor.service import describe_monitor
+        from pomsrl.tasks.remote import RemoteBackend, RemoteConfig
+
+        expected = describe_monitor(self.task.spec, [signal.as_derived() for signal in self.derived_signals])
+        return RemoteBackend(RemoteConfig.from_mapping(zenoh), self.scenario, expected)
 
     @property
     def signals(self) -> dict[str, float]:

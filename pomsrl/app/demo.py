@@ -74,7 +74,7 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
 
     from pomsrl.carfollowing.defaults import policy_folder
     from pomsrl.carfollowing.env import CarFollowingConfig, CarFollowingEnv
-    from pomsrl.carfollowing.remote import RemoteBackend
+    from pomsrl.tasks.remote import RemoteBackend
     from pomsrl.transport import auth, launch
     from pomsrl.transport.errors import TransportError
 

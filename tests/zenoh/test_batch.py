@@ -8,7 +8,7 @@ from conftest import LIFETIME, loopback, new_run
 
 from pomsrl.carfollowing.defaults import resolve_spec
 from pomsrl.carfollowing.env import CarFollowingConfig
-from pomsrl.carfollowing.remote import BatchRemote, RemoteConfig
+from pomsrl.tasks.remote import BatchRemote, RemoteConfig
 from pomsrl.cosim.master import CoSimulation
 from pomsrl.cosim.scenario import load_scenario
 from pomsrl.monitor import OnlineMonitor, parse

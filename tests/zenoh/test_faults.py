@@ -18,7 +18,7 @@ from conftest import new_run, remote_env, start_cosim, start_monitor
 
 from pomsrl.carfollowing import DEFAULT_SCENARIO
 from pomsrl.carfollowing.env import CarFollowingEnv
-from pomsrl.carfollowing.remote import NEW_MONITOR_LINK_S
+from pomsrl.tasks.remote import NEW_MONITOR_LINK_S
 from pomsrl.transport import launch, protocol
 from pomsrl.transport.errors import CosimUnavailable, MonitorUnavailable, RemoteRefused, TransportError
 from pomsrl.transport.keys import Keys
@@ -223,7 +223,7 @@ def test_a_reset_unanswered_by_a_new_monitor_is_sent_again_for_a_bounded_time(tm
     before = env.backend.episode
     try:
         with (
-            caplog.at_level(logging.INFO, "pomsrl.carfollowing.remote"),
+            caplog.at_level(logging.INFO, "pomsrl.tasks.remote"),
             pytest.raises(MonitorUnavailable, match=r"no reply \(the monitor's robustness\) within 2 s"),
         ):
             env.reset(seed=1)

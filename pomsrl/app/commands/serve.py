@@ -51,6 +51,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--spec", default="default", help=f"pSTL formula, or a named spec: {', '.join(SPECS)} (default: default)"
     )
     serve.add_argument(
+        "--task",
+        default=None,
+        metavar="NAME_OR_PATH",
+        help="monitor a task's spec and derived signals (docs/tasks.md) instead of --spec and the safe distances",
+    )
+    serve.add_argument(
         "--derived",
         action="append",
         default=[],
@@ -158,16 +164,22 @@ def _serve_monitor(args: argparse.Namespace) -> int:
     from pomsrl.monitor.service import FaultInjection, MonitorServiceConfig, serve
     from pomsrl.transport.session import settings_from_args
 
-    spec = resolve_spec(args.spec)
-    derived = [expression_signal(text).as_derived() for text in args.derived]
-    variant = spec.safe_distance_variant(args.safe_distances)
+    if args.task is not None:
+        from pomsrl.tasks import load_task
+
+        task = load_task(args.task)
+        spec_text, texts, variant = task.spec, [*task.derived, *args.derived], None
+    else:
+        spec = resolve_spec(args.spec)
+        spec_text, texts, variant = spec.text, args.derived, spec.safe_distance_variant(args.safe_distances)
+    derived = [expression_signal(text).as_derived() for text in texts]
     if variant is not None:
         params = SafeDistanceParams.from_scenario(
             load_scenario(scenario_file(args.scenario)), parse_params(args.param), "--param"
         )
         derived += safe_distance_signals(params, variant)
     config = MonitorServiceConfig(
-        spec=spec.text,
+        spec=spec_text,
         derived=tuple(derived),
         zenoh=settings_from_args(args, "monitor"),
         max_workers=args.max_workers,
