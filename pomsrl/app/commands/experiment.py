@@ -98,9 +98,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     compare.add_argument(
         "--seeds-per-process",
         type=positive_int,
-        default=1,
+        default=10,
         metavar="K",
-        help="train up to K seeds of an algorithm in one process, their updates batched (default: 1, each alone)",
+        help="train up to K seeds of an algorithm in one process, their updates batched (default: 10, the fastest "
+        "measured; 1 trains each alone)",
     )
     compare.add_argument(
         "--baselines",

@@ -63,9 +63,11 @@ class CompareConfig:
     """Scenario every run trains on (a shipped name or a path); None = the config's."""
     task: str | None = None
     """Task file every run trains on (``pomsrl/Task-v0``, docs/tasks.md); None = the config's env."""
-    seeds_per_process: int = 1
+    seeds_per_process: int = 10
     """Seeds of one algorithm trained together in one process, as a pack (:mod:`pomsrl.agents.pack`);
-    1 = each run in a process of its own."""
+    1 = each run in a process of its own. 10 by measurement (``benchmarks.training_throughput``):
+    the most steps per second per core for ddpg (1.62x alone at K = 10, 1.48x at 5), and as many as
+    K = 5 for pom-sddpg (1.21x / 1.22x); docs/agents.md, "Packed seeds"."""
     baselines: tuple[str, ...] = REFERENCE_BASELINES
     """Baseline controllers scored on the runs' test episodes after the training
     (:mod:`pomsrl.app.experiments.references`)."""
