@@ -48,7 +48,7 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	rm -rf $(TYPECHECK) && mkdir -p $(TYPECHECK)/pomsrl
 	for entry in pomsrl/*; do ln -s "$(CURDIR)/$$entry" $(TYPECHECK)/pomsrl/; done
-	for package in fmus cosim monitor agents tasks carfollowing; do ln -s "$(CURDIR)/$$package" $(TYPECHECK)/pomsrl/$$package; done
+	for package in fmus cosim monitor agents tasks integrations carfollowing; do ln -s "$(CURDIR)/$$package" $(TYPECHECK)/pomsrl/$$package; done
 	cd $(TYPECHECK) && $(CURDIR)/$(BIN)/mypy --config-file $(CURDIR)/pyproject.toml -p pomsrl
 
 # The wheel, installed with its dependencies in a fresh venv outside the checkout, builds the

@@ -99,8 +99,8 @@ def env_steps(env, steps: int, timer) -> list[float]:
 
 def batched(config, monitor, steps: int) -> dict[str, float]:
     """Env-step latency and throughput with BATCH environments per message."""
-    from pomsrl.tasks.remote import BatchRemote, RemoteConfig
     from pomsrl.cosim.scenario import load_scenario
+    from pomsrl.tasks.remote import BatchRemote, RemoteConfig
     from pomsrl.transport import launch
 
     cosim = launch.start(

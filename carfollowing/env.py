@@ -229,8 +229,8 @@ class CarFollowingEnv(gym.Env):
             from pomsrl.monitor import OnlineMonitor
 
             return InProcessBackend(self.scenario, OnlineMonitor(self.formula, self.scenario.dt, derived=derived))
-        from pomsrl.tasks.remote import RemoteBackend, RemoteConfig
         from pomsrl.monitor.service import describe_monitor
+        from pomsrl.tasks.remote import RemoteBackend, RemoteConfig
 
         expected = describe_monitor(resolve_spec(self.config.spec).text, derived)
         return RemoteBackend(RemoteConfig.from_mapping(self.config.zenoh), self.scenario, expected)

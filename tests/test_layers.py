@@ -2,10 +2,11 @@
 
 DESIGN.md, "Packages and layers": 1 bottom (errors, paths, FMI facts, transport), 2 engines
 (fmus, cosim, monitor, agents; each usable alone), 3 tasks (any scenario + spec as an
-environment), 4 the car-following case study, 5 the application. The import graph is read
-from the source with ``ast`` (every ``import``, also those inside functions, except under
-``if TYPE_CHECKING:``), so a lazy upward import fails here as surely as a top-level one.
-``python tests/test_layers.py`` prints the graph between components.
+environment) and integrations (the method's wrappers for other libraries), 4 the
+car-following case study, 5 the application. The import graph is read from the source with
+``ast`` (every ``import``, also those inside functions, except under ``if TYPE_CHECKING:``), so a
+lazy upward import fails here as surely as a top-level one. ``python tests/test_layers.py``
+prints the graph between components.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ COMPONENTS: dict[str, int] = {
     "pomsrl.monitor": 2,
     "pomsrl.agents": 2,
     "pomsrl.tasks": 3,
+    "pomsrl.integrations": 3,
     "pomsrl.carfollowing": 4,
     "pomsrl.app": 5,
     "pomsrl.__main__": 5,

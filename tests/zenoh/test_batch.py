@@ -8,10 +8,10 @@ from conftest import LIFETIME, loopback, new_run
 
 from pomsrl.carfollowing.defaults import resolve_spec
 from pomsrl.carfollowing.env import CarFollowingConfig
-from pomsrl.tasks.remote import BatchRemote, RemoteConfig
 from pomsrl.cosim.master import CoSimulation
 from pomsrl.cosim.scenario import load_scenario
 from pomsrl.monitor import OnlineMonitor, parse
+from pomsrl.tasks.remote import BatchRemote, RemoteConfig
 from pomsrl.transport import launch, protocol
 from pomsrl.transport.errors import ProtocolError, RemoteRefused
 

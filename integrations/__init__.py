@@ -1,0 +1,14 @@
+"""POM-SRL's pieces for other RL libraries (Stable-Baselines3, CleanRL, RLlib, ...).
+
+:mod:`~pomsrl.integrations.wrappers` holds plain Gymnasium wrappers that bring the method to any
+environment and any learner: :class:`~pomsrl.integrations.wrappers.RobustnessMonitor` runs the
+online pSTL monitor on the env's signals (observation entries or info values, by name), adds
+``info["rho"]`` and shapes the reward (r + eta * rho, the paper's eq. 9);
+:class:`~pomsrl.integrations.wrappers.HistoryObservation` gives the learner the h-step history
+of observations (the h-MDP). docs/agents.md, "POM-SRL in other libraries", shows the lines a
+Stable-Baselines3 user writes.
+"""
+
+from pomsrl.integrations.wrappers import HistoryObservation, RobustnessMonitor
+
+__all__ = ["HistoryObservation", "RobustnessMonitor"]
