@@ -173,10 +173,13 @@ def _compare_command(folder: Path, config: dict) -> str:
     parts.append(f"--episodes {config['episodes']}")
     if config.get("scenario"):
         parts.append(f"--scenario {config['scenario']}")
+    if config.get("task"):
+        parts.append(f"--task {config['task']}")
     if config.get("seeds_per_process", 1) != 1:
         parts.append(f"--seeds-per-process {config['seeds_per_process']}")
     baselines = config.get("baselines")
-    if baselines is not None and tuple(baselines) != REFERENCE_BASELINES:
+    default = () if config.get("task") else REFERENCE_BASELINES
+    if baselines is not None and tuple(baselines) != default:
         parts.append(f"--baselines {','.join(baselines) or 'none'}")
     return " ".join(parts)
 
@@ -186,20 +189,25 @@ def _compare_section(folder: Path, figures_dir: Path, full: bool) -> tuple[str, 
     estimate when ``full``: once per page)."""
     compare = json.loads((folder / "summary.json").read_text())
     config = json.loads((folder / "compare.json").read_text())
-    scenario = config.get("scenario") or "car_following"
+    task = config.get("task")
+    scenario = task or config.get("scenario") or "car_following"
     runs = _compare_command(folder, config)
-    short = (
-        f"--algos ddpg,pom-sddpg --seeds 1 --episodes 2{f' --scenario {scenario}' if config.get('scenario') else ''}"
-    )
+    if task:  # a task's own config at a test's budget; no car-following baseline applies
+        tiny = "{repo}/tests/configs/tiny_cartpole.toml"
+        short = f"--algos ddpg,pom-sddpg --seeds 1 --episodes 2 --task {task} --config {tiny}"
+    else:
+        where = f" --scenario {scenario}" if config.get("scenario") else ""
+        short = f"--algos ddpg,pom-sddpg --seeds 1 --episodes 2{where} --baselines idm"
     lines = [
         f"## Algorithm comparison: {scenario} (Fig. 8)",
         "",
-        *_short_budget({runs: f"{short} --baselines idm", f"--out {folder}": "--out {tmp}/c"}),
+        *_short_budget({runs: short, f"--out {folder}": "--out {tmp}/c"}),
         "```sh",
         f"pomsrl experiment compare {runs} --out {folder}",
         "```",
         "",
-        f"Scenario `{scenario}`; {len(config['algos'])} algorithms x {len(config['seeds'])} seeds; budget "
+        f"{'Task' if task else 'Scenario'} `{scenario}`; {len(config['algos'])} algorithms x "
+        f"{len(config['seeds'])} seeds; budget "
         f"{config['episodes']} full-length episodes of training steps per run, "
         f"{compare['budget_episodes']} episodes common to all runs; return threshold {compare['threshold']:.4g} "
         "(definitions in `pomsrl/app/experiments/aggregate.py`). `eval_*`: the best policy of each run on the "
