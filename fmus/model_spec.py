@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TypeGuard
 
+from pomsrl.errors import check_known_keys
 from pomsrl.fmi import C_KEYWORDS
 from pomsrl.fmus.errors import FMUBuildError
 
@@ -172,11 +173,7 @@ def _parse_units(table: object, path: Path) -> dict[str, dict[str, float]]:
     for name, definition in table.items():
         if not isinstance(definition, dict):
             raise FMUBuildError(f"{path}: unit {name!r} must be a table of SI exponents, got {definition!r}")
-        unknown = set(definition) - UNIT_KEYS
-        if unknown:
-            raise FMUBuildError(
-                f"{path}: unit {name!r} has unknown key(s) {sorted(unknown)}; allowed: {sorted(UNIT_KEYS)}"
-            )
+        check_known_keys(definition, sorted(UNIT_KEYS), f"in unit {name!r} of {path}", FMUBuildError)
         for key, value in definition.items():
             integer = key in SI_BASE_UNITS
             if isinstance(value, bool) or not isinstance(value, int if integer else int | float):
@@ -201,9 +198,7 @@ def _parse_annotation(table: object, path: Path) -> tuple[str, tuple[tuple[str, 
 def _parse_variable(entry: object, where: str, vr: int, units: Mapping[str, object] = UNITS) -> Variable:
     if not isinstance(entry, dict):
         raise FMUBuildError(f"{where}: each variable must be an inline table, got {entry!r}")
-    unknown = set(entry) - VARIABLE_KEYS
-    if unknown:
-        raise FMUBuildError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {sorted(VARIABLE_KEYS)}")
+    check_known_keys(entry, sorted(VARIABLE_KEYS), f"in {where}", FMUBuildError)
     name = entry.get("name")
     if not _c_identifier(name):
         raise FMUBuildError(
@@ -285,11 +280,7 @@ def _bounds(entry: dict, type_: str, start: float | int | None, where: str) -> t
 def _parse_internal(entry: object, where: str) -> InternalField:
     if not isinstance(entry, dict) or not _c_identifier(entry.get("name")):
         raise FMUBuildError(f"{where}: each internal field needs a C identifier 'name', got {entry!r}")
-    unknown = set(entry) - INTERNAL_KEYS
-    if unknown:
-        raise FMUBuildError(
-            f"{where} ({entry['name']}): unknown key(s) {sorted(unknown)}; allowed: {sorted(INTERNAL_KEYS)}"
-        )
+    check_known_keys(entry, sorted(INTERNAL_KEYS), f"in {where} ({entry['name']})", FMUBuildError)
     ctype = entry.get("ctype")
     if ctype not in C_TYPES:
         raise FMUBuildError(f"{where} ({entry['name']}): ctype {ctype!r} is not one of {C_TYPES}")
@@ -362,9 +353,7 @@ def load_model_spec(path: Path) -> ModelSpec:
     model = data.get("model")
     if not isinstance(model, dict):
         raise FMUBuildError(f"{path}: missing the [model] table")
-    unknown = set(model) - MODEL_KEYS
-    if unknown:
-        raise FMUBuildError(f"{path}: unknown key(s) {sorted(unknown)} in [model]; allowed: {sorted(MODEL_KEYS)}")
+    check_known_keys(model, sorted(MODEL_KEYS), f"in [model] of {path}", FMUBuildError)
     units = _parse_units(model.get("units"), path)
     variables = tuple(
         _parse_variable(entry, f"{path}: variables[{i}]", i + 1, units)

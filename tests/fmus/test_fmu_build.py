@@ -145,6 +145,26 @@ def test_bad_model_toml_is_reported_with_file_and_variable(tmp_path, line, expec
     assert str(toml) in str(caught.value)
 
 
+@pytest.mark.parametrize(
+    "old, new, expected",
+    [
+        ("stop_time = 10.0", "stop_tim = 10.0", r"unknown key\(s\) stop_tim in \[model\] of .*mean 'stop_time'"),
+        ('type = "Real", unit = "m", start = 0.0, description = "True gap to the front',
+         'type = "Real", units = "m", start = 0.0, description = "True gap to the front',
+         r"unknown key\(s\) units in .*variables\[0\]; valid keys: .*did you mean 'unit'"),
+        ('ctype = "uint64_t"', 'c_type = "uint64_t"', r"unknown key\(s\) c_type in .*\(rng\).*did you mean 'ctype'"),
+    ],
+)  # fmt: skip
+def test_an_unknown_key_in_model_toml_is_named_with_the_close_match(tmp_path, old, new, expected):
+    src = _copy_sources(tmp_path, ("Sensor",))
+    toml = src / "Sensor" / "model.toml"
+    assert old in toml.read_text()
+    toml.write_text(toml.read_text().replace(old, new, 1))
+    with pytest.raises(FMUBuildError, match=expected) as caught:
+        load_model_spec(toml)
+    assert str(toml) in str(caught.value)
+
+
 def test_missing_sources_are_reported(tmp_path):
     with pytest.raises(FMUBuildError, match="does not exist"):
         build_all(tmp_path / "nowhere", tmp_path / "out")
