@@ -21,7 +21,6 @@ and are truncated at the scenario's stop time. ``reset(seed=...)`` draws every r
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -31,14 +30,13 @@ import numpy as np
 
 from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, resolve_spec, scenario_file
 from pomsrl.carfollowing.rewards import REWARD_SIGNALS, make_reward
-from pomsrl.cosim.errors import FMUStepError, ScenarioError
+from pomsrl.cosim.errors import ScenarioError
 from pomsrl.cosim.master import CoSimulation
 from pomsrl.cosim.scenario import load_scenario
 from pomsrl.errors import check_known_keys
 from pomsrl.fmus import ensure_built
 from pomsrl.monitor import OnlineMonitor
-from pomsrl.tasks.backends import InProcessBackend, SimulationBackend
-from pomsrl.transport.errors import MonitorUnavailable
+from pomsrl.tasks.backends import InProcessBackend, SimulationBackend, StepFailure, step_action
 
 if TYPE_CHECKING:
     from pomsrl.carfollowing.safety import SafeDistanceParams
@@ -173,35 +171,9 @@ class CarFollowingEnv(gym.Env):
         return self._observation, {"rho": rho, "sat": rho >= 0.0, "episode_seed": self.episode_seed}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
-        action = np.asarray(action, dtype=np.float64).reshape(-1)
-        if action.shape != self.action_space.shape or not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be {len(self._actions)} finite numbers in [-1, 1], got {action!r}")
-        physical = [a.scale(min(1.0, max(-1.0, float(x)))) for a, x in zip(self._actions, action)]
-        try:
-            outcome = self.backend.step(physical)
-        except FMUStepError as failure:
-            logger.error("episode %s ended by an FMU failure: %s", self.episode_seed, failure)
-            observation = self._observation
-            info = {
-                "rho": math.nan,
-                "sat": False,
-                "reward": 0.0,
-                "fmu_error": str(failure),
-                "t": failure.time,
-            }
-            return observation, 0.0, True, False, info
-        except MonitorUnavailable as lost:
-            if not self.backend.waits_for_monitor:
-                raise
-            logger.error("episode %s ended: %s", self.episode_seed, lost)
-            info = {
-                "rho": math.nan,
-                "sat": False,
-                "reward": 0.0,
-                "monitor_error": str(lost),
-                "t": math.nan,
-            }
-            return self._observation, 0.0, False, True, info
+        outcome = step_action(self.backend, self._actions, action, self.episode_seed)
+        if isinstance(outcome, StepFailure):
+            return self._observation, 0.0, outcome.terminated, outcome.truncated, outcome.info
         signals, rho, ended_by = outcome.signals, outcome.rho, outcome.terminated_by
         # R_c applies to every crash the scenario terminates on: a collision or leaving the road.
         crashed = ended_by is not None

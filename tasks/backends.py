@@ -12,14 +12,19 @@ Nothing here knows a case study: any scenario and any spec.
 
 from __future__ import annotations
 
+import logging
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
-from pomsrl.cosim.errors import ScenarioError
+from pomsrl.cosim.errors import FMUStepError, ScenarioError
 from pomsrl.cosim.master import CoSimulation
-from pomsrl.cosim.scenario import Scenario, StartValue
+from pomsrl.cosim.scenario import Action, Scenario, StartValue
 from pomsrl.monitor import OnlineMonitor
+from pomsrl.transport.errors import MonitorUnavailable
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, slots=True)
@@ -93,3 +98,44 @@ class InProcessBackend:
 
     def close(self) -> None:
         self.sim.close()
+
+
+@dataclass(frozen=True, slots=True)
+class StepFailure:
+    """A step that produced no signals: an FMU failed (the episode terminates) or the monitor was
+    lost while the backend waits for one (the episode is truncated); ``info`` says which."""
+
+    info: dict[str, object]
+    terminated: bool
+    truncated: bool
+
+
+def step_action(
+    backend: SimulationBackend, actions: Sequence[Action], action: object, episode: int | None
+) -> Outcome | StepFailure:
+    """One environment step: the normalised ``action`` in [-1, 1]^n onto the scenario's action
+    ranges, then ``backend.step``; what an environment does with an FMU failure or a lost monitor.
+
+    ValueError for an action of the wrong length or with a non-finite entry (values beyond
+    [-1, 1] are clipped, as a Box action space's users expect).
+    """
+    import numpy as np
+
+    values = np.asarray(action, dtype=np.float64).reshape(-1)
+    if values.shape != (len(actions),) or not np.all(np.isfinite(values)):
+        raise ValueError(f"action must be {len(actions)} finite numbers in [-1, 1], got {action!r}")
+    physical = [a.scale(min(1.0, max(-1.0, float(x)))) for a, x in zip(actions, values)]
+    try:
+        return backend.step(physical)
+    except FMUStepError as failure:
+        logger.error("episode %s ended by an FMU failure: %s", episode, failure)
+        return StepFailure(_failed(fmu_error=str(failure), t=failure.time), terminated=True, truncated=False)
+    except MonitorUnavailable as lost:
+        if not backend.waits_for_monitor:
+            raise
+        logger.error("episode %s ended: %s", episode, lost)
+        return StepFailure(_failed(monitor_error=str(lost), t=math.nan), terminated=False, truncated=True)
+
+
+def _failed(**why: object) -> dict[str, object]:
+    return {"rho": math.nan, "sat": False, "reward": 0.0, **why}

@@ -21,7 +21,6 @@ The learners of :mod:`pomsrl.agents` read rho from info and the spec's horizon f
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -29,12 +28,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from pomsrl.cosim.errors import FMUStepError
 from pomsrl.cosim.expressions import VariableRef, compile_tuple, parse_expression
 from pomsrl.fmus import ensure_built
-from pomsrl.tasks.backends import InProcessBackend, SimulationBackend
+from pomsrl.tasks.backends import InProcessBackend, SimulationBackend, StepFailure, step_action
 from pomsrl.tasks.task import Task, TaskError, load_task
-from pomsrl.transport.errors import MonitorUnavailable
 
 logger = logging.getLogger(__name__)
 
@@ -103,22 +100,9 @@ class TaskEnv(gym.Env):
         return self._observation, {**info, "signals": dict(zip(self.signal_names, outcome.signals))}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
-        action = np.asarray(action, dtype=np.float64).reshape(-1)
-        if action.shape != self.action_space.shape or not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be {len(self._actions)} finite numbers in [-1, 1], got {action!r}")
-        physical = [a.scale(min(1.0, max(-1.0, float(x)))) for a, x in zip(self._actions, action)]
-        try:
-            outcome = self.backend.step(physical)
-        except FMUStepError as failure:
-            logger.error("episode %s ended by an FMU failure: %s", self.episode_seed, failure)
-            info = {"rho": math.nan, "sat": False, "fmu_error": str(failure), "t": failure.time}
-            return self._observation, 0.0, True, False, info
-        except MonitorUnavailable as lost:
-            if not self.backend.waits_for_monitor:
-                raise
-            logger.error("episode %s ended: %s", self.episode_seed, lost)
-            info = {"rho": math.nan, "sat": False, "monitor_error": str(lost), "t": math.nan}
-            return self._observation, 0.0, False, True, info
+        outcome = step_action(self.backend, self._actions, action, self.episode_seed)
+        if isinstance(outcome, StepFailure):
+            return self._observation, 0.0, outcome.terminated, outcome.truncated, outcome.info
         signals = outcome.signals
         ended_by = outcome.terminated_by or self._task_termination(signals, outcome.time)
         terms = self._evaluate(self._terms, signals, "reward", outcome.time)
