@@ -175,7 +175,21 @@ done
 done_step train "$(grep -m 1 ' episodes, ' "$LOG" | sed "s|$RUN/||")"
 
 begin
-for name in agents monitor cosim fmus carfollowing; do
+step task "$VENV/bin/python" -c '
+import gymnasium, numpy as np
+import pomsrl.tasks
+task = pomsrl.tasks.load_task("cartpole")
+assert task.training_config is not None and task.training_config.is_file(), task.training_config
+env = gymnasium.make("pomsrl/Task-v0", task="cartpole")
+env.reset(seed=0)
+_, reward, *_, info = env.step(np.zeros(1, dtype=np.float32))
+rho = info.get("rho")
+print(f"cartpole: reward {reward}, rho {rho:.3f}, training config {task.training_config.name}")
+'
+done_step task "$(tail -n 1 "$LOG")"
+
+begin
+for name in agents monitor cosim fmus tasks integrations carfollowing; do
     if "$VENV/bin/python" -c "import $name" >"$LOG" 2>&1; then
         fail "imports: 'import $name' works in the wheel's venv; only the pomsrl import root may be installed"
     fi
@@ -183,13 +197,13 @@ for name in agents monitor cosim fmus carfollowing; do
 done
 step imports "$VENV/bin/python" -c '
 import sys
-import pomsrl.agents, pomsrl.carfollowing, pomsrl.cosim, pomsrl.fmus, pomsrl.monitor
+import pomsrl.agents, pomsrl.carfollowing, pomsrl.cosim, pomsrl.fmus, pomsrl.integrations, pomsrl.monitor, pomsrl.tasks
 here = pomsrl.monitor.__file__
 if not here.startswith(sys.prefix):
     sys.exit(f"pomsrl.monitor comes from {here}, not from the venv {sys.prefix}")
 '
 [[ ! -e "$HOME/.cache/pomsrl" ]] || fail "cache: something was written to ~/.cache/pomsrl despite POMSRL_CACHE"
 ls "$POMSRL_CACHE"/_pstl_kernel_*.so >/dev/null 2>&1 || fail "cache: the monitor kernel was not compiled into \$POMSRL_CACHE"
-done_step imports "agents, monitor, cosim, fmus, carfollowing: ModuleNotFoundError; pomsrl.* from the venv"
+done_step imports "agents, monitor, cosim, fmus, tasks, integrations, carfollowing: ModuleNotFoundError; pomsrl.* from the venv"
 
 echo "wheel-smoke: passed in $((SECONDS - START)) s"
