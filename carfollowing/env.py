@@ -20,7 +20,6 @@ and are truncated at the scenario's stop time. ``reset(seed=...)`` draws every r
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -42,8 +41,6 @@ if TYPE_CHECKING:
     from pomsrl.carfollowing.safety import SafeDistanceParams
     from pomsrl.cosim.scenario import Action, Scenario
     from pomsrl.monitor import DerivedSignal
-
-logger = logging.getLogger(__name__)
 
 FEATURES: tuple[tuple[str, float], ...] = (
     ("d_f", 100.0),

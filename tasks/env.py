@@ -20,7 +20,6 @@ The learners of :mod:`pomsrl.agents` read rho from info and the spec's horizon f
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -32,8 +31,6 @@ from pomsrl.cosim.expressions import VariableRef, compile_tuple, parse_expressio
 from pomsrl.fmus import ensure_built
 from pomsrl.tasks.backends import InProcessBackend, SimulationBackend, StepFailure, step_action
 from pomsrl.tasks.task import Task, TaskError, load_task
-
-logger = logging.getLogger(__name__)
 
 OBSERVATION_CLIP = 10.0
 """Bound of every observation entry after scaling (a signal far outside its scale saturates)."""
