@@ -63,7 +63,9 @@ PAPER_EPISODES, PAPER_ALGOS, SEEDS_WANTED = 5000, 4, 5
 
 def full_scale(compare_dir: Path, compare_config: dict) -> list[str]:
     """How to run the paper's scale on a cluster, with this comparison's measured cost per run."""
-    walls = [json.loads(done.read_text())["wall_s"] for done in sorted(compare_dir.glob("*/seed-*/done.json"))]
+    # a pack's members each record the pack's wall time: one member's share of the core is 1/pack of it
+    records = [json.loads(done.read_text()) for done in sorted(compare_dir.glob("*/seed-*/done.json"))]
+    walls = [record["wall_s"] / record.get("pack", 1) for record in records]
     episodes = compare_config["episodes"]
     # the median: robust to a run whose time is only partly known (resumed before runs counted
     # the time of every process that trained them)
@@ -76,7 +78,8 @@ def full_scale(compare_dir: Path, compare_config: dict) -> list[str]:
         "",
         f"The paper trains {PAPER_EPISODES} episodes per algorithm, once each, in CARLA. This comparison ran "
         f"{len(walls)} runs of {episodes} episodes through the `{executor}` executor at "
-        f"{per_run / 60:.1f} min per run (median) on one core ({per_episode:.2f} s per episode of "
+        f"{per_run / 60:.1f} min of one core per run (median; a pack's time shared among its runs; "
+        f"{per_episode:.2f} s per episode of "
         f"300 steps, training and validation included). {PAPER_ALGOS} algorithms x {SEEDS_WANTED} seeds x "
         f"{PAPER_EPISODES} episodes would take about **{total_h:.0f} CPU-hours**: {total_h / 2:.0f} h on this "
         f"2-core machine, {total_h / 20:.1f} h on a cluster with 20 free cores (one run per core).",
@@ -270,8 +273,11 @@ def write_results(
         ran_at, lines = _disturbance_section(disturbance_dir, figures_dir)
         commits.append(f"disturbance `{ran_at}` (`config.json`)")
         sections += lines
+    # the paper's full scale is estimated from the last car-following comparison (a task's episodes differ)
+    car_following = [i for i, f in enumerate(compares) if not json.loads((f / "compare.json").read_text()).get("task")]
+    estimate = car_following[-1] if car_following else len(compares) - 1
     for index, folder in enumerate(compares):
-        ran_at, lines = _compare_section(folder, figures_dir, full=index == len(compares) - 1)
+        ran_at, lines = _compare_section(folder, figures_dir, full=index == estimate)
         commits.append(f"comparison {folder.name} `{ran_at}` (`compare.json`)")
         sections += lines
     lines = [
