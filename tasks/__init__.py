@@ -10,9 +10,7 @@ with Gymnasium (a training config names it ``pomsrl.tasks:pomsrl/Task-v0``); the
 
 import gymnasium
 
-from pomsrl.tasks.task import Task, TaskError, load_task, shipped_tasks
-
-TASK_ENV_ID = "pomsrl/Task-v0"
+from pomsrl.tasks.task import TASK_ENV_ID, Task, TaskError, load_task, shipped_tasks
 
 if TASK_ENV_ID not in gymnasium.registry:
     gymnasium.register(TASK_ENV_ID, entry_point="pomsrl.tasks.env:TaskEnv")

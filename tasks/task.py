@@ -27,6 +27,11 @@ from pomsrl.paths import find_file, read_text, shipped
 
 SHIPPED_DIR = Path(__file__).resolve().parent / "shipped"
 """The task files shipped with pomsrl (``cartpole``), by file name."""
+TRAINING_CONFIGS_DIR = SHIPPED_DIR / "configs"
+"""The training configs shipped for them, by file name (``[training] config = "cartpole"``)."""
+
+TASK_ENV_ID = "pomsrl/Task-v0"
+"""The Gymnasium id of every task's environment (registered by importing :mod:`pomsrl.tasks`)."""
 
 TABLES = ("task", "observation", "reward", "termination", "truncation", "spec", "training")
 """The tables a task file may have, in the order docs/tasks.md describes them."""
@@ -55,7 +60,7 @@ class Task:
     :param on_termination: reward added on the step a termination condition ends the episode.
     :param max_steps: truncation after this many steps (None: at the scenario's stop time).
     :param derived: the spec's derived signals, each ``"name = expression"`` (docs/pstl.md).
-    :param training: the shipped training config name or path ``pomsrl train --task`` starts from.
+    :param training_config: the training config ``pomsrl train --task`` starts from, or None.
     """
 
     name: str
@@ -69,22 +74,30 @@ class Task:
     max_steps: int | None
     spec: str
     derived: tuple[str, ...]
-    training: str
+    training_config: Path | None
 
     def load_scenario(self) -> Scenario:
         """The task's scenario, read and checked."""
         return load_scenario(self.scenario)
 
     @property
-    def training_config(self) -> Path | None:
-        """The training config the task names (``[training] config``, relative to its file), or None."""
-        return (self.path.parent / self.training).resolve() if self.training else None
-
-    @property
     def env_kwarg(self) -> str:
         """How a training config names this task (``[env.kwargs] task``): a shipped task by its
         name, any other by its absolute path (the config is copied into run folders)."""
         return self.name if self.path == shipped_tasks().get(self.name) else str(self.path)
+
+    def required_training_config(self) -> Path:
+        """The training config the task names; TaskError saying to give one when it names none."""
+        if self.training_config is None:
+            raise TaskError(
+                f"task {self.name} ({self.path}) names no training config ([training] config); give one with --config"
+            )
+        return self.training_config
+
+    def env_fields(self, kwargs: Mapping[str, Any]) -> dict[str, Any]:
+        """A training config's ``[env]`` id and kwargs (``kwargs`` plus this task) for this task's
+        environment; the id imports :mod:`pomsrl.tasks` first, which registers it."""
+        return {"id": f"pomsrl.tasks:{TASK_ENV_ID}", "kwargs": {**kwargs, "task": self.env_kwarg}}
 
     def steps_per_episode(self) -> int:
         """The most steps an episode has: ``max_steps``, else the scenario's stop time in steps."""
@@ -128,7 +141,7 @@ def _task_from_dict(raw: Mapping[str, Any], path: Path) -> Task:
     signals = tuple(scenario.signals)
     observation = _observation(_table(raw, "observation"), signals)
     reward, on_termination = _reward(_table(raw, "reward"), signals)
-    termination = _expressions(_table(raw, "termination", required=False), signals, "termination")
+    termination = _expressions(_table(raw, "termination", required=False), signals, "[termination] {}")
     max_steps = _max_steps(_table(raw, "truncation", required=False))
     spec_table = _table(raw, "spec")
     check_known_keys(spec_table, ("formula", "derived"), "in [spec]", TaskError)
@@ -153,7 +166,7 @@ def _task_from_dict(raw: Mapping[str, Any], path: Path) -> Task:
         max_steps=max_steps,
         spec=formula.strip(),
         derived=tuple(derived),
-        training=str(training.get("config", "")),
+        training_config=_training_config(training.get("config"), path.parent),
     )
 
 
@@ -174,6 +187,18 @@ def _scenario_path(name: str, folder: Path) -> Path:
     if candidate.is_file():
         return candidate
     return find_file(name, shipped_scenarios(), "scenario", TaskError)
+
+
+def _training_config(name: object, folder: Path) -> Path | None:
+    """``[training] config``: a path relative to the task file, or a shipped training config's name."""
+    if name is None:
+        return None
+    if not isinstance(name, str):
+        raise TaskError("[training] config: expected a path or the name of a shipped training config, as a string")
+    candidate = (folder / Path(name).expanduser()).resolve()
+    if candidate.is_file():
+        return candidate
+    return find_file(name, shipped(TRAINING_CONFIGS_DIR), "training config", TaskError)
 
 
 def _unknown_signals(names: list[str], signals: tuple[str, ...], where: str) -> None:
@@ -221,18 +246,19 @@ def _reward(table: Mapping[str, Any], signals: tuple[str, ...]) -> tuple[tuple[R
         terms.append(RewardTerm(name, expression, _number(value.get("weight", 1.0), f"[reward.{name}] weight")))
     if not terms:
         raise TaskError('[reward] has no term: add one, e.g. [reward.alive] expression = "1"')
-    _expressions({term.name: term.expression for term in terms}, signals, "reward")
+    _expressions({term.name: term.expression for term in terms}, signals, "[reward.{}] expression")
     on_termination = _number(table.get("on_termination", 0.0), "[reward] on_termination")
     return tuple(terms), on_termination
 
 
 def _expressions(table: Mapping[str, Any], signals: tuple[str, ...], where: str) -> dict[str, str]:
-    """Name -> expression text, each parsed over the scenario's signals (errors name the key)."""
+    """Name -> expression text, each parsed over the scenario's signals; ``where`` places a key in
+    the errors (``"[termination] {}"``: its ``{}`` is the key's name)."""
     from pomsrl.cosim.expressions import parse_expression
 
     parsed = {}
     for name, text in table.items():
-        place = f"[{where}] {name}" if where == "termination" else f"[reward.{name}] expression"
+        place = where.format(name)
         try:
             expression = parse_expression(text, where=place, names=signals, names_instance="signal")
         except ScenarioError as error:

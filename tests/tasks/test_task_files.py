@@ -12,7 +12,7 @@ import pytest
 import pomsrl.tasks  # noqa: F401 (registers pomsrl/Task-v0)
 from pomsrl.cosim.shipped import CARTPOLE_SCENARIO
 from pomsrl.tasks import TaskError, load_task
-from pomsrl.tasks.task import SHIPPED_DIR
+from pomsrl.tasks.task import SHIPPED_DIR, TRAINING_CONFIGS_DIR
 
 TASK = """
 [task]
@@ -79,6 +79,7 @@ def test_the_shipped_task_is_found_by_name():
     task = load_task("cartpole")
     assert task.path == SHIPPED_DIR / "cartpole.toml"
     assert [name for name, _ in task.observation] == ["x", "x_dot", "theta", "theta_dot"]
+    assert task.training_config == TRAINING_CONFIGS_DIR / "cartpole.toml"
 
 
 @pytest.mark.parametrize(
@@ -98,6 +99,10 @@ def test_the_shipped_task_is_found_by_name():
         (("near < 0.2", "near <"), r"\[spec\]: "),
         (('scenario = "my_cartpole.toml"', 'scenario = "nowhere"'), "scenario 'nowhere': no such file"),
         (("[spec]", "[specs]"), "unknown table"),
+        (
+            ("[spec]", '[training]\nconfig = "nowhere.toml"\n\n[spec]'),
+            r"training config 'nowhere.toml': no such file .* \(shipped: cartpole\)",
+        ),
     ],
 )
 def test_a_mistake_is_refused_naming_the_table_and_key(own_task, change, message):
@@ -125,3 +130,10 @@ def test_an_expression_that_fails_mid_episode_names_the_task_and_the_values(own_
     with pytest.raises(TaskError, match=r"task balance: a reward expression failed at t = 0.02 s .* x = "):
         env.step(np.zeros(1, dtype=np.float32))
     env.close()
+
+
+def test_a_task_without_a_training_config_says_to_give_one(own_task):
+    task = load_task(own_task)
+    assert task.training_config is None
+    with pytest.raises(TaskError, match=r"task balance .* names no training config .*give one with --config"):
+        task.required_training_config()

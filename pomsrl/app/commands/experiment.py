@@ -191,9 +191,7 @@ def _compare(args: argparse.Namespace) -> int:
         from pomsrl.tasks import load_task
 
         task = load_task(args.task)
-        config_path = args.config or task.training_config
-        if config_path is None:
-            raise ExperimentError(f"task {task.name} names no training config ([training] config); give --config")
+        config_path = args.config or task.required_training_config()
         if baselines:
             raise ExperimentError(
                 f"the baselines ({', '.join(baselines)}) are car-following controllers; a task trains without them "

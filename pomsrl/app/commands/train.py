@@ -178,19 +178,12 @@ def with_task(task: str, config: str | None, algo: str | None, seed: int | None)
     import dataclasses
 
     from pomsrl.agents.config import load_config
-    from pomsrl.agents.errors import AgentConfigError
     from pomsrl.carfollowing.defaults import config_file
-    from pomsrl.tasks import TASK_ENV_ID, load_task
+    from pomsrl.tasks import load_task
 
     loaded = load_task(task)
-    path = config_file(config) if config is not None else loaded.training_config
-    if path is None:
-        raise AgentConfigError(
-            f"task {loaded.name} ({loaded.path}) names no training config ([training] config); give one with --config"
-        )
-    cfg = load_config(path, algo, seed)
-    kwargs = {**cfg.env.kwargs, "task": loaded.env_kwarg}
-    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, id=f"pomsrl.tasks:{TASK_ENV_ID}", kwargs=kwargs))
+    cfg = load_config(config_file(config) if config is not None else loaded.required_training_config(), algo, seed)
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, **loaded.env_fields(cfg.env.kwargs)))
 
 
 def with_scenario(cfg: RunConfig, scenario: str) -> RunConfig:

@@ -86,7 +86,7 @@ def prepare_config(cfg: CompareConfig, out: Path) -> Path:
     """The shared config with the episode budget applied, written once into ``out``."""
     from pomsrl.agents.config import TrainConfig
     from pomsrl.cosim.scenario import load_scenario
-    from pomsrl.tasks import TASK_ENV_ID, load_task
+    from pomsrl.tasks import load_task
 
     source = Path(cfg.config)
     if not source.is_file():
@@ -97,7 +97,7 @@ def prepare_config(cfg: CompareConfig, out: Path) -> Path:
         if cfg.scenario is not None:
             raise ExperimentError("--task names its own scenario (its [task] scenario); drop --scenario")
         task = load_task(cfg.task)
-        env.update(id=f"pomsrl.tasks:{TASK_ENV_ID}", kwargs={**env.get("kwargs", {}), "task": task.env_kwarg})
+        env.update(task.env_fields(env.get("kwargs", {})))
         values["env"] = env
         steps_per_episode = task.steps_per_episode()
     else:
