@@ -429,11 +429,20 @@ def _serve_child(config: CosimServiceConfig, progress: ctypes.Array[ctypes.c_int
     logsetup.configure(verbosity)
     die_with_parent()  # no orphan keeps serving, even while an FMU hangs
     ready = lambda where: print(f"cosim ready: run {config.run} worker {config.worker}; {where}", flush=True)
+    code = 0
     try:
         serve(config, ready=ready, progress=progress)
     except PomsrlError as error:
         print(f"pomsrl cosim serve: error: {error}", file=sys.stderr)
-        sys.exit(1)
+        code = 1
+    # The FMUs are freed and the session closed: leave without the interpreter's finalisation.
+    # An FMU's native code can stay mapped after it is freed (pythonfmu's embedded interpreter
+    # does), and its destructors then race Zenoh's runtime threads at exit: glibc aborts
+    # ("corrupted double-linked list"), and a clean stop would be reported as a crash.
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def _report_crash(

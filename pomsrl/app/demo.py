@@ -1,13 +1,15 @@
 """``pomsrl demo``: the product's shape in one command.
 
 Starts ``pomsrl monitor serve`` and ``pomsrl cosim serve`` as separate processes on loopback,
-runs a few episodes of the car-following environment over Zenoh (the env's third process is
-this one) with a baseline policy, writes what happened to the output folder, and stops both
-services with SIGTERM. Files written (docs/protocol.md, "The demo"):
+runs a few episodes of the car-following environment, or of any task (``task``: a task file,
+docs/tasks.md), over Zenoh (the env's third process is this one) with a baseline or trained
+policy, writes what happened to the output folder, and stops both services with SIGTERM. Files
+written (docs/protocol.md, "Running it"):
 
 - ``config.toml`` — the resolved demo and environment configuration (re-runnable);
 - ``episodes.csv`` — one row per episode: seed, steps, return, min robustness, violations, end;
-- ``steps.csv`` — one row per step: action, reward, rho, gaps and speeds;
+- ``steps.csv`` — one row per step: the action (each entry in [-1, 1], named by the scenario),
+  reward, rho and the recorded signals (car following: gaps and speed; a task: all its signals);
 - ``summary.json`` — totals, step latency, dropped stale replies, how each service stopped;
 - ``logs/monitor.log``, ``logs/cosim.log`` — the services' own logs.
 
@@ -34,7 +36,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol, cast
 
 import numpy as np
 
@@ -42,11 +44,14 @@ from pomsrl.agents.episode import outcome
 from pomsrl.agents.history import RollingHistory
 
 if TYPE_CHECKING:
-    from pomsrl.carfollowing.env import CarFollowingEnv
+    import gymnasium as gym
 
 logger = logging.getLogger(__name__)
 
 POLICIES = ("idm", "random", "agent")
+
+CAR_RECORDED = ("d_f", "d_b", "v")
+"""The car-following signals a step row of ``steps.csv`` records."""
 
 
 @dataclass(frozen=True)
@@ -57,15 +62,82 @@ class DemoConfig:
     episodes: int = 3
     seed: int = 0
     policy: str = "idm"
-    """``idm`` (the baseline controller of pomsrl.carfollowing.controllers), ``random`` (uniform actions), or
-    ``agent`` (the deterministic policy of the trained run in ``agent``)."""
+    """``idm`` (the baseline controller of pomsrl.carfollowing.controllers, car following only),
+    ``random`` (uniform actions), or ``agent`` (the deterministic policy of the trained run in ``agent``)."""
     agent: str = ""
     """Run folder written by ``pomsrl train`` (for ``policy = "agent"``)."""
+    task: str = ""
+    """A task's name or file (docs/tasks.md) to run instead of car following; an agent trained on
+    a task runs on it without this."""
     run: str = "demo"
     lifetime_s: float = 120.0
     """Upper bound on the services' life, in case this process dies without stopping them."""
     env: dict[str, Any] = field(default_factory=dict)
-    """Extra CarFollowingConfig fields (scenario, spec, eta, ...)."""
+    """Extra CarFollowingConfig fields (scenario, spec, eta, ...); car following only."""
+
+
+@dataclass(frozen=True)
+class _Target:
+    """What the demo runs: the monitor's and the cosim's command lines, the env over Zenoh, and
+    what a row of ``steps.csv`` records; one for car following, one for a task."""
+
+    monitor_arguments: list[str]
+    scenario: str
+    make_env: Callable[[dict[str, Any]], gym.Env]
+    settings: dict[str, Any]
+    """The env's resolved settings, for ``config.toml``."""
+    recorded: tuple[str, ...]
+    """Signals a step row records, after action, reward and rho."""
+
+
+def _car_target(fields: dict[str, Any]) -> _Target:
+    from pomsrl.carfollowing.env import CarFollowingConfig, CarFollowingEnv
+
+    config = CarFollowingConfig(**fields)
+    return _Target(
+        config.monitor_arguments(),
+        str(config.scenario),
+        lambda zenoh: CarFollowingEnv(config, zenoh=zenoh),
+        _plain(asdict(config)),
+        CAR_RECORDED,
+    )
+
+
+def _task_target(name_or_path: str) -> _Target:
+    from pomsrl.tasks.env import TaskEnv
+    from pomsrl.tasks.task import load_task
+
+    task = load_task(name_or_path)
+    return _Target(
+        ["monitor", "serve", "--task", task.env_kwarg],
+        str(task.scenario),
+        lambda zenoh: TaskEnv(task, zenoh=zenoh),
+        {"task": task.env_kwarg},
+        tuple(task.load_scenario().signals),
+    )
+
+
+def _target(config: DemoConfig, trained: _Trained | None) -> _Target:
+    """The car-following env (with the trained run's settings) or the task the config or the
+    trained run names."""
+    from pomsrl.transport.errors import TransportError
+
+    trained_task = str(trained.env_kwargs.get("task", "")) if trained else ""
+    if config.task and trained and trained_task != config.task:
+        raise TransportError(
+            f"--task {config.task} but the agent was trained on {trained_task or 'car following'}: "
+            "drop --task (an agent runs on what it was trained on)"
+        )
+    task = config.task or trained_task
+    if not task:
+        return _car_target({**(trained.env_kwargs if trained else {}), **config.env})
+    if config.env:
+        raise TransportError(f"a task demo takes its scenario from the task file; {sorted(config.env)} do not apply")
+    if config.policy == "idm":
+        raise TransportError(
+            "the idm policy drives the car-following ego; a task demo takes --policy random or --agent RUN_DIR"
+        )
+    return _task_target(task)
 
 
 def run_demo(config: DemoConfig) -> dict[str, Any]:
@@ -73,7 +145,6 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
     import tomli_w
 
     from pomsrl.carfollowing.defaults import policy_folder
-    from pomsrl.carfollowing.env import CarFollowingConfig, CarFollowingEnv
     from pomsrl.tasks.remote import RemoteBackend
     from pomsrl.transport import auth, launch
     from pomsrl.transport.errors import TransportError
@@ -82,10 +153,10 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
         raise TransportError(f"unknown demo policy {config.policy!r}; choose one of {', '.join(POLICIES)}")
     if (config.policy == "agent") != bool(config.agent):
         raise TransportError("the agent policy needs --agent RUN_DIR (a folder written by pomsrl train), and only it")
+    trained = _load_trained(policy_folder(config.agent)) if config.agent else None
+    target = _target(config, trained)
     out = Path(config.out)
     (out / "logs").mkdir(parents=True, exist_ok=True)
-    trained = _load_trained(policy_folder(config.agent)) if config.agent else None
-    env_config = CarFollowingConfig(**{**(trained.env_kwargs if trained else {}), **config.env})
     private = Path(tempfile.mkdtemp(prefix="pomsrl-demo-"))  # 0700: this user's processes only
     cleaner = launch.remove_when_gone(private)  # even when this process is killed
     credentials = str(auth.create(private / "zenoh-users.txt"))
@@ -96,35 +167,23 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
     try:
         services.append(
             launch.start(
-                "monitor",
-                env_config.monitor_arguments() + lifetime,
-                f"tcp/127.0.0.1:{launch.free_port()}",
-                with_parent=True,
+                "monitor", target.monitor_arguments + lifetime, f"tcp/127.0.0.1:{launch.free_port()}", with_parent=True
             )
         )
         services.append(
             launch.start(
                 "cosim",
-                [
-                    "cosim",
-                    "serve",
-                    env_config.scenario,
-                    "--run",
-                    config.run,
-                    "--connect",
-                    services[0].endpoint,
-                    *lifetime,
-                ],
+                ["cosim", "serve", target.scenario, "--run", config.run, "--connect", services[0].endpoint, *lifetime],
                 f"tcp/127.0.0.1:{launch.free_port()}",
                 with_parent=True,
             )
         )
         summary["startup_s"] = time.monotonic() - started
         zenoh = {"run": config.run, "connect": [s.endpoint for s in services], "credentials": credentials}
-        env = CarFollowingEnv(env_config, zenoh=zenoh)
+        env = target.make_env(zenoh)
         shutil.rmtree(private, ignore_errors=True)  # every session has read it: no secret stays on disk
-        resolved = {"demo": {k: v for k, v in asdict(config).items() if k != "env"}, "env": _plain(asdict(env.config))}
-        (out / "config.toml").write_text(tomli_w.dumps(resolved))
+        resolved = {"demo": {k: v for k, v in asdict(config).items() if k != "env"}, "env": target.settings}
+        (out / "config.toml").write_text(tomli_w.dumps(_plain(resolved)))
         policy = _policy(config, env, trained)
         try:
             with (
@@ -134,11 +193,12 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
                 episodes = csv.writer(episodes_file)
                 steps = csv.writer(steps_file)
                 episodes.writerow(["episode", "seed", "steps", "return", "min_rho", "violation_steps", "ended_by"])
-                steps.writerow(["episode", "step", "t", "acceleration", "steering", "reward", "rho", "d_f", "d_b", "v"])
+                actions = list(cast("Any", env.unwrapped).backend.action_names)
+                steps.writerow(["episode", "step", "t", *actions, "reward", "rho", *target.recorded])
                 step_times: list[float] = []
                 for episode in range(config.episodes):
                     seed = config.seed + episode
-                    row = _episode(env, episode, seed, policy, steps, step_times)
+                    row = _episode(env, episode, seed, policy, target.recorded, steps, step_times)
                     episodes.writerow(row)
                     episodes_file.flush()
                     steps_file.flush()
@@ -147,7 +207,8 @@ def run_demo(config: DemoConfig) -> dict[str, Any]:
                     )
                 times = np.array(step_times) * 1e6
                 summary["step_us"] = {"p50": float(np.percentile(times, 50)), "p99": float(np.percentile(times, 99))}
-                summary["stale_replies_dropped"] = env.backend.stale if isinstance(env.backend, RemoteBackend) else 0
+                backend = cast("Any", env.unwrapped).backend
+                summary["stale_replies_dropped"] = backend.stale if isinstance(backend, RemoteBackend) else 0
         finally:
             env.close()
     except Exception as error:
@@ -209,27 +270,33 @@ class _DemoPolicy:
         return action if self.shield is None else self.shield(stacked[0], action)
 
 
-def _policy(config: DemoConfig, env: CarFollowingEnv, trained: _Trained | None) -> _DemoPolicy:
+def _policy(config: DemoConfig, env: gym.Env, trained: _Trained | None) -> _DemoPolicy:
     """The configured policy: the trained agent, the IDM baseline, or uniform random actions."""
     from pomsrl.agents.evaluation import EpisodePolicy
     from pomsrl.carfollowing.baselines import baseline_policy
+    from pomsrl.carfollowing.env import CarFollowingEnv
 
     shape = env.observation_space.shape or (0,)
     if trained is not None:
         return _DemoPolicy(trained.act, RollingHistory(shape, trained.history), trained.shield)
     if config.policy == "random":
         rng = np.random.default_rng(config.seed)
-        return _DemoPolicy(
-            lambda obs: rng.uniform(-1.0, 1.0, (len(obs), len(env.backend.action_names))), RollingHistory(shape, 1)
-        )
-    idm = baseline_policy("idm", env)
+        width = (env.action_space.shape or (1,))[0]
+        return _DemoPolicy(lambda obs: rng.uniform(-1.0, 1.0, (len(obs), width)), RollingHistory(shape, 1))
+    idm = baseline_policy("idm", cast("CarFollowingEnv", env))
     if isinstance(idm, EpisodePolicy):  # only the optimising baselines are; IDM is a plain policy
         raise TypeError("the IDM baseline is expected to be a plain policy over observations")
     return _DemoPolicy(idm, RollingHistory(shape, 1))
 
 
 def _episode(
-    env: CarFollowingEnv, episode: int, seed: int, policy: _DemoPolicy, steps: _RowWriter, step_times: list[float]
+    env: gym.Env,
+    episode: int,
+    seed: int,
+    policy: _DemoPolicy,
+    recorded: tuple[str, ...],
+    steps: _RowWriter,
+    step_times: list[float],
 ) -> list[Any]:
     """One episode; appends its steps to the CSV writer; returns the episode row."""
     observation, info = env.reset(seed=seed)
@@ -240,11 +307,11 @@ def _episode(
         observation, reward, terminated, truncated, info = env.step(action)
         step_times.append(time.perf_counter() - started)
         k += 1
-        total += reward
+        total += float(reward)
         rhos.append(info["rho"])
-        signals = env.signals
+        signals = cast("Any", env.unwrapped).signals
         steps.writerow(
-            [episode, k, info["t"], *action.tolist(), reward, info["rho"], signals["d_f"], signals["d_b"], signals["v"]]
+            [episode, k, info.get("t"), *action.tolist(), reward, info["rho"], *(signals[name] for name in recorded)]
         )
         if terminated or truncated:
             ended_by = outcome(info, terminated, truncated) or "time_limit"

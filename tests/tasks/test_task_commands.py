@@ -56,3 +56,20 @@ def test_compare_refuses_car_baselines_on_a_task(tmp_path):
     refused = _pomsrl("experiment", "compare", "--task", "cartpole", "--baselines", "idm", "--out", str(tmp_path))
     assert refused.returncode == 1
     assert "car-following controllers" in refused.stderr
+
+
+def test_demo_of_a_task_refuses_the_car_followers_idm(tmp_path):
+    refused = _pomsrl("demo", "--task", "cartpole", "--policy", "idm", "--out", str(tmp_path / "demo"))
+    assert refused.returncode == 1
+    assert "the idm policy drives the car-following ego" in refused.stderr
+    assert not (tmp_path / "demo").exists()  # refused before anything starts or is written
+
+
+def test_demo_of_a_task_run_refuses_another_task(tmp_path):
+    run = tmp_path / "run"
+    assert _pomsrl("train", "--task", "cartpole", "--config", str(TINY), "--out", str(run)).returncode == 0
+    other = tmp_path / "other.toml"
+    other.write_text((Path(__file__).resolve().parents[2] / "tasks" / "shipped" / "cartpole.toml").read_text())
+    refused = _pomsrl("demo", "--agent", str(run), "--task", str(other), "--out", str(tmp_path / "demo"))
+    assert refused.returncode == 1
+    assert "the agent was trained on cartpole" in refused.stderr

@@ -5,8 +5,6 @@ from __future__ import annotations
 import logging
 import os
 import signal
-import subprocess
-import sys
 import threading
 import time
 from contextlib import contextmanager
@@ -15,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import new_run, remote_env, start_cosim, start_monitor
+from pythonfmu_build import build_with_pythonfmu
 
 from pomsrl.carfollowing import DEFAULT_SCENARIO
 from pomsrl.carfollowing.env import CarFollowingEnv
@@ -24,7 +23,6 @@ from pomsrl.transport.errors import CosimUnavailable, MonitorUnavailable, Remote
 from pomsrl.transport.keys import Keys
 from pomsrl.transport.session import ZenohSettings, open_session
 
-THIRD_PARTY = Path(__file__).resolve().parent.parent / "cosim" / "third_party"
 ACTION = np.array([0.0, 0.0], dtype=np.float32)
 
 
@@ -264,17 +262,10 @@ def test_crashed_cosim_is_reported_and_the_monitor_keeps_serving_other_runs(moni
 
 def scenario_with_faulty_fmu(out: Path, fault: str) -> Path:
     """The default scenario plus a third-party FMU (pythonfmu's ForceCar) with ``fault`` at t = 0.5 s."""
-    pythonfmu = Path(sys.executable).parent / "pythonfmu"
-    subprocess.run(
-        [str(pythonfmu), "build", "-f", str(THIRD_PARTY / "ForceCar.py"), "-d", str(out)],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
+    fmu = build_with_pythonfmu("ForceCar", out)
     text = DEFAULT_SCENARIO.read_text()
     text += (
-        f'\n[instances.faulty]\nfmu = "{out / "ForceCar.fmu"}"\n'
-        f"parameters = {{ start_speed = 20.0, mass = 1500.0, {fault} = 0.5 }}\n"
+        f'\n[instances.faulty]\nfmu = "{fmu}"\nparameters = {{ start_speed = 20.0, mass = 1500.0, {fault} = 0.5 }}\n'
     )
     path = out / "faulty.toml"
     path.write_text(text)

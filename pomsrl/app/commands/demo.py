@@ -18,7 +18,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--policy",
         default=None,
         choices=POLICIES,
-        help="idm or random baseline, or agent (default: agent with --agent, else idm)",
+        help="idm (car following) or random baseline, or agent (default: agent with --agent, "
+        "else random with --task, else idm)",
     )
     demo.add_argument(
         "--agent",
@@ -27,11 +28,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="drive the ego with the best policy of this training run, or of a shipped one by name "
         "(pom-sddpg: trained with the car_following config)",
     )
-    demo.add_argument(
+    where = demo.add_mutually_exclusive_group()
+    where.add_argument(
         "--scenario",
         default=None,
-        help="scenario the cosim process runs: a shipped name (e.g. tailgater) or a TOML path "
+        help="car-following scenario the cosim process runs: a shipped name (e.g. tailgater) or a TOML path "
         "(default: the agent's, else car_following)",
+    )
+    where.add_argument(
+        "--task",
+        default="",
+        metavar="NAME_OR_PATH",
+        help="run a task instead of car following: a shipped name (cartpole) or a task file (docs/tasks.md); "
+        "an agent trained on a task runs on it without this",
     )
     demo.set_defaults(handler=_demo)
 
@@ -40,7 +49,7 @@ def _demo(args: argparse.Namespace) -> int:
     from pomsrl.app.demo import DemoConfig, run_demo
     from pomsrl.carfollowing.defaults import scenario_file
 
-    policy = args.policy or ("agent" if args.agent else "idm")
+    policy = args.policy or ("agent" if args.agent else "random" if args.task else "idm")
     summary = run_demo(
         DemoConfig(
             out=args.out,
@@ -48,6 +57,7 @@ def _demo(args: argparse.Namespace) -> int:
             seed=args.seed,
             policy=policy,
             agent=args.agent,
+            task=args.task,
             env={} if args.scenario is None else {"scenario": str(scenario_file(args.scenario))},
         )
     )
