@@ -124,3 +124,8 @@ def expression_signal(text: str, *, signals: Iterable[str] | None = None) -> Exp
     except SpecError as error:  # re-anchor the caret in the full definition
         raise SpecError(error.message, text, error.start, error.end, error.hint) from None
     return ExpressionSignal(name.strip(), expression, text)
+
+
+def as_derived(signal: DerivedSignal | ExpressionSignal) -> DerivedSignal:
+    """Either kind in the :class:`DerivedSignal` contract (what a monitor service runs and reports)."""
+    return signal.as_derived() if isinstance(signal, ExpressionSignal) else signal

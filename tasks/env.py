@@ -29,6 +29,8 @@ import numpy as np
 
 from pomsrl.cosim.expressions import VariableRef, compile_tuple, parse_expression
 from pomsrl.fmus import ensure_built
+from pomsrl.monitor.derived import as_derived
+from pomsrl.monitor.resolve import Derived
 from pomsrl.tasks.backends import InProcessBackend, SimulationBackend, StepFailure, step_action
 from pomsrl.tasks.task import Task, TaskError, load_task
 
@@ -65,7 +67,8 @@ class TaskEnv(gym.Env):
         self.scenario = self.task.load_scenario()
         ensure_built(instance.fmu for instance in self.scenario.instances.values())
         self.formula = parse(self.task.spec)
-        self.derived_signals = [expression_signal(text) for text in self.task.derived]
+        self.derived_signals: list[Derived] = [expression_signal(text) for text in self.task.derived]
+        self.derived_signals += self.task.provided_signals(self.scenario)
         """The spec's derived signals (for offline checks of recorded episodes, e.g. ``--clauses``)."""
         self.spec_horizon_steps = self.formula.horizon_steps(self.scenario.dt)
         """The spec's horizon in steps: a learner's h-history holds this many past states + 1."""
@@ -130,7 +133,7 @@ class TaskEnv(gym.Env):
         from pomsrl.monitor.service import describe_monitor
         from pomsrl.tasks.remote import RemoteBackend, RemoteConfig
 
-        expected = describe_monitor(self.task.spec, [signal.as_derived() for signal in self.derived_signals])
+        expected = describe_monitor(self.task.spec, [as_derived(signal) for signal in self.derived_signals])
         return RemoteBackend(RemoteConfig.from_mapping(zenoh), self.scenario, expected)
 
     @property

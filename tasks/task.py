@@ -17,13 +17,16 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pomsrl.cosim.errors import ScenarioError
 from pomsrl.cosim.scenario import Scenario, load_scenario
 from pomsrl.cosim.shipped import shipped_scenarios
 from pomsrl.errors import PomsrlError, check_known_keys
 from pomsrl.paths import find_file, read_text, shipped
+
+if TYPE_CHECKING:
+    from pomsrl.monitor import DerivedSignal
 
 SHIPPED_DIR = Path(__file__).resolve().parent / "shipped"
 """The task files shipped with pomsrl (``cartpole``), by file name."""
@@ -60,6 +63,9 @@ class Task:
     :param on_termination: reward added on the step a termination condition ends the episode.
     :param max_steps: truncation after this many steps (None: at the scenario's stop time).
     :param derived: the spec's derived signals, each ``"name = expression"`` (docs/pstl.md).
+    :param derived_from: ``"module:function"``, a function of the scenario that returns more
+        derived signals (:class:`~pomsrl.monitor.DerivedSignal`), for what an expression cannot say
+        (car following's safe distances, compiled from their CasADi derivation); or None.
     :param training_config: the training config ``pomsrl train --task`` starts from, or None.
     """
 
@@ -74,11 +80,16 @@ class Task:
     max_steps: int | None
     spec: str
     derived: tuple[str, ...]
+    derived_from: str | None
     training_config: Path | None
 
     def load_scenario(self) -> Scenario:
         """The task's scenario, read and checked."""
         return load_scenario(self.scenario)
+
+    def provided_signals(self, scenario: Scenario) -> list[DerivedSignal]:
+        """The derived signals ``derived_from`` gives for ``scenario`` (none without it)."""
+        return _provided_signals(self.derived_from, scenario)
 
     @property
     def env_kwarg(self) -> str:
@@ -144,16 +155,20 @@ def _task_from_dict(raw: Mapping[str, Any], path: Path) -> Task:
     termination = _expressions(_table(raw, "termination", required=False), signals, "[termination] {}")
     max_steps = _max_steps(_table(raw, "truncation", required=False))
     spec_table = _table(raw, "spec")
-    check_known_keys(spec_table, ("formula", "derived"), "in [spec]", TaskError)
+    check_known_keys(spec_table, ("formula", "derived", "derived_from"), "in [spec]", TaskError)
     formula = spec_table.get("formula")
     if not isinstance(formula, str) or not formula.strip():
         raise TaskError("[spec] formula: expected a pSTL formula as a string (docs/pstl.md)")
     derived = spec_table.get("derived", [])
     if not isinstance(derived, list) or not all(isinstance(item, str) for item in derived):
         raise TaskError('[spec] derived: expected a list of "name = expression" strings')
+    derived_from = spec_table.get("derived_from")
+    if derived_from is not None and not isinstance(derived_from, str):
+        raise TaskError('[spec] derived_from: expected "module:function", as a string')
+    provided = _provided_signals(derived_from, scenario)
     training = _table(raw, "training", required=False)
     check_known_keys(training, ("config",), "in [training]", TaskError)
-    _check_spec(formula, tuple(derived), signals, scenario.dt)
+    _check_spec(formula, tuple(derived), provided, signals, scenario.dt)
     return Task(
         name=path.stem,
         path=path,
@@ -166,6 +181,7 @@ def _task_from_dict(raw: Mapping[str, Any], path: Path) -> Task:
         max_steps=max_steps,
         spec=formula.strip(),
         derived=tuple(derived),
+        derived_from=derived_from,
         training_config=_training_config(training.get("config"), path.parent),
     )
 
@@ -283,7 +299,9 @@ def _max_steps(table: Mapping[str, Any]) -> int | None:
     return value
 
 
-def _check_spec(formula: str, derived: tuple[str, ...], signals: tuple[str, ...], dt: float) -> None:
+def _check_spec(
+    formula: str, derived: tuple[str, ...], provided: list[DerivedSignal], signals: tuple[str, ...], dt: float
+) -> None:
     """The spec parses and reads only signals the scenario has or the task derives."""
     from pomsrl.monitor import SpecError, expression_signal, parse
 
@@ -292,9 +310,36 @@ def _check_spec(formula: str, derived: tuple[str, ...], signals: tuple[str, ...]
         made = [expression_signal(text) for text in derived]
     except SpecError as error:
         raise TaskError(f"[spec]: {error}") from None
-    names = {signal.name for signal in made}
+    names = {signal.name for signal in made} | {signal.name for signal in provided}
     needed = sorted(set(parsed.signals) - names)
     _unknown_signals(needed, signals, "[spec] formula")
     for signal in made:
         _unknown_signals(list(signal.inputs), signals, f"[spec] derived {signal.name}")
+    for given in provided:
+        _unknown_signals(list(given.inputs), signals, f"[spec] derived_from's {given.name}")
     parsed.horizon(dt)  # a 'prev' with no step would fail here, not at the first reset
+
+
+def _provided_signals(reference: str | None, scenario: Scenario) -> list[DerivedSignal]:
+    """Call ``"module:function"`` on the scenario; a TaskError says what failed (import, name, result)."""
+    import importlib
+
+    from pomsrl.monitor import DerivedSignal
+
+    if reference is None:
+        return []
+    where = f"[spec] derived_from {reference!r}"
+    module_name, _, function_name = reference.partition(":")
+    if not module_name or not function_name:
+        raise TaskError(f'{where}: expected "module:function", e.g. "pomsrl.carfollowing.safety:safe_distances"')
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as error:
+        raise TaskError(f"{where}: cannot import {module_name}: {error}") from None
+    function = getattr(module, function_name, None)
+    if not callable(function):
+        raise TaskError(f"{where}: {module_name} has no function {function_name}")
+    signals = function(scenario)
+    if not isinstance(signals, list | tuple) or not all(isinstance(signal, DerivedSignal) for signal in signals):
+        raise TaskError(f"{where}: expected a list of pomsrl.monitor.DerivedSignal, got {type(signals).__name__}")
+    return list(signals)

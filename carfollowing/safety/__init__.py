@@ -13,6 +13,7 @@ from pomsrl.carfollowing.safety.signals import (
     VARIANTS,
     jacobian_function,
     safe_distance_signals,
+    safe_distances,
     signal_function,
 )
 from pomsrl.monitor.safety.errors import SafeDistanceError
@@ -25,5 +26,6 @@ __all__ = [
     "VARIANTS",
     "jacobian_function",
     "safe_distance_signals",
+    "safe_distances",
     "signal_function",
 ]

@@ -15,6 +15,7 @@ from pathlib import Path
 import casadi as ca
 
 from pomsrl.carfollowing.safety.params import SafeDistanceParams
+from pomsrl.cosim.scenario import Scenario
 from pomsrl.monitor.derived import DerivedSignal
 from pomsrl.monitor.safety.codegen import CompiledFunction
 from pomsrl.monitor.safety.errors import SafeDistanceError
@@ -105,3 +106,10 @@ def safe_distance_signals(
         description = f"{_DESCRIPTIONS[variant, name]}; limits {limits}"
         signals.append(DerivedSignal(name, inputs, compiled.call, description))
     return signals
+
+
+def safe_distances(scenario: Scenario) -> list[DerivedSignal]:
+    """``d_f_safe`` and ``d_b_safe`` with ``scenario``'s limits: what a task file's
+    ``[spec] derived_from = "pomsrl.carfollowing.safety:safe_distances"`` gives its monitor (the
+    CasADi derivation, as pomsrl/CarFollowing-v0 by default)."""
+    return safe_distance_signals(SafeDistanceParams.from_scenario(scenario, None, "[spec] derived_from"))

@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-TINY = Path(__file__).resolve().parents[1] / "configs" / "tiny_cartpole.toml"
+TINY = Path(__file__).resolve().parents[1] / "configs" / "tiny_task.toml"
 
 
 def _pomsrl(*arguments: str) -> subprocess.CompletedProcess:

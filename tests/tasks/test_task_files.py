@@ -119,7 +119,7 @@ def test_a_missing_spec_table_says_what_each_table_holds(own_task):
 
 
 def test_an_unknown_task_name_lists_the_shipped_ones():
-    with pytest.raises(TaskError, match=r"no shipped task of that name \(shipped: cartpole\)"):
+    with pytest.raises(TaskError, match=r"no shipped task of that name \(shipped: car_following, cartpole\)"):
         load_task("cartpol")
 
 

@@ -39,8 +39,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--task",
         default="",
         metavar="NAME_OR_PATH",
-        help="run a task instead of car following: a shipped name (cartpole) or a task file (docs/tasks.md); "
-        "an agent trained on a task runs on it without this",
+        help="run a task instead of car following: a shipped name (cartpole, car_following) or a task file "
+        "(docs/tasks.md); an agent trained on a task runs on it without this",
     )
     demo.set_defaults(handler=_demo)
 

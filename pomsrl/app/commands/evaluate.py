@@ -22,6 +22,7 @@ if TYPE_CHECKING:
 
     import gymnasium as gym
 
+    from pomsrl.agents.config import RunConfig
     from pomsrl.agents.plots import ActionAxis
     from pomsrl.carfollowing.env import CarFollowingEnv
     from pomsrl.tasks.env import TaskEnv
@@ -66,6 +67,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--scenario",
         default=None,
         help="evaluate on this scenario (a shipped name or a TOML path) instead of the run's (default config's)",
+    )
+    evaluate.add_argument(
+        "--task",
+        default=None,
+        metavar="NAME_OR_PATH",
+        help="evaluate on this task's environment (docs/tasks.md) instead of the run's; its observation "
+        "must be the one the policy was trained on",
     )
     evaluate.add_argument(
         "--seeds",
@@ -131,8 +139,14 @@ def _evaluate(args: argparse.Namespace) -> int:
             print(f"{run_dir} has no {BEST_NAME} (it stopped before its first validation): scoring its last checkpoint")
         trainer = load_agent(run_dir, which)
         cfg = trainer.cfg
+    if args.scenario is not None and args.task is not None:
+        from pomsrl.agents.errors import AgentConfigError
+
+        raise AgentConfigError("--task names its own scenario (its [task] scenario); drop --scenario")
     if args.scenario is not None:
         cfg = with_scenario(cfg, args.scenario)
+    if args.task is not None:
+        cfg = _on_task(cfg, args.task)
     episodes: int | list[int] = args.seeds if args.seeds is not None else args.episodes or cfg.train.eval_episodes
     count = episodes if isinstance(episodes, int) else len(episodes)
     out.mkdir(parents=True, exist_ok=True)
@@ -140,8 +154,9 @@ def _evaluate(args: argparse.Namespace) -> int:
     run: dict[str, Any] = {"eval_seed": cfg.train.eval_seed, "rho_key": cfg.train.rho_key}
     signals = _signal_reader(envs[0]) if args.clauses else None
     results: dict = {"episodes_evaluated": list(range(count)) if isinstance(episodes, int) else episodes}
-    if args.scenario is not None:
-        results["scenario"] = cfg.env.kwargs["scenario"]
+    for key in ("scenario", "task"):
+        if getattr(args, key) is not None:
+            results[key] = cfg.env.kwargs[key]
     series: dict[str, list] = {}
     clauses: dict[str, dict] = {}
     try:
@@ -215,6 +230,15 @@ def _evaluate(args: argparse.Namespace) -> int:
             env.close()
     print(f"wrote {path} and {plot}")
     return 0
+
+
+def _on_task(cfg: RunConfig, task: str) -> RunConfig:
+    """``cfg`` with the task's environment in place of its own (none of the run's env settings apply to it)."""
+    import dataclasses
+
+    from pomsrl.tasks import load_task
+
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, **load_task(task).env_fields({})))
 
 
 def _monitored(env: gym.Env) -> CarFollowingEnv | TaskEnv | None:

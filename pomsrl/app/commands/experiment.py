@@ -89,8 +89,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--task",
         default=None,
         metavar="NAME_OR_PATH",
-        help="task file every run trains on (docs/tasks.md; shipped: cartpole); the config defaults to the "
-        "task's [training] config and the baselines to none",
+        help="task file every run trains on (docs/tasks.md; shipped: cartpole, car_following); the config "
+        "defaults to the task's [training] config and the baselines to none",
     )
     compare.add_argument(
         "--jobs", type=non_negative_int, default=0, help="parallel runs of the local executor (default: CPU cores)"

@@ -169,10 +169,12 @@ def _serve_monitor(args: argparse.Namespace) -> int:
 
         task = load_task(args.task)
         spec_text, texts, variant = task.spec, [*task.derived, *args.derived], None
+        provided = task.provided_signals(task.load_scenario())
     else:
         spec = resolve_spec(args.spec)
         spec_text, texts, variant = spec.text, args.derived, spec.safe_distance_variant(args.safe_distances)
-    derived = [expression_signal(text).as_derived() for text in texts]
+        provided = []
+    derived = [expression_signal(text).as_derived() for text in texts] + provided
     if variant is not None:
         params = SafeDistanceParams.from_scenario(
             load_scenario(scenario_file(args.scenario)), parse_params(args.param), "--param"

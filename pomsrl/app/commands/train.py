@@ -53,7 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--task",
         default=None,
         metavar="NAME_OR_PATH",
-        help="train on a task file (docs/tasks.md; shipped: cartpole), env pomsrl/Task-v0; the config "
+        help="train on a task file (docs/tasks.md; shipped: cartpole, car_following), env pomsrl/Task-v0; the config "
         "defaults to the task's [training] config",
     )
     train.add_argument("--no-progress", action="store_true", help="hide the progress bar")

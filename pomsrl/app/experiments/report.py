@@ -196,7 +196,7 @@ def _compare_section(folder: Path, figures_dir: Path, full: bool) -> tuple[str, 
     scenario = task or config.get("scenario") or "car_following"
     runs = _compare_command(folder, config)
     if task:  # a task's own config at a test's budget; no car-following baseline applies
-        tiny = "{repo}/tests/configs/tiny_cartpole.toml"
+        tiny = "{repo}/tests/configs/tiny_task.toml"
         short = f"--algos ddpg,pom-sddpg --seeds 1 --episodes 2 --task {task} --config {tiny}"
     else:
         where = f" --scenario {scenario}" if config.get("scenario") else ""
