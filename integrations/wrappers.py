@@ -21,7 +21,7 @@ import gymnasium as gym
 import numpy as np
 
 from pomsrl.agents.history import RollingHistory
-from pomsrl.monitor import OnlineMonitor, expression_signal, parse
+from pomsrl.monitor import DerivedSignal, OnlineMonitor, expression_signal, parse
 from pomsrl.monitor.errors import SignalError
 
 
@@ -35,7 +35,8 @@ class RobustnessMonitor(gym.Wrapper):
     :param dt: the environment's step in seconds (the spec's time bounds are multiples of it).
     :param eta: shaping weight: the reward becomes r + eta * rho (0: unchanged, rho only reported);
         the environment's own reward stays in ``info["reward_env"]``.
-    :param derived: derived signals, each ``"name = expression"`` of the signals.
+    :param derived: derived signals, each ``"name = expression"`` of the signals or a
+        :class:`~pomsrl.monitor.DerivedSignal` (computed by code, e.g. a task's ``provided_signals``).
     :param rho_key: the info key rho is written to (pomsrl's learners read ``"rho"``).
     """
 
@@ -47,12 +48,12 @@ class RobustnessMonitor(gym.Wrapper):
         dt: float,
         *,
         eta: float = 0.0,
-        derived: Sequence[str] = (),
+        derived: Sequence[str | DerivedSignal] = (),
         rho_key: str = "rho",
     ) -> None:
         super().__init__(env)
         formula = parse(spec)
-        made = [expression_signal(text) for text in derived]
+        made = [expression_signal(item) if isinstance(item, str) else item for item in derived]
         unknown = sorted(set(formula.signals) - set(signals) - {signal.name for signal in made})
         if unknown:
             raise SignalError(

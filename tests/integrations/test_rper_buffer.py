@@ -131,3 +131,16 @@ def test_td3_trains_with_it_on_the_cartpole_task():
     buffer = model.replay_buffer
     assert buffer.draws == 300 and np.isfinite(buffer.td_abs[:400, 0]).sum() > 100
     env.close()
+
+
+def test_td3_with_it_trains_on_car_following():
+    env = gymnasium.make("pomsrl/Task-v0", task="car_following")  # the task reports its own rho in info
+    model = TD3(
+        "MlpPolicy", env, learning_starts=100, seed=0, verbose=0, policy_kwargs={"net_arch": [16]},
+        replay_buffer_class=RobustnessPrioritizedReplayBuffer,
+    )  # fmt: skip
+    model.replay_buffer.attach(model)
+    model.learn(total_timesteps=300)
+    buffer = model.replay_buffer
+    assert buffer.draws == 200 and np.isfinite(buffer.rho[:300, 0]).all() and buffer.rho[:300, 0].std() > 0
+    env.close()

@@ -94,3 +94,23 @@ def test_stable_baselines3_td3_trains_on_a_shaped_task_with_the_history():
     assert observation.shape == (44,)
     assert reward == pytest.approx(info["reward_env"] + info["rho_shaped"], abs=1e-12)
     env.close()
+
+
+def test_stable_baselines3_sac_trains_on_car_following_shaped_with_its_own_rho():
+    """SAC on the car-following task (pomsrl's env as a task file): the wrapper recomputes the
+    task's own spec from info["signals"], equal to the task's rho, and shapes with it."""
+    from stable_baselines3 import SAC
+
+    task = pomsrl.tasks.load_task("car_following")
+    env = RobustnessMonitor(
+        gymnasium.make("pomsrl/Task-v0", task="car_following"), task.spec,
+        {name: name for name in ("d_f", "d_b", "v", "v_f", "v_b", "lat_offset")}, dt=0.1, eta=0.5,
+        rho_key="rho_shaped", derived=task.provided_signals(task.load_scenario()),
+    )  # fmt: skip
+    model = SAC("MlpPolicy", env, learning_starts=50, seed=0, verbose=0, policy_kwargs={"net_arch": [16]})
+    model.learn(total_timesteps=120)
+    env.reset(seed=3)
+    _, reward, *_, info = env.step(np.zeros(2, dtype=np.float32))
+    assert info["rho_shaped"] == info["rho"]  # the wrapper's monitor and the task's agree
+    assert reward == pytest.approx(info["reward_env"] + 0.5 * info["rho"], abs=1e-12)
+    env.close()
