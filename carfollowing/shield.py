@@ -20,7 +20,11 @@ first angle that keeps it. So the shield never lets the car into a heading it ca
 from within the lane.
 
 The shield reads the newest state of the observation (the agent's h-history ends with it),
-decoding it with the environment's feature scales, so it works for any history length.
+decoding it with the environment's signal scales, so it works for any history length. It runs
+on pomsrl/CarFollowing-v0 and on any task whose observation holds ``d_f``, ``v``, ``v_f``,
+``lat_offset`` and ``psi`` (the car-following task file): the layout comes from the
+environment, the ego's geometry from the instance its heading signal ``psi`` is read from (no
+instance name is assumed), the leader's braking limit from the environment's safe distances.
 """
 
 from __future__ import annotations
@@ -28,15 +32,17 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from pomsrl.carfollowing.defaults import LANE_MARGIN
-from pomsrl.carfollowing.env import FEATURES, CarFollowingEnv
+from pomsrl.carfollowing.env import FEATURES
+from pomsrl.cosim.errors import ScenarioError
 
-_SCALE = dict(FEATURES)
-_INDEX = {name: i for i, (name, _) in enumerate(FEATURES)}
 BISECTION_STEPS = 30
+READS = ("d_f", "v", "v_f", "lat_offset", "psi")
+"""The signals of the newest observed state the shield decodes."""
 
 
 def travel(v: float, a: float, dt: float) -> tuple[float, float]:
@@ -104,25 +110,41 @@ class CarFollowingShield:
     bicycle: Bicycle = Bicycle(2.7, 3.6)
     lane_margin: float = LANE_MARGIN
     lateral_reserve: float = 0.05
+    layout: tuple[tuple[str, float], ...] = FEATURES
+    """The observed state: (signal, scale) in order (pomsrl/CarFollowing-v0's, or a task's)."""
 
     @classmethod
-    def from_env(cls, env: CarFollowingEnv) -> CarFollowingShield:
-        """Build the shield from an environment's scenario and safe-distance settings."""
-        actions = env.scenario.actions
+    def from_env(cls, env: Any) -> CarFollowingShield:
+        """Build the shield from a car-following environment (pomsrl/CarFollowing-v0 or a task on
+        a car-following scenario): its scenario, observation layout and safe distances."""
+        from pomsrl.carfollowing.safety import SafeDistanceParams
+
+        scenario = env.scenario
+        actions = scenario.actions
         if "acceleration" not in actions:
             raise ValueError("the car-following shield needs an action named 'acceleration' in the scenario")
-        signal = next(s for s in env.derived_signals if s.name == "d_f_safe")
-        ego = env.scenario.instances["ego"].parameters
+        layout = tuple(env.task.observation) if hasattr(env, "task") else FEATURES
+        missing = [name for name in READS if name not in dict(layout)]
+        signal = next((s for s in env.derived_signals if s.name == "d_f_safe"), None)
+        if missing or signal is None:
+            raise ValueError(
+                "the car-following shield reads "
+                + (f"{', '.join(missing)} from the observation" if missing else "d_f_safe from the derived signals")
+                + ", which this environment does not have"
+            )
+        limits = getattr(env, "safe_distance_params", None) or SafeDistanceParams.from_scenario(scenario)
+        ego = _ego_parameters(scenario)
         names = list(actions)
         return cls(
-            dt=env.scenario.dt,
+            dt=scenario.dt,
             acceleration=actions["acceleration"].scale,
             acceleration_index=names.index("acceleration"),
             d_f_safe=lambda v, v_f: float(signal.function(v, v_f)),
-            b_front_max=env.safe_distance_params.b_front_max,
+            b_front_max=limits.b_front_max,
             steering=actions["steering"].scale if "steering" in actions else None,
             steering_index=names.index("steering") if "steering" in actions else 0,
             bicycle=Bicycle(float(ego["wheelbase"]), float(ego["length"]) - float(ego["rear_overhang"])),
+            layout=layout,
         )
 
     def margin(self, d_f: float, v: float, v_f: float, normalised_acceleration: float) -> float:
@@ -141,8 +163,9 @@ class CarFollowingShield:
         return self.lane_margin - self.lateral_reserve - peak
 
     def __call__(self, observation: np.ndarray, action: np.ndarray) -> np.ndarray:
-        state = np.asarray(observation, dtype=np.float64).reshape(-1)[-len(FEATURES) :]
-        d_f, v, v_f, lateral, heading = (state[_INDEX[n]] * _SCALE[n] for n in ("d_f", "v", "v_f", "lat_offset", "psi"))
+        state = np.asarray(observation, dtype=np.float64).reshape(-1)[-len(self.layout) :]
+        index_of = {name: (i, scale) for i, (name, scale) in enumerate(self.layout)}
+        d_f, v, v_f, lateral, heading = (state[index_of[n][0]] * index_of[n][1] for n in READS)
         clamped = None
         index = self.acceleration_index
         if self.margin(d_f, v, v_f, float(action[index])) < 0.0:
@@ -157,6 +180,19 @@ class CarFollowingShield:
                 clamped = np.array(action if clamped is None else clamped, dtype=np.float32, copy=True)
                 clamped[index] = _largest_safe(lambda s: self.lateral_margin(lateral, heading, v, s), away, proposed)
         return action if clamped is None else clamped
+
+
+def _ego_parameters(scenario: Any) -> dict[str, Any]:
+    """The start values of the instance the heading ``psi`` is read from: the ego's geometry."""
+    heading = scenario.signals.get("psi")
+    instances = {ref.instance for ref in getattr(heading, "references", ())}
+    if len(instances) != 1:
+        raise ScenarioError("the car-following shield finds the ego as the instance of the signal psi (its heading)")
+    parameters = scenario.instances[instances.pop()].parameters
+    needed = [name for name in ("wheelbase", "length", "rear_overhang") if name not in parameters]
+    if needed:
+        raise ScenarioError(f"the car-following shield needs the ego's {', '.join(needed)} as start values")
+    return dict(parameters)
 
 
 def _largest_safe(margin: Callable[[float], float], safest: float, proposed: float) -> float:

@@ -93,3 +93,26 @@ def test_a_derived_from_that_cannot_be_used_is_named(tmp_path):
         path.write_text(text.replace("pomsrl.carfollowing.safety:safe_distances", reference))
         with pytest.raises(TaskError, match=rf"\[spec\] derived_from '{reference}': .*{message}"):
             load_task(path)
+
+
+def test_the_shield_built_from_the_task_clamps_as_the_envs_does():
+    from pomsrl.carfollowing.shield import CarFollowingShield
+
+    task, env = TaskEnv("car_following"), CarFollowingEnv()
+    try:
+        ours, theirs = CarFollowingShield.from_env(task), CarFollowingShield.from_env(env)
+        rng = np.random.default_rng(0)
+        observation, _ = task.reset(seed=0)
+        clamped = 0
+        for _ in range(200):
+            proposal = rng.uniform(0, 1, 2).astype(np.float32)  # speeding up and veering: clamped
+            action = ours(observation, proposal)
+            assert np.array_equal(action, theirs(observation, proposal))
+            clamped += not np.array_equal(action, proposal)
+            observation, *_, truncated, _ = task.step(action)
+            if truncated:
+                break
+        assert clamped > 10  # the comparison saw interventions
+    finally:
+        task.close()
+        env.close()
