@@ -184,7 +184,12 @@ env = gymnasium.make("pomsrl/Task-v0", task="cartpole")
 env.reset(seed=0)
 _, reward, *_, info = env.step(np.zeros(1, dtype=np.float32))
 rho = info.get("rho")
-print(f"cartpole: reward {reward}, rho {rho:.3f}, training config {task.training_config.name}")
+cars = gymnasium.make("pomsrl/Task-v0", task="car_following")  # its scenario and config lie in pomsrl.carfollowing
+cars.reset(seed=0)
+_, car_reward, *_, car_info = cars.step(np.zeros(2, dtype=np.float32))
+car_rho = car_info.get("rho")
+print(f"cartpole: reward {reward}, rho {rho:.3f}, training config {task.training_config.name}; "
+      f"car_following: reward {car_reward:.3f}, rho {car_rho:.3f}")
 '
 done_step task "$(tail -n 1 "$LOG")"
 
