@@ -29,7 +29,7 @@ if TYPE_CHECKING:
     from pomsrl.monitor import DerivedSignal
 
 SHIPPED_DIR = Path(__file__).resolve().parent / "shipped"
-"""The task files shipped with pomsrl (``cartpole``), by file name."""
+"""The task files shipped with pomsrl (``cartpole``, ``car_following``), by file name."""
 TRAINING_CONFIGS_DIR = SHIPPED_DIR / "configs"
 """The training configs shipped for them, by file name (``[training] config = "cartpole"``)."""
 
