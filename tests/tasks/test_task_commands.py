@@ -50,6 +50,9 @@ def test_compare_on_a_task_trains_and_reports_without_car_references(tmp_path):
     assert not list(out.glob("*/seed-0/shielded_test.json"))
     config = (out / "train_config.toml").read_text()
     assert 'task = "cartpole"' in config and "total_steps = 1500" in config  # 3 episodes of 500 steps
+    rows = {row["algo"]: row for row in json.loads((out / "summary.json").read_text())["rows"]}
+    for row in rows.values():  # an untrained pole falls: the task's terminations are the unsafe endings
+        assert float(row["train_collisions"].split()[0]) > 3 and row["seeds_all_time_limit"] == "0/1"
 
 
 def test_compare_refuses_car_baselines_on_a_task(tmp_path):

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pomsrl.agents.algorithms import ALGORITHMS, BASELINE
+from pomsrl.agents.episode import TIME_LIMIT
 from pomsrl.app.experiments.compare import DONE, run_dir
 from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.references import BASELINES_FILE, SHIELDED_FILE
@@ -50,7 +51,9 @@ class Run:
     first_learning_episode: int
     rho: np.ndarray
     collisions: np.ndarray
-    """Crashes per training episode: collisions and leaving the road."""
+    """Unsafe endings per training episode: every termination that is no failure of an FMU or
+    the monitor (car following: a collision or leaving the road; a task: its own ends, such as
+    the cart-pole's ``cart_out`` and ``pole_fell``)."""
     violation_rate: np.ndarray
     evaluation: dict
     """The held-out test of the run's best policy (``test`` row), else its last evaluation."""
@@ -80,12 +83,19 @@ def load_run(folder: Path, algo: str, seed: int) -> Run:
         column("return"),
         first_learning,
         column("rho_mean"),
-        column("collision") + column("off_road"),
+        np.array([float(_unsafe_ending(r)) for r in train]),
         column("violation_rate"),
         evaluations[-1],
         json.loads((folder / DONE).read_text())["wall_s"],
         json.loads((folder / SHIELDED_FILE).read_text()) if (folder / SHIELDED_FILE).exists() else None,
     )
+
+
+def _unsafe_ending(row: dict[str, Any]) -> bool:
+    """Whether a training episode ended by a termination (not the time limit, not a failure)."""
+    if "ended_by" not in row:  # rows written before episodes recorded why they ended
+        return bool(row["collision"] or row["off_road"])
+    return row["ended_by"] not in (TIME_LIMIT, "fmu_error", "monitor_error")
 
 
 def load_runs(out: Path, algos: Sequence[str], seeds: Sequence[int]) -> dict[str, list[Run]]:
@@ -170,6 +180,7 @@ def summarise(runs: dict[str, list[Run]], baselines: dict | None = None) -> dict
                 "eval_off_road": _total(group, "off_road"),
                 "eval_violating_episodes": _total(group, "violating_episodes"),
                 "seeds_without_eval_crash": f"{sum(_crashes(r.evaluation) == 0 for r in group)}/{len(group)}",
+                "seeds_all_time_limit": _all_time_limit(group),
                 **_shielded_columns(group),
                 **(
                     {"eval_return_pct_oracle": str(mean_ci([100.0 * f / oracle for f in samples[algo]["final"]]))}
@@ -213,6 +224,15 @@ def summarise(runs: dict[str, list[Run]], baselines: dict | None = None) -> dict
             _baseline_row(name, score, oracle) for name, score in baselines.items() if isinstance(score, dict)
         ],
     }
+
+
+def _all_time_limit(group: Sequence[Run]) -> str:
+    """Seeds whose every test episode ran to the time limit (no termination of any kind: a crash,
+    or a task's own end such as the cart-pole's ``pole_fell``); "n/a" for runs without the count."""
+    if any("time_limit" not in r.evaluation for r in group):
+        return "n/a"
+    whole = [float(r.evaluation["time_limit"]) == float(r.evaluation["episodes"]) for r in group]
+    return f"{sum(whole)}/{len(group)}"
 
 
 def _shielded_columns(group: Sequence[Run]) -> dict[str, int | str]:
