@@ -13,8 +13,9 @@ connection with gain and offset, connector units that differ -> a unit conversio
 SSD's ``Units``, ``DefaultExperiment`` -> stop time. The communication step comes from the OSP
 annotation libcosim reads (``osp:FixedStepAlgorithm baseStepSize``). What SSP has no words for
 (actions, named signals, termination, expression connections, clamps, randomised start values,
-the step order) travels in a ``org.pomsrl.scenario`` annotation that other tools ignore; a
-system without it gets one signal per output connector, named ``component_connector``.
+the step order, a Model Exchange instance's solver) travels in a ``org.pomsrl.scenario``
+annotation that other tools ignore; a system without it gets one signal per output connector,
+named ``component_connector``.
 
 fmpy reads and schema-validates the SSD (``fmpy.ssp.ssd.read_ssd``, SSP 1.0 schema shipped with
 fmpy); the few things it does not read (the ``ssc:`` transformations, annotations, units of
@@ -130,6 +131,12 @@ def _scenario_table(ssd: Any, root: Any, folder: Path, where: str) -> dict[str, 
                 "FMU components (flatten nested systems and signal dictionaries in the authoring tool)"
             )
         instances[element.name] = _instance(element, folder, where)
+    for name, options in extra.pop("solvers", {}).items():  # a Model Exchange instance's solver
+        if name not in instances:
+            raise ScenarioError(
+                f"{where}: the {POMSRL_ANNOTATION} annotation names a solver for {name!r}: no such component"
+            )
+        instances[name].update(options)
     units = {unit.name: unit for unit in ssd.units}
     connector_units = _connector_units(root)
     xml_connections = root.findall("ssd:System/ssd:Connections/ssd:Connection", NS)

@@ -9,7 +9,7 @@ the start values as inline parameter sets, every connection that joins one outpu
 with at most a gain and an offset (an ``ssc:LinearTransformation``), the stop time, and the step
 size in the OSP annotation libcosim reads. Everything else (actions, signals, termination,
 randomised start values, connections whose source is an expression or that clamp, the step
-order) goes into an ``org.pomsrl.scenario`` annotation (TOML text), which
+order, the solver of a Model Exchange instance) goes into an ``org.pomsrl.scenario`` annotation (TOML text), which
 :func:`pomsrl.cosim.scenario.load_scenario` reads back so that the round trip reproduces the scenario
 exactly. :func:`export_ssp` returns one note per thing other tools will not see.
 """
@@ -29,7 +29,7 @@ import tomli_w
 from pomsrl import __version__
 from pomsrl.cosim.errors import ScenarioError
 from pomsrl.cosim.expressions import VariableRef
-from pomsrl.cosim.scenario import ACTION_INSTANCE, Connection, Scenario
+from pomsrl.cosim.scenario import ACTION_INSTANCE, SOLVER_KEYS, Connection, Scenario
 from pomsrl.cosim.ssp import FMU_TYPE, NS, OSP_ANNOTATION, POMSRL_ANNOTATION, SSD_NAME
 
 _SSV_TYPES = {"Real": "Real", "Float64": "Real", "Integer": "Integer", "Int32": "Integer", "Boolean": "Boolean"}
@@ -288,6 +288,13 @@ def _pomsrl_part(scenario: Scenario, connections: list[Any]) -> str:
     for key in ("actions", "signals", "termination", "randomize"):
         if raw.get(key):
             part[key] = raw[key]
+    solvers = {
+        name: {key: value for key, value in raw["instances"][name].items() if key in SOLVER_KEYS}
+        for name, instance in scenario.instances.items()
+        if instance.solver is not None
+    }
+    if solvers:
+        part["solvers"] = solvers
     return "\n" + tomli_w.dumps(part)
 
 
@@ -301,6 +308,12 @@ def _pomsrl_only_notes(scenario: Scenario) -> list[str]:
         notes.append("[randomize] is pomsrl's: other tools run the scenario's own start values")
     if scenario.order != "jacobi":
         notes.append(f"the step order {scenario.order!r} is pomsrl's: libcosim steps in Jacobi order")
+    for name, instance in scenario.instances.items():
+        if instance.solver is not None:
+            notes.append(
+                f"instance {name} runs as Model Exchange with pomsrl's {instance.solver.method} solver: "
+                "other tools choose the FMU's interface and solver themselves"
+            )
     return notes
 
 

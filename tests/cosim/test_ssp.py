@@ -203,3 +203,26 @@ def test_pomsrl_scenario_export_ssp_reports_what_other_tools_will_not_see(tmp_pa
     assert "ego.x - ego.length - rear.x -> sensor.d_b_true: its source is an expression" in printed
     assert "actions (acceleration, steering) are pomsrl's" in printed
     assert zipfile.is_zipfile(out)
+
+
+def test_a_model_exchange_instance_keeps_its_solver_through_the_ssp(tmp_path) -> None:
+    """The cart-pole integrated by CVode through its Model Exchange interface: exported, read back,
+    the same solver options and the same trajectory, float for float."""
+    from pomsrl.cosim.shipped import CARTPOLE_SCENARIO
+
+    text = CARTPOLE_SCENARIO.read_text().replace(
+        'parameters = { theta0 = 0.0 }', 'parameters = { theta0 = 0.1 }\nsolver = "cvode"\ntolerance = 1e-9'
+    )
+    (tmp_path / "me.toml").write_text(text)
+    scenario = load_scenario(tmp_path / "me.toml")
+    notes = export_ssp(scenario, tmp_path / "me.ssp")
+    assert any("instance pole runs as Model Exchange with pomsrl's cvode solver" in note for note in notes)
+    again = load_scenario(tmp_path / "me.ssp")
+    assert again.instances["pole"].solver == scenario.instances["pole"].solver
+    assert again.instances["pole"].solver.tolerance == 1e-9
+
+    def trajectory(which) -> np.ndarray:
+        with CoSimulation(which) as sim:
+            return np.array([sim.reset(), *(sim.step([3.0]) for _ in range(50))])
+
+    assert np.array_equal(trajectory(again), trajectory(scenario))
