@@ -254,6 +254,14 @@ class ViolationWarnings:
         fraction = self.fraction if self.samples else None
         return {"lead_time": self.lead_time, "onsets": self.onsets, "samples": self.samples, "right": fraction}
 
+    @classmethod
+    def from_dict(cls, record: Mapping[str, float | None]) -> ViolationWarnings:
+        """The counts back from :meth:`to_dict`'s record (to describe a saved one)."""
+        samples = int(record["samples"] or 0)
+        return cls(
+            float(record["lead_time"] or 0.0), int(record["onsets"] or 0), samples, (record["right"] or 0.0) * samples
+        )
+
 
 def violation_warnings(
     formula: Formula | str,

@@ -212,11 +212,13 @@ def _evaluate(args: argparse.Namespace) -> int:
                 )
             )
         if clauses:
+            from pomsrl.monitor.clauses import ViolationWarnings
+
             results["clauses"] = clauses
             for label, record in clauses.items():
                 shares = ", ".join(f"{item['clause']}: {item['share']:.3f}" for item in record["clauses"])
                 print(f"clauses determining rho, {label} ({record['samples']} samples): {shares}")
-                print(f"  before violations: {record['warnings']}")
+                print(f"  before violations: {ViolationWarnings.from_dict(record['before_violations']).describe()}")
         for trajectory in (t for values in series.values() for t in values):
             trajectory.pop("signals", None)
         path = out / "evaluation.json"
@@ -273,7 +275,7 @@ def _clauses(env: gym.Env, trajectories: list[dict]) -> dict:
     warnings = sum(
         (violation_warnings(unwrapped.formula, trace, dt, derived) for trace in traces), ViolationWarnings(2.0)
     )
-    return {**attribution.to_dict(), "before_violations": warnings.to_dict(), "warnings": warnings.describe()}
+    return {**attribution.to_dict(), "before_violations": warnings.to_dict()}
 
 
 def _action_axes(env: gym.Env) -> list[ActionAxis] | None:
