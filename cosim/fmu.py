@@ -451,24 +451,30 @@ def _me_hot_step(stepper: ModelExchangeStepper, dt: float) -> tuple[Any, list]:
     return step, [None, ctypes.c_double(0.0), dt]
 
 
+def _open_interface(fmu: FMUInstance, model: type, slave: type) -> tuple[Any, ModelExchangeStepper | None]:
+    """fmpy's object for the interface the scenario runs: the Model Exchange ``model`` with the
+    stepper that integrates it when the instance names a solver, else the Co-Simulation ``slave``."""
+    md = fmu.model_description
+    exchange = fmu.solver is not None
+    interface = md.modelExchange if exchange else md.coSimulation
+    opened = (model if exchange else slave)(
+        guid=md.guid,
+        unzipDirectory=str(fmu._unzip_dir),
+        modelIdentifier=interface.modelIdentifier,
+        instanceName=fmu.name,
+    )
+    return opened, None if fmu.solver is None else ModelExchangeStepper(fmu.name, opened, md, fmu.solver)
+
+
 class _Fmi2Api:
     """The FMI 2.0 calls the master needs, on fmpy's ``FMU2Slave`` (or ``FMU2Model`` for Model Exchange)."""
 
     def __init__(self, fmu: FMUInstance) -> None:
         from fmpy.fmi2 import FMU2Model, FMU2Slave
 
-        md = fmu.model_description
         self.fmu = fmu
-        exchange = fmu.solver is not None
-        interface = md.modelExchange if exchange else md.coSimulation
-        self.slave = (FMU2Model if exchange else FMU2Slave)(
-            guid=md.guid,
-            unzipDirectory=str(fmu._unzip_dir),
-            modelIdentifier=interface.modelIdentifier,
-            instanceName=fmu.name,
-        )
+        self.slave, self.stepper = _open_interface(fmu, FMU2Model, FMU2Slave)
         self.dll = self.slave.dll
-        self.stepper = None if fmu.solver is None else ModelExchangeStepper(fmu.name, self.slave, md, fmu.solver)
         self.dt = 0.0
 
     def instantiate(self) -> None:
@@ -552,18 +558,9 @@ class _Fmi3Api:
     def __init__(self, fmu: FMUInstance) -> None:
         from fmpy.fmi3 import FMU3Model, FMU3Slave
 
-        md = fmu.model_description
         self.fmu = fmu
-        exchange = fmu.solver is not None
-        interface = md.modelExchange if exchange else md.coSimulation
-        self.slave = (FMU3Model if exchange else FMU3Slave)(
-            guid=md.guid,
-            unzipDirectory=str(fmu._unzip_dir),
-            modelIdentifier=interface.modelIdentifier,
-            instanceName=fmu.name,
-        )
+        self.slave, self.stepper = _open_interface(fmu, FMU3Model, FMU3Slave)
         self.dll = self.slave.dll
-        self.stepper = None if fmu.solver is None else ModelExchangeStepper(fmu.name, self.slave, md, fmu.solver)
         self.dt = 0.0
         self._flags = [ctypes.c_bool() for _ in range(3)]
         self._last_time = ctypes.c_double()
