@@ -1,4 +1,5 @@
-"""pomsrl/Task-v0 on the shipped cart-pole task, against gymnasium's own CartPole-v1 and a closed form of rho."""
+"""pomsrl/Task-v0 on the shipped cart-pole task, against gymnasium's own CartPole-v1 and a closed form of rho;
+both shipped tasks pass gymnasium's env checker."""
 
 from __future__ import annotations
 
@@ -100,3 +101,14 @@ def test_states_its_spec_horizon_and_spaces():
     assert env.observation_space.shape == (4,)
     assert env.action_space.shape == (1,)
     env.close()
+
+
+@pytest.mark.parametrize("task", ["cartpole", "car_following"])
+def test_passes_gymnasiums_check_env(task):
+    from gymnasium.utils.env_checker import check_env
+
+    env = TaskEnv(task)
+    try:
+        check_env(env, skip_render_check=True)
+    finally:
+        env.close()
