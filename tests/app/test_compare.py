@@ -182,7 +182,7 @@ def test_results_page_is_assembled_from_the_summaries(comparison, tmp_path: Path
     assert left_out == [] and "Left out" not in page
     assert "pomsrl experiment disturbance --eps 0,3 --seeds 0" in page
     assert "pomsrl experiment compare --algos ddpg,rrs-sddpg --seeds 0,1 --episodes 2" in page
-    assert "### Conclusion: car_following" in page and "RRS-SDDPG becomes stable sooner" in page
+    assert "### Conclusion: car_following, 2 episodes" in page and "RRS-SDDPG becomes stable sooner" in page
     assert "Holm-corrected" in page and "Baseline controllers on the same test episodes:" in page
     assert "| oracle | " in page and "shielded_seeds_without_crash" in page
     assert "- Robustness shrinks as eps grows: **" in page
@@ -193,7 +193,7 @@ def test_results_page_is_assembled_from_the_summaries(comparison, tmp_path: Path
     assert [bool(block.marker("skip")) for block in shell] == [False, False, True]
     assert "--eps 0,5 --seeds 1 " in shell[0].runnable_text(tmp_path)
     assert "--algos ddpg,pom-sddpg --seeds 1 --episodes 2 --baselines idm " in shell[1].runnable_text(tmp_path)
-    for figure in ("disturbance_fig7_monitoring.png", "compare_car_following_fig8_returns.png"):
+    for figure in ("disturbance_fig7_monitoring.png", "compare_car_following_2_fig8_returns.png"):
         assert f"results/{figure}" in page and (tmp_path / "docs" / "results" / figure).exists()
 
 

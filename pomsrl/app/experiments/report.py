@@ -201,8 +201,9 @@ def _compare_section(folder: Path, figures_dir: Path, full: bool) -> tuple[str, 
     else:
         where = f" --scenario {scenario}" if config.get("scenario") else ""
         short = f"--algos ddpg,pom-sddpg --seeds 1 --episodes 2{where} --baselines idm"
+    name = f"{scenario}, {config['episodes']} episodes"  # a scenario may be compared at several budgets
     lines = [
-        f"## Algorithm comparison: {scenario} (Fig. 8)",
+        f"## Algorithm comparison: {name} (Fig. 8)",
         "",
         *_short_budget({runs: short, f"--out {folder}": "--out {tmp}/c"}),
         "```sh",
@@ -216,7 +217,9 @@ def _compare_section(folder: Path, figures_dir: Path, full: bool) -> tuple[str, 
         "(definitions in `pomsrl/app/experiments/aggregate.py`). `eval_*`: the best policy of each run on the "
         "held-out test episodes, unshielded (the runs train without a shield); `shielded_*`: the same policy "
         "and episodes under the car-following shield; `seeds_without_*`: runs with no crash (collision or "
-        "off-road) on any test episode.",
+        "off-road) on any test episode; `seeds_all_time_limit`: runs whose every test episode ran to the time "
+        "limit; `train_collisions`: training episodes ended by a termination (on a task, its own: the "
+        "cart-pole's pole falling or cart leaving the track).",
         "",
         *_table(compare["rows"], list(compare["rows"][0])),
         "",
@@ -234,13 +237,15 @@ def _compare_section(folder: Path, figures_dir: Path, full: bool) -> tuple[str, 
         "",
         *(_table(compare["tests"], list(compare["tests"][0])) if compare["tests"] else ["(no DDPG baseline)"]),
         "",
-        f"### Conclusion: {scenario}",
+        f"### Conclusion: {name}",
         "",
         *compare["conclusion"],
         "",
         *[
             f"![{Path(p).stem}]({p})"
-            for p in _copy_figures(folder, ["fig8_returns.png", "fig_safety.png"], figures_dir, f"compare_{scenario}_")
+            for p in _copy_figures(
+                folder, ["fig8_returns.png", "fig_safety.png"], figures_dir, f"compare_{scenario}_{config['episodes']}_"
+            )
         ],
         "",
         *(full_scale(folder, config) if full else []),
