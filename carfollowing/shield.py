@@ -39,6 +39,7 @@ import numpy as np
 from pomsrl.carfollowing.defaults import LANE_MARGIN
 from pomsrl.carfollowing.env import FEATURES
 from pomsrl.cosim.errors import ScenarioError
+from pomsrl.monitor.derived import as_derived
 
 BISECTION_STEPS = 30
 READS = ("d_f", "v", "v_f", "lat_offset", "psi")
@@ -132,6 +133,9 @@ class CarFollowingShield:
                 + (f"{', '.join(missing)} from the observation" if missing else "d_f_safe from the derived signals")
                 + ", which this environment does not have"
             )
+        d_f_safe = as_derived(signal)
+        if set(d_f_safe.inputs) - {"v", "v_f"}:
+            raise ValueError(f"the car-following shield predicts d_f_safe from v and v_f; it reads {d_f_safe.inputs}")
         limits = getattr(env, "safe_distance_params", None) or SafeDistanceParams.from_scenario(scenario)
         ego = _ego_parameters(scenario)
         names = list(actions)
@@ -139,7 +143,7 @@ class CarFollowingShield:
             dt=scenario.dt,
             acceleration=actions["acceleration"].scale,
             acceleration_index=names.index("acceleration"),
-            d_f_safe=lambda v, v_f: float(signal.function(v, v_f)),
+            d_f_safe=lambda v, v_f: float(d_f_safe.function(*({"v": v, "v_f": v_f}[n] for n in d_f_safe.inputs))),
             b_front_max=limits.b_front_max,
             steering=actions["steering"].scale if "steering" in actions else None,
             steering_index=names.index("steering") if "steering" in actions else 0,

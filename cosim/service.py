@@ -20,6 +20,7 @@ import os
 import signal
 import sys
 import time
+import traceback
 from collections.abc import Callable
 from contextlib import ExitStack
 from dataclasses import dataclass, field, replace
@@ -434,6 +435,9 @@ def _serve_child(config: CosimServiceConfig, progress: ctypes.Array[ctypes.c_int
         serve(config, ready=ready, progress=progress)
     except PomsrlError as error:
         print(f"pomsrl cosim serve: error: {error}", file=sys.stderr)
+        code = 1
+    except Exception:  # noqa: BLE001 (a bug: its traceback, then the same exit without finalisation)
+        traceback.print_exc()
         code = 1
     # The FMUs are freed and the session closed: leave without the interpreter's finalisation.
     # An FMU's native code can stay mapped after it is freed (pythonfmu's embedded interpreter

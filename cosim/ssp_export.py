@@ -29,7 +29,7 @@ import tomli_w
 from pomsrl import __version__
 from pomsrl.cosim.errors import ScenarioError
 from pomsrl.cosim.expressions import VariableRef
-from pomsrl.cosim.scenario import ACTION_INSTANCE, SOLVER_KEYS, Connection, Scenario
+from pomsrl.cosim.scenario import ACTION_INSTANCE, Connection, Scenario, SolverOptions
 from pomsrl.cosim.ssp import FMU_TYPE, NS, OSP_ANNOTATION, POMSRL_ANNOTATION, SSD_NAME
 
 _SSV_TYPES = {"Real": "Real", "Float64": "Real", "Integer": "Integer", "Int32": "Integer", "Boolean": "Boolean"}
@@ -289,13 +289,24 @@ def _pomsrl_part(scenario: Scenario, connections: list[Any]) -> str:
         if raw.get(key):
             part[key] = raw[key]
     solvers = {
-        name: {key: value for key, value in raw["instances"][name].items() if key in SOLVER_KEYS}
+        name: _solver_table(instance.solver)
         for name, instance in scenario.instances.items()
         if instance.solver is not None
     }
     if solvers:
         part["solvers"] = solvers
     return "\n" + tomli_w.dumps(part)
+
+
+def _solver_table(solver: SolverOptions) -> dict[str, Any]:
+    """A Model Exchange instance's solver as its scenario keys (the options its method takes)."""
+    table: dict[str, Any] = {"solver": solver.method}
+    if solver.method == "euler":
+        table.update({} if solver.step is None else {"step": solver.step})
+    else:
+        table["tolerance"] = solver.tolerance
+        table.update({} if solver.max_step is None else {"max_step": solver.max_step})
+    return table
 
 
 def _pomsrl_only_notes(scenario: Scenario) -> list[str]:

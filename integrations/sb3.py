@@ -93,6 +93,10 @@ class RobustnessPrioritizedReplayBuffer(ReplayBuffer):
         self._exponent = alpha * (1.0 - beta0)
         self._cumulative = np.zeros(0)
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled without the model (``model.save_replay_buffer``): a loaded buffer is attached again."""
+        return {**self.__dict__, "model": None}
+
     def attach(self, model: Any) -> None:
         """The model whose networks give the TD errors (its ``replay_buffer`` is this buffer)."""
         for name in ("actor_target", "critic_target", "critic", "gamma"):
@@ -176,7 +180,7 @@ class RobustnessPrioritizedReplayBuffer(ReplayBuffer):
         return self._cumulative[:n]
 
     def _order(self) -> np.ndarray:
-        """Transitions stored since the last sort first (newest first), then the sorted ones."""
+        """Transitions stored since the last sort first (in reverse slot order), then the sorted ones."""
         fresh = np.flatnonzero(self._fresh[: self._stored()])[::-1]
         return np.concatenate([fresh, self._sorted[~self._fresh[self._sorted]]])
 

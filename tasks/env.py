@@ -68,7 +68,7 @@ class TaskEnv(gym.Env):
         ensure_built(instance.fmu for instance in self.scenario.instances.values())
         self.formula = parse(self.task.spec)
         self.derived_signals: list[Derived] = [expression_signal(text) for text in self.task.derived]
-        self.derived_signals += self.task.provided_signals(self.scenario)
+        self.derived_signals += self.task.provided_signals()
         """The spec's derived signals (for offline checks of recorded episodes, e.g. ``--clauses``)."""
         self.spec_horizon_steps = self.formula.horizon_steps(self.scenario.dt)
         """The spec's horizon in steps: a learner's h-history holds this many past states + 1."""

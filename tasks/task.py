@@ -81,15 +81,17 @@ class Task:
     spec: str
     derived: tuple[str, ...]
     derived_from: str | None
+    provided: tuple[DerivedSignal, ...]
+    """The signals ``derived_from`` gave for the scenario when the task loaded (called once)."""
     training_config: Path | None
 
     def load_scenario(self) -> Scenario:
         """The task's scenario, read and checked."""
         return load_scenario(self.scenario)
 
-    def provided_signals(self, scenario: Scenario) -> list[DerivedSignal]:
-        """The derived signals ``derived_from`` gives for ``scenario`` (none without it)."""
-        return _provided_signals(self.derived_from, scenario)
+    def provided_signals(self) -> list[DerivedSignal]:
+        """The derived signals ``derived_from`` gives for the task's scenario (none without it)."""
+        return list(self.provided)
 
     @property
     def env_kwarg(self) -> str:
@@ -182,6 +184,7 @@ def _task_from_dict(raw: Mapping[str, Any], path: Path) -> Task:
         spec=formula.strip(),
         derived=tuple(derived),
         derived_from=derived_from,
+        provided=tuple(provided),
         training_config=_training_config(training.get("config"), path.parent),
     )
 
@@ -339,7 +342,13 @@ def _provided_signals(reference: str | None, scenario: Scenario) -> list[Derived
     function = getattr(module, function_name, None)
     if not callable(function):
         raise TaskError(f"{where}: {module_name} has no function {function_name}")
-    signals = function(scenario)
-    if not isinstance(signals, list | tuple) or not all(isinstance(signal, DerivedSignal) for signal in signals):
+    try:
+        signals = function(scenario)
+    except PomsrlError as error:  # e.g. a limit the scenario does not state
+        raise TaskError(f"{where}: {error}") from None
+    if not isinstance(signals, list | tuple):
         raise TaskError(f"{where}: expected a list of pomsrl.monitor.DerivedSignal, got {type(signals).__name__}")
+    wrong = [type(signal).__name__ for signal in signals if not isinstance(signal, DerivedSignal)]
+    if wrong:
+        raise TaskError(f"{where}: expected a list of pomsrl.monitor.DerivedSignal, it holds {', '.join(wrong)}")
     return list(signals)

@@ -120,12 +120,13 @@ def _task_target(name_or_path: str) -> _Target:
 def _target(config: DemoConfig, trained: _Trained | None) -> _Target:
     """The car-following env (with the trained run's settings) or the task the config or the
     trained run names."""
+    from pomsrl.tasks.task import load_task
     from pomsrl.transport.errors import TransportError
 
     trained_task = str(trained.env_kwargs.get("task", "")) if trained else ""
-    if config.task and trained and trained_task != config.task:
+    if config.task and trained_task and load_task(config.task).path != load_task(trained_task).path:
         raise TransportError(
-            f"--task {config.task} but the agent was trained on {trained_task or 'car following'}: "
+            f"--task {config.task} but the agent was trained on the task {trained_task}: "
             "drop --task (an agent runs on what it was trained on)"
         )
     task = config.task or trained_task

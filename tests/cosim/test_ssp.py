@@ -211,7 +211,7 @@ def test_a_model_exchange_instance_keeps_its_solver_through_the_ssp(tmp_path) ->
     from pomsrl.cosim.shipped import CARTPOLE_SCENARIO
 
     text = CARTPOLE_SCENARIO.read_text().replace(
-        'parameters = { theta0 = 0.0 }', 'parameters = { theta0 = 0.1 }\nsolver = "cvode"\ntolerance = 1e-9'
+        "parameters = { theta0 = 0.0 }", 'parameters = { theta0 = 0.1 }\nsolver = "cvode"\ntolerance = 1e-9'
     )
     (tmp_path / "me.toml").write_text(text)
     scenario = load_scenario(tmp_path / "me.toml")

@@ -105,7 +105,7 @@ def test_stable_baselines3_sac_trains_on_car_following_shaped_with_its_own_rho()
     env = RobustnessMonitor(
         gymnasium.make("pomsrl/Task-v0", task="car_following"), task.spec,
         {name: name for name in ("d_f", "d_b", "v", "v_f", "v_b", "lat_offset")}, dt=0.1, eta=0.5,
-        rho_key="rho_shaped", derived=task.provided_signals(task.load_scenario()),
+        rho_key="rho_shaped", derived=task.provided_signals(),
     )  # fmt: skip
     model = SAC("MlpPolicy", env, learning_starts=50, seed=0, verbose=0, policy_kwargs={"net_arch": [16]})
     model.learn(total_timesteps=120)

@@ -109,10 +109,21 @@ def test_the_shield_built_from_the_task_clamps_as_the_envs_does():
             action = ours(observation, proposal)
             assert np.array_equal(action, theirs(observation, proposal))
             clamped += not np.array_equal(action, proposal)
-            observation, *_, truncated, _ = task.step(action)
-            if truncated:
+            observation, _, terminated, truncated, _ = task.step(action)
+            if terminated or truncated:
                 break
         assert clamped > 10  # the comparison saw interventions
     finally:
         task.close()
         env.close()
+
+
+def test_a_policy_evaluated_on_a_task_it_cannot_read_is_refused(tmp_path):
+    refused = subprocess.run(
+        [sys.executable, "-m", "pomsrl", "evaluate", "pom-sddpg", "--task", "cartpole", "--out", str(tmp_path / "e")],
+        capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert refused.returncode == 1 and "Traceback" not in refused.stderr
+    assert (
+        "the task cartpole observes 4 values and takes 1 actions; the policy was trained on 8 and 2" in refused.stderr
+    )

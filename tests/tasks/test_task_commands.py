@@ -75,4 +75,4 @@ def test_demo_of_a_task_run_refuses_another_task(tmp_path):
     other.write_text((Path(__file__).resolve().parents[2] / "tasks" / "shipped" / "cartpole.toml").read_text())
     refused = _pomsrl("demo", "--agent", str(run), "--task", str(other), "--out", str(tmp_path / "demo"))
     assert refused.returncode == 1
-    assert "the agent was trained on cartpole" in refused.stderr
+    assert "the agent was trained on the task cartpole" in refused.stderr

@@ -151,6 +151,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     count = episodes if isinstance(episodes, int) else len(episodes)
     out.mkdir(parents=True, exist_ok=True)
     envs = [make_env(cfg.env) for _ in range(max(1, min(cfg.train.n_envs, count)))]
+    if trainer is not None and args.task is not None:
+        _check_fits(trainer, envs, args.task)
     run: dict[str, Any] = {"eval_seed": cfg.train.eval_seed, "rho_key": cfg.train.rho_key}
     signals = _signal_reader(envs[0]) if args.clauses else None
     results: dict = {"episodes_evaluated": list(range(count)) if isinstance(episodes, int) else episodes}
@@ -232,6 +234,24 @@ def _evaluate(args: argparse.Namespace) -> int:
             env.close()
     print(f"wrote {path} and {plot}")
     return 0
+
+
+def _check_fits(trainer: Any, envs: list[gym.Env], task: str) -> None:
+    """The run's policy reads the task's observation and writes its action, or an error says not
+    (after closing what is open)."""
+    import numpy as np
+
+    from pomsrl.agents.errors import AgentConfigError
+
+    state = int(np.prod(envs[0].observation_space.shape or (0,)))
+    action = int(np.prod(envs[0].action_space.shape or (0,)))
+    if trainer.history * state != trainer.obs_dim or action != trainer.action_dim:
+        for each in (*envs, trainer):
+            each.close()
+        raise AgentConfigError(
+            f"the task {task} observes {state} values and takes {action} actions; the policy was trained on "
+            f"{trainer.obs_dim // trainer.history} and {trainer.action_dim}: evaluate it on its own environment"
+        )
 
 
 def _on_task(cfg: RunConfig, task: str) -> RunConfig:

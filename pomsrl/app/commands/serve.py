@@ -169,7 +169,7 @@ def _serve_monitor(args: argparse.Namespace) -> int:
 
         task = load_task(args.task)
         spec_text, texts, variant = task.spec, [*task.derived, *args.derived], None
-        provided = task.provided_signals(task.load_scenario())
+        provided = task.provided_signals()
     else:
         spec = resolve_spec(args.spec)
         spec_text, texts, variant = spec.text, args.derived, spec.safe_distance_variant(args.safe_distances)

@@ -95,7 +95,7 @@ def _unsafe_ending(row: dict[str, Any]) -> bool:
     """Whether a training episode ended by a termination (not the time limit, not a failure)."""
     if "ended_by" not in row:  # rows written before episodes recorded why they ended
         return bool(row["collision"] or row["off_road"])
-    return row["ended_by"] not in (TIME_LIMIT, "fmu_error", "monitor_error")
+    return row["ended_by"] not in ("", TIME_LIMIT, "fmu_error", "monitor_error")
 
 
 def load_runs(out: Path, algos: Sequence[str], seeds: Sequence[int]) -> dict[str, list[Run]]:

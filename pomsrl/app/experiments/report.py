@@ -201,7 +201,8 @@ def _compare_section(folder: Path, figures_dir: Path, full: bool) -> tuple[str, 
     else:
         where = f" --scenario {scenario}" if config.get("scenario") else ""
         short = f"--algos ddpg,pom-sddpg --seeds 1 --episodes 2{where} --baselines idm"
-    name = f"{scenario}, {config['episodes']} episodes"  # a scenario may be compared at several budgets
+    label = f"task {Path(task).stem}" if task else scenario  # the task car_following is not the scenario
+    name = f"{label}, {config['episodes']} episodes"  # a scenario may be compared at several budgets
     lines = [
         f"## Algorithm comparison: {name} (Fig. 8)",
         "",
@@ -244,7 +245,10 @@ def _compare_section(folder: Path, figures_dir: Path, full: bool) -> tuple[str, 
         *[
             f"![{Path(p).stem}]({p})"
             for p in _copy_figures(
-                folder, ["fig8_returns.png", "fig_safety.png"], figures_dir, f"compare_{scenario}_{config['episodes']}_"
+                folder,
+                ["fig8_returns.png", "fig_safety.png"],
+                figures_dir,
+                f"compare_{label.replace(' ', '_')}_{config['episodes']}_",
             )
         ],
         "",
