@@ -131,13 +131,12 @@ def _scenario_table(ssd: Any, root: Any, folder: Path, where: str) -> dict[str, 
                 "FMU components (flatten nested systems and signal dictionaries in the authoring tool)"
             )
         instances[element.name] = _instance(element, folder, where)
-    from pomsrl.cosim.scenario import SOLVER_KEYS  # the scenario reader imports this module
-
     for name, options in extra.pop("solvers", {}).items():  # a Model Exchange instance's solver
-        if name not in instances or not isinstance(options, dict) or set(options) - SOLVER_KEYS:
+        # (the scenario reader checks the solver keys themselves, naming the instance)
+        if name not in instances or not isinstance(options, dict) or {"fmu", "parameters"} & set(options):
             raise ScenarioError(
-                f"{where}: the {POMSRL_ANNOTATION} annotation's solver for {name!r} is not a table of "
-                f"{', '.join(sorted(SOLVER_KEYS))} for a component of the system"
+                f"{where}: the {POMSRL_ANNOTATION} annotation's solver for {name!r} is not a table of solver "
+                "options for a component of the system"
             )
         instances[name].update(options)
     units = {unit.name: unit for unit in ssd.units}

@@ -226,3 +226,13 @@ def test_a_model_exchange_instance_keeps_its_solver_through_the_ssp(tmp_path) ->
             return np.array([sim.reset(), *(sim.step([3.0]) for _ in range(50))])
 
     assert np.array_equal(trajectory(again), trajectory(scenario))
+
+    broken = tmp_path / "broken.ssp"  # the annotation's solver for a component the system lacks
+    with zipfile.ZipFile(tmp_path / "me.ssp") as source, zipfile.ZipFile(broken, "w") as target:
+        for item in source.namelist():
+            data = source.read(item)
+            target.writestr(
+                item, data.replace(b"[solvers.pole]", b"[solvers.nowhere]") if item.endswith(".ssd") else data
+            )
+    with pytest.raises(ScenarioError, match="solver for 'nowhere' is not a table of solver options for a component"):
+        load_scenario(broken)
