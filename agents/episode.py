@@ -43,11 +43,13 @@ def read_rho(info: Mapping[str, Any], key: str, required: bool, env_id: str) -> 
 TIME_LIMIT = "time_limit"
 OUTCOMES = ("collision", "off_road", TIME_LIMIT)
 """The outcome groups the metrics count (``collision`` stands for every ``collision_*``)."""
+FAILURES = ("fmu_error", "monitor_error")
+"""Outcomes of an episode cut short by a failing FMU or monitor, not by what the agent did."""
 
 
 def outcome(info: Mapping[str, Any], terminated: bool, truncated: bool) -> str | None:
     """Why the episode ended on this step, or None while it goes on."""
-    for key in ("fmu_error", "monitor_error"):
+    for key in FAILURES:
         if info.get(key):
             return key
     if terminated:

@@ -166,10 +166,13 @@ class CarFollowingShield:
         peak = self.bicycle.recovery_peak(offset, heading, abs(self.steering(1.0)))
         return self.lane_margin - self.lateral_reserve - peak
 
+    def __post_init__(self) -> None:
+        position = {name: (i, scale) for i, (name, scale) in enumerate(self.layout)}
+        self._decode = [position[name] for name in READS]  # (index, scale) of each signal read, per step
+
     def __call__(self, observation: np.ndarray, action: np.ndarray) -> np.ndarray:
         state = np.asarray(observation, dtype=np.float64).reshape(-1)[-len(self.layout) :]
-        index_of = {name: (i, scale) for i, (name, scale) in enumerate(self.layout)}
-        d_f, v, v_f, lateral, heading = (state[index_of[n][0]] * index_of[n][1] for n in READS)
+        d_f, v, v_f, lateral, heading = (state[i] * scale for i, scale in self._decode)
         clamped = None
         index = self.acceleration_index
         if self.margin(d_f, v, v_f, float(action[index])) < 0.0:

@@ -155,6 +155,8 @@ class Action:
 SOLVERS = ("cvode", "euler")
 """Solvers the master integrates a Model Exchange FMU with (fmpy's CVodeSolver and ForwardEuler)."""
 SOLVER_KEYS = {"solver", "step", "tolerance", "max_step"}
+SOLVER_OPTIONS = {"euler": ("step",), "cvode": ("tolerance", "max_step")}
+"""The options each solver takes (keys of ``[instances.NAME]``, fields of :class:`SolverOptions`)."""
 DEFAULT_TOLERANCE = 1e-6
 
 
@@ -333,7 +335,7 @@ def _solver(spec: Mapping[str, Any], dt: float, where: str) -> SolverOptions | N
             f"{where}: solver {method!r} is not one of {', '.join(repr(s) for s in SOLVERS)}"
             + (f" ({', '.join(sorted(given))} given without solver)" if method is None else "")
         )
-    own = {"euler": {"step"}, "cvode": {"tolerance", "max_step"}}[method]
+    own = set(SOLVER_OPTIONS[method])
     foreign = sorted(given - own - {"solver"})
     if foreign:
         raise ScenarioError(

@@ -9,8 +9,8 @@ the start values as inline parameter sets, every connection that joins one outpu
 with at most a gain and an offset (an ``ssc:LinearTransformation``), the stop time, and the step
 size in the OSP annotation libcosim reads. Everything else (actions, signals, termination,
 randomised start values, connections whose source is an expression or that clamp, the step
-order, the solver of a Model Exchange instance) goes into an ``org.pomsrl.scenario`` annotation (TOML text), which
-:func:`pomsrl.cosim.scenario.load_scenario` reads back so that the round trip reproduces the scenario
+order, the solver of a Model Exchange instance) goes into an ``org.pomsrl.scenario`` annotation
+(TOML text), which :func:`pomsrl.cosim.scenario.load_scenario` reads back so that the round trip reproduces the scenario
 exactly. :func:`export_ssp` returns one note per thing other tools will not see.
 """
 
@@ -29,7 +29,7 @@ import tomli_w
 from pomsrl import __version__
 from pomsrl.cosim.errors import ScenarioError
 from pomsrl.cosim.expressions import VariableRef
-from pomsrl.cosim.scenario import ACTION_INSTANCE, Connection, Scenario, SolverOptions
+from pomsrl.cosim.scenario import ACTION_INSTANCE, SOLVER_OPTIONS, Connection, Scenario, SolverOptions
 from pomsrl.cosim.ssp import FMU_TYPE, NS, OSP_ANNOTATION, POMSRL_ANNOTATION, SSD_NAME
 
 _SSV_TYPES = {"Real": "Real", "Float64": "Real", "Integer": "Integer", "Int32": "Integer", "Boolean": "Boolean"}
@@ -300,13 +300,8 @@ def _pomsrl_part(scenario: Scenario, connections: list[Any]) -> str:
 
 def _solver_table(solver: SolverOptions) -> dict[str, Any]:
     """A Model Exchange instance's solver as its scenario keys (the options its method takes)."""
-    table: dict[str, Any] = {"solver": solver.method}
-    if solver.method == "euler":
-        table.update({} if solver.step is None else {"step": solver.step})
-    else:
-        table["tolerance"] = solver.tolerance
-        table.update({} if solver.max_step is None else {"max_step": solver.max_step})
-    return table
+    options = {key: getattr(solver, key) for key in SOLVER_OPTIONS[solver.method]}
+    return {"solver": solver.method, **{key: value for key, value in options.items() if value is not None}}
 
 
 def _pomsrl_only_notes(scenario: Scenario) -> list[str]:

@@ -46,6 +46,8 @@ from pomsrl.agents.history import RollingHistory
 if TYPE_CHECKING:
     import gymnasium as gym
 
+    from pomsrl.tasks.task import Task
+
 logger = logging.getLogger(__name__)
 
 POLICIES = ("idm", "random", "agent")
@@ -103,11 +105,9 @@ def _car_target(fields: dict[str, Any]) -> _Target:
     )
 
 
-def _task_target(name_or_path: str) -> _Target:
+def _task_target(task: Task) -> _Target:
     from pomsrl.tasks.env import TaskEnv
-    from pomsrl.tasks.task import load_task
 
-    task = load_task(name_or_path)
     return _Target(
         ["monitor", "serve", "--task", task.env_kwarg],
         str(task.scenario),
@@ -124,14 +124,14 @@ def _target(config: DemoConfig, trained: _Trained | None) -> _Target:
     from pomsrl.transport.errors import TransportError
 
     trained_task = str(trained.env_kwargs.get("task", "")) if trained else ""
-    if config.task and trained_task and load_task(config.task).path != load_task(trained_task).path:
+    if not (config.task or trained_task):
+        return _car_target({**(trained.env_kwargs if trained else {}), **config.env})
+    task = load_task(config.task or trained_task)
+    if config.task and trained_task and task.path != load_task(trained_task).path:
         raise TransportError(
             f"--task {config.task} but the agent was trained on the task {trained_task}: "
             "drop --task (an agent runs on what it was trained on)"
         )
-    task = config.task or trained_task
-    if not task:
-        return _car_target({**(trained.env_kwargs if trained else {}), **config.env})
     if config.env:
         raise TransportError(f"a task demo takes its scenario from the task file; {sorted(config.env)} do not apply")
     if config.policy == "idm":

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pomsrl.agents.algorithms import ALGORITHMS, BASELINE
-from pomsrl.agents.episode import TIME_LIMIT
+from pomsrl.agents.episode import FAILURES, TIME_LIMIT
 from pomsrl.app.experiments.compare import DONE, run_dir
 from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.references import BASELINES_FILE, SHIELDED_FILE
@@ -95,7 +95,7 @@ def _unsafe_ending(row: dict[str, Any]) -> bool:
     """Whether a training episode ended by a termination (not the time limit, not a failure)."""
     if "ended_by" not in row:  # rows written before episodes recorded why they ended
         return bool(row["collision"] or row["off_road"])
-    return row["ended_by"] not in ("", TIME_LIMIT, "fmu_error", "monitor_error")
+    return row["ended_by"] not in ("", TIME_LIMIT, *FAILURES)
 
 
 def load_runs(out: Path, algos: Sequence[str], seeds: Sequence[int]) -> dict[str, list[Run]]:
