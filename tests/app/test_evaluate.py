@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -50,3 +51,55 @@ def test_a_missing_run_folder_is_refused_in_one_line_before_torch_loads(tmp_path
         f"pomsrl evaluate: error: policy {str(missing)!r}: no such run folder (looked for {missing}) "
         "and no shipped policy of that name (shipped: pom-sddpg)"
     )
+
+
+def _evaluation(tmp_path: Path, name: str, *extra: str) -> dict:
+    from pomsrl.app.cli import main
+
+    out = tmp_path / name
+    argv = ["evaluate", "--scenario", "close_brake", "--baseline", "idm", "--episodes", "1", "--clauses"]
+    assert main([*argv, *extra, "--out", str(out)]) == 0
+    return json.loads((out / "evaluation.json").read_text())
+
+
+def test_spec_changes_what_the_monitor_says_and_nothing_the_controller_does(tmp_path: Path) -> None:
+    from pomsrl.carfollowing.defaults import DEFAULT_SPEC
+
+    own = _evaluation(tmp_path, "own")
+    default_by_text = _evaluation(tmp_path, "text", "--spec", DEFAULT_SPEC)
+    paper = _evaluation(tmp_path, "paper", "--spec", "paper")
+    assert default_by_text["baseline_idm"] == own["baseline_idm"]
+    assert default_by_text["clauses"] == own["clauses"]
+    assert paper["spec"] == "paper"
+    assert paper["baseline_idm"]["return_mean"] == own["baseline_idm"]["return_mean"]
+    assert paper["baseline_idm"]["rho_mean"] != own["baseline_idm"]["rho_mean"]  # metres, not scaled margins
+    assert len(own["clauses"]["baseline idm"]["clauses"]) == 4  # two gaps and the lane's two sides
+    assert [c["clause"] for c in paper["clauses"]["baseline idm"]["clauses"]] == [
+        "(d_f > d_f_safe)",
+        "once[0.0, 2.0] d_b > d_b_safe",
+    ]
+
+
+def test_a_malformed_spec_is_refused_with_its_caret_before_anything_starts(tmp_path: Path) -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "pomsrl", "evaluate", "--baseline", "idm", "--spec", "historically[0, 2](d_f >)"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
+    assert done.returncode != 0
+    assert "^" in done.stderr and "d_f >" in done.stderr, done.stderr
+    assert not (tmp_path / "runs").exists()  # nothing written
+
+
+def test_spec_is_refused_for_a_task_which_names_its_own(tmp_path: Path) -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "pomsrl", "evaluate", "--baseline", "idm", "--task", "cartpole", "--spec", "paper"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
+    assert done.returncode != 0
+    assert "[spec] table" in done.stderr, done.stderr

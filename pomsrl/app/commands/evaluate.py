@@ -76,6 +76,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "must be the one the policy was trained on",
     )
     evaluate.add_argument(
+        "--spec",
+        default=None,
+        metavar="NAME_OR_FORMULA",
+        help="monitor this safety spec instead of the run's (a named spec or a pSTL formula): rho, the "
+        "violations and --clauses change, the policy and the rewards do not",
+    )
+    evaluate.add_argument(
         "--seeds",
         type=seed_list,
         default=None,
@@ -147,6 +154,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         cfg = with_scenario(cfg, args.scenario)
     if args.task is not None:
         cfg = _on_task(cfg, args.task)
+    if args.spec is not None:
+        cfg = _with_spec(cfg, args.spec)
     episodes: int | list[int] = args.seeds if args.seeds is not None else args.episodes or cfg.train.eval_episodes
     count = episodes if isinstance(episodes, int) else len(episodes)
     out.mkdir(parents=True, exist_ok=True)
@@ -156,7 +165,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     run: dict[str, Any] = {"eval_seed": cfg.train.eval_seed, "rho_key": cfg.train.rho_key}
     signals = _signal_reader(envs[0]) if args.clauses else None
     results: dict = {"episodes_evaluated": list(range(count)) if isinstance(episodes, int) else episodes}
-    for key in ("scenario", "task"):
+    for key in ("scenario", "task", "spec"):
         if getattr(args, key) is not None:
             results[key] = cfg.env.kwargs[key]
     series: dict[str, list] = {}
@@ -261,6 +270,24 @@ def _on_task(cfg: RunConfig, task: str) -> RunConfig:
     from pomsrl.tasks import load_task
 
     return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, **load_task(task).env_fields({})))
+
+
+def _with_spec(cfg: RunConfig, spec: str) -> RunConfig:
+    """``cfg`` monitoring ``spec``, checked here so that a typo fails before any FMU starts. The
+    policy's h-history keeps the length it was trained with: only rho depends on the spec."""
+    import dataclasses
+
+    from pomsrl.agents.errors import AgentConfigError
+    from pomsrl.carfollowing.defaults import resolve_spec
+    from pomsrl.monitor import parse
+
+    if "task" in cfg.env.kwargs:
+        raise AgentConfigError(
+            f"--spec applies to the car-following environment; the task {cfg.env.kwargs['task']} names its own "
+            "spec in its [spec] table: edit that (docs/tasks.md)"
+        )
+    parse(resolve_spec(spec).text)  # a malformed formula: the caret message, before anything starts
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, kwargs={**cfg.env.kwargs, "spec": spec}))
 
 
 def _monitored(env: gym.Env) -> CarFollowingEnv | TaskEnv | None:
