@@ -57,6 +57,12 @@ def outcome(info: Mapping[str, Any], terminated: bool, truncated: bool) -> str |
     return TIME_LIMIT if truncated else None
 
 
+def is_termination(ended_by: str) -> bool:
+    """Whether an episode that ended so was ended by the environment itself: not by the time
+    limit, not by a failing FMU or monitor ("" for a row from before endings were recorded)."""
+    return ended_by not in ("", TIME_LIMIT, *FAILURES)
+
+
 def outcome_group(ended_by: str) -> str:
     """The counted group of an outcome: collision, off_road, time_limit, or the outcome itself."""
     return "collision" if ended_by.startswith("collision") else ended_by

@@ -16,7 +16,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from pomsrl.agents.episode import OUTCOMES, EpisodeStats, outcome, read_rho
+from pomsrl.agents.episode import FAILURES, OUTCOMES, EpisodeStats, is_termination, outcome, read_rho
 from pomsrl.agents.gym_setup import ActionScaler, boxes
 from pomsrl.agents.history import RollingHistory
 from pomsrl.agents.seeding import eval_episode_seed
@@ -130,6 +130,9 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, float]:
     """Mean and std of returns, the means of the per-step rates, and the outcome counts.
 
     ``violating_episodes``: episodes with rho < 0 on at least one step (a violation rate > 0).
+    ``terminations``: episodes the environment ended itself (collisions and leaving the road, or a
+    task's own ends such as the cart-pole's ``pole_fell``); ``failures``: episodes cut short by a
+    failing FMU or monitor (:data:`~pomsrl.agents.episode.FAILURES`).
     """
     returns = np.array([row["return"] for row in rows])
 
@@ -144,7 +147,8 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, float]:
         "rho_mean": mean("rho_mean"),
         "violation_rate": mean("violation_rate"),
         **{f"{name}s" if name == "collision" else name: float(sum(row[name] for row in rows)) for name in OUTCOMES},
-        "failures": float(sum(not any(row[name] for name in OUTCOMES) for row in rows)),
+        "terminations": float(sum(is_termination(row["ended_by"]) for row in rows)),
+        "failures": float(sum(row["ended_by"] in FAILURES for row in rows)),
         "shield_interventions": float(sum(row["shield_interventions"] for row in rows)),
         "episodes": float(len(rows)),
     }

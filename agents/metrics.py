@@ -40,13 +40,8 @@ class MetricsLog:
             rows = [json.loads(line) for line in self.jsonl_path.read_text().splitlines() if line.strip()]
             rows = [row for row in rows if row["step"] <= keep_until]
         self.jsonl_path.write_text("".join(json.dumps(row) + "\n" for row in rows))
-        for kind, path in self.csv_paths.items():
-            kept = [{k: v for k, v in row.items() if k != "kind"} for row in rows if row["kind"] == kind]
-            with path.open("w", newline="") as handle:
-                if kept:
-                    writer = csv.DictWriter(handle, fieldnames=list(kept[0]))
-                    writer.writeheader()
-                    writer.writerows(kept)
+        for kind in self.csv_paths:
+            self._rewrite_csv(kind, rows)
         purge = None if keep_until is None else keep_until + 1
         self.tensorboard = SummaryWriter(str(run_dir / "tensorboard"), purge_step=purge)
 
@@ -55,21 +50,41 @@ class MetricsLog:
         with self.jsonl_path.open("a") as handle:
             handle.write(json.dumps({"kind": kind, **row}) + "\n")
         path = self.csv_paths[kind]
-        new = path.stat().st_size == 0
-        with path.open("a", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=list(row))
-            if new:
-                writer.writeheader()
-            writer.writerow(dict(row))
+        header = _header(path)
+        if header and header != list(row):  # a run resumed by a version that records more (or less)
+            self._rewrite_csv(kind, [json.loads(line) for line in self.jsonl_path.read_text().splitlines() if line])
+        else:
+            with path.open("a", newline="") as handle:
+                writer = csv.DictWriter(handle, fieldnames=list(row))
+                if not header:
+                    writer.writeheader()
+                writer.writerow(dict(row))
         for key, value in row.items():
             if isinstance(value, int | float) and not isinstance(value, bool) and key not in ("episode", "step"):
                 self.tensorboard.add_scalar(f"{kind}/{key}", value, step)
+
+    def _rewrite_csv(self, kind: str, rows: list[dict[str, Any]]) -> None:
+        """Write ``kind``'s CSV from the metrics rows, with every column any of its rows has (empty
+        where a row lacks one): rows written by two versions of a resumed run stay under their names."""
+        kept = [{k: v for k, v in row.items() if k != "kind"} for row in rows if row["kind"] == kind]
+        with self.csv_paths[kind].open("w", newline="") as handle:
+            if kept:
+                fields = list(dict.fromkeys(key for row in kept for key in row))
+                writer = csv.DictWriter(handle, fieldnames=fields, restval="")
+                writer.writeheader()
+                writer.writerows(kept)
 
     def flush(self) -> None:
         self.tensorboard.flush()
 
     def close(self) -> None:
         self.tensorboard.close()
+
+
+def _header(path: Path) -> list[str]:
+    """The column names of a CSV, [] for an empty file."""
+    with path.open(newline="") as handle:
+        return next(csv.reader(handle), [])
 
 
 def write_timing(run_dir: Path, train_s: float, steps: int) -> None:

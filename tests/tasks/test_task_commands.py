@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import subprocess
 import sys
@@ -53,6 +54,11 @@ def test_compare_on_a_task_trains_and_reports_without_car_references(tmp_path):
     rows = {row["algo"]: row for row in json.loads((out / "summary.json").read_text())["rows"]}
     for row in rows.values():  # an untrained pole falls: the task's terminations are the unsafe endings
         assert float(row["train_collisions"].split()[0]) > 3 and row["seeds_all_time_limit"] == "0/1"
+        assert row["seeds_without_eval_crash"] == "0/1"  # its test episodes end by the task's ends too
+    with (out / "ddpg" / "seed-0" / "test.csv").open() as file:
+        (test,) = list(csv.DictReader(file))
+    assert float(test["terminations"]) == float(test["episodes"]) - float(test["time_limit"]) > 0
+    assert float(test["failures"]) == 0  # no FMU or monitor failed: the pole's falls are no failure
 
 
 def test_compare_refuses_car_baselines_on_a_task(tmp_path):

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pomsrl.agents.algorithms import ALGORITHMS, BASELINE
-from pomsrl.agents.episode import FAILURES, TIME_LIMIT
+from pomsrl.agents.episode import is_termination
 from pomsrl.app.experiments.compare import DONE, run_dir
 from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.references import BASELINES_FILE, SHIELDED_FILE
@@ -95,7 +95,7 @@ def _unsafe_ending(row: dict[str, Any]) -> bool:
     """Whether a training episode ended by a termination (not the time limit, not a failure)."""
     if "ended_by" not in row:  # rows written before episodes recorded why they ended
         return bool(row["collision"] or row["off_road"])
-    return row["ended_by"] not in ("", TIME_LIMIT, *FAILURES)
+    return is_termination(row["ended_by"])
 
 
 def load_runs(out: Path, algos: Sequence[str], seeds: Sequence[int]) -> dict[str, list[Run]]:
@@ -132,8 +132,13 @@ def _total(group: Sequence[Run], key: str) -> int | str:
 
 
 def _crashes(evaluation: dict) -> float:
-    """Collisions and off-road endings of an evaluation summary."""
-    return float(evaluation["collisions"]) + float(evaluation["off_road"])
+    """Unsafe endings of an evaluation summary: every termination, as in training (car following:
+    collisions and off-road; a task: its own ends). A summary written before ``terminations`` was
+    counted has its task ends in ``failures`` (then every ending but the time limit and a failing
+    FMU or monitor, none of which a stored test had)."""
+    if "terminations" in evaluation:
+        return float(evaluation["terminations"])
+    return float(evaluation["collisions"]) + float(evaluation["off_road"]) + float(evaluation.get("failures", 0.0))
 
 
 def summarise(runs: dict[str, list[Run]], baselines: dict | None = None) -> dict:

@@ -217,10 +217,11 @@ def _compare_section(folder: Path, figures_dir: Path, full: bool) -> tuple[str, 
         f"{compare['budget_episodes']} episodes common to all runs; return threshold {compare['threshold']:.4g} "
         "(definitions in `pomsrl/app/experiments/aggregate.py`). `eval_*`: the best policy of each run on the "
         "held-out test episodes, unshielded (the runs train without a shield); `shielded_*`: the same policy "
-        "and episodes under the car-following shield; `seeds_without_*`: runs with no crash (collision or "
-        "off-road) on any test episode; `seeds_all_time_limit`: runs whose every test episode ran to the time "
-        "limit; `train_collisions`: training episodes ended by a termination (on a task, its own: the "
-        "cart-pole's pole falling or cart leaving the track).",
+        "and episodes under the car-following shield; `seeds_without_*`: runs with no crash on any test episode "
+        "(a crash: an episode ended by a termination, here and in `train_collisions`: a collision or leaving "
+        "the road; on a task its own ends, the cart-pole's pole falling or cart leaving the track); "
+        "`seeds_all_time_limit`: runs whose every test episode ran to the time limit; `train_collisions`: "
+        "training episodes ended by a crash.",
         "",
         *_table(compare["rows"], list(compare["rows"][0])),
         "",
