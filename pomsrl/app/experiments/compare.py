@@ -218,16 +218,19 @@ _RUNNING: set[subprocess.Popen[bytes]] = set()
 _RUNNING_LOCK = threading.Lock()
 
 
-def _interrupt_trainings() -> None:
-    """Pass an interrupt on to the running trainings: each stops and keeps its last checkpoint.
+def _stop_trainings() -> None:
+    """Stop the running trainings: each stops cleanly and keeps its last checkpoint.
 
-    Ctrl-C in a terminal reaches them already (one process group); ``kill -INT`` of the driver
-    alone would otherwise leave the interpreter waiting, at exit, for runs of many minutes.
+    Ctrl-C in a terminal reaches them already (one process group; a training passes on one
+    signal only, so this second one changes nothing); a signal to the driver alone (``kill PID``,
+    ``kill -INT PID``) would otherwise leave the interpreter waiting, at exit, for runs of many
+    minutes. SIGTERM, not SIGINT: a driver started in the background (``... &``) ignores SIGINT,
+    and so would the trainings it started.
     """
     with _RUNNING_LOCK:
         for training in _RUNNING:
             if training.poll() is None:
-                training.send_signal(signal.SIGINT)
+                training.send_signal(signal.SIGTERM)
 
 
 def write_compare_record(cfg: CompareConfig, out: Path) -> None:
@@ -270,8 +273,8 @@ def run_comparison(
     failures = []
     try:
         outcomes = executor.run(tasks, report)
-    except KeyboardInterrupt:
-        _interrupt_trainings()
+    except BaseException:  # Ctrl-C, SIGTERM (the CLI's Terminated), or a failure of the executor itself
+        _stop_trainings()
         raise
     for outcome in outcomes:
         if not outcome.ok:
