@@ -59,7 +59,7 @@ def outcome(info: Mapping[str, Any], terminated: bool, truncated: bool) -> str |
 
 def is_termination(ended_by: str) -> bool:
     """Whether an episode that ended so was ended by the environment itself: not by the time
-    limit, not by a failing FMU or monitor ("" for a row from before endings were recorded)."""
+    limit, not by a failing FMU or monitor, and ended at all ("" is an episode still running)."""
     return ended_by not in ("", TIME_LIMIT, *FAILURES)
 
 

@@ -37,8 +37,7 @@ class MetricsLog:
         self.csv_paths = {kind: run_dir / f"{kind}.csv" for kind in KINDS}
         rows: list[dict[str, Any]] = []
         if keep_until is not None and self.jsonl_path.exists():
-            rows = [json.loads(line) for line in self.jsonl_path.read_text().splitlines() if line.strip()]
-            rows = [row for row in rows if row["step"] <= keep_until]
+            rows = [row for row in self._rows() if row["step"] <= keep_until]
         self.jsonl_path.write_text("".join(json.dumps(row) + "\n" for row in rows))
         for kind in self.csv_paths:
             self._rewrite_csv(kind, rows)
@@ -51,17 +50,20 @@ class MetricsLog:
             handle.write(json.dumps({"kind": kind, **row}) + "\n")
         path = self.csv_paths[kind]
         header = _header(path)
-        if header and header != list(row):  # a run resumed by a version that records more (or less)
-            self._rewrite_csv(kind, [json.loads(line) for line in self.jsonl_path.read_text().splitlines() if line])
+        if not set(row) <= set(header or row):  # a run resumed by a version that records more columns
+            self._rewrite_csv(kind, self._rows())
         else:
             with path.open("a", newline="") as handle:
-                writer = csv.DictWriter(handle, fieldnames=list(row))
+                writer = csv.DictWriter(handle, fieldnames=header or list(row), restval="")
                 if not header:
                     writer.writeheader()
                 writer.writerow(dict(row))
         for key, value in row.items():
             if isinstance(value, int | float) and not isinstance(value, bool) and key not in ("episode", "step"):
                 self.tensorboard.add_scalar(f"{kind}/{key}", value, step)
+
+    def _rows(self) -> list[dict[str, Any]]:
+        return [json.loads(line) for line in self.jsonl_path.read_text().splitlines() if line.strip()]
 
     def _rewrite_csv(self, kind: str, rows: list[dict[str, Any]]) -> None:
         """Write ``kind``'s CSV from the metrics rows, with every column any of its rows has (empty

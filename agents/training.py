@@ -411,11 +411,12 @@ class Trainer:
             row.update({f"unshielded_{key}": value for key, value in honest.items()})
         metrics.write(kind, self.step, row)
         log.info(
-            "%s at step %d: return %.1f ± %.1f, collisions %d, off-road %d",
+            "%s at step %d: return %.1f ± %.1f, terminations %d (collisions %d, off-road %d)",
             kind,
             self.step,
             summary["return_mean"],
             summary["return_std"],
+            summary["terminations"],
             summary["collisions"],
             summary["off_road"],
         )
@@ -458,10 +459,12 @@ class Trainer:
             row = {"step": self.step, "candidate_step": candidate.step, "validation_return": candidate.score, **summary}
             metrics.write("confirm", self.step, row)
             log.info(
-                "confirm policy of step %d (validation %.2f): return %.2f, collisions %d, off-road %d",
+                "confirm policy of step %d (validation %.2f): return %.2f, "
+                "terminations %d (collisions %d, off-road %d)",
                 candidate.step,
                 candidate.score,
                 summary["return_mean"],
+                summary["terminations"],
                 summary["collisions"],
                 summary["off_road"],
             )

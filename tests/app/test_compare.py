@@ -274,3 +274,23 @@ def test_a_given_experiment_folder_without_results_is_refused(tmp_path: Path, ca
     assert error == (
         f"pomsrl experiment: error: {missing} has no summary.json; run the experiment first (see docs/results.md)"
     )
+
+
+def test_a_crash_is_every_termination_in_new_summaries_and_old_ones_alike() -> None:
+    from pomsrl.agents.evaluation import summarise as summarise_episodes
+    from pomsrl.app.experiments.aggregate import _crashes
+
+    def row(ended_by: str) -> dict:
+        group = "collision" if ended_by.startswith("collision") else ended_by
+        return {
+            "return": 1.0, "length": 10, "rho_mean": 0.1, "violation_rate": 0.0, "ended_by": ended_by,
+            "shield_interventions": 0, **{name: int(group == name) for name in ("collision", "off_road", "time_limit")},
+        }  # fmt: skip
+
+    ends = ["pole_fell", "collision_rear", "off_road", "time_limit", "fmu_error", "cart_out"]
+    summary = summarise_episodes([row(ended_by) for ended_by in ends])
+    assert (summary["terminations"], summary["failures"], summary["collisions"]) == (4, 1, 1)
+    assert _crashes(summary) == 4  # the task's two ends, the collision and the off-road; not the FMU's error
+    old = {key: value for key, value in summary.items() if key != "terminations"}
+    old["failures"] = 3.0  # before: every end outside the counted groups, task ends and FMU errors alike
+    assert _crashes(old) == 5

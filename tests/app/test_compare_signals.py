@@ -60,7 +60,7 @@ def test_sigterm_to_the_driver_stops_its_trainings_with_their_checkpoints(tmp_pa
     try:
         checkpoints = [out / "ddpg" / f"seed-{seed}" / "checkpoint.pt" for seed in (0, 1)]
         _wait_for(lambda: all(path.exists() for path in checkpoints), "checkpoint of both runs", driver, log)
-        assert len(_trainings_of(out)) >= 2
+        assert len(set(_trainings_of(out)) - {driver.pid}) >= 2  # both trainings (their supervisors and children)
         os.kill(driver.pid, signal.SIGTERM)  # the driver alone, not its process group
         code = driver.wait(STOP_WITHIN_S)
     finally:

@@ -28,6 +28,10 @@ def test_train_then_evaluate_a_task_run_with_its_clauses(tmp_path):
     (clauses,) = record.values()
     assert [c["clause"] for c in clauses["clauses"]][0] == "scale[2.4](x < 2.4)"
     assert abs(sum(c["share"] for c in clauses["clauses"]) - 1.0) < 1e-9
+    refused = _pomsrl("evaluate", str(run), "--spec", "paper", "--out", str(tmp_path / "other-spec"))
+    assert refused.returncode == 1 and "Traceback" not in refused.stderr
+    assert "this run trained on the task cartpole, which names its own spec" in refused.stderr
+    assert not (tmp_path / "other-spec").exists()  # refused before anything is written
 
 
 def test_a_car_following_baseline_on_a_task_is_refused_naming_the_missing_signals(tmp_path):

@@ -80,7 +80,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         metavar="NAME_OR_FORMULA",
         help="monitor this safety spec instead of the run's (a named spec or a pSTL formula): rho, the "
-        "violations and --clauses change, the policy and the rewards do not",
+        "violations and --clauses change, the policy and the rewards do not (recorded as spec in evaluation.json)",
     )
     evaluate.add_argument(
         "--seeds",
@@ -129,18 +129,22 @@ def _evaluate(args: argparse.Namespace) -> int:
         run_dir = None
     else:
         run_dir = policy_folder(args.run_dir)  # before torch loads (seconds): a mistyped name fails at once
+    if args.spec is not None:
+        _check_spec(args.spec, args.task)  # likewise a malformed formula
     from pomsrl.agents.checkpoint import BEST_NAME
     from pomsrl.agents.config import load_config
     from pomsrl.agents.evaluation import evaluate_policy, summarise
     from pomsrl.agents.gym_setup import make_env
     from pomsrl.agents.plots import plot_trajectories
-    from pomsrl.agents.training import load_agent
+    from pomsrl.agents.training import load_agent, load_run_config
 
     if run_dir is None:
         out = args.out or Path(BASELINES_OUT)
         trainer, cfg, which = None, load_config(config_file("car_following")), ""
     else:
         out = args.out or (Path("runs") / f"evaluate-{run_dir.name}" if run_dir.parent == POLICIES_DIR else run_dir)
+        if args.spec is not None:
+            _monitoring(load_run_config(run_dir), args.spec)  # before its environments start
         which = "last" if args.last or not (run_dir / BEST_NAME).exists() else "best"
         if which == "last" and not args.last:
             print(f"{run_dir} has no {BEST_NAME} (it stopped before its first validation): scoring its last checkpoint")
@@ -155,7 +159,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     if args.task is not None:
         cfg = _on_task(cfg, args.task)
     if args.spec is not None:
-        cfg = _with_spec(cfg, args.spec)
+        cfg = _monitoring(cfg, args.spec)
     episodes: int | list[int] = args.seeds if args.seeds is not None else args.episodes or cfg.train.eval_episodes
     count = episodes if isinstance(episodes, int) else len(episodes)
     out.mkdir(parents=True, exist_ok=True)
@@ -272,21 +276,35 @@ def _on_task(cfg: RunConfig, task: str) -> RunConfig:
     return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, **load_task(task).env_fields({})))
 
 
-def _with_spec(cfg: RunConfig, spec: str) -> RunConfig:
-    """``cfg`` monitoring ``spec``, checked here so that a typo fails before any FMU starts. The
-    policy's h-history keeps the length it was trained with: only rho depends on the spec."""
+def _check_spec(spec: str, task: str | None) -> None:
+    """Refuse ``--spec`` with ``--task`` (a task names its own) and a malformed formula (its caret
+    message), before anything loads."""
+    from pomsrl.agents.errors import AgentConfigError
+    from pomsrl.carfollowing.defaults import resolve_spec
+
+    if task is not None:
+        raise AgentConfigError(
+            f"--spec applies to the car-following environment; the task {task} names its own spec in its "
+            "[spec] table: edit that (docs/tasks.md)"
+        )
+    resolve_spec(spec)
+
+
+def _monitoring(cfg: RunConfig, spec: str) -> RunConfig:
+    """``cfg`` with its car-following environment monitoring ``spec``. The policy's h-history keeps
+    the length it was trained with: only rho depends on the spec."""
     import dataclasses
 
     from pomsrl.agents.errors import AgentConfigError
-    from pomsrl.carfollowing.defaults import resolve_spec
-    from pomsrl.monitor import parse
+    from pomsrl.carfollowing import ENV_ID
 
-    if "task" in cfg.env.kwargs:
-        raise AgentConfigError(
-            f"--spec applies to the car-following environment; the task {cfg.env.kwargs['task']} names its own "
-            "spec in its [spec] table: edit that (docs/tasks.md)"
+    if cfg.env.id.rpartition(":")[2] != ENV_ID:
+        where = (
+            f"the task {cfg.env.kwargs['task']}, which names its own spec in its [spec] table"
+            if "task" in cfg.env.kwargs
+            else f"{cfg.env.id}, which has no monitor of pomsrl's"
         )
-    parse(resolve_spec(spec).text)  # a malformed formula: the caret message, before anything starts
+        raise AgentConfigError(f"--spec applies to the car-following environment {ENV_ID}; this run trained on {where}")
     return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, kwargs={**cfg.env.kwargs, "spec": spec}))
 
 

@@ -160,7 +160,7 @@ def format_summary(summary: dict) -> str:
         f"time limit {summary['time_limit']:.0f}, collisions {summary['collisions']:.0f}, "
         f"off-road {summary['off_road']:.0f}"
     )
-    others = summary.get("terminations", 0.0) - summary["collisions"] - summary["off_road"]
+    others = summary["terminations"] - summary["collisions"] - summary["off_road"] if "terminations" in summary else 0
     if others:  # a task's own ends (the cart-pole's pole_fell)
         line += f", other terminations {others:.0f}"
     if summary.get("failures"):
@@ -170,7 +170,7 @@ def format_summary(summary: dict) -> str:
             key.removeprefix("unshielded_"): value for key, value in summary.items() if key.startswith("unshielded_")
         }
         line += f" (shield interventions {summary['shield_interventions']:.0f}); without the shield: " + format_summary(
-            {**honest, "failures": 0.0}
+            {**honest, "failures": 0}
         )
     return line
 

@@ -134,8 +134,8 @@ def _total(group: Sequence[Run], key: str) -> int | str:
 def _crashes(evaluation: dict) -> float:
     """Unsafe endings of an evaluation summary: every termination, as in training (car following:
     collisions and off-road; a task: its own ends). A summary written before ``terminations`` was
-    counted has its task ends in ``failures`` (then every ending but the time limit and a failing
-    FMU or monitor, none of which a stored test had)."""
+    counted has a task's ends in ``failures``, together with FMU and monitor failures, which it
+    cannot tell apart: they count as crashes there."""
     if "terminations" in evaluation:
         return float(evaluation["terminations"])
     return float(evaluation["collisions"]) + float(evaluation["off_road"]) + float(evaluation.get("failures", 0.0))

@@ -182,6 +182,8 @@ def train_run(config_text: str, algo: str, seeds: list[int], algo_dir: str) -> l
     environment = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     start = time.perf_counter()
     with log_path.open("a") as log:
+        if _STOPPING.is_set():  # taken off the queue as the driver stopped: start nothing
+            raise ExperimentError(f"{algo} {name.replace('-', ' ', 1)} not started: the comparison is stopping")
         training = subprocess.Popen(
             _train_command(config, algo, seeds, folder),
             stdout=log,
@@ -191,6 +193,8 @@ def train_run(config_text: str, algo: str, seeds: list[int], algo_dir: str) -> l
         )
         with _RUNNING_LOCK:
             _RUNNING.add(training)
+            if _STOPPING.is_set():  # started while the driver was stopping the others
+                training.send_signal(signal.SIGTERM)
         try:
             returncode = training.wait()
         finally:
@@ -216,6 +220,8 @@ def train_run(config_text: str, algo: str, seeds: list[int], algo_dir: str) -> l
 _RUNNING: set[subprocess.Popen[bytes]] = set()
 """The training processes this driver's local tasks run now, so an interrupt stops them too."""
 _RUNNING_LOCK = threading.Lock()
+_STOPPING = threading.Event()
+"""Set once the driver stops: a training that a worker thread starts after it is stopped at once."""
 
 
 def _stop_trainings() -> None:
@@ -224,13 +230,23 @@ def _stop_trainings() -> None:
     Ctrl-C in a terminal reaches them already (one process group; a training passes on one
     signal only, so this second one changes nothing); a signal to the driver alone (``kill PID``,
     ``kill -INT PID``) would otherwise leave the interpreter waiting, at exit, for runs of many
-    minutes. SIGTERM, not SIGINT: a driver started in the background (``... &``) ignores SIGINT,
-    and so would the trainings it started.
+    minutes. SIGTERM, not SIGINT: what schedulers send, and never ignored by a training (one
+    started by a background job ignores SIGINT until its supervisor's handler is up). A second
+    signal to the driver while this runs is held back until every training has had its SIGTERM.
     """
-    with _RUNNING_LOCK:
-        for training in _RUNNING:
-            if training.poll() is None:
-                training.send_signal(signal.SIGTERM)
+    held = {signal.SIGINT, signal.SIGTERM}
+    blocked = threading.current_thread() is threading.main_thread()
+    if blocked:
+        signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        with _RUNNING_LOCK:
+            _STOPPING.set()
+            for training in _RUNNING:
+                if training.poll() is None:
+                    training.send_signal(signal.SIGTERM)
+    finally:
+        if blocked:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, held)
 
 
 def write_compare_record(cfg: CompareConfig, out: Path) -> None:
@@ -255,6 +271,7 @@ def run_comparison(
     if cfg.episodes < 2:
         raise ExperimentError(f"--episodes must be at least 2, got {cfg.episodes}")
     out.mkdir(parents=True, exist_ok=True)
+    _STOPPING.clear()  # a caller in Python may compare again after a stopped comparison
 
     write_compare_record(cfg, out)
     config_text = prepare_config(cfg, out).read_text()
