@@ -158,15 +158,6 @@ def reference(tmp_path_factory: pytest.TempPathFactory, config: Path) -> Path:
     return out
 
 
-def test_a_sweep_on_ray_equals_the_local_executor(cluster, config, reference, tmp_path) -> None:
-    namespace, address, _ = cluster
-    done = _compare(tmp_path, config, "--episodes", "4", "--executor", "ray", "--address", address, namespace=namespace)
-    assert done.returncode == 0, done.stdout + done.stderr
-    assert "2/2 done, 0 running, 0 queued, 0 failed" in done.stdout
-    for algo in ("ddpg", "rrs-sddpg"):
-        assert _rows(tmp_path, algo) == _rows(reference, algo)  # number for number, every episode and the test
-
-
 def test_a_sweep_of_packs_on_ray_equals_the_local_executor(cluster, config, tmp_path) -> None:
     namespace, address, _ = cluster
     packs = ("--episodes", "4", "--seeds-per-process", "2")
@@ -186,6 +177,8 @@ def test_a_sweep_of_packs_on_ray_equals_the_local_executor(cluster, config, tmp_
 def test_a_killed_worker_is_rescheduled_and_the_run_finishes_with_the_same_numbers(
     cluster, config, reference, tmp_path
 ) -> None:
+    """Also the plain case: a sweep on Ray ends with the local executor's numbers (a killed worker
+    only delays its run), so no separate run without a kill is needed."""
     namespace, address, namespaces = cluster
     driver = _compare(
         tmp_path,
