@@ -277,14 +277,14 @@ def test_a_given_experiment_folder_without_results_is_refused(tmp_path: Path, ca
 
 
 def test_a_crash_is_every_termination_in_new_summaries_and_old_ones_alike() -> None:
+    from pomsrl.agents.episode import OUTCOMES, outcome_group
     from pomsrl.agents.evaluation import summarise as summarise_episodes
     from pomsrl.app.experiments.aggregate import _crashes
 
     def row(ended_by: str) -> dict:
-        group = "collision" if ended_by.startswith("collision") else ended_by
         return {
             "return": 1.0, "length": 10, "rho_mean": 0.1, "violation_rate": 0.0, "ended_by": ended_by,
-            "shield_interventions": 0, **{name: int(group == name) for name in ("collision", "off_road", "time_limit")},
+            "shield_interventions": 0, **{name: int(outcome_group(ended_by) == name) for name in OUTCOMES},
         }  # fmt: skip
 
     ends = ["pole_fell", "collision_rear", "off_road", "time_limit", "fmu_error", "cart_out"]

@@ -80,26 +80,20 @@ def test_spec_changes_what_the_monitor_says_and_nothing_the_controller_does(tmp_
     ]
 
 
-def test_a_malformed_spec_is_refused_with_its_caret_before_anything_starts(tmp_path: Path) -> None:
-    done = subprocess.run(
-        [sys.executable, "-m", "pomsrl", "evaluate", "--baseline", "idm", "--spec", "historically[0, 2](d_f >)"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=tmp_path,
-    )
+def _refused(tmp_path: Path, *arguments: str) -> str:
+    """``pomsrl evaluate ARGUMENTS`` in ``tmp_path``, which must fail; its stderr."""
+    command = [sys.executable, "-m", "pomsrl", "evaluate", *arguments]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert done.returncode != 0
-    assert "^" in done.stderr and "d_f >" in done.stderr, done.stderr
+    return done.stderr
+
+
+def test_a_malformed_spec_is_refused_with_its_caret_before_anything_starts(tmp_path: Path) -> None:
+    stderr = _refused(tmp_path, "--baseline", "idm", "--spec", "historically[0, 2](d_f >)")
+    assert "^" in stderr and "d_f >" in stderr, stderr
     assert not (tmp_path / "runs").exists()  # nothing written
 
 
 def test_spec_is_refused_for_a_task_which_names_its_own(tmp_path: Path) -> None:
-    done = subprocess.run(
-        [sys.executable, "-m", "pomsrl", "evaluate", "--baseline", "idm", "--task", "cartpole", "--spec", "paper"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=tmp_path,
-    )
-    assert done.returncode != 0
-    assert "[spec] table" in done.stderr, done.stderr
+    stderr = _refused(tmp_path, "--baseline", "idm", "--task", "cartpole", "--spec", "paper")
+    assert "[spec] table" in stderr, stderr
