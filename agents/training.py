@@ -32,6 +32,7 @@ import math
 import shutil
 import time
 import tomllib
+from collections import Counter
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -51,7 +52,7 @@ from pomsrl.agents.checkpoint import (
     save_checkpoint,
 )
 from pomsrl.agents.config import RunConfig, check_memory, config_from_dict, config_to_dict
-from pomsrl.agents.episode import OUTCOMES, EpisodeStats, outcome, read_rho
+from pomsrl.agents.episode import TIME_LIMIT, EpisodeStats, outcome, outcome_group, read_rho
 from pomsrl.agents.errors import AgentConfigError, CheckpointError, TrainingDivergedError
 from pomsrl.agents.evaluation import evaluate_policy, summarise
 from pomsrl.agents.gym_setup import ActionScaler, boxes, make_env, make_vector_env
@@ -662,10 +663,14 @@ class Trainer:
 
 
 class TrainingProgress:
-    """The progress bar of a training loop: steps, episodes, the last return and rho, outcome counts.
+    """The progress bar of a training loop: steps, episodes, the last return and rho, and how many
+    episodes ended each way (on a task its own ends, e.g. ``pole_fell``, beside ``ok``).
 
     :param total: the steps to reach; ``initial`` those already done (a resumed run).
     """
+
+    SHORT = {"collision": "coll", "off_road": "off", TIME_LIMIT: "ok"}
+    """Shorter names of the car's outcome groups in the bar."""
 
     def __init__(self, total: int, initial: int, enabled: bool) -> None:
         from tqdm import tqdm
@@ -673,7 +678,7 @@ class TrainingProgress:
         self.total = total
         self.done = min(initial, total)
         self.bar = tqdm(total=total, initial=self.done, unit="step", disable=not enabled, dynamic_ncols=True)
-        self.counts = dict.fromkeys(OUTCOMES, 0)
+        self.counts: Counter[str] = Counter()
 
     def advanced(self, steps: int, rows: list[dict[str, Any]], episodes_done: int) -> None:
         """``steps`` more steps; ``rows`` the episodes that finished in them."""
@@ -681,16 +686,9 @@ class TrainingProgress:
         self.bar.update(reached - self.done)
         self.done = reached
         for row in rows:
-            for name in OUTCOMES:
-                self.counts[name] += row[name]
-            self.bar.set_postfix(
-                ep=episodes_done,
-                ret=f"{row['return']:.1f}",
-                rho=f"{row['rho_mean']:.3g}",
-                coll=self.counts["collision"],
-                off=self.counts["off_road"],
-                ok=self.counts["time_limit"],
-            )
+            self.counts[outcome_group(row["ended_by"])] += 1
+            ends = {self.SHORT.get(name, name): count for name, count in sorted(self.counts.items())}
+            self.bar.set_postfix(ep=episodes_done, ret=f"{row['return']:.1f}", rho=f"{row['rho_mean']:.3g}", **ends)
 
     def __enter__(self) -> TrainingProgress:
         return self
