@@ -185,6 +185,7 @@ def test_results_page_is_assembled_from_the_summaries(comparison, tmp_path: Path
     assert "### Conclusion: car_following, 2 episodes" in page and "RRS-SDDPG becomes stable sooner" in page
     assert "Holm-corrected" in page and "Baseline controllers on the same test episodes:" in page
     assert "| oracle | " in page and "shielded_seeds_without_crash" in page
+    assert "| eval_crashes |" in page and "a collision or leaving the road" in page
     assert "- Robustness shrinks as eps grows: **" in page
     assert "4 runs of 2 episodes through the `local` executor" in page and "CPU-hours" in page
     assert "--executor ray --address HEAD:6379" in page

@@ -62,6 +62,7 @@ def test_compare_on_a_task_trains_and_reports_without_car_references(tmp_path):
     with (out / "ddpg" / "seed-0" / "test.csv").open() as file:
         (test,) = list(csv.DictReader(file))
     assert float(test["terminations"]) == float(test["episodes"]) - float(test["time_limit"]) > 0
+    assert rows["ddpg"]["eval_crashes"] == int(float(test["terminations"]))  # the pole's falls, not 0 collisions
     assert float(test["failures"]) == 0  # no FMU or monitor failed: the pole's falls are no failure
 
 

@@ -187,6 +187,13 @@ def _compare_command(folder: Path, config: dict) -> str:
     return " ".join(parts)
 
 
+_CRASH = (
+    "a collision or leaving the road",
+    "the task's own ends, the cart-pole's pole falling or cart leaving the track",
+)
+"""What a crash is in a comparison's legend: on the car-following environment, on a task."""
+
+
 def _compare_section(folder: Path, figures_dir: Path, full: bool) -> tuple[str, list[str]]:
     """The commits the comparison ran at, and its section of the page (with the full-scale
     estimate when ``full``: once per page)."""
@@ -217,9 +224,9 @@ def _compare_section(folder: Path, figures_dir: Path, full: bool) -> tuple[str, 
         f"{compare['budget_episodes']} episodes common to all runs; return threshold {compare['threshold']:.4g} "
         "(definitions in `pomsrl/app/experiments/aggregate.py`). `eval_*`: the best policy of each run on the "
         "held-out test episodes, unshielded (the runs train without a shield); `shielded_*`: the same policy "
-        "and episodes under the car-following shield; `seeds_without_*`: runs with no crash on any test episode "
-        "(a crash: an episode ended by a termination, here and in `train_collisions`: a collision or leaving "
-        "the road; on a task its own ends, the cart-pole's pole falling or cart leaving the track); "
+        f"and episodes under the car-following shield{' (n/a: a task has none)' if task else ''}; "
+        "`eval_crashes`: test episodes ended by a crash (an episode ended by a termination, here and in "
+        f"`train_collisions`: {_CRASH[bool(task)]}); `seeds_without_*`: runs with no crash on any test episode; "
         "`seeds_all_time_limit`: runs whose every test episode ran to the time limit; `train_collisions`: "
         "training episodes ended by a crash.",
         "",
