@@ -13,9 +13,11 @@ import contextlib
 import json
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -60,7 +62,7 @@ def _ip(*arguments: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, str, tuple[str, str]]]:
+def cluster() -> Iterator[tuple[str, str, tuple[str, str]]]:
     """A head node and a worker node in two namespaces; yields (head namespace, head address, both namespaces)."""
     tag = f"{os.getpid() % 10000}{random.randrange(100)}"
     head, worker = f"rayH{tag}", f"rayW{tag}"
@@ -69,7 +71,9 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, str
         _ip("netns", "add", head)
     except (OSError, subprocess.CalledProcessError) as error:
         pytest.skip(f"network namespaces unavailable (needs root and iproute2): {getattr(error, 'stderr', error)}")
-    temp = tmp_path_factory.mktemp("ray")
+    # Ray's socket paths (its session folder inside --temp-dir) must stay under the 107 bytes of an
+    # AF_UNIX address: pytest's own temp folders (longer under xdist) can exceed it, /tmp/rayXXXX cannot.
+    temp = tempfile.mkdtemp(prefix="ray", dir="/tmp")
     try:
         _ip("netns", "add", worker)
         _ip("link", "add", f"rh{tag}", "type", "veth", "peer", "name", f"rw{tag}")
@@ -107,6 +111,7 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, str
         _stop_processes_in((head, worker))
         for namespace in (head, worker):
             subprocess.run(["ip", "netns", "del", namespace], capture_output=True, timeout=10)
+        shutil.rmtree(temp, ignore_errors=True)
 
 
 def _compare(
