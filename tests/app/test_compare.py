@@ -295,3 +295,49 @@ def test_a_crash_is_every_termination_in_new_summaries_and_old_ones_alike() -> N
     old = {key: value for key, value in summary.items() if key != "terminations"}
     old["failures"] = 3.0  # before: every end outside the counted groups, task ends and FMU errors alike
     assert _crashes(old) == 5
+
+
+def test_the_side_by_side_table_sets_each_comparison_in_its_column() -> None:
+    from pomsrl.app.experiments.report import side_by_side
+
+    def tests(pom_collisions_diff: float, p: float) -> list[dict]:
+        return [
+            {
+                "algo": "pom-sddpg",
+                "episodes_to_threshold_diff": 5.0,
+                "episodes_p": 0.9,
+                "train_collisions_diff": pom_collisions_diff,
+                "collisions_p": p,
+                "final_return_diff": 1.0,
+                "final_return_p": 0.5,
+            }
+        ]
+
+    car = (
+        {"algos": ["ddpg", "pom-sddpg"], "episodes": 1000, "scenario": "cut_in"},
+        {
+            "rows": [
+                {"algo": "ddpg", "seeds_without_eval_crash": "7/10", "eval_return_pct_oracle": "90.5 [88, 93]"},
+                {"algo": "pom-sddpg", "seeds_without_eval_crash": "10/10", "eval_return_pct_oracle": "99 [98, 100]"},
+            ],
+            "baselines": [
+                {"controller": "idm", "eval_crashes": 6, "eval_collisions": 6, "eval_off_road": 0, "episodes": 20}
+            ],
+            "tests": tests(-200.0, 0.0003),
+        },
+    )
+    task = (
+        {"algos": ["ddpg"], "episodes": 120, "task": "cartpole"},
+        {"rows": [{"algo": "ddpg", "seeds_without_eval_crash": "1/5"}], "baselines": [], "tests": []},
+    )
+    lines = side_by_side([car, task])
+    assert "| | cut_in, 1000 episodes | task cartpole, 120 episodes |" in lines
+    assert "| idm: test episodes with a crash | 6/20 | n/a |" in lines
+    assert "| ddpg: seeds without a test crash | 7/10 (90.5 % of the oracle) | 1/5 |" in lines
+    assert "| pom-sddpg: seeds without a test crash | 10/10 (99 % of the oracle) | n/a |" in lines
+    collisions = next(line for line in lines if line.startswith("| pom-sddpg collides less than DDPG"))
+    assert (
+        collisions == "| pom-sddpg collides less than DDPG during training | **confirmed** (p 0.0009) | not tested |"
+    )  # Holm: 3 claims tested
+    stable = next(line for line in lines if line.startswith("| POM-SDDPG learns in a shorter time"))
+    assert "no difference (p 1)" in stable  # 5 more episodes to the threshold: the claimed sign is negative

@@ -287,37 +287,69 @@ CLAIMS: tuple[tuple[str, str, str, bool, str], ...] = (
 algorithm a name of :data:`~pomsrl.agents.algorithms.ALGORITHMS` (``tests/agents/test_learners.py``)."""
 
 
-def conclusion(summary: dict, seeds: int) -> list[str]:
-    """Plain sentences on each of the paper's claims, from the numbers alone.
+@dataclass(frozen=True)
+class Verdict:
+    """One of the paper's claims (:data:`CLAIMS`) on one comparison.
+
+    :param state: "confirmed", "same direction", "opposite direction", "no difference", or
+        "not tested" (the algorithm or DDPG not in the comparison); the differences and
+        p-values are NaN then.
+    """
+
+    claim: str
+    algo: str
+    state: str
+    difference: float
+    p: float
+    adjusted: float
+
+
+def claim_verdicts(summary: dict) -> list[Verdict]:
+    """Each of the paper's claims against the comparison's tests against DDPG.
 
     A claim is confirmed when the difference has the claimed sign and its permutation p-value,
     Holm-corrected over the claims tested here (:func:`holm_adjusted`), is below 0.05: with seven
     claims at 0.05 each, one false confirmation would otherwise be likely by chance alone.
     """
     tests = {t["algo"]: t for t in summary["tests"]}
+    raw = [tests[algo][p_key] if algo in tests else float("nan") for algo, _, p_key, _, _ in CLAIMS]
+    verdicts = []
+    for (algo, key, _, better_if_negative, claim), p, adjusted in zip(CLAIMS, raw, holm_adjusted(raw), strict=True):
+        if algo not in tests:
+            verdicts.append(Verdict(claim, algo, "not tested", float("nan"), p, adjusted))
+            continue
+        diff = float(tests[algo][key])
+        better = diff < 0 if better_if_negative else diff > 0
+        if better:
+            state = "confirmed" if adjusted < 0.05 else "same direction"
+        else:
+            state = "opposite direction" if adjusted < 0.05 else "no difference"
+        verdicts.append(Verdict(claim, algo, state, diff, p, adjusted))
+    return verdicts
+
+
+_STATE_WORDS = {
+    "confirmed": "**confirmed**",
+    "same direction": "**not confirmed (same direction, not significant)**",
+    "opposite direction": "**not confirmed (opposite direction)**",
+    "no difference": "**not confirmed (no significant difference)**",
+}
+
+
+def conclusion(summary: dict, seeds: int) -> list[str]:
+    """Plain sentences on each of the paper's claims, from the numbers alone (:func:`claim_verdicts`)."""
     scale = (
         f"at {summary['budget_episodes']} training episodes and {seeds} seeds "
         "(the paper: 5 000 episodes, one run each, in CARLA)"
     )
-    raw = [tests[algo][p_key] if algo in tests else float("nan") for algo, _, p_key, _, _ in CLAIMS]
     lines = []
-    for (algo, key, _, better_if_negative, claim), p, adjusted in zip(CLAIMS, raw, holm_adjusted(raw), strict=True):
-        if algo not in tests:
-            lines.append(f"- {claim}: not tested ({algo} or {BASELINE} not in this comparison).")
+    for verdict in claim_verdicts(summary):
+        if verdict.state == "not tested":
+            lines.append(f"- {verdict.claim}: not tested ({verdict.algo} or {BASELINE} not in this comparison).")
             continue
-        diff = tests[algo][key]
-        better = diff < 0 if better_if_negative else diff > 0
-        if better and adjusted < 0.05:
-            state = "confirmed"
-        elif better:
-            state = "not confirmed (same direction, not significant)"
-        elif adjusted < 0.05:
-            state = "not confirmed (opposite direction)"
-        else:
-            state = "not confirmed (no significant difference)"
         lines.append(
-            f"- {claim}: **{state}** {scale}: difference vs {BASELINE} {diff:+.3g}, permutation p = {p:.3g} "
-            f"(Holm-corrected {adjusted:.3g})."
+            f"- {verdict.claim}: {_STATE_WORDS[verdict.state]} {scale}: difference vs {BASELINE} "
+            f"{verdict.difference:+.3g}, permutation p = {verdict.p:.3g} (Holm-corrected {verdict.adjusted:.3g})."
         )
     return lines
 

@@ -14,6 +14,7 @@ import statistics
 from collections.abc import Sequence
 from pathlib import Path
 
+from pomsrl.app.experiments.aggregate import claim_verdicts
 from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.provenance import commit, versions
 from pomsrl.app.experiments.references import REFERENCE_BASELINES
@@ -194,6 +195,72 @@ _CRASH = (
 """What a crash is in a comparison's legend: on the car-following environment, on a task."""
 
 
+def _comparison_name(config: dict) -> tuple[str, str]:
+    """A comparison's label (its scenario, or "task NAME": the task car_following is not the
+    scenario) and its name on the page (with the budget: a scenario may be compared at several)."""
+    task = config.get("task")
+    label = f"task {Path(task).stem}" if task else config.get("scenario") or "car_following"
+    return label, f"{label}, {config['episodes']} episodes"
+
+
+_SHORT_STATES = {
+    "confirmed": "**confirmed**",
+    "same direction": "same direction, n.s.",
+    "opposite direction": "opposite",
+    "no difference": "no difference",
+}
+
+
+def side_by_side(compares: Sequence[tuple[dict, dict]]) -> list[str]:
+    """The section that sets the comparisons (``(compare.json, summary.json)`` each) next to each
+    other: who crashed on the held-out test episodes, and each of the paper's claims."""
+    names = [_comparison_name(config)[1] for config, _ in compares]
+    controllers = list(dict.fromkeys(row["controller"] for _, summary in compares for row in summary["baselines"]))
+    algos = list(dict.fromkeys(row["algo"] for _, summary in compares for row in summary["rows"]))
+    rows: list[list[str]] = []
+    for controller in controllers:
+        cells = []
+        for _, summary in compares:
+            score = next((row for row in summary["baselines"] if row["controller"] == controller), None)
+            crashes = score.get("eval_crashes", score["eval_collisions"] + score["eval_off_road"]) if score else None
+            cells.append(f"{crashes}/{score['episodes']}" if score else "n/a")
+        rows.append([f"{controller}: test episodes with a crash", *cells])
+    for algo in algos:
+        cells = []
+        for _, summary in compares:
+            row = next((row for row in summary["rows"] if row["algo"] == algo), None)
+            pct = (
+                f" ({row['eval_return_pct_oracle'].split()[0]} % of the oracle)"
+                if row and row.get("eval_return_pct_oracle")
+                else ""
+            )
+            cells.append(f"{row['seeds_without_eval_crash']}{pct}" if row else "n/a")
+        rows.append([f"{algo}: seeds without a test crash", *cells])
+    verdicts = [claim_verdicts(summary) for _, summary in compares]
+    for index, claim in enumerate(verdict.claim for verdict in verdicts[0]):
+        cells = [
+            _SHORT_STATES[v[index].state] + f" (p {v[index].adjusted:.2g})"
+            if v[index].state in _SHORT_STATES
+            else "not tested"
+            for v in verdicts
+        ]
+        rows.append([claim, *cells])
+    return [
+        "## The comparisons side by side",
+        "",
+        "One column per comparison below. Baselines: test episodes that ended in a crash (a collision or leaving "
+        "the road). Algorithms: seeds whose best policy has no crash on any held-out test episode, unshielded, "
+        "and its test return as % of the oracle's on the same episodes (on a task a crash is its own end, and "
+        "there is no oracle). Claims: the verdict of the permutation test against DDPG, with its p-value "
+        "Holm-corrected over the comparison's seven claims.",
+        "",
+        f"| | {' | '.join(names)} |",
+        f"|---|{'---|' * len(names)}",
+        *[f"| {' | '.join(row)} |" for row in rows],
+        "",
+    ]
+
+
 def _compare_section(folder: Path, figures_dir: Path, full: bool) -> tuple[str, list[str]]:
     """The commits the comparison ran at, and its section of the page (with the full-scale
     estimate when ``full``: once per page)."""
@@ -208,8 +275,7 @@ def _compare_section(folder: Path, figures_dir: Path, full: bool) -> tuple[str, 
     else:
         where = f" --scenario {scenario}" if config.get("scenario") else ""
         short = f"--algos ddpg,pom-sddpg --seeds 1 --episodes 2{where} --baselines idm"
-    label = f"task {Path(task).stem}" if task else scenario  # the task car_following is not the scenario
-    name = f"{label}, {config['episodes']} episodes"  # a scenario may be compared at several budgets
+    label, name = _comparison_name(config)
     lines = [
         f"## Algorithm comparison: {name} (Fig. 8)",
         "",
@@ -286,6 +352,13 @@ def write_results(
         raise ExperimentError(f"nothing to report: {'; '.join(left_out)}")
     figures_dir = out.parent / "results"
     commits, sections = [], []
+    if len(compares) > 1:
+        sections += side_by_side(
+            [
+                (json.loads((f / "compare.json").read_text()), json.loads((f / "summary.json").read_text()))
+                for f in compares
+            ]
+        )
     if disturbance_dir is not None:
         ran_at, lines = _disturbance_section(disturbance_dir, figures_dir)
         commits.append(f"disturbance `{ran_at}` (`config.json`)")
