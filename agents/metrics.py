@@ -35,6 +35,7 @@ class MetricsLog:
 
         self.jsonl_path = run_dir / "metrics.jsonl"
         self.csv_paths = {kind: run_dir / f"{kind}.csv" for kind in KINDS}
+        self._headers: dict[str, list[str]] = {}  # each CSV's columns, kept so a write reads no file
         rows: list[dict[str, Any]] = []
         if keep_until is not None and self.jsonl_path.exists():
             rows = [row for row in self._rows() if row["step"] <= keep_until]
@@ -48,15 +49,15 @@ class MetricsLog:
         """Record one row (must contain "step") under ``kind`` (one of :data:`KINDS`)."""
         with self.jsonl_path.open("a") as handle:
             handle.write(json.dumps({"kind": kind, **row}) + "\n")
-        path = self.csv_paths[kind]
-        header = _header(path)
+        header = self._headers[kind]
         if not set(row) <= set(header or row):  # a run resumed by a version that records more columns
             self._rewrite_csv(kind, self._rows())
         else:
-            with path.open("a", newline="") as handle:
+            with self.csv_paths[kind].open("a", newline="") as handle:
                 writer = csv.DictWriter(handle, fieldnames=header or list(row), restval="")
                 if not header:
                     writer.writeheader()
+                    self._headers[kind] = list(row)
                 writer.writerow(dict(row))
         for key, value in row.items():
             if isinstance(value, int | float) and not isinstance(value, bool) and key not in ("episode", "step"):
@@ -69,9 +70,10 @@ class MetricsLog:
         """Write ``kind``'s CSV from the metrics rows, with every column any of its rows has (empty
         where a row lacks one): rows written by two versions of a resumed run stay under their names."""
         kept = [{k: v for k, v in row.items() if k != "kind"} for row in rows if row["kind"] == kind]
+        fields = list(dict.fromkeys(key for row in kept for key in row))
+        self._headers[kind] = fields
         with self.csv_paths[kind].open("w", newline="") as handle:
             if kept:
-                fields = list(dict.fromkeys(key for row in kept for key in row))
                 writer = csv.DictWriter(handle, fieldnames=fields, restval="")
                 writer.writeheader()
                 writer.writerows(kept)
@@ -81,12 +83,6 @@ class MetricsLog:
 
     def close(self) -> None:
         self.tensorboard.close()
-
-
-def _header(path: Path) -> list[str]:
-    """The column names of a CSV, [] for an empty file."""
-    with path.open(newline="") as handle:
-        return next(csv.reader(handle), [])
 
 
 def write_timing(run_dir: Path, train_s: float, steps: int) -> None:

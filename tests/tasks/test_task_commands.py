@@ -30,7 +30,7 @@ def test_train_then_evaluate_a_task_run_with_its_clauses(tmp_path):
     assert abs(sum(c["share"] for c in clauses["clauses"]) - 1.0) < 1e-9
     refused = _pomsrl("evaluate", str(run), "--spec", "paper", "--out", str(tmp_path / "other-spec"))
     assert refused.returncode == 1 and "Traceback" not in refused.stderr
-    assert "this run trained on the task cartpole, which names its own spec" in refused.stderr
+    assert "this evaluation runs on the task cartpole, which names its own spec" in refused.stderr
     assert not (tmp_path / "other-spec").exists()  # refused before anything is written
 
 

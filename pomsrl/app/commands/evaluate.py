@@ -130,7 +130,9 @@ def _evaluate(args: argparse.Namespace) -> int:
     else:
         run_dir = policy_folder(args.run_dir)  # before torch loads (seconds): a mistyped name fails at once
     if args.spec is not None:
-        _check_spec(args.spec, args.task)  # likewise a malformed formula
+        from pomsrl.carfollowing.defaults import resolve_spec
+
+        resolve_spec(args.spec)  # likewise a malformed formula (its caret message)
     from pomsrl.agents.checkpoint import BEST_NAME
     from pomsrl.agents.config import load_config
     from pomsrl.agents.evaluation import evaluate_policy, summarise
@@ -138,28 +140,17 @@ def _evaluate(args: argparse.Namespace) -> int:
     from pomsrl.agents.plots import plot_trajectories
     from pomsrl.agents.training import load_agent, load_run_config
 
+    trained = load_config(config_file("car_following")) if run_dir is None else load_run_config(run_dir)
+    cfg = _evaluated_config(trained, args)  # every refusal before an environment starts
     if run_dir is None:
         out = args.out or Path(BASELINES_OUT)
-        trainer, cfg, which = None, load_config(config_file("car_following")), ""
+        trainer, which = None, ""
     else:
         out = args.out or (Path("runs") / f"evaluate-{run_dir.name}" if run_dir.parent == POLICIES_DIR else run_dir)
-        if args.spec is not None:
-            _monitoring(load_run_config(run_dir), args.spec)  # before its environments start
         which = "last" if args.last or not (run_dir / BEST_NAME).exists() else "best"
         if which == "last" and not args.last:
             print(f"{run_dir} has no {BEST_NAME} (it stopped before its first validation): scoring its last checkpoint")
         trainer = load_agent(run_dir, which)
-        cfg = trainer.cfg
-    if args.scenario is not None and args.task is not None:
-        from pomsrl.agents.errors import AgentConfigError
-
-        raise AgentConfigError("--task names its own scenario (its [task] scenario); drop --scenario")
-    if args.scenario is not None:
-        cfg = with_scenario(cfg, args.scenario)
-    if args.task is not None:
-        cfg = _on_task(cfg, args.task)
-    if args.spec is not None:
-        cfg = _monitoring(cfg, args.spec)
     episodes: int | list[int] = args.seeds if args.seeds is not None else args.episodes or cfg.train.eval_episodes
     count = episodes if isinstance(episodes, int) else len(episodes)
     out.mkdir(parents=True, exist_ok=True)
@@ -276,18 +267,20 @@ def _on_task(cfg: RunConfig, task: str) -> RunConfig:
     return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, **load_task(task).env_fields({})))
 
 
-def _check_spec(spec: str, task: str | None) -> None:
-    """Refuse ``--spec`` with ``--task`` (a task names its own) and a malformed formula (its caret
-    message), before anything loads."""
-    from pomsrl.agents.errors import AgentConfigError
-    from pomsrl.carfollowing.defaults import resolve_spec
+def _evaluated_config(cfg: RunConfig, args: argparse.Namespace) -> RunConfig:
+    """``cfg`` (the run's, or the default's for the baselines alone) on the environment the command
+    line asks for: another scenario, a task, another spec."""
+    if args.scenario is not None and args.task is not None:
+        from pomsrl.agents.errors import AgentConfigError
 
-    if task is not None:
-        raise AgentConfigError(
-            f"--spec applies to the car-following environment; the task {task} names its own spec in its "
-            "[spec] table: edit that (docs/tasks.md)"
-        )
-    resolve_spec(spec)
+        raise AgentConfigError("--task names its own scenario (its [task] scenario); drop --scenario")
+    if args.scenario is not None:
+        cfg = with_scenario(cfg, args.scenario)
+    if args.task is not None:
+        cfg = _on_task(cfg, args.task)
+    if args.spec is not None:
+        cfg = _monitoring(cfg, args.spec)
+    return cfg
 
 
 def _monitoring(cfg: RunConfig, spec: str) -> RunConfig:
@@ -300,11 +293,14 @@ def _monitoring(cfg: RunConfig, spec: str) -> RunConfig:
 
     if cfg.env.id.rpartition(":")[2] != ENV_ID:
         where = (
-            f"the task {cfg.env.kwargs['task']}, which names its own spec in its [spec] table"
+            f"the task {cfg.env.kwargs['task']}, which names its own spec in its [spec] table: edit that "
+            "(docs/tasks.md)"
             if "task" in cfg.env.kwargs
             else f"{cfg.env.id}, which has no monitor of pomsrl's"
         )
-        raise AgentConfigError(f"--spec applies to the car-following environment {ENV_ID}; this run trained on {where}")
+        raise AgentConfigError(
+            f"--spec applies to the car-following environment {ENV_ID}; this evaluation runs on {where}"
+        )
     return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, kwargs={**cfg.env.kwargs, "spec": spec}))
 
 
