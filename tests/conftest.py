@@ -3,10 +3,8 @@
 ``tests/oracles/`` (references written from the definitions, independent of the code under
 test) is put on ``sys.path`` so that tests of every package can import them.
 
-Tests whose outcome depends on timing (replies within a timeout, watchdogs, signals to
-process trees, a cluster) carry the ``serial`` mark (:data:`SERIAL`): ``make pytest`` runs
-the others in parallel workers (pytest-xdist) and these afterwards, alone, so another
-worker's training cannot starve a monitor past its reply timeout.
+The timing-dependent tests listed in tests/timing_dependent.py carry the ``serial`` mark:
+``make pytest`` runs the others in parallel workers (pytest-xdist) and these afterwards, alone.
 
 pythonfmu's FMUs (tests/cosim/third_party) embed a Python interpreter in their binary, which
 stays mapped after fmi2FreeInstance/dlclose. At interpreter shutdown its destructors race
@@ -22,21 +20,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from timing_dependent import SERIAL
 
 TESTS = Path(__file__).parent
 sys.path.insert(0, str(TESTS / "oracles"))
-
-SERIAL = (
-    "zenoh",
-    "app/test_broken_pipe.py",
-    "app/test_command_defaults.py",
-    "app/test_compare_signals.py",
-    "app/test_fmu_watchdog.py",
-    "app/test_ray_executor.py",
-    "app/test_train_signals.py",
-    "tasks/test_task_from_files.py",
-)
-"""Folders and files (relative to tests/) of the timing-dependent tests."""
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
