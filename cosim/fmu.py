@@ -124,7 +124,8 @@ class FMUInstance:
         self._start_plans: dict[tuple[str, ...], list[tuple[str, Any, Any, Any, list[int]]]] = {}
         self._start_kinds: dict[str, tuple[str, int]] = {}
         self.instantiated = True
-        self.initialized = False
+        self.started = False  # start() has run: the next one resets first
+        self.initialized = False  # initialisation mode has been left: fmi2/3Terminate is allowed
         self._input_vrs: Any = None
         self._input_values: Any = None
         self._n_inputs = 0
@@ -253,9 +254,9 @@ class FMUInstance:
         re-instantiating (milliseconds) or re-extracting the archive.
         """
         api = self._api
-        if self.initialized:
+        if self.started:
             self._check("reset", api.reset(), start_time)
-        self.initialized = True
+        self.started, self.initialized = True, False
         names = tuple(start_values)
         plan = self._start_plans.get(names)
         if plan is None:
@@ -302,6 +303,7 @@ class FMUInstance:
         continuous-time mode with a fresh solver.
         """
         self._check("exit initialization mode", self._api.exit_initialization(), start_time)
+        self.initialized = True
         stepper = self._api.stepper
         if stepper is not None:
             try:
@@ -319,7 +321,9 @@ class FMUInstance:
         return self._api.get_reals([self.variables[n].valueReference for n in names])
 
     def close(self) -> None:
-        """Terminate (if it was ever initialised) and free the instance; errors are only logged."""
+        """Terminate (if it has left initialisation mode: the FMI state machines allow fmi2/3Terminate
+        only from there, and a signal can stop a start half-way) and free the instance; errors are
+        only logged."""
         if self.instantiated:
             try:
                 self._api.free(terminate=self.initialized)
