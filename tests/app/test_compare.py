@@ -191,11 +191,53 @@ def test_results_page_is_assembled_from_the_summaries(comparison, tmp_path: Path
     assert "--executor ray --address HEAD:6379" in page
     # the page's commands carry what tests/test_docs.py needs to run them on a small budget
     shell = [block for block in blocks(page_path) if block.language == "sh"]
-    assert [bool(block.marker("skip")) for block in shell] == [False, False, True]
-    assert "--eps 0,5 --seeds 1 " in shell[0].runnable_text(tmp_path)
-    assert "--algos ddpg,pom-sddpg --seeds 1 --episodes 2 --baselines idm " in shell[1].runnable_text(tmp_path)
-    for figure in ("disturbance_fig7_monitoring.png", "compare_car_following_2_fig8_returns.png"):
-        assert f"results/{figure}" in page and (tmp_path / "docs" / "results" / figure).exists()
+    assert [bool(block.marker("skip")) for block in shell] == [False, False, False, True]
+    assert "--eps 0,5 --seeds 1 " in shell[1].runnable_text(tmp_path)
+    assert "--algos ddpg,pom-sddpg --seeds 1 --episodes 2 --baselines idm " in shell[2].runnable_text(tmp_path)
+    for figure in ("disturbance/fig7_monitoring.png", "compare_car_following_2/fig8_returns.png"):
+        assert f"(results/data/{figure})" in page and (tmp_path / "docs" / "results" / "data" / figure).exists()
+
+
+def test_results_page_regenerates_from_its_records_alone(comparison, tmp_path: Path) -> None:
+    """The records beside the page are all it needs: with the experiment folders gone, the command
+    at its top writes the same page again (and into another folder, the same but for its paths)."""
+    import shutil
+
+    from pomsrl.app.cli import main
+    from pomsrl.app.experiments.disturbance import DisturbanceConfig, run_disturbance_study
+    from pomsrl.app.experiments.report import write_results
+
+    out, cfg, _ = comparison
+    write_report(out, cfg.algos, cfg.seeds)
+    folder = shutil.copytree(out, tmp_path / "compare")
+    study = tmp_path / "disturbance"
+    run_disturbance_study(DisturbanceConfig(eps=(0.0, 3.0), seeds=(0,)), study, progress=False)
+    page_path, _ = write_results(study, [folder], tmp_path / "docs" / "results.md")
+    page = page_path.read_text()
+    shutil.rmtree(folder)
+    shutil.rmtree(study)
+    command = blocks(page_path)[0].text.strip()  # the first block of the page
+    assert command.startswith("pomsrl experiment report --disturbance ")
+    assert main(command.split()[1:]) == 0
+    assert page_path.read_text() == page
+    assert "4 runs of 2 episodes through the `local` executor" in page  # the runs' walls are recorded
+    elsewhere = tmp_path / "elsewhere" / "results.md"
+    assert main([*command.split()[1:-2], "--out", str(elsewhere)]) == 0
+    moved = elsewhere.read_text().replace(str(elsewhere.parent), str(page_path.parent))
+    assert moved.replace(str(elsewhere), str(page_path)) == page
+
+
+def test_two_comparisons_of_one_scenario_and_budget_are_refused(comparison, tmp_path: Path) -> None:
+    import shutil
+
+    from pomsrl.app.experiments.report import write_results
+
+    out, cfg, _ = comparison
+    write_report(out, cfg.algos, cfg.seeds)
+    again = shutil.copytree(out, tmp_path / "again", ignore=shutil.ignore_patterns("*.pt"))
+    with pytest.raises(ExperimentError, match=r"are both car_following_2 .*give one of them"):
+        write_results(None, [out, again], tmp_path / "results.md")
+    assert not (tmp_path / "results").exists()  # refused before any record is written
 
 
 def test_results_page_needs_the_experiments(tmp_path: Path) -> None:

@@ -116,19 +116,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     compare.add_argument("--out", type=Path, default=Path("runs/compare"), help="comparison folder")
     compare.set_defaults(handler=_compare)
 
-    report = kinds.add_parser("report", help="assemble docs/results.md from the experiments' folders")
+    report = kinds.add_parser(
+        "report",
+        help="assemble docs/results.md from the experiments' folders (or their records in docs/results/data/)",
+    )
     report.add_argument(
         "--disturbance",
         type=Path,
         default=None,
-        help="disturbance study folder (default: runs/disturbance, left out if it has no results)",
+        help="disturbance study folder or its record (default: runs/disturbance, left out if it has no results)",
     )
     report.add_argument(
         "--compare",
         type=Path,
         action="append",
         default=None,
-        help="comparison folder, repeatable: one section each, e.g. one per scenario "
+        help="comparison folder or its record, repeatable: one section each, e.g. one per scenario "
         "(default: runs/compare, left out if it has none)",
     )
     report.add_argument("--out", type=Path, default=Path("docs/results.md"), help="markdown file to write")

@@ -1,15 +1,15 @@
-"""``docs/results.md``: the experiments' figures, tables and conclusions, assembled from run folders.
+"""``docs/results.md``: the experiments' figures, tables and conclusions, assembled from their folders.
 
 Nothing in the report is typed by hand: every number comes from the ``summary.json`` files
 that ``pomsrl experiment disturbance`` and ``pomsrl experiment compare`` write, and the
-figures are copied from their folders. Rerunning those commands and then
-``pomsrl experiment report`` regenerates the page.
+figures are theirs. Each section is written from the experiment's record beside the page
+(:mod:`pomsrl.app.experiments.record`), so the page regenerates from the records alone;
+rerunning the commands and then ``pomsrl experiment report`` renews them.
 """
 
 from __future__ import annotations
 
 import json
-import shutil
 import statistics
 from collections.abc import Sequence
 from pathlib import Path
@@ -17,17 +17,20 @@ from pathlib import Path
 from pomsrl.app.experiments.aggregate import claim_verdicts
 from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.provenance import commit, versions
+from pomsrl.app.experiments.record import COMPARE_FILES, DISTURBANCE_FILES, keep_record, origin, run_walls
 from pomsrl.app.experiments.references import REFERENCE_BASELINES
 
+RECORDS = Path("results") / "data"
+"""Where the records of a page's experiments live, relative to the page."""
 
-def _copy_figures(source: Path, names: list[str], target: Path, prefix: str) -> list[str]:
-    target.mkdir(parents=True, exist_ok=True)
-    copied = []
-    for name in names:
-        if (source / name).exists():
-            shutil.copyfile(source / name, target / f"{prefix}{name}")
-            copied.append(f"{target.name}/{prefix}{name}")
-    return copied
+
+def _figures(record: Path, names: Sequence[str], page_dir: Path) -> list[str]:
+    """Markdown image lines for the figures ``record`` has, as links relative to the page."""
+    return [
+        f"![{record.name} {Path(name).stem}]({(record / name).relative_to(page_dir).as_posix()})"
+        for name in names
+        if (record / name).exists()
+    ]
 
 
 def _table(rows: list[dict], columns: list[str]) -> list[str]:
@@ -62,11 +65,9 @@ def disturbance_conclusion(rows: list[dict]) -> list[str]:
 PAPER_EPISODES, PAPER_ALGOS, SEEDS_WANTED = 5000, 4, 5
 
 
-def full_scale(compare_dir: Path, compare_config: dict) -> list[str]:
+def full_scale(record: Path, compare_config: dict) -> list[str]:
     """How to run the paper's scale on a cluster, with this comparison's measured cost per run."""
-    # a pack's members each record the pack's wall time: one member's share of the core is 1/pack of it
-    records = [json.loads(done.read_text()) for done in sorted(compare_dir.glob("*/seed-*/done.json"))]
-    walls = [record["wall_s"] / record.get("pack", 1) for record in records]
+    walls = run_walls(record)
     episodes = compare_config["episodes"]
     # the median: robust to a run whose time is only partly known (resumed before runs counted
     # the time of every process that trained them)
@@ -135,10 +136,11 @@ def _experiment_folder(given: Path | None, default: Path, what: str, option: str
     return None
 
 
-def _disturbance_section(folder: Path, figures_dir: Path) -> tuple[str, list[str]]:
+def _disturbance_section(record: Path, page_dir: Path) -> tuple[str, list[str]]:
     """The commit the disturbance study ran at, and its section of the page."""
-    disturbance = json.loads((folder / "summary.json").read_text())
-    config = json.loads((folder / "config.json").read_text())
+    disturbance = json.loads((record / "summary.json").read_text())
+    config = json.loads((record / "config.json").read_text())
+    folder = origin(record)
     eps = ",".join(f"{e:g}" for e in config["eps"])
     seeds = ",".join(map(str, config["seeds"]))
     lines = [
@@ -162,10 +164,7 @@ def _disturbance_section(folder: Path, figures_dir: Path) -> tuple[str, list[str
         "",
         *disturbance_conclusion(disturbance["rows"]),
         "",
-        *[
-            f"![{Path(p).stem}]({p})"
-            for p in _copy_figures(folder, ["fig6_gaps.png", "fig7_monitoring.png"], figures_dir, "disturbance_")
-        ],
+        *_figures(record, DISTURBANCE_FILES[2:], page_dir),
         "",
     ]
     return config.get("commit", "not recorded"), lines
@@ -261,11 +260,12 @@ def side_by_side(compares: Sequence[tuple[dict, dict]]) -> list[str]:
     ]
 
 
-def _compare_section(folder: Path, figures_dir: Path, full: bool) -> tuple[str, list[str]]:
+def _compare_section(record: Path, page_dir: Path, full: bool) -> tuple[str, list[str]]:
     """The commits the comparison ran at, and its section of the page (with the full-scale
     estimate when ``full``: once per page)."""
-    compare = json.loads((folder / "summary.json").read_text())
-    config = json.loads((folder / "compare.json").read_text())
+    compare = json.loads((record / "summary.json").read_text())
+    config = json.loads((record / "compare.json").read_text())
+    folder = origin(record)
     task = config.get("task")
     scenario = task or config.get("scenario") or "car_following"
     runs = _compare_command(folder, config)
@@ -275,7 +275,7 @@ def _compare_section(folder: Path, figures_dir: Path, full: bool) -> tuple[str, 
     else:
         where = f" --scenario {scenario}" if config.get("scenario") else ""
         short = f"--algos ddpg,pom-sddpg --seeds 1 --episodes 2{where} --baselines idm"
-    label, name = _comparison_name(config)
+    _, name = _comparison_name(config)
     lines = [
         f"## Algorithm comparison: {name} (Fig. 8)",
         "",
@@ -316,17 +316,9 @@ def _compare_section(folder: Path, figures_dir: Path, full: bool) -> tuple[str, 
         "",
         *compare["conclusion"],
         "",
-        *[
-            f"![{Path(p).stem}]({p})"
-            for p in _copy_figures(
-                folder,
-                ["fig8_returns.png", "fig_safety.png"],
-                figures_dir,
-                f"compare_{label.replace(' ', '_')}_{config['episodes']}_",
-            )
-        ],
+        *_figures(record, COMPARE_FILES[2:], page_dir),
         "",
-        *(full_scale(folder, config) if full else []),
+        *(full_scale(record, config) if full else []),
     ]
     return ", ".join(config.get("commits", [config.get("commit", "not recorded")])), lines
 
@@ -350,32 +342,51 @@ def write_results(
     ]
     if disturbance_dir is None and not compares:
         raise ExperimentError(f"nothing to report: {'; '.join(left_out)}")
-    figures_dir = out.parent / "results"
+    page_dir = out.parent
+    names = [_record_name(folder) for folder in compares]
+    for name in {name for name in names if names.count(name) > 1}:
+        given = ", ".join(str(folder) for folder, other in zip(compares, names, strict=True) if other == name)
+        raise ExperimentError(
+            f"the comparisons {given} are both {name.removeprefix('compare_')} (scenario or task, and budget): "
+            "one page holds one section of each; give one of them"
+        )
+    disturbance = (
+        None
+        if disturbance_dir is None
+        else keep_record(disturbance_dir, DISTURBANCE_FILES, page_dir / RECORDS / "disturbance")
+    )
+    records = [
+        keep_record(folder, COMPARE_FILES, page_dir / RECORDS / name)
+        for folder, name in zip(compares, names, strict=True)
+    ]
     commits, sections = [], []
-    if len(compares) > 1:
+    if len(records) > 1:
         sections += side_by_side(
             [
-                (json.loads((f / "compare.json").read_text()), json.loads((f / "summary.json").read_text()))
-                for f in compares
+                (json.loads((r / "compare.json").read_text()), json.loads((r / "summary.json").read_text()))
+                for r in records
             ]
         )
-    if disturbance_dir is not None:
-        ran_at, lines = _disturbance_section(disturbance_dir, figures_dir)
+    if disturbance is not None:
+        ran_at, lines = _disturbance_section(disturbance, page_dir)
         commits.append(f"disturbance `{ran_at}` (`config.json`)")
         sections += lines
     # the paper's full scale is estimated from the last car-following comparison (a task's episodes differ)
-    car_following = [i for i, f in enumerate(compares) if not json.loads((f / "compare.json").read_text()).get("task")]
-    estimate = car_following[-1] if car_following else len(compares) - 1
-    for index, folder in enumerate(compares):
-        ran_at, lines = _compare_section(folder, figures_dir, full=index == estimate)
-        commits.append(f"comparison {folder.name} `{ran_at}` (`compare.json`)")
+    car_following = [i for i, r in enumerate(records) if not json.loads((r / "compare.json").read_text()).get("task")]
+    estimate = car_following[-1] if car_following else len(records) - 1
+    for index, record in enumerate(records):
+        ran_at, lines = _compare_section(record, page_dir, full=index == estimate)
+        commits.append(f"comparison {origin(record).name} `{ran_at}` (`compare.json`)")
         sections += lines
     lines = [
         "# Results: reproducing the paper's experiments",
         "",
-        "Generated by `pomsrl experiment report` from the run folders of the commands below; do not edit by hand.",
+        f"Generated by `pomsrl experiment report` from the records in `{RECORDS.as_posix()}/` beside this page "
+        "(the small files of the folders that the commands below wrote); do not edit by hand. "
         f"Report generated at commit `{commit()}`; each experiment records the commit it ran at in its "
-        f"folder: {', '.join(commits)}. {versions()}.",
+        f"folder: {', '.join(commits)}. {versions()}. The page regenerates from its records alone:",
+        "",
+        *_regenerate(disturbance, records, out),
         "",
         *[f"Left out {reason}." for reason in left_out],
         *([""] if left_out else []),
@@ -383,3 +394,27 @@ def write_results(
     ]
     out.write_text("\n".join(lines))
     return out, left_out
+
+
+def _record_name(folder: Path) -> str:
+    """The name of a comparison's record: its scenario or task and its budget, like its section."""
+    config = json.loads((folder / "compare.json").read_text())
+    label, _ = _comparison_name(config)
+    return f"compare_{label.replace(' ', '_')}_{config['episodes']}"
+
+
+def _regenerate(disturbance: Path | None, records: list[Path], out: Path) -> list[str]:
+    """The ``pomsrl experiment report`` command that writes the page again from its records
+    (run by tests/test_docs.py into a scratch folder, from the checkout's records)."""
+    options = ([f"--disturbance {disturbance}"] if disturbance is not None else []) + [
+        f"--compare {record}" for record in records
+    ]
+    data = out.parent / RECORDS
+    # a page in the checkout names its records relative to it; the test runs from a scratch folder
+    in_checkout = {} if data.is_absolute() else {str(data): f"{{repo}}/{data}"}
+    return [
+        *_short_budget({**in_checkout, f"--out {out}": "--out {tmp}/results.md"}),
+        "```sh",
+        f"pomsrl experiment report {' '.join(options)} --out {out}",
+        "```",
+    ]
