@@ -14,41 +14,48 @@ from __future__ import annotations
 import json
 import shutil
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 SOURCE_NAME = "source.json"
 """Written into a record: the folder the experiment ran in (the page's commands name it) and
 its runs' wall times (a run's share of one core, for the full-scale estimate)."""
 
-DISTURBANCE_FILES = ("summary.json", "config.json", "fig6_gaps.png", "fig7_monitoring.png")
-COMPARE_FILES = ("summary.json", "compare.json", "fig8_returns.png", "fig_safety.png")
+DISTURBANCE_FIGURES = ("fig6_gaps.png", "fig7_monitoring.png")
+COMPARE_FIGURES = ("fig8_returns.png", "fig_safety.png")
+DISTURBANCE_FILES = ("summary.json", "config.json", *DISTURBANCE_FIGURES)
+COMPARE_FILES = ("summary.json", "compare.json", *COMPARE_FIGURES)
 
 
-def keep_record(folder: Path, names: Sequence[str], record: Path) -> Path:
+@dataclass(frozen=True)
+class Record:
+    """A kept record, read once: where it lies, the folder the experiment ran in, its runs'
+    wall times (a run's share of one core, seconds), its summary and its configuration."""
+
+    path: Path
+    folder: Path
+    walls: list[float]
+    summary: dict
+    config: dict
+
+
+def keep_record(folder: Path, names: Sequence[str], record: Path) -> Record:
     """Copy ``names`` (those that exist) and the source of ``folder`` into ``record``, which then
     holds exactly them; ``folder`` may be ``record`` itself (the page regenerated from its
-    records) or another record (its source carries over)."""
-    if folder.resolve() == record.resolve():
-        return record
-    source = _source(folder)
-    record.mkdir(parents=True, exist_ok=True)
-    for name in names:
-        if (folder / name).exists():
-            shutil.copyfile(folder / name, record / name)
-        else:
-            (record / name).unlink(missing_ok=True)  # not left over from an earlier record of this name
-    (record / SOURCE_NAME).write_text(json.dumps(source, indent=2) + "\n")
-    return record
-
-
-def origin(record: Path) -> Path:
-    """The folder the recorded experiment ran in."""
-    return Path(json.loads((record / SOURCE_NAME).read_text())["folder"])
-
-
-def run_walls(record: Path) -> list[float]:
-    """Each recorded run's training wall time as a share of one core, seconds."""
-    return [float(wall) for wall in json.loads((record / SOURCE_NAME).read_text())["walls"]]
+    records) or another record (its source carries over). ``names`` starts with the summary and
+    the configuration."""
+    if folder.resolve() != record.resolve():
+        source = _source(folder)
+        record.mkdir(parents=True, exist_ok=True)
+        for name in names:
+            if (folder / name).exists():
+                shutil.copyfile(folder / name, record / name)
+            else:
+                (record / name).unlink(missing_ok=True)  # not left over from an earlier record of this name
+        (record / SOURCE_NAME).write_text(json.dumps(source, indent=2) + "\n")
+    source = json.loads((record / SOURCE_NAME).read_text())
+    summary, config = (json.loads((record / name).read_text()) for name in names[:2])
+    return Record(record, Path(source["folder"]), [float(wall) for wall in source["walls"]], summary, config)
 
 
 def _source(folder: Path) -> dict:

@@ -17,7 +17,14 @@ from pathlib import Path
 from pomsrl.app.experiments.aggregate import claim_verdicts
 from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.provenance import commit, versions
-from pomsrl.app.experiments.record import COMPARE_FILES, DISTURBANCE_FILES, keep_record, origin, run_walls
+from pomsrl.app.experiments.record import (
+    COMPARE_FIGURES,
+    COMPARE_FILES,
+    DISTURBANCE_FIGURES,
+    DISTURBANCE_FILES,
+    Record,
+    keep_record,
+)
 from pomsrl.app.experiments.references import REFERENCE_BASELINES
 
 RECORDS = Path("results") / "data"
@@ -65,16 +72,16 @@ def disturbance_conclusion(rows: list[dict]) -> list[str]:
 PAPER_EPISODES, PAPER_ALGOS, SEEDS_WANTED = 5000, 4, 5
 
 
-def full_scale(record: Path, compare_config: dict) -> list[str]:
+def full_scale(record: Record) -> list[str]:
     """How to run the paper's scale on a cluster, with this comparison's measured cost per run."""
-    walls = run_walls(record)
-    episodes = compare_config["episodes"]
+    walls = record.walls
+    episodes = record.config["episodes"]
     # the median: robust to a run whose time is only partly known (resumed before runs counted
     # the time of every process that trained them)
     per_run = statistics.median(walls) if walls else float("nan")
     per_episode = per_run / episodes
     total_h = per_episode * PAPER_EPISODES * PAPER_ALGOS * SEEDS_WANTED / 3600
-    executor = compare_config.get("executor", "local")
+    executor = record.config.get("executor", "local")
     return [
         "## The paper's full scale, on a cluster",
         "",
@@ -136,11 +143,9 @@ def _experiment_folder(given: Path | None, default: Path, what: str, option: str
     return None
 
 
-def _disturbance_section(record: Path, page_dir: Path) -> tuple[str, list[str]]:
+def _disturbance_section(record: Record, page_dir: Path) -> tuple[str, list[str]]:
     """The commit the disturbance study ran at, and its section of the page."""
-    disturbance = json.loads((record / "summary.json").read_text())
-    config = json.loads((record / "config.json").read_text())
-    folder = origin(record)
+    disturbance, config, folder = record.summary, record.config, record.folder
     eps = ",".join(f"{e:g}" for e in config["eps"])
     seeds = ",".join(map(str, config["seeds"]))
     lines = [
@@ -164,7 +169,7 @@ def _disturbance_section(record: Path, page_dir: Path) -> tuple[str, list[str]]:
         "",
         *disturbance_conclusion(disturbance["rows"]),
         "",
-        *_figures(record, DISTURBANCE_FILES[2:], page_dir),
+        *_figures(record.path, DISTURBANCE_FIGURES, page_dir),
         "",
     ]
     return config.get("commit", "not recorded"), lines
@@ -260,12 +265,10 @@ def side_by_side(compares: Sequence[tuple[dict, dict]]) -> list[str]:
     ]
 
 
-def _compare_section(record: Path, page_dir: Path, full: bool) -> tuple[str, list[str]]:
+def _compare_section(record: Record, page_dir: Path, full: bool) -> tuple[str, list[str]]:
     """The commits the comparison ran at, and its section of the page (with the full-scale
     estimate when ``full``: once per page)."""
-    compare = json.loads((record / "summary.json").read_text())
-    config = json.loads((record / "compare.json").read_text())
-    folder = origin(record)
+    compare, config, folder = record.summary, record.config, record.folder
     task = config.get("task")
     scenario = task or config.get("scenario") or "car_following"
     runs = _compare_command(folder, config)
@@ -316,9 +319,9 @@ def _compare_section(record: Path, page_dir: Path, full: bool) -> tuple[str, lis
         "",
         *compare["conclusion"],
         "",
-        *_figures(record, COMPARE_FILES[2:], page_dir),
+        *_figures(record.path, COMPARE_FIGURES, page_dir),
         "",
-        *(full_scale(record, config) if full else []),
+        *(full_scale(record) if full else []),
     ]
     return ", ".join(config.get("commits", [config.get("commit", "not recorded")])), lines
 
@@ -361,22 +364,17 @@ def write_results(
     ]
     commits, sections = [], []
     if len(records) > 1:
-        sections += side_by_side(
-            [
-                (json.loads((r / "compare.json").read_text()), json.loads((r / "summary.json").read_text()))
-                for r in records
-            ]
-        )
+        sections += side_by_side([(record.config, record.summary) for record in records])
     if disturbance is not None:
         ran_at, lines = _disturbance_section(disturbance, page_dir)
         commits.append(f"disturbance `{ran_at}` (`config.json`)")
         sections += lines
     # the paper's full scale is estimated from the last car-following comparison (a task's episodes differ)
-    car_following = [i for i, r in enumerate(records) if not json.loads((r / "compare.json").read_text()).get("task")]
+    car_following = [i for i, record in enumerate(records) if not record.config.get("task")]
     estimate = car_following[-1] if car_following else len(records) - 1
     for index, record in enumerate(records):
         ran_at, lines = _compare_section(record, page_dir, full=index == estimate)
-        commits.append(f"comparison {origin(record).name} `{ran_at}` (`compare.json`)")
+        commits.append(f"comparison {record.folder.name} `{ran_at}` (`compare.json`)")
         sections += lines
     lines = [
         "# Results: reproducing the paper's experiments",
@@ -403,11 +401,11 @@ def _record_name(folder: Path) -> str:
     return f"compare_{label.replace(' ', '_')}_{config['episodes']}"
 
 
-def _regenerate(disturbance: Path | None, records: list[Path], out: Path) -> list[str]:
+def _regenerate(disturbance: Record | None, records: list[Record], out: Path) -> list[str]:
     """The ``pomsrl experiment report`` command that writes the page again from its records
     (run by tests/test_docs.py into a scratch folder, from the checkout's records)."""
-    options = ([f"--disturbance {disturbance}"] if disturbance is not None else []) + [
-        f"--compare {record}" for record in records
+    options = ([f"--disturbance {disturbance.path}"] if disturbance is not None else []) + [
+        f"--compare {record.path}" for record in records
     ]
     data = out.parent / RECORDS
     # a page in the checkout names its records relative to it; the test runs from a scratch folder
