@@ -25,7 +25,7 @@ run: setup
 
 test: setup lint pytest bench-quick wheel-smoke
 
-# The CPU-bound tests in one worker per core, then the timing-dependent ones alone (tests/conftest.py).
+# The CPU-bound tests in one worker per core, then the timing-dependent ones alone (tests/timing_dependent.py).
 pytest: setup
 	$(BIN)/python -m pytest -q -n auto -m "not serial"
 	$(BIN)/python -m pytest -q -m serial
