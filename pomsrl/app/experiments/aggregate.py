@@ -25,6 +25,7 @@ import json
 import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
+from enum import Enum
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -287,18 +288,31 @@ CLAIMS: tuple[tuple[str, str, str, bool, str], ...] = (
 algorithm a name of :data:`~pomsrl.agents.algorithms.ALGORITHMS` (``tests/agents/test_learners.py``)."""
 
 
+class ClaimState(Enum):
+    """How one of the paper's claims fared on one comparison, with its wording in a sentence of the
+    conclusion and in a cell of the side-by-side table (one place for both, so they cannot drift)."""
+
+    CONFIRMED = ("**confirmed**", "**confirmed**")
+    SAME_DIRECTION = ("**not confirmed (same direction, not significant)**", "same direction, n.s.")
+    OPPOSITE_DIRECTION = ("**not confirmed (opposite direction)**", "opposite")
+    NO_DIFFERENCE = ("**not confirmed (no significant difference)**", "no difference")
+    NOT_TESTED = ("not tested", "not tested")
+
+    def __init__(self, sentence: str, cell: str) -> None:
+        self.sentence, self.cell = sentence, cell
+
+
 @dataclass(frozen=True)
 class Verdict:
     """One of the paper's claims (:data:`CLAIMS`) on one comparison.
 
-    :param state: "confirmed", "same direction", "opposite direction", "no difference", or
-        "not tested" (the algorithm or DDPG not in the comparison); the differences and
-        p-values are NaN then.
+    :param state: how it fared; :attr:`ClaimState.NOT_TESTED` where the algorithm or DDPG is not
+        in the comparison (the difference and p-values are NaN then).
     """
 
     claim: str
     algo: str
-    state: str
+    state: ClaimState
     difference: float
     p: float
     adjusted: float
@@ -316,24 +330,16 @@ def claim_verdicts(summary: dict) -> list[Verdict]:
     verdicts = []
     for (algo, key, _, better_if_negative, claim), p, adjusted in zip(CLAIMS, raw, holm_adjusted(raw), strict=True):
         if algo not in tests:
-            verdicts.append(Verdict(claim, algo, "not tested", float("nan"), p, adjusted))
+            verdicts.append(Verdict(claim, algo, ClaimState.NOT_TESTED, float("nan"), p, adjusted))
             continue
         diff = float(tests[algo][key])
         better = diff < 0 if better_if_negative else diff > 0
         if better:
-            state = "confirmed" if adjusted < 0.05 else "same direction"
+            state = ClaimState.CONFIRMED if adjusted < 0.05 else ClaimState.SAME_DIRECTION
         else:
-            state = "opposite direction" if adjusted < 0.05 else "no difference"
+            state = ClaimState.OPPOSITE_DIRECTION if adjusted < 0.05 else ClaimState.NO_DIFFERENCE
         verdicts.append(Verdict(claim, algo, state, diff, p, adjusted))
     return verdicts
-
-
-_STATE_WORDS = {
-    "confirmed": "**confirmed**",
-    "same direction": "**not confirmed (same direction, not significant)**",
-    "opposite direction": "**not confirmed (opposite direction)**",
-    "no difference": "**not confirmed (no significant difference)**",
-}
 
 
 def conclusion(summary: dict, seeds: int) -> list[str]:
@@ -344,11 +350,11 @@ def conclusion(summary: dict, seeds: int) -> list[str]:
     )
     lines = []
     for verdict in claim_verdicts(summary):
-        if verdict.state == "not tested":
+        if verdict.state is ClaimState.NOT_TESTED:
             lines.append(f"- {verdict.claim}: not tested ({verdict.algo} or {BASELINE} not in this comparison).")
             continue
         lines.append(
-            f"- {verdict.claim}: {_STATE_WORDS[verdict.state]} {scale}: difference vs {BASELINE} "
+            f"- {verdict.claim}: {verdict.state.sentence} {scale}: difference vs {BASELINE} "
             f"{verdict.difference:+.3g}, permutation p = {verdict.p:.3g} (Holm-corrected {verdict.adjusted:.3g})."
         )
     return lines

@@ -14,7 +14,7 @@ import statistics
 from collections.abc import Sequence
 from pathlib import Path
 
-from pomsrl.app.experiments.aggregate import claim_verdicts
+from pomsrl.app.experiments.aggregate import ClaimState, claim_verdicts
 from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.provenance import commit, versions
 from pomsrl.app.experiments.record import (
@@ -207,14 +207,6 @@ def _comparison_name(config: dict) -> tuple[str, str]:
     return label, f"{label}, {config['episodes']} episodes"
 
 
-_SHORT_STATES = {
-    "confirmed": "**confirmed**",
-    "same direction": "same direction, n.s.",
-    "opposite direction": "opposite",
-    "no difference": "no difference",
-}
-
-
 def side_by_side(compares: Sequence[tuple[dict, dict]]) -> list[str]:
     """The section that sets the comparisons (``(compare.json, summary.json)`` each) next to each
     other: who crashed on the held-out test episodes, and each of the paper's claims."""
@@ -243,9 +235,9 @@ def side_by_side(compares: Sequence[tuple[dict, dict]]) -> list[str]:
     verdicts = [claim_verdicts(summary) for _, summary in compares]
     for index, claim in enumerate(verdict.claim for verdict in verdicts[0]):
         cells = [
-            _SHORT_STATES[v[index].state] + f" (p {v[index].adjusted:.2g})"
-            if v[index].state in _SHORT_STATES
-            else "not tested"
+            v[index].state.cell
+            if v[index].state is ClaimState.NOT_TESTED
+            else f"{v[index].state.cell} (p {v[index].adjusted:.2g})"
             for v in verdicts
         ]
         rows.append([claim, *cells])
