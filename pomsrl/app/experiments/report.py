@@ -218,8 +218,7 @@ def side_by_side(compares: Sequence[tuple[dict, dict]]) -> list[str]:
         cells = []
         for _, summary in compares:
             score = next((row for row in summary["baselines"] if row["controller"] == controller), None)
-            crashes = score.get("eval_crashes", score["eval_collisions"] + score["eval_off_road"]) if score else None
-            cells.append(f"{crashes}/{score['episodes']}" if score else "n/a")
+            cells.append(f"{score['eval_crashes']}/{score['episodes']}" if score else "n/a")
         rows.append([f"{controller}: test episodes with a crash", *cells])
     for algo in algos:
         cells = []
