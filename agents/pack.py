@@ -30,7 +30,8 @@ import json
 import logging
 import os
 import re
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import ExitStack, contextmanager
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -49,12 +50,14 @@ from pomsrl.agents.replay import ReplaySample, sample_stacked
 from pomsrl.agents.seeding import global_rng_states, set_global_rng_states
 from pomsrl.agents.training import (
     CONFIG_NAME,
+    TRAINING,
     Trainer,
     TrainingProgress,
     TrainResult,
     load_run_config,
     restart_in_place,
 )
+from pomsrl.folder_claim import claim_folder
 
 log = logging.getLogger(__name__)
 
@@ -274,18 +277,34 @@ def _check_packable(configs: Sequence[RunConfig]) -> None:
 
 
 def train_pack(cfg: RunConfig, seeds: Sequence[int], pack_dir: str | Path) -> list[TrainResult]:
-    """Train ``cfg`` once per seed, as one pack, into ``pack_dir/seed-N`` (each refused if it holds a run)."""
+    """Train ``cfg`` once per seed, as one pack, into ``pack_dir/seed-N`` (each refused if it holds
+    a run, or if another process writes it: :func:`~pomsrl.folder_claim.claim_folder`)."""
     pack_dir = Path(pack_dir)
     configs = [replace(cfg, seed=seed) for seed in seeds]
     _check_packable(configs)  # before any folder is written
     folders = [member_folder(pack_dir, seed) for seed in seeds]
+    with _claimed(folders):
+        return _train_new_pack(configs, seeds, pack_dir, folders)
+
+
+@contextmanager
+def _claimed(folders: Sequence[Path]) -> Iterator[None]:
+    """Claim every member's folder for this process (:mod:`pomsrl.folder_claim`), until the block ends."""
+    with ExitStack() as claims:
+        for folder in folders:
+            claims.enter_context(claim_folder(folder, TRAINING))
+        yield
+
+
+def _train_new_pack(
+    configs: Sequence[RunConfig], seeds: Sequence[int], pack_dir: Path, folders: Sequence[Path]
+) -> list[TrainResult]:
     taken = [str(folder) for folder in folders if (folder / CONFIG_NAME).exists()]
     if taken:
         raise AgentConfigError(
             f"{', '.join(taken)} already hold(s) a run; continue with --resume {taken[0]} or choose another --out"
         )
     for config, folder in zip(configs, folders):
-        folder.mkdir(parents=True, exist_ok=True)
         (folder / CONFIG_NAME).write_text(tomli_w.dumps(config_to_dict(config)))
         link = {"manifest": f"../{manifest_name(list(seeds))}", "seeds": list(seeds)}
         (folder / MEMBER_LINK).write_text(json.dumps(link))
@@ -303,8 +322,14 @@ def pack_of(run_dir: Path) -> tuple[Path, list[int]] | None:
 
 def resume_pack(pack_dir: Path, seeds: Sequence[int]) -> list[TrainResult]:
     """Continue the pack of ``seeds`` in ``pack_dir`` from its last committed checkpoint; a pack
-    stopped before its first commit starts again from step 0 (as a single run does)."""
+    stopped before its first commit starts again from step 0 (as a single run does). Refused while
+    another process writes a member's folder (:func:`~pomsrl.folder_claim.claim_folder`)."""
     folders = [member_folder(pack_dir, seed) for seed in seeds]
+    with _claimed(folders):
+        return _resume_claimed_pack(pack_dir, seeds, folders)
+
+
+def _resume_claimed_pack(pack_dir: Path, seeds: Sequence[int], folders: Sequence[Path]) -> list[TrainResult]:
     if not (pack_dir / manifest_name(seeds)).is_file():
         started = all((folder / CONFIG_NAME).is_file() for folder in folders)
         if not started or any((folder / CHECKPOINT_NAME).exists() for folder in folders):

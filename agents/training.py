@@ -72,10 +72,13 @@ from pomsrl.agents.seeding import (
 from pomsrl.agents.selection import Candidate, Candidates, confirm
 from pomsrl.agents.shaping import robustness_term
 from pomsrl.agents.shield import Shield, make_shield, shielded
+from pomsrl.folder_claim import claim_folder
 
 log = logging.getLogger(__name__)
 
 CONFIG_NAME = "config.toml"
+TRAINING = "pomsrl training"
+"""What a training names itself as in its run folders' claims (:mod:`pomsrl.folder_claim`)."""
 _CHECKPOINT_KEYS = (
     *("compatibility", "agent", "buffer", "noise", "rng", "running", "states", "rolling", "losses", "counters"),
     "best_evaluation",
@@ -707,8 +710,14 @@ def _env_info(infos: dict[str, Any], env: int, rho_key: str) -> dict[str, Any]:
 
 
 def train(cfg: RunConfig, run_dir: str | Path, shield: Shield | None = None) -> TrainResult:
-    """Start a new run in ``run_dir`` (created; refused if it already holds a run)."""
+    """Start a new run in ``run_dir`` (created; refused if it already holds a run, or if another
+    process writes it: :func:`~pomsrl.folder_claim.claim_folder`)."""
     run_dir = Path(run_dir)
+    with claim_folder(run_dir, TRAINING):
+        return _train_new(cfg, run_dir, shield)
+
+
+def _train_new(cfg: RunConfig, run_dir: Path, shield: Shield | None) -> TrainResult:
     if (run_dir / CONFIG_NAME).exists() or (run_dir / CHECKPOINT_NAME).exists():
         stopped = (
             ""
@@ -719,7 +728,6 @@ def train(cfg: RunConfig, run_dir: str | Path, shield: Shield | None = None) -> 
             f"run folder {run_dir} already holds a run{stopped}; continue it with resume (--resume {run_dir}) "
             f"or choose a new output folder"
         )
-    run_dir.mkdir(parents=True, exist_ok=True)
     with _naming_the_folder(run_dir):
         (run_dir / CONFIG_NAME).write_text(tomli_w.dumps(config_to_dict(cfg)))
         return _train_from_start(cfg, run_dir, shield)
@@ -767,9 +775,15 @@ def load_run_config(run_dir: Path) -> RunConfig:
 
 def resume(run_dir: str | Path, shield: Shield | None = None) -> TrainResult:
     """Continue the run in ``run_dir`` from its last checkpoint; one stopped before its first
-    checkpoint starts again from step 0 (see the module's docstring)."""
+    checkpoint starts again from step 0 (see the module's docstring). Refused while another
+    process writes the folder (:func:`~pomsrl.folder_claim.claim_folder`)."""
     run_dir = Path(run_dir)
     cfg = load_run_config(run_dir)
+    with claim_folder(run_dir, TRAINING):
+        return _resume_claimed(cfg, run_dir, shield)
+
+
+def _resume_claimed(cfg: RunConfig, run_dir: Path, shield: Shield | None) -> TrainResult:
     if not (run_dir / CHECKPOINT_NAME).exists():
         restart_in_place(run_dir)
         with _naming_the_folder(run_dir):

@@ -37,6 +37,7 @@ from pomsrl.app.experiments.compare import DONE, run_dir
 from pomsrl.app.experiments.errors import ExperimentError
 from pomsrl.app.experiments.references import BASELINES_FILE, SHIELDED_FILE
 from pomsrl.app.experiments.stats import holm_adjusted, mean_ci, permutation_p_value
+from pomsrl.folder_claim import claim_folder
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -426,8 +427,14 @@ def plot_comparison(runs: dict[str, list[Run]], summary: dict, out: Path) -> lis
 
 
 def write_report(out: Path, algos: Sequence[str], seeds: Sequence[int]) -> dict:
-    """Aggregate the run folders of a comparison into ``summary.json``, figures and ``report.md``."""
-    runs = load_runs(out, algos, seeds)
+    """Aggregate the run folders of a comparison into ``summary.json``, figures and ``report.md``
+    (refused while another process writes ``out``: :func:`~pomsrl.folder_claim.claim_folder`)."""
+    runs = load_runs(out, algos, seeds)  # first: a folder without the finished runs is refused as it is
+    with claim_folder(out, "pomsrl experiment compare (aggregating)"):
+        return _write_claimed_report(out, runs, algos, seeds)
+
+
+def _write_claimed_report(out: Path, runs: dict[str, list[Run]], algos: Sequence[str], seeds: Sequence[int]) -> dict:
     baselines = json.loads((out / BASELINES_FILE).read_text()) if (out / BASELINES_FILE).exists() else {}
     summary = summarise(runs, baselines)
     summary["conclusion"] = conclusion(summary, len(seeds))

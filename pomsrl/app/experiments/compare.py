@@ -35,6 +35,7 @@ from pomsrl.app.experiments.executors import Executor, LocalExecutor, Task
 from pomsrl.app.experiments.provenance import commit
 from pomsrl.app.experiments.references import REFERENCE_BASELINES, score_baselines, score_shielded
 from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, config_file, scenario_file
+from pomsrl.folder_claim import claim_folder
 from pomsrl.transport.launch import die_with_parent
 
 logger = logging.getLogger(__name__)
@@ -217,6 +218,8 @@ def train_run(config_text: str, algo: str, seeds: list[int], algo_dir: str) -> l
     return results
 
 
+COMPARING = "pomsrl experiment compare"
+"""What a comparison's driver names itself as in its folder's claim (:mod:`pomsrl.folder_claim`)."""
 _RUNNING: set[subprocess.Popen[bytes]] = set()
 """The training processes this driver's local tasks run now, so an interrupt stops them too."""
 _RUNNING_LOCK = threading.Lock()
@@ -262,7 +265,9 @@ def run_comparison(
     cfg: CompareConfig, out: Path, executor: Executor | None = None, report: Callable[[str], None] = print
 ) -> None:
     """Train every missing (algo, seed) run on ``executor`` (default: local processes); resumes
-    interrupted ones. Failed runs are reported with their logs after the others finished."""
+    interrupted ones. Failed runs are reported with their logs after the others finished. Refused
+    while another process writes ``out`` (:func:`~pomsrl.folder_claim.claim_folder`): two drivers
+    of one folder would restart each other's packs."""
     unknown = [a for a in cfg.algos if a not in ALGORITHMS]
     if unknown:
         raise ExperimentError(f"unknown algorithm(s) {', '.join(unknown)}; valid: {', '.join(ALGORITHMS)}")
@@ -270,7 +275,11 @@ def run_comparison(
         raise ExperimentError(f"--seeds-per-process must be at least 1, got {cfg.seeds_per_process}")
     if cfg.episodes < 2:
         raise ExperimentError(f"--episodes must be at least 2, got {cfg.episodes}")
-    out.mkdir(parents=True, exist_ok=True)
+    with claim_folder(out, COMPARING):
+        _train_claimed(cfg, out, executor, report)
+
+
+def _train_claimed(cfg: CompareConfig, out: Path, executor: Executor | None, report: Callable[[str], None]) -> None:
     _STOPPING.clear()  # a caller in Python may compare again after a stopped comparison
 
     write_compare_record(cfg, out)
