@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import time
 from pathlib import Path
 from types import TracebackType
 
@@ -21,6 +22,12 @@ from pomsrl.errors import PomsrlError
 
 CLAIM_NAME = ".pomsrl-claim"
 """The file in a claimed folder; it stays when the claim ends (removing it could split a later claim)."""
+
+
+PATIENCE_S = 3.0
+"""How long a claim waits for the holder before refusing. A killed command's supervised training
+is killed with it a moment later (the kernel's parent-death signal), and a retried task (Ray) or
+a resume typed right after ``kill -9`` should get the folder then, not a refusal."""
 
 
 class FolderInUseError(PomsrlError):
@@ -49,18 +56,32 @@ class FolderClaim:
         self.release()
 
 
-def claim_folder(folder: str | Path, holder: str) -> FolderClaim:
+def _lock_within(descriptor: int, patience_s: float) -> None:
+    """Take the exclusive lock, trying every 50 ms for ``patience_s``; BlockingIOError after that."""
+    deadline = time.monotonic() + patience_s
+    while True:
+        try:
+            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return
+        except BlockingIOError:
+            if time.monotonic() >= deadline:
+                raise
+            time.sleep(0.05)
+
+
+def claim_folder(folder: str | Path, holder: str, patience_s: float = PATIENCE_S) -> FolderClaim:
     """Claim ``folder`` (created if missing) for this process, or refuse if another process holds it.
 
     :param holder: what this process is, for the message another one gets ("pomsrl train",
         "pomsrl experiment compare").
+    :param patience_s: how long to wait for a holder that may be on its way out before refusing.
     :raises FolderInUseError: naming the holder's pid and what it is, and what to do.
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     descriptor = os.open(folder / CLAIM_NAME, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
     try:
-        fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        _lock_within(descriptor, patience_s)
     except BlockingIOError:
         other = os.pread(descriptor, 200, 0).decode(errors="replace").strip() or "unknown"
         os.close(descriptor)
@@ -78,4 +99,4 @@ def claim_folder(folder: str | Path, holder: str) -> FolderClaim:
     return FolderClaim(folder, descriptor)
 
 
-__all__ = ["CLAIM_NAME", "FolderClaim", "FolderInUseError", "claim_folder"]
+__all__ = ["CLAIM_NAME", "PATIENCE_S", "FolderClaim", "FolderInUseError", "claim_folder"]

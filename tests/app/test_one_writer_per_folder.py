@@ -54,7 +54,7 @@ def test_a_folder_held_by_another_process_is_refused_until_that_process_dies(tmp
         _wait_for(lambda: _claimed_by(folder, holder.pid), "claim", holder)
         expected = rf"{re.escape(str(folder))} is in use.*pid {holder.pid}, a test holder.*kill {holder.pid}:"
         with pytest.raises(FolderInUseError, match=expected):
-            claim_folder(folder, "a second writer")
+            claim_folder(folder, "a second writer", patience_s=0.2)
         holder.send_signal(signal.SIGKILL)  # no chance to clean up: the kernel drops its lock
         holder.wait(WAIT_S)
     finally:
@@ -62,8 +62,23 @@ def test_a_folder_held_by_another_process_is_refused_until_that_process_dies(tmp
     with claim_folder(folder, "a second writer"):
         assert (folder / CLAIM_NAME).read_text() == f"{os.getpid()}, a second writer\n"
         with pytest.raises(FolderInUseError):  # the claim excludes this process's own second writer too
-            claim_folder(folder, "a third writer")
+            claim_folder(folder, "a third writer", patience_s=0)
     claim_folder(folder, "after the release").release()
+
+
+def test_a_holder_on_its_way_out_is_waited_for(tmp_path: Path) -> None:
+    """A killed command's supervised training dies a moment after it: a resume typed (or a task
+    retried) right then gets the folder once that training is gone, not a refusal."""
+    folder = tmp_path / "run"
+    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(folder), "0.5"])
+    try:
+        _wait_for(lambda: _claimed_by(folder, holder.pid), "claim", holder)
+        assert holder.poll() is None  # still holding it as the second claim starts
+        with claim_folder(folder, "the resume", patience_s=WAIT_S):
+            assert (folder / CLAIM_NAME).read_text() == f"{os.getpid()}, the resume\n"
+        assert holder.wait(WAIT_S) == 0  # the holder ended on its own, after its 0.5 s
+    finally:
+        holder.kill()
 
 
 def test_a_second_comparison_or_training_on_a_folder_in_use_is_refused(tmp_path: Path) -> None:
