@@ -95,33 +95,12 @@ def metrics_rows(run_dir: Path, kind: str = "train") -> list[dict]:
     return [{k: v for k, v in row.items() if k != "kind"} for row in rows if row["kind"] == kind]
 
 
-def _descendants(pid: int) -> list[int]:
-    """The processes started by ``pid`` and by those, from /proc (Linux)."""
-    found: list[int] = []
-    for task in Path(f"/proc/{pid}/task").glob("*"):
-        try:
-            children = [int(child) for child in (task / "children").read_text().split()]
-        except OSError:
-            continue
-        for child in children:
-            found += [child, *_descendants(child)]
-    return found
-
-
-def _gone(pid: int) -> bool:
-    """Whether ``pid`` has exited (a zombie has: it holds no files any more)."""
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
-    except OSError:
-        return True
-
-
 def kill_9_when(arguments: list[str], ready: Callable[[], bool], seconds: float) -> None:
     """Run ``python -m pomsrl ARGUMENTS`` (these helpers importable, for the env id) and SIGKILL it
     once ``ready()`` holds; fails if it ends first or makes no progress within ``seconds``.
 
-    Returns once the supervised training under it has died too (the kernel kills it with its
-    parent, a moment later): until then it still holds its run folders, and a resume is refused.
+    The supervised training under it dies a moment later (the kernel's parent-death signal); a
+    resume started at once waits for it on the run folder's claim (``pomsrl.folder_claim.PATIENCE_S``).
     """
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HELPERS), str(REPO)])}
     child = subprocess.Popen(
@@ -133,12 +112,7 @@ def kill_9_when(arguments: list[str], ready: Callable[[], bool], seconds: float)
             assert child.poll() is None, f"training ended before it could be killed: {child.stderr.read()}"
             assert time.monotonic() < deadline, f"training made no progress in {seconds:g} s"
             time.sleep(0.02)
-        under = _descendants(child.pid)
         child.send_signal(signal.SIGKILL)
         assert child.wait(10) == -signal.SIGKILL
-        deadline = time.monotonic() + 10
-        while not all(_gone(pid) for pid in under):
-            assert time.monotonic() < deadline, "the training under the killed command is still running after 10 s"
-            time.sleep(0.02)
     finally:
         child.kill()
