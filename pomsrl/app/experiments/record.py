@@ -44,8 +44,8 @@ def keep_record(folder: Path, names: Sequence[str], record: Path) -> Record:
     holds exactly them; ``folder`` may be ``record`` itself (the page regenerated from its
     records) or another record (its source carries over). ``names`` starts with the summary and
     the configuration."""
+    source = _source(folder)  # a record's own source.json when folder is record
     if folder.resolve() != record.resolve():
-        source = _source(folder)
         record.mkdir(parents=True, exist_ok=True)
         for name in names:
             if (folder / name).exists():
@@ -53,7 +53,6 @@ def keep_record(folder: Path, names: Sequence[str], record: Path) -> Record:
             else:
                 (record / name).unlink(missing_ok=True)  # not left over from an earlier record of this name
         (record / SOURCE_NAME).write_text(json.dumps(source, indent=2) + "\n")
-    source = json.loads((record / SOURCE_NAME).read_text())
     summary, config = (json.loads((record / name).read_text()) for name in names[:2])
     return Record(record, Path(source["folder"]), [float(wall) for wall in source["walls"]], summary, config)
 
