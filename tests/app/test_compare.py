@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +14,7 @@ from tiny_run import tiny_config
 
 from pomsrl.app.experiments.aggregate import smooth, summarise, write_report
 from pomsrl.app.experiments.compare import CompareConfig, ExperimentError, _train_command, run_comparison
+from pomsrl.folder_claim import FolderInUseError
 
 TINY = tiny_config(learning_starts=100, checkpoint_every=1, eval_episodes=1)
 
@@ -115,6 +118,26 @@ def test_interrupted_runs_resume_and_unstarted_ones_restart(tmp_path: Path) -> N
         str(folder),
         "--no-progress",
     ]
+
+
+def test_an_unstarted_run_still_held_by_its_training_is_not_removed(tmp_path: Path) -> None:
+    folder = tmp_path / "ddpg" / "seed-3"
+    (folder / "logs").mkdir(parents=True)
+    (folder / "metrics.jsonl").write_text("")  # no checkpoint yet, but its training still writes
+    script = (
+        f"from pomsrl.folder_claim import claim_folder; claim = claim_folder({str(folder)!r}, 'pomsrl train'); "
+        "print(1, flush=True); input()"
+    )
+    holder = subprocess.Popen([sys.executable, "-c", script], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == b"1"
+        with pytest.raises(FolderInUseError, match=rf"pid {holder.pid}, pomsrl train"):
+            _train_command(tmp_path / "c.toml", "ddpg", [3], folder.parent)
+        assert (folder / "metrics.jsonl").exists() and (folder / "logs").is_dir()
+    finally:
+        holder.communicate(b"\n", timeout=30)
+    _train_command(tmp_path / "c.toml", "ddpg", [3], folder.parent)
+    assert not folder.exists()
 
 
 def test_a_pack_resumes_once_committed_and_restarts_all_its_members_before(tmp_path: Path) -> None:

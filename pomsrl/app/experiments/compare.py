@@ -42,6 +42,8 @@ logger = logging.getLogger(__name__)
 
 DEFAULT_CONFIG = config_file("car_following")
 DONE = "done.json"
+COMPARING = "pomsrl experiment compare"
+"""What a comparison's driver names itself as in its folder's claim (:mod:`pomsrl.folder_claim`)."""
 
 
 @dataclass(frozen=True)
@@ -139,13 +141,24 @@ def _train_command(config: Path, algo: str, seeds: list[int], algo_dir: Path) ->
         return [*base, "--resume", str(members[0]), "--no-progress"]
     if len(seeds) > 1 and (algo_dir / manifest_name(seeds)).exists():
         return [*base, "--resume", str(members[0]), "--no-progress"]
-    for folder in members:  # started but died before its first checkpoint: nothing to keep
+    for folder in members:
         if folder.exists():
-            shutil.rmtree(folder)
+            _remove_unstarted(folder)
     where = ["--seed", str(seeds[0]), "--out", str(members[0])]
     if len(seeds) > 1:
         where = ["--seeds", ",".join(map(str, seeds)), "--out", str(algo_dir)]
     return [*base, "--algo", algo, "--config", str(config), *where, "--no-progress"]
+
+
+def _remove_unstarted(folder: Path) -> None:
+    """Remove a run folder whose training died before its first checkpoint: nothing in it to keep.
+
+    Its claim is taken first, so a training on its way out (a retried task's killed predecessor
+    dies a moment after it) is waited for, and one still writing it refuses the removal
+    (:func:`~pomsrl.folder_claim.claim_folder`) instead of having its files deleted under it.
+    """
+    with claim_folder(folder, COMPARING):
+        shutil.rmtree(folder)
 
 
 def task_packs(out: Path, algo: str, seeds: list[int], size: int) -> list[list[int]]:
@@ -218,8 +231,6 @@ def train_run(config_text: str, algo: str, seeds: list[int], algo_dir: str) -> l
     return results
 
 
-COMPARING = "pomsrl experiment compare"
-"""What a comparison's driver names itself as in its folder's claim (:mod:`pomsrl.folder_claim`)."""
 _RUNNING: set[subprocess.Popen[bytes]] = set()
 """The training processes this driver's local tasks run now, so an interrupt stops them too."""
 _RUNNING_LOCK = threading.Lock()
