@@ -7,11 +7,11 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
 
 import gymnasium as gym
+from process_waits import wait_while_running
 
 from pomsrl.agents.config import RunConfig, config_from_dict
 
@@ -87,6 +87,8 @@ def same_rows(a, b):
 
 HELPERS = Path(__file__).resolve().parent
 REPO = HELPERS.parents[1]
+CHILD_PYTHONPATH = os.pathsep.join(map(str, [HELPERS, HELPERS.parent, REPO]))
+"""What a ``pomsrl`` child needs to import these helpers (the env id ``agent_helpers:...``) and theirs."""
 
 
 def metrics_rows(run_dir: Path, kind: str = "train") -> list[dict]:
@@ -102,16 +104,20 @@ def kill_9_when(arguments: list[str], ready: Callable[[], bool], seconds: float)
     The supervised training under it dies a moment later (the kernel's parent-death signal); a
     resume started at once waits for it on the run folder's claim (``pomsrl.folder_claim.PATIENCE_S``).
     """
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HELPERS), str(REPO)])}
+    env = {**os.environ, "PYTHONPATH": CHILD_PYTHONPATH}
     child = subprocess.Popen(
-        [sys.executable, "-m", "pomsrl", *arguments], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+        [sys.executable, "-m", "pomsrl", *arguments],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
     )
+
+    def output() -> str:  # only a dead child's: reading a live one's would wait for it to end
+        return f": {child.communicate()[1]}" if child.poll() is not None else ""
+
     try:
-        deadline = time.monotonic() + seconds
-        while not ready():
-            assert child.poll() is None, f"training ended before it could be killed: {child.stderr.read()}"
-            assert time.monotonic() < deadline, f"training made no progress in {seconds:g} s"
-            time.sleep(0.02)
+        wait_while_running(ready, "kill point", child, seconds, output=output, poll_s=0.02)
         child.send_signal(signal.SIGKILL)
         assert child.wait(10) == -signal.SIGKILL
     finally:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 import tomli_w
-from agent_helpers import HELPERS, REPO, kill_9_when, metrics_rows, same_rows, tiny
+from agent_helpers import CHILD_PYTHONPATH, kill_9_when, metrics_rows, same_rows, tiny
 
 from pomsrl.agents.checkpoint import BEST_NAME, CHECKPOINT_NAME, load_checkpoint, save_checkpoint
 from pomsrl.agents.config import config_to_dict
@@ -177,7 +177,7 @@ def test_training_on_a_full_disk_ends_in_one_line_keeping_what_was_written(tmp_p
     big_nets = {"actor_hidden": [256, 256], "critic_hidden": [256, 256]}  # a checkpoint over the limit
     config = child_config(tmp_path, agent=big_nets, train={"total_steps": 400, "checkpoint_every": 200})
     run = tmp_path / "run"
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HELPERS), str(REPO)])}
+    env = {**os.environ, "PYTHONPATH": CHILD_PYTHONPATH}
     child = subprocess.run(
         [sys.executable, "-m", "pomsrl", "train", "--config", str(config), "--out", str(run), "--no-progress"],
         env=env,

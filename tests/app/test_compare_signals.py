@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+from process_waits import wait_while_running
 from tiny_run import tiny_config
 
 CONFIG = tiny_config(total_steps=2_000_000, learning_starts=100, checkpoint_every=200, eval_episodes=1)
@@ -23,14 +24,6 @@ STOP_WITHIN_S = 120.0
 
 def _as_a_background_job() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _wait_for(predicate, what: str, process: subprocess.Popen, log: Path) -> None:
-    deadline = time.monotonic() + STOP_WITHIN_S
-    while not predicate():
-        assert process.poll() is None, f"ended before {what}:\n{log.read_text()[-3000:]}"
-        assert time.monotonic() < deadline, f"no {what} within {STOP_WITHIN_S:g} s:\n{log.read_text()[-3000:]}"
-        time.sleep(0.2)
 
 
 def _trainings_of(out: Path) -> list[int]:
@@ -59,7 +52,13 @@ def test_sigterm_to_the_driver_stops_its_trainings_with_their_checkpoints(tmp_pa
         )
     try:
         checkpoints = [out / "ddpg" / f"seed-{seed}" / "checkpoint.pt" for seed in (0, 1)]
-        _wait_for(lambda: all(path.exists() for path in checkpoints), "checkpoint of both runs", driver, log)
+        wait_while_running(
+            lambda: all(path.exists() for path in checkpoints),
+            "checkpoint of both runs",
+            driver,
+            STOP_WITHIN_S,
+            output=lambda: ":\n" + log.read_text()[-3000:],
+        )
         assert len(set(_trainings_of(out)) - {driver.pid}) >= 2  # both trainings (their supervisors and children)
         os.kill(driver.pid, signal.SIGTERM)  # the driver alone, not its process group
         code = driver.wait(STOP_WITHIN_S)
