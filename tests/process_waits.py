@@ -18,11 +18,11 @@ def wait_while_running(
 ) -> None:
     """Poll ``ready()`` until it holds; fail if ``process`` ends first or ``within_s`` passes.
 
-    :param what: the awaited sign, for the failure's message ("first checkpoint").
+    :param what: the awaited sign, for the failure's message ("the first checkpoint").
     :param output: what the process has written so far, appended to a failure's message.
     """
     deadline = time.monotonic() + within_s
     while not ready():
-        assert process.poll() is None, f"ended before {what}{output()}"
-        assert time.monotonic() < deadline, f"no {what} within {within_s:g} s{output()}"
+        assert process.poll() is None, f"the process ended while waiting for {what}{output()}"
+        assert time.monotonic() < deadline, f"still waiting for {what} after {within_s:g} s{output()}"
         time.sleep(poll_s)

@@ -88,7 +88,8 @@ def same_rows(a, b):
 HELPERS = Path(__file__).resolve().parent
 REPO = HELPERS.parents[1]
 CHILD_PYTHONPATH = os.pathsep.join(map(str, [HELPERS, HELPERS.parent, REPO]))
-"""What a ``pomsrl`` child needs to import these helpers (the env id ``agent_helpers:...``) and theirs."""
+"""What a ``pomsrl`` child needs to import these helpers (the env id ``agent_helpers:...``), and tests/
+for the modules they import (process_waits)."""
 
 
 def metrics_rows(run_dir: Path, kind: str = "train") -> list[dict]:
@@ -117,7 +118,7 @@ def kill_9_when(arguments: list[str], ready: Callable[[], bool], seconds: float)
         return f": {child.communicate()[1]}" if child.poll() is not None else ""
 
     try:
-        wait_while_running(ready, "kill point", child, seconds, output=output, poll_s=0.02)
+        wait_while_running(ready, "the moment to kill it", child, seconds, output=output, poll_s=0.02)
         child.send_signal(signal.SIGKILL)
         assert child.wait(10) == -signal.SIGKILL
     finally:

@@ -12,9 +12,10 @@ import pytest
 from docs_blocks import blocks
 from tiny_run import tiny_config
 
+from pomsrl.agents.training import TRAINING
 from pomsrl.app.experiments.aggregate import smooth, summarise, write_report
 from pomsrl.app.experiments.compare import CompareConfig, ExperimentError, _train_command, run_comparison
-from pomsrl.folder_claim import FolderInUseError
+from pomsrl.folder_claim import CLAIM_NAME, FolderInUseError
 
 TINY = tiny_config(learning_starts=100, checkpoint_every=1, eval_episodes=1)
 
@@ -104,14 +105,17 @@ def test_report_has_table_tests_conclusion_and_figures(comparison) -> None:
     assert (out / "fig8_returns.png").stat().st_size > 0 and (out / "fig_safety.png").stat().st_size > 0
 
 
+def _only_the_claim_left(folder: Path) -> bool:
+    return [path.name for path in folder.iterdir()] == [CLAIM_NAME]
+
+
 def test_interrupted_runs_resume_and_unstarted_ones_restart(tmp_path: Path) -> None:
     folder = tmp_path / "ddpg" / "seed-3"
     folder.mkdir(parents=True)
     (folder / "metrics.jsonl").write_text("")  # died before its first checkpoint
     command = _train_command(tmp_path / "c.toml", "ddpg", [3], folder.parent)
     assert "--resume" not in command and command[-5:] == ["--seed", "3", "--out", str(folder), "--no-progress"]
-    assert not folder.exists()
-    folder.mkdir(parents=True)
+    assert _only_the_claim_left(folder)
     (folder / "checkpoint.pt").write_bytes(b"")
     assert _train_command(tmp_path / "c.toml", "ddpg", [3], folder.parent)[-3:] == [
         "--resume",
@@ -120,24 +124,45 @@ def test_interrupted_runs_resume_and_unstarted_ones_restart(tmp_path: Path) -> N
     ]
 
 
-def test_an_unstarted_run_still_held_by_its_training_is_not_removed(tmp_path: Path) -> None:
+def _training_holding(folder: Path, then: str) -> subprocess.Popen[bytes]:
+    """A process that claims ``folder`` as a training does, says so, then runs ``then`` (Python)."""
+    script = (
+        f"import pathlib, time; from pomsrl.folder_claim import claim_folder; folder = pathlib.Path({str(folder)!r}); "
+        f"claim = claim_folder(folder, {TRAINING!r}); print(1, flush=True); {then}"
+    )
+    holder = subprocess.Popen([sys.executable, "-c", script], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    assert holder.stdout is not None and holder.stdout.readline().strip() == b"1"
+    return holder
+
+
+def test_an_unstarted_run_still_held_by_its_training_is_refused_and_kept(tmp_path: Path) -> None:
     folder = tmp_path / "ddpg" / "seed-3"
     (folder / "logs").mkdir(parents=True)
     (folder / "metrics.jsonl").write_text("")  # no checkpoint yet, but its training still writes
-    script = (
-        f"from pomsrl.folder_claim import claim_folder; claim = claim_folder({str(folder)!r}, 'pomsrl train'); "
-        "print(1, flush=True); input()"
-    )
-    holder = subprocess.Popen([sys.executable, "-c", script], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    holder = _training_holding(folder, then="input()")
     try:
-        assert holder.stdout is not None and holder.stdout.readline().strip() == b"1"
-        with pytest.raises(FolderInUseError, match=rf"pid {holder.pid}, pomsrl train"):
+        with pytest.raises(FolderInUseError, match=rf"pid {holder.pid}, {TRAINING}\)"):
             _train_command(tmp_path / "c.toml", "ddpg", [3], folder.parent)
         assert (folder / "metrics.jsonl").exists() and (folder / "logs").is_dir()
     finally:
-        holder.communicate(b"\n", timeout=30)
+        holder.kill()
+        holder.wait(30)
     _train_command(tmp_path / "c.toml", "ddpg", [3], folder.parent)
-    assert not folder.exists()
+    assert _only_the_claim_left(folder)
+
+
+def test_a_checkpoint_committed_by_a_training_on_its_way_out_is_resumed(tmp_path: Path) -> None:
+    folder = tmp_path / "ddpg" / "seed-3"
+    folder.mkdir(parents=True)
+    (folder / "metrics.jsonl").write_text("")
+    holder = _training_holding(folder, then="time.sleep(0.5); (folder / 'checkpoint.pt').write_bytes(b'x')")
+    try:
+        command = _train_command(tmp_path / "c.toml", "ddpg", [3], folder.parent)  # waits for the holder
+        assert command[-3:] == ["--resume", str(folder), "--no-progress"]
+        assert (folder / "checkpoint.pt").read_bytes() == b"x"
+    finally:
+        holder.kill()
+        holder.wait(30)
 
 
 def test_a_pack_resumes_once_committed_and_restarts_all_its_members_before(tmp_path: Path) -> None:
@@ -146,7 +171,7 @@ def test_a_pack_resumes_once_committed_and_restarts_all_its_members_before(tmp_p
         (algo_dir / f"seed-{seed}").mkdir(parents=True)
     command = _train_command(tmp_path / "c.toml", "ddpg", [1, 2], algo_dir)
     assert command[-5:] == ["--seeds", "1,2", "--out", str(algo_dir), "--no-progress"]
-    assert not (algo_dir / "seed-1").exists() and not (algo_dir / "seed-2").exists()
+    assert _only_the_claim_left(algo_dir / "seed-1") and _only_the_claim_left(algo_dir / "seed-2")
     (algo_dir / "pack-1-2.pt").write_bytes(b"")
     resumed = _train_command(tmp_path / "c.toml", "ddpg", [1, 2], algo_dir)
     assert resumed[-3:] == ["--resume", str(algo_dir / "seed-1"), "--no-progress"]

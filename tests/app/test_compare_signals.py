@@ -54,7 +54,7 @@ def test_sigterm_to_the_driver_stops_its_trainings_with_their_checkpoints(tmp_pa
         checkpoints = [out / "ddpg" / f"seed-{seed}" / "checkpoint.pt" for seed in (0, 1)]
         wait_while_running(
             lambda: all(path.exists() for path in checkpoints),
-            "checkpoint of both runs",
+            "a checkpoint of both runs",
             driver,
             STOP_WITHIN_S,
             output=lambda: ":\n" + log.read_text()[-3000:],

@@ -43,7 +43,7 @@ def test_a_folder_held_by_another_process_is_refused_until_that_process_dies(tmp
     folder = tmp_path / "run"
     holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(folder), str(WAIT_S)])
     try:
-        wait_while_running(lambda: _claimed_by(folder, holder.pid), "claim", holder, WAIT_S)
+        wait_while_running(lambda: _claimed_by(folder, holder.pid), "the claim", holder, WAIT_S)
         expected = rf"{re.escape(str(folder))} is in use.*pid {holder.pid}, a test holder.*kill {holder.pid}:"
         with pytest.raises(FolderInUseError, match=expected):
             claim_folder(folder, "a second writer", patience_s=0.2)
@@ -64,7 +64,7 @@ def test_a_holder_on_its_way_out_is_waited_for(tmp_path: Path) -> None:
     folder = tmp_path / "run"
     holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(folder), "0.5"])
     try:
-        wait_while_running(lambda: _claimed_by(folder, holder.pid), "claim", holder, WAIT_S)
+        wait_while_running(lambda: _claimed_by(folder, holder.pid), "the claim", holder, WAIT_S)
         assert holder.poll() is None  # still holding it as the second claim starts
         with claim_folder(folder, "the resume", patience_s=WAIT_S):
             assert (folder / CLAIM_NAME).read_text() == f"{os.getpid()}, the resume\n"
@@ -82,7 +82,7 @@ def test_a_second_comparison_or_training_on_a_folder_in_use_is_refused(tmp_path:
         driver = subprocess.Popen([sys.executable, "-m", "pomsrl", *compare], stdout=output, stderr=subprocess.STDOUT)
     run = out / "ddpg" / "seed-0"
     try:
-        wait_while_running(lambda: (run / "checkpoint.pt").exists(), "first checkpoint", driver, WAIT_S)
+        wait_while_running(lambda: (run / "checkpoint.pt").exists(), "the first checkpoint", driver, WAIT_S)
         second = _pomsrl(*compare)
         assert second.returncode == 1, second.stderr
         assert f"{out} is in use" in second.stderr and f"pid {driver.pid}, pomsrl experiment compare" in second.stderr
@@ -93,7 +93,7 @@ def test_a_second_comparison_or_training_on_a_folder_in_use_is_refused(tmp_path:
         assert f"{run} is in use" in by_hand.stderr and f"pid {training_pid}, pomsrl training" in by_hand.stderr
         rows = (run / "metrics.jsonl").read_text().count("\n")
         wait_while_running(
-            lambda: (run / "metrics.jsonl").read_text().count("\n") > rows, "training going on", driver, WAIT_S
+            lambda: (run / "metrics.jsonl").read_text().count("\n") > rows, "the training to go on", driver, WAIT_S
         )
         assert "error" not in log.read_text()
     finally:

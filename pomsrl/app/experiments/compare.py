@@ -21,6 +21,7 @@ import threading
 import time
 import tomllib
 from collections.abc import Callable
+from contextlib import ExitStack
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -35,7 +36,7 @@ from pomsrl.app.experiments.executors import Executor, LocalExecutor, Task
 from pomsrl.app.experiments.provenance import commit
 from pomsrl.app.experiments.references import REFERENCE_BASELINES, score_baselines, score_shielded
 from pomsrl.carfollowing.defaults import DEFAULT_SCENARIO, config_file, scenario_file
-from pomsrl.folder_claim import claim_folder
+from pomsrl.folder_claim import CLAIM_NAME, claim_folder
 from pomsrl.transport.launch import die_with_parent
 
 logger = logging.getLogger(__name__)
@@ -133,32 +134,39 @@ def _train_command(config: Path, algo: str, seeds: list[int], algo_dir: Path) ->
     """``pomsrl train`` for one task: resume it if it committed a checkpoint, else start it afresh.
 
     One seed trains alone (``--seed``, into ``algo_dir/seed-N``), several as a pack (``--seeds``,
-    the members in the same folders, :mod:`pomsrl.agents.pack`).
+    the members in the same folders, :mod:`pomsrl.agents.pack`). Decided under the members' claims
+    (:func:`~pomsrl.folder_claim.claim_folder`): a retried task's killed predecessor, dying a moment
+    after it, is waited for (it may commit a checkpoint on its way out), and one still writing
+    them refuses the task instead of having its files deleted under it.
     """
     members = [member_folder(algo_dir, seed) for seed in seeds]
     base = [sys.executable, "-m", "pomsrl", "train"]
-    if len(seeds) == 1 and (members[0] / "checkpoint.pt").exists():
-        return [*base, "--resume", str(members[0]), "--no-progress"]
-    if len(seeds) > 1 and (algo_dir / manifest_name(seeds)).exists():
-        return [*base, "--resume", str(members[0]), "--no-progress"]
-    for folder in members:
-        if folder.exists():
-            _remove_unstarted(folder)
+    committed = members[0] / "checkpoint.pt" if len(seeds) == 1 else algo_dir / manifest_name(seeds)
+    with ExitStack() as claims:
+        started = [folder for folder in members if folder.exists()]
+        for folder in started:
+            claims.enter_context(claim_folder(folder, COMPARING))
+        if committed.exists():
+            return [*base, "--resume", str(members[0]), "--no-progress"]
+        for folder in started:
+            _clear_unstarted(folder)
     where = ["--seed", str(seeds[0]), "--out", str(members[0])]
     if len(seeds) > 1:
         where = ["--seeds", ",".join(map(str, seeds)), "--out", str(algo_dir)]
     return [*base, "--algo", algo, "--config", str(config), *where, "--no-progress"]
 
 
-def _remove_unstarted(folder: Path) -> None:
-    """Remove a run folder whose training died before its first checkpoint: nothing in it to keep.
-
-    Its claim is taken first, so a training on its way out (a retried task's killed predecessor
-    dies a moment after it) is waited for, and one still writing it refuses the removal
-    (:func:`~pomsrl.folder_claim.claim_folder`) instead of having its files deleted under it.
-    """
-    with claim_folder(folder, COMPARING):
-        shutil.rmtree(folder)
+def _clear_unstarted(folder: Path) -> None:
+    """Empty a run folder whose training died before its first checkpoint (nothing in it to keep),
+    keeping its claim file: removing a file another process may be waiting to lock would split
+    the claim in two (:data:`~pomsrl.folder_claim.CLAIM_NAME`)."""
+    for path in folder.iterdir():
+        if path.name == CLAIM_NAME:
+            continue
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
 
 
 def task_packs(out: Path, algo: str, seeds: list[int], size: int) -> list[list[int]]:
