@@ -27,8 +27,8 @@ test: setup lint pytest bench-quick wheel-smoke
 
 # The CPU-bound tests in one worker per core, then the timing-dependent ones alone (tests/timing_dependent.py).
 pytest: setup
-	$(BIN)/python -m pytest -q -n auto -m "not serial"
-	$(BIN)/python -m pytest -q -m serial
+	$(BIN)/python -m pytest -q --durations=15 -n auto -m "not serial"
+	$(BIN)/python -m pytest -q --durations=15 -m serial
 
 setup: $(STAMP) fmus
 
