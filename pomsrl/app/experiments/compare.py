@@ -29,6 +29,7 @@ from typing import Any
 import tomli_w
 
 from pomsrl.agents.algorithms import ALGORITHMS
+from pomsrl.agents.checkpoint import CHECKPOINT_NAME
 from pomsrl.agents.metrics import training_seconds
 from pomsrl.agents.pack import manifest_name, member_folder, pack_of
 from pomsrl.app.experiments.errors import ExperimentError
@@ -141,7 +142,7 @@ def _train_command(config: Path, algo: str, seeds: list[int], algo_dir: Path) ->
     """
     members = [member_folder(algo_dir, seed) for seed in seeds]
     base = [sys.executable, "-m", "pomsrl", "train"]
-    committed = members[0] / "checkpoint.pt" if len(seeds) == 1 else algo_dir / manifest_name(seeds)
+    committed = members[0] / CHECKPOINT_NAME if len(seeds) == 1 else algo_dir / manifest_name(seeds)
     with ExitStack() as claims:
         started = [folder for folder in members if folder.exists()]
         for folder in started:
