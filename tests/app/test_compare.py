@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from docs_blocks import blocks
+from folder_holders import start_holder
 from tiny_run import tiny_config
 
 from pomsrl.agents.training import TRAINING
@@ -105,6 +104,10 @@ def test_report_has_table_tests_conclusion_and_figures(comparison) -> None:
     assert (out / "fig8_returns.png").stat().st_size > 0 and (out / "fig_safety.png").stat().st_size > 0
 
 
+HOLD_S = 120.0
+"""Bound of a claim-holding process's life and of the wait for its claim."""
+
+
 def _only_the_claim_left(folder: Path) -> bool:
     return [path.name for path in folder.iterdir()] == [CLAIM_NAME]
 
@@ -124,29 +127,18 @@ def test_interrupted_runs_resume_and_unstarted_ones_restart(tmp_path: Path) -> N
     ]
 
 
-def _training_holding(folder: Path, then: str) -> subprocess.Popen[bytes]:
-    """A process that claims ``folder`` as a training does, says so, then runs ``then`` (Python)."""
-    script = (
-        f"import pathlib, time; from pomsrl.folder_claim import claim_folder; folder = pathlib.Path({str(folder)!r}); "
-        f"claim = claim_folder(folder, {TRAINING!r}); print(1, flush=True); {then}"
-    )
-    holder = subprocess.Popen([sys.executable, "-c", script], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
-    assert holder.stdout is not None and holder.stdout.readline().strip() == b"1"
-    return holder
-
-
 def test_an_unstarted_run_still_held_by_its_training_is_refused_and_kept(tmp_path: Path) -> None:
     folder = tmp_path / "ddpg" / "seed-3"
     (folder / "logs").mkdir(parents=True)
     (folder / "metrics.jsonl").write_text("")  # no checkpoint yet, but its training still writes
-    holder = _training_holding(folder, then="input()")
+    holder = start_holder(folder, TRAINING, then=f"time.sleep({HOLD_S})", within_s=HOLD_S)
     try:
         with pytest.raises(FolderInUseError, match=rf"pid {holder.pid}, {TRAINING}\)"):
             _train_command(tmp_path / "c.toml", "ddpg", [3], folder.parent)
         assert (folder / "metrics.jsonl").exists() and (folder / "logs").is_dir()
     finally:
         holder.kill()
-        holder.wait(30)
+        holder.wait(HOLD_S)
     _train_command(tmp_path / "c.toml", "ddpg", [3], folder.parent)
     assert _only_the_claim_left(folder)
 
@@ -155,14 +147,16 @@ def test_a_checkpoint_committed_by_a_training_on_its_way_out_is_resumed(tmp_path
     folder = tmp_path / "ddpg" / "seed-3"
     folder.mkdir(parents=True)
     (folder / "metrics.jsonl").write_text("")
-    holder = _training_holding(folder, then="time.sleep(0.5); (folder / 'checkpoint.pt').write_bytes(b'x')")
+    holder = start_holder(
+        folder, TRAINING, then="time.sleep(0.5); (folder / 'checkpoint.pt').write_bytes(b'x')", within_s=HOLD_S
+    )
     try:
         command = _train_command(tmp_path / "c.toml", "ddpg", [3], folder.parent)  # waits for the holder
         assert command[-3:] == ["--resume", str(folder), "--no-progress"]
         assert (folder / "checkpoint.pt").read_bytes() == b"x"
     finally:
         holder.kill()
-        holder.wait(30)
+        holder.wait(HOLD_S)
 
 
 def test_a_pack_resumes_once_committed_and_restarts_all_its_members_before(tmp_path: Path) -> None:

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from folder_holders import start_holder
 from process_waits import wait_while_running
 from tiny_run import tiny_config
 
@@ -22,15 +23,6 @@ from pomsrl.folder_claim import CLAIM_NAME, FolderInUseError, claim_folder
 
 WAIT_S = 120.0
 """Bound of every wait for another process."""
-HOLDER = (
-    "import sys, time; from pomsrl.folder_claim import claim_folder; "
-    "claim = claim_folder(sys.argv[1], 'a test holder'); time.sleep(float(sys.argv[2]))"
-)
-
-
-def _claimed_by(folder: Path, pid: int) -> bool:
-    path = folder / CLAIM_NAME
-    return path.exists() and path.read_text().startswith(f"{pid},")
 
 
 def _pomsrl(*arguments: str) -> subprocess.CompletedProcess[str]:
@@ -41,9 +33,8 @@ def _pomsrl(*arguments: str) -> subprocess.CompletedProcess[str]:
 
 def test_a_folder_held_by_another_process_is_refused_until_that_process_dies(tmp_path: Path) -> None:
     folder = tmp_path / "run"
-    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(folder), str(WAIT_S)])
+    holder = start_holder(folder, "a test holder", then=f"time.sleep({WAIT_S})", within_s=WAIT_S)
     try:
-        wait_while_running(lambda: _claimed_by(folder, holder.pid), "the claim", holder, WAIT_S)
         expected = rf"{re.escape(str(folder))} is in use.*pid {holder.pid}, a test holder.*kill {holder.pid}:"
         with pytest.raises(FolderInUseError, match=expected):
             claim_folder(folder, "a second writer", patience_s=0.2)
@@ -62,9 +53,8 @@ def test_a_holder_on_its_way_out_is_waited_for(tmp_path: Path) -> None:
     """A killed command's supervised training dies a moment after it: a resume typed (or a task
     retried) right then gets the folder once that training is gone, not a refusal."""
     folder = tmp_path / "run"
-    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(folder), "0.5"])
+    holder = start_holder(folder, "a test holder", then="time.sleep(0.5)", within_s=WAIT_S)
     try:
-        wait_while_running(lambda: _claimed_by(folder, holder.pid), "the claim", holder, WAIT_S)
         assert holder.poll() is None  # still holding it as the second claim starts
         with claim_folder(folder, "the resume", patience_s=WAIT_S):
             assert (folder / CLAIM_NAME).read_text() == f"{os.getpid()}, the resume\n"
