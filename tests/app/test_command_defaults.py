@@ -17,11 +17,11 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
+from process_waits import wait_while_running
 
 from pomsrl.app.cli import build_parser
 
@@ -103,12 +103,18 @@ def _terminal_sigint() -> None:
 
 def _interrupt_when_under_way(process: subprocess.Popen[str], marker: str, log: Path) -> None:
     """Wait for ``marker`` in the output (the job is under way), then press Ctrl-C."""
-    deadline = time.monotonic() + TIMEOUT_S
-    while marker not in log.read_text() and process.poll() is None:
-        if time.monotonic() > deadline:
-            process.kill()
-            pytest.fail(f"no {marker!r} within {TIMEOUT_S:g} s:\n{log.read_text()[-3000:]}")
-        time.sleep(0.2)
+    try:
+        wait_while_running(
+            lambda: marker in log.read_text(),
+            repr(marker),
+            process,
+            TIMEOUT_S,
+            output=lambda: f":\n{log.read_text()[-3000:]}",
+            poll_s=0.2,
+        )
+    except AssertionError:
+        process.kill()
+        raise
     assert process.poll() is None, f"ended before it was interrupted:\n{log.read_text()[-3000:]}"
     os.killpg(process.pid, signal.SIGINT)
 

@@ -15,10 +15,10 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
+from process_waits import wait_while_running
 
 START_TIMEOUT_S = 180.0
 STOP_TIMEOUT_S = 60.0
@@ -37,12 +37,15 @@ def start_training(tmp_path: Path, *options: str) -> tuple[subprocess.Popen[str]
         text=True,
         start_new_session=True,  # a process group of its own, as a job in a shell
     )
-    deadline = time.monotonic() + START_TIMEOUT_S
-    while not (any(scratch.rglob("pomsrl-fmus-*")) and episodes_done(run)):
-        if process.poll() is not None or time.monotonic() > deadline:
-            process.kill()
-            pytest.fail(f"the training did not get under way (status {process.wait()}): {process.communicate()[1]}")
-        time.sleep(0.05)
+
+    def under_way() -> bool:
+        return any(scratch.rglob("pomsrl-fmus-*")) and episodes_done(run) > 0
+
+    try:
+        wait_while_running(under_way, "the training to get under way", process, START_TIMEOUT_S, poll_s=0.05)
+    except AssertionError as error:
+        process.kill()  # its stderr can be read once it is gone
+        pytest.fail(f"{error} (status {process.wait()}): {process.communicate()[1]}")
     return process, scratch, run
 
 
