@@ -103,18 +103,15 @@ def _terminal_sigint() -> None:
 
 def _interrupt_when_under_way(process: subprocess.Popen[str], marker: str, log: Path) -> None:
     """Wait for ``marker`` in the output (the job is under way), then press Ctrl-C."""
-    try:
-        wait_while_running(
-            lambda: marker in log.read_text(),
-            repr(marker),
-            process,
-            TIMEOUT_S,
-            output=lambda: f":\n{log.read_text()[-3000:]}",
-            poll_s=0.2,
-        )
-    except AssertionError:
-        process.kill()
-        raise
+    wait_while_running(
+        lambda: marker in log.read_text(),
+        repr(marker),
+        process,
+        TIMEOUT_S,
+        output=lambda: f":\n{log.read_text()[-3000:]}",
+        poll_s=0.2,
+        kill_on_failure=True,
+    )
     assert process.poll() is None, f"ended before it was interrupted:\n{log.read_text()[-3000:]}"
     os.killpg(process.pid, signal.SIGINT)
 

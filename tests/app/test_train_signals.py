@@ -41,11 +41,12 @@ def start_training(tmp_path: Path, *options: str) -> tuple[subprocess.Popen[str]
     def under_way() -> bool:
         return any(scratch.rglob("pomsrl-fmus-*")) and episodes_done(run) > 0
 
-    try:
-        wait_while_running(under_way, "the training to get under way", process, START_TIMEOUT_S, poll_s=0.05)
-    except AssertionError as error:
-        process.kill()  # its stderr can be read once it is gone
-        pytest.fail(f"{error} (status {process.wait()}): {process.communicate()[1]}")
+    def stderr() -> str:  # read once the process is gone (kill_on_failure)
+        return f" (status {process.returncode}): {process.communicate()[1]}"
+
+    wait_while_running(
+        under_way, "the training to get under way", process, START_TIMEOUT_S, stderr, poll_s=0.05, kill_on_failure=True
+    )
     return process, scratch, run
 
 
