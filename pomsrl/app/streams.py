@@ -37,3 +37,34 @@ def discard(stream: IO[str]) -> None:
         os.dup2(devnull, stream.fileno())
     finally:
         os.close(devnull)
+
+
+class Report:
+    """Lines a command prints about work whose files matter more than its output.
+
+    ``pomsrl evaluate ... | head -1`` used to lose evaluation.json: the command prints each
+    policy's summary as it is scored, the second line met a closed pipe, and the command died
+    before writing its file. A report whose reader has gone stops printing and lets the command
+    finish its files; :meth:`status` then says output was cut off (128 + SIGPIPE), as the
+    supervisor says of a ``train`` that finished while its reader was gone.
+    """
+
+    def __init__(self, stream: IO[str]) -> None:
+        self.stream = stream
+        self.cut_off = False
+
+    def __call__(self, line: str) -> None:
+        """Print ``line`` (flushed, so a reader sees it while the work goes on), unless the reader has gone."""
+        if self.cut_off:
+            return
+        try:
+            print(line, file=self.stream, flush=True)
+        except BrokenPipeError:
+            if not reader_gone(self.stream):  # some other pipe: a real error
+                raise
+            discard(self.stream)
+            self.cut_off = True
+
+    def status(self, code: int) -> int:
+        """The command's exit status: ``code``, or 128 + SIGPIPE if it succeeded but not all was shown."""
+        return BROKEN_PIPE_STATUS if code == 0 and self.cut_off else code

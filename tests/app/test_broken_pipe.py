@@ -5,10 +5,12 @@ BrokenPipeError`` and, with ``--step-timeout 0``, the command itself with a trac
 status 1. Now both exit like any Unix tool whose reader is gone: nothing on stderr, status 141
 (128 + SIGPIPE) when output was lost. ``head -n 0`` exits before reading anything, so the first
 line written finds the pipe closed every time; ``head -n 1`` is the pipeline users write.
+``pomsrl evaluate``, whose file is what it is for, finishes that file first.
 """
 
 from __future__ import annotations
 
+import json
 import shlex
 import signal
 import subprocess
@@ -20,10 +22,10 @@ import pytest
 BROKEN_PIPE_STATUS = 128 + signal.SIGPIPE
 
 
-def pipeline(tmp_path: Path, reader: str, *options: str) -> tuple[int, str, str]:
-    """Run ``pomsrl simulate ... | READER`` in a shell; (simulate's status, its stderr, what the reader printed)."""
-    simulate = [sys.executable, "-m", "pomsrl", "simulate", "--out", str(tmp_path / "run"), *options]
-    script = f"{shlex.join(simulate)} 2> {shlex.quote(str(tmp_path / 'stderr'))} | {reader}; exit ${{PIPESTATUS[0]}}"
+def pipeline(tmp_path: Path, reader: str, *options: str, command: str = "simulate") -> tuple[int, str, str]:
+    """Run ``pomsrl COMMAND --out RUN ... | READER`` in a shell; (its status, its stderr, what the reader printed)."""
+    writer = [sys.executable, "-m", "pomsrl", command, "--out", str(tmp_path / "run"), *options]
+    script = f"{shlex.join(writer)} 2> {shlex.quote(str(tmp_path / 'stderr'))} | {reader}; exit ${{PIPESTATUS[0]}}"
     result = subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=300)
     return result.returncode, (tmp_path / "stderr").read_text(), result.stdout
 
@@ -43,3 +45,11 @@ def test_simulate_into_head_prints_the_first_line_and_exits_quietly(tmp_path, op
     assert stderr == ""
     # whether output was still unread when head left depends on timing: all read (0) or cut off (141)
     assert status in (0, BROKEN_PIPE_STATUS)
+
+
+def test_evaluate_into_a_reader_that_reads_nothing_still_writes_its_evaluation(tmp_path) -> None:
+    status, stderr, _ = pipeline(tmp_path, "head -n 0", "--baseline", "idm", "--episodes", "1", command="evaluate")
+    assert stderr == ""
+    assert status == BROKEN_PIPE_STATUS  # it could not show its summary ...
+    evaluation = json.loads((tmp_path / "run" / "evaluation.json").read_text())
+    assert evaluation["baseline_idm"]["episodes"] == 1.0  # ... but scored the episode and kept the result

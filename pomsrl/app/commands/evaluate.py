@@ -116,7 +116,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
+    import sys
+
+    from pomsrl.app.streams import Report
     from pomsrl.carfollowing.defaults import POLICIES_DIR, config_file, policy_folder
+
+    say = Report(sys.stdout)  # a reader that leaves early (| head) must not cost evaluation.json
 
     names = list(dict.fromkeys(name for group in args.baseline for name in group))
     if args.run_dir is None:
@@ -149,7 +154,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         out = args.out or (Path("runs") / f"evaluate-{run_dir.name}" if run_dir.parent == POLICIES_DIR else run_dir)
         which = "last" if args.last or not (run_dir / BEST_NAME).exists() else "best"
         if which == "last" and not args.last:
-            print(f"{run_dir} has no {BEST_NAME} (it stopped before its first validation): scoring its last checkpoint")
+            say(f"{run_dir} has no {BEST_NAME} (it stopped before its first validation): scoring its last checkpoint")
         trainer = load_agent(run_dir, which)
     episodes: int | list[int] = args.seeds if args.seeds is not None else args.episodes or cfg.train.eval_episodes
     count = episodes if isinstance(episodes, int) else len(episodes)
@@ -184,7 +189,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             if trainer.shield is not None:
                 honest = evaluate_policy(envs, trainer.agent.act, history=trainer.history, episodes=episodes, **run)
                 results["unshielded"] = summarise(honest)
-            print(
+            say(
                 f"{policy}: "
                 + format_summary(
                     {**summary, **{f"unshielded_{k}": v for k, v in results.get("unshielded", {}).items()}}
@@ -204,14 +209,14 @@ def _evaluate(args: argparse.Namespace) -> int:
                 name, envs, episodes, trajectories=series[label], signals=signals, **run
             )
             returns[f"baseline_{name}"] = [row["return"] for row in baseline_rows]
-            print(f"{label}: " + format_summary(results[f"baseline_{name}"]))
+            say(f"{label}: " + format_summary(results[f"baseline_{name}"]))
             if signals is not None:
                 clauses[label] = _clauses(envs[0], series[label])
         if "oracle" in names:  # every return as a share of the oracle's on the same episodes
             oracle = sum(returns["baseline_oracle"])
             for key, values in returns.items():
                 results[key]["return_pct_oracle"] = 100.0 * sum(values) / oracle if oracle else float("nan")
-            print(
+            say(
                 "return as % of the oracle's: "
                 + ", ".join(
                     f"{key.removeprefix('baseline_')} {results[key]['return_pct_oracle']:.1f}" for key in returns
@@ -223,8 +228,8 @@ def _evaluate(args: argparse.Namespace) -> int:
             results["clauses"] = clauses
             for label, record in clauses.items():
                 shares = ", ".join(f"{item['clause']}: {item['share']:.3f}" for item in record["clauses"])
-                print(f"clauses determining rho, {label} ({record['samples']} samples): {shares}")
-                print(f"  before violations: {ViolationWarnings.from_dict(record['before_violations']).describe()}")
+                say(f"clauses determining rho, {label} ({record['samples']} samples): {shares}")
+                say(f"  before violations: {ViolationWarnings.from_dict(record['before_violations']).describe()}")
         for trajectory in (t for values in series.values() for t in values):
             trajectory.pop("signals", None)
         path = out / "evaluation.json"
@@ -236,8 +241,8 @@ def _evaluate(args: argparse.Namespace) -> int:
             trainer.close()
         for env in envs:
             env.close()
-    print(f"wrote {path} and {plot}")
-    return 0
+    say(f"wrote {path} and {plot}")
+    return say.status(0)
 
 
 def _check_fits(trainer: Any, envs: list[gym.Env], task: str) -> None:
