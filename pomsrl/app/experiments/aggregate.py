@@ -431,10 +431,11 @@ def write_report(out: Path, algos: Sequence[str], seeds: Sequence[int]) -> dict:
     (refused while another process writes ``out``: :func:`~pomsrl.folder_claim.claim_folder`)."""
     runs = load_runs(out, algos, seeds)  # first: a folder without the finished runs is refused as it is
     with claim_folder(out, "pomsrl experiment compare (aggregating)"):
-        return _write_claimed_report(out, runs, algos, seeds)
+        return _write_report_files(out, runs, algos, seeds)
 
 
-def _write_claimed_report(out: Path, runs: dict[str, list[Run]], algos: Sequence[str], seeds: Sequence[int]) -> dict:
+def _write_report_files(out: Path, runs: dict[str, list[Run]], algos: Sequence[str], seeds: Sequence[int]) -> dict:
+    """summary.json, the figures and report.md of ``runs`` (the caller holds ``out``'s claim)."""
     baselines = json.loads((out / BASELINES_FILE).read_text()) if (out / BASELINES_FILE).exists() else {}
     summary = summarise(runs, baselines)
     summary["conclusion"] = conclusion(summary, len(seeds))
