@@ -425,3 +425,19 @@ def test_the_side_by_side_table_sets_each_comparison_in_its_column() -> None:
     )  # Holm: 3 claims tested
     stable = next(line for line in lines if line.startswith("| POM-SDDPG learns in a shorter time"))
     assert "no difference (p 1)" in stable  # 5 more episodes to the threshold: the claimed sign is negative
+
+
+def test_the_full_scale_is_estimated_from_the_least_disturbed_car_comparison() -> None:
+    """Other work on the machine only adds to a run's time: the cost per episode comes from the
+    car comparison that measured the least, never from a task (whose episodes differ)."""
+    from pomsrl.app.experiments.record import Record
+    from pomsrl.app.experiments.report import _cost_record
+
+    def record(walls: list[float], episodes: int, **config: str) -> Record:
+        return Record(Path("r"), Path("f"), walls, {}, {"episodes": episodes, **config})
+
+    crowded, quiet, task = record([1000.0, 1200.0], 1000), record([500.0, 480.0], 1000), record([10.0], 1000, task="x")
+    assert _cost_record([crowded, quiet, task]) == 1
+    assert _cost_record([quiet, crowded]) == 0
+    assert _cost_record([record([300.0], 100), quiet]) == 1  # per episode: 3 s against 0.49 s
+    assert _cost_record([record([], 1000), task]) == 1  # no car comparison with walls: the last one

@@ -72,6 +72,17 @@ def disturbance_conclusion(rows: list[dict]) -> list[str]:
 PAPER_EPISODES, PAPER_ALGOS, SEEDS_WANTED = 5000, 4, 5
 
 
+def _cost_record(records: Sequence[Record]) -> int:
+    """The index of the comparison the paper's full scale is estimated from: the car-following one
+    (a task's episodes differ) whose runs took the least time per episode. On a shared machine
+    other work only adds to a run's time, so the fastest measurement is the least disturbed one
+    (a comparison run beside another, or beside a test suite, measures the neighbour too)."""
+    car_following = [i for i, record in enumerate(records) if not record.config.get("task") and record.walls]
+    if not car_following:
+        return len(records) - 1
+    return min(car_following, key=lambda i: statistics.median(records[i].walls) / records[i].config["episodes"])
+
+
 def full_scale(record: Record) -> list[str]:
     """How to run the paper's scale on a cluster, with this comparison's measured cost per run."""
     walls = record.walls
@@ -360,9 +371,7 @@ def write_results(
         ran_at, lines = _disturbance_section(disturbance, page_dir)
         commits.append(f"disturbance `{ran_at}` (`config.json`)")
         sections += lines
-    # the paper's full scale is estimated from the last car-following comparison (a task's episodes differ)
-    car_following = [i for i, record in enumerate(records) if not record.config.get("task")]
-    estimate = car_following[-1] if car_following else len(records) - 1
+    estimate = _cost_record(records)
     for index, record in enumerate(records):
         ran_at, lines = _compare_section(record, page_dir, full=index == estimate)
         commits.append(f"comparison {record.folder.name} `{ran_at}` (`compare.json`)")
