@@ -5,7 +5,9 @@ tool would just die from the signal; uncaught, that is a traceback (and, in the 
 relay thread, ``Exception in thread pomsrl-relay``). The convention this module implements is
 the shell's: stop writing, say nothing, exit with 128 + SIGPIPE. What is still buffered for the
 stream would fail again when the interpreter flushes it at exit, so the stream's file
-descriptor is pointed at /dev/null first.
+descriptor is pointed at /dev/null first. Commands whose files are their result (``evaluate``,
+``derive``, ``spec eval``) print through :class:`Report` instead, which stops the output but
+not the work.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ def discard(stream: IO[str]) -> None:
 
 
 class Report:
-    """Lines a command prints about work whose files matter more than its output.
+    """Lines a command prints about work whose files matter more than its output (evaluate, derive, spec eval).
 
     ``pomsrl evaluate ... | head -1`` used to lose evaluation.json: the command prints each
     policy's summary as it is scored, the second line met a closed pipe, and the command died

@@ -5,12 +5,11 @@ BrokenPipeError`` and, with ``--step-timeout 0``, the command itself with a trac
 status 1. Now both exit like any Unix tool whose reader is gone: nothing on stderr, status 141
 (128 + SIGPIPE) when output was lost. ``head -n 0`` exits before reading anything, so the first
 line written finds the pipe closed every time; ``head -n 1`` is the pipeline users write.
-``pomsrl evaluate``, whose file is what it is for, finishes that file first.
+``pomsrl evaluate``, ``derive`` and ``spec eval``, whose files are what they are for, finish them.
 """
 
 from __future__ import annotations
 
-import json
 import shlex
 import signal
 import subprocess
@@ -22,9 +21,11 @@ import pytest
 BROKEN_PIPE_STATUS = 128 + signal.SIGPIPE
 
 
-def pipeline(tmp_path: Path, reader: str, *options: str, command: str = "simulate") -> tuple[int, str, str]:
+def pipeline(
+    tmp_path: Path, reader: str, *options: str, command: tuple[str, ...] = ("simulate",)
+) -> tuple[int, str, str]:
     """Run ``pomsrl COMMAND --out RUN ... | READER`` in a shell; (its status, its stderr, what the reader printed)."""
-    writer = [sys.executable, "-m", "pomsrl", command, "--out", str(tmp_path / "run"), *options]
+    writer = [sys.executable, "-m", "pomsrl", *command, "--out", str(tmp_path / "run"), *options]
     script = f"{shlex.join(writer)} 2> {shlex.quote(str(tmp_path / 'stderr'))} | {reader}; exit ${{PIPESTATUS[0]}}"
     result = subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=300)
     return result.returncode, (tmp_path / "stderr").read_text(), result.stdout
@@ -47,9 +48,26 @@ def test_simulate_into_head_prints_the_first_line_and_exits_quietly(tmp_path, op
     assert status in (0, BROKEN_PIPE_STATUS)
 
 
-def test_evaluate_into_a_reader_that_reads_nothing_still_writes_its_evaluation(tmp_path) -> None:
-    status, stderr, _ = pipeline(tmp_path, "head -n 0", "--baseline", "idm", "--episodes", "1", command="evaluate")
+def written_trace(tmp_path: Path) -> str:
+    """A trace for ``spec eval``: x over ten samples, 0.1 s apart."""
+    trace = tmp_path / "trace.csv"
+    trace.write_text("time,x\n" + "".join(f"{0.1 * k:.1f},{k - 4}\n" for k in range(10)))
+    return str(trace)
+
+
+@pytest.mark.parametrize(
+    ("command", "written"),
+    [
+        (("evaluate", "--baseline", "idm", "--episodes", "1"), "run/evaluation.json"),
+        (("derive",), "run/derivation.json"),
+        (("spec", "eval", "x > 0", "TRACE"), "run"),
+    ],
+    ids=["evaluate", "derive", "spec-eval"],
+)
+def test_a_command_into_a_reader_that_reads_nothing_still_writes_its_files(tmp_path, command, written) -> None:
+    """Commands whose files are their result finish them; only the summary lines are lost."""
+    command = tuple(written_trace(tmp_path) if part == "TRACE" else part for part in command)
+    status, stderr, _ = pipeline(tmp_path, "head -n 0", command=command)
     assert stderr == ""
     assert status == BROKEN_PIPE_STATUS  # it could not show its summary ...
-    evaluation = json.loads((tmp_path / "run" / "evaluation.json").read_text())
-    assert evaluation["baseline_idm"]["episodes"] == 1.0  # ... but scored the episode and kept the result
+    assert (tmp_path / written).is_file() and (tmp_path / written).stat().st_size > 0  # ... but kept its result

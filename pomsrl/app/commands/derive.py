@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+from pomsrl.app.streams import Report
 
 if TYPE_CHECKING:
     from pomsrl.carfollowing.safety.params import SafeDistanceParams
@@ -66,13 +69,14 @@ def run_derive(args: argparse.Namespace) -> int:
 
     from pomsrl.carfollowing.safety.signals import SIGNAL_INPUTS, jacobian_function, safe_distance_signals
 
+    say = Report(sys.stdout)  # a reader that leaves early (| head) must not cost the files
     params = load_params(args.params)
     args.out.mkdir(parents=True, exist_ok=True)
     signals = safe_distance_signals(params, args.variant)
     rows = []
-    print(f"safe distances, variant {args.variant!r}, parameters: {asdict(params)}")
+    say(f"safe distances, variant {args.variant!r}, parameters: {asdict(params)}")
     for signal in signals:
-        print(f"  {signal.name}({', '.join(signal.inputs)}): {signal.description}")
+        say(f"  {signal.name}({', '.join(signal.inputs)}): {signal.description}")
         jacobian = jacobian_function(params, signal.name, args.variant)
         for follow, lead in SENSITIVITY_POINTS:
             value, gradient = jacobian(follow, lead, params.eps_v, params.eps_d)
@@ -88,16 +92,16 @@ def run_derive(args: argparse.Namespace) -> int:
                 }
             )
             shown = "  ".join(f"d/d{k}={g:+.3f}" for k, g in zip(wrt, grad))
-            print(f"    at {signal.inputs[0]}={follow:g}, {signal.inputs[1]}={lead:g}: {float(value):8.3f} m   {shown}")
+            say(f"    at {signal.inputs[0]}={follow:g}, {signal.inputs[1]}={lead:g}: {float(value):8.3f} m   {shown}")
     derivation = {"variant": args.variant, "params": asdict(params), "sensitivities": rows}
     (args.out / "derivation.json").write_text(json.dumps(derivation, indent=2))
     if not args.verify:
-        print(f"wrote {args.out / 'derivation.json'}")
-        return 0
-    return _run_verify(args, params)
+        say(f"wrote {args.out / 'derivation.json'}")
+        return say.status(0)
+    return say.status(_run_verify(args, params, say))
 
 
-def _run_verify(args: argparse.Namespace, params: SafeDistanceParams) -> int:
+def _run_verify(args: argparse.Namespace, params: SafeDistanceParams, say: Report) -> int:
     from pomsrl.carfollowing.safety.verify import VerifyConfig, default_param_sets, verify
 
     sets = default_param_sets()
@@ -114,15 +118,15 @@ def _run_verify(args: argparse.Namespace, params: SafeDistanceParams) -> int:
     config = VerifyConfig(param_sets=sets, grid_step=args.grid_step, samples=args.samples, fmu=fmu)
     report = verify(config)
     outcomes = report.pop("_outcomes")
-    print(format_report(report))
+    say(format_report(report))
     (args.out / "verify.json").write_text(json.dumps(report, indent=2, default=float))
-    print(f"wrote {args.out / 'verify.json'}")
+    say(f"wrote {args.out / 'verify.json'}")
     if not args.no_plots:
         from pomsrl.carfollowing.safety.plots import plot_closest_approach, plot_grids
 
         for set_name in ("default", "disturbed"):
-            print(f"wrote {plot_grids(outcomes, config.speeds(), args.out, set_name)}")
-        print(f"wrote {plot_closest_approach(args.out, sets['hard_follower'], 34.0, 30.0)}")
+            say(f"wrote {plot_grids(outcomes, config.speeds(), args.out, set_name)}")
+        say(f"wrote {plot_closest_approach(args.out, sets['hard_follower'], 34.0, 30.0)}")
     return 0 if report["passed"] else 1
 
 

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from pomsrl.app.numbers import positive_float
+from pomsrl.app.streams import Report
 
 if TYPE_CHECKING:
     from pomsrl.carfollowing.defaults import Spec
@@ -223,6 +225,7 @@ def _eval(args: argparse.Namespace) -> int:
     from pomsrl.monitor.plots import check_plot_path
     from pomsrl.monitor.traces import check_time_column, infer_dt, load_trace, time_column, write_robustness
 
+    say = Report(sys.stdout)  # a reader that leaves early (| head) must not cost the files
     if args.plot is not None:
         check_plot_path(args.plot)  # a format matplotlib cannot write is refused before any work
     spec = resolve_spec(args.formula)
@@ -243,29 +246,29 @@ def _eval(args: argparse.Namespace) -> int:
     times = time_column(trace)
     times = np.arange(len(rho)) * dt if times is None else times
     satisfied = rho >= 0
-    print(f"formula:    {formula}")
-    print(f"samples:    {len(rho)} (dt = {dt:g} s)")
+    say(f"formula:    {formula}")
+    say(f"samples:    {len(rho)} (dt = {dt:g} s)")
     if limits is not None:
-        print(f"limits:     {limits}")
+        say(f"limits:     {limits}")
     if len(rho):
-        print(f"robustness: min {rho.min():.6g} at t = {times[int(np.argmin(rho))]:g} s, final {rho[-1]:.6g}")
-        print(f"satisfied:  {satisfied.mean() * 100:.1f} % of samples")
+        say(f"robustness: min {rho.min():.6g} at t = {times[int(np.argmin(rho))]:g} s, final {rho[-1]:.6g}")
+        say(f"satisfied:  {satisfied.mean() * 100:.1f} % of samples")
         violated = np.flatnonzero(~satisfied)
-        print("first violation: " + (f"t = {times[violated[0]]:g} s" if len(violated) else "none"))
+        say("first violation: " + (f"t = {times[violated[0]]:g} s" if len(violated) else "none"))
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        print(f"wrote {write_robustness(args.out, times, rho, satisfied)}")
+        say(f"wrote {write_robustness(args.out, times, rho, satisfied)}")
     if args.plot is not None:
         from pomsrl.monitor.plots import plot_robustness
 
-        print(f"wrote {plot_robustness(times, rho, str(formula), args.plot)}")
+        say(f"wrote {plot_robustness(times, rho, str(formula), args.plot)}")
     if clauses:
-        _print_clauses(args, formula, trace, dt, derived, limits)
-    return 0
+        _print_clauses(args, formula, trace, dt, derived, limits, say)
+    return say.status(0)
 
 
 def _print_clauses(
-    args: argparse.Namespace, formula: Formula, trace: dict, dt: float, derived: list, limits: str | None
+    args: argparse.Namespace, formula: Formula, trace: dict, dt: float, derived: list, limits: str | None, say: Report
 ) -> None:
     """The table of ``--clauses``: per top-level clause, the share of samples it determines rho on."""
     import json
@@ -274,14 +277,14 @@ def _print_clauses(
     from pomsrl.monitor.clauses import TIE_RULE
 
     result = monitor.clause_attribution(formula, trace, dt, derived=derived)
-    print(f"clauses:    which top-level clause determines rho (is its minimum), over {result.samples} samples")
-    print(f"  {'share':>7}  {'attains':>7}  {'alone':>7}  clause")
+    say(f"clauses:    which top-level clause determines rho (is its minimum), over {result.samples} samples")
+    say(f"  {'share':>7}  {'attains':>7}  {'alone':>7}  clause")
     rows = zip(result.clauses, result.share, result.attains, result.alone, strict=True)
     for clause, *fractions in rows:
-        print("  " + "  ".join(f"{100 * f:5.1f} %" for f in fractions) + f"  {clause}")
-    print(f"  ties on {100 * result.tied:.1f} % of samples ({TIE_RULE})")
+        say("  " + "  ".join(f"{100 * f:5.1f} %" for f in fractions) + f"  {clause}")
+    say(f"  ties on {100 * result.tied:.1f} % of samples ({TIE_RULE})")
     warnings = monitor.violation_warnings(formula, trace, dt, derived=derived, lead_time=args.lead_time)
-    print(f"  before violations: {warnings.describe()}")
+    say(f"  before violations: {warnings.describe()}")
     if args.clauses_out is not None:
         record = {
             "trace": str(args.trace),
@@ -292,7 +295,7 @@ def _print_clauses(
         }
         args.clauses_out.parent.mkdir(parents=True, exist_ok=True)
         args.clauses_out.write_text(json.dumps(record, indent=2) + "\n")
-        print(f"wrote {args.clauses_out}")
+        say(f"wrote {args.clauses_out}")
 
 
 def _units(pairs: list[str]) -> dict[str, str]:
