@@ -125,9 +125,12 @@ def test_vector_envs_store_each_episode_in_its_own_lane(tmp_path):
 
 
 def test_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path):
-    # validations and kept candidates must survive the kill too (the confirmation reads them at the end)
+    # validations and kept candidates must survive the kill too (the confirmation reads them at the end);
+    # a ring smaller than the run and n-step returns, as the shipped config has, so the kill finds
+    # a wrapped ring with transitions still pending
     schedule = {"total_steps": 1600, "eval_every": 200, "confirm_candidates": 3, "confirm_episodes": 2}
-    values = config_to_dict(tiny("pom-sddpg", agent={"history": 3}, train=schedule))
+    replay = {"capacity": 300, "n_step": 3}  # the kill comes after step 400: the ring has wrapped
+    values = config_to_dict(tiny("pom-sddpg", agent={"history": 3}, train=schedule, replay=replay))
     values["env"]["id"] = "agent_helpers:tests/PendulumRho-v0"  # importable in the child process
     config = tmp_path / "cfg.toml"
     config.write_text(tomli_w.dumps(values))
@@ -142,7 +145,7 @@ def test_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path):
     resumed = resume(killed)
     # the training time counts the killed process's part too (a sweep's cost per run)
     assert 0 < at_kill["train_s"] < training_seconds(killed) <= resumed.wall_s
-    reference = train(tiny("pom-sddpg", agent={"history": 3}, train=schedule), tmp_path / "reference")
+    reference = train(tiny("pom-sddpg", agent={"history": 3}, train=schedule, replay=replay), tmp_path / "reference")
     assert resumed.episodes == reference.episodes == 8
     same_rows(metrics_rows(killed), metrics_rows(tmp_path / "reference"))
     assert [r["episode"] for r in metrics_rows(killed)] == list(range(8))
