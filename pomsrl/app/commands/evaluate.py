@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 from pomsrl.app.commands.train import format_summary, seed_list, with_scenario
 from pomsrl.app.numbers import positive_int
+from pomsrl.app.streams import Report
 from pomsrl.carfollowing.controllers import BASELINES
 
 if TYPE_CHECKING:
@@ -116,9 +118,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    import sys
-
-    from pomsrl.app.streams import Report
     from pomsrl.carfollowing.defaults import POLICIES_DIR, config_file, policy_folder
 
     say = Report(sys.stdout)  # a reader that leaves early (| head) must not cost evaluation.json
