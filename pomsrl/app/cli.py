@@ -128,11 +128,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"pomsrl {args.command}: stopped by SIGTERM{_then(args)}", file=sys.stderr)
         return 128 + signal.SIGTERM
     except BrokenPipeError:
-        gone = [stream for stream in (sys.stdout, sys.stderr) if streams.reader_gone(stream)]
+        gone = [stream for stream in (sys.stdout, sys.stderr) if streams.discard_if_gone(stream)]
         if not gone:  # some other pipe: a real error
             raise
-        for stream in gone:
-            streams.discard(stream)
         return streams.BROKEN_PIPE_STATUS
     except OSError as error:  # a read-only or full output folder, a missing file: say which and why
         if error.filename is None:

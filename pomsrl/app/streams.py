@@ -32,6 +32,17 @@ def reader_gone(stream: IO[str]) -> bool:
     return any(events & select.POLLERR for _, events in poller.poll(0))
 
 
+def discard_if_gone(stream: IO[str]) -> bool:
+    """If ``stream``'s reader has gone, :func:`discard` what it still writes; whether it had.
+
+    After a ``BrokenPipeError`` this tells the closed standard stream from some other pipe,
+    whose error is real and must not be swallowed."""
+    if not reader_gone(stream):
+        return False
+    discard(stream)
+    return True
+
+
 def discard(stream: IO[str]) -> None:
     """Send whatever ``stream`` still writes, buffered or not, to /dev/null."""
     devnull = os.open(os.devnull, os.O_WRONLY)
@@ -62,9 +73,8 @@ class Report:
         try:
             print(line, file=self.stream, flush=True)
         except BrokenPipeError:
-            if not reader_gone(self.stream):  # some other pipe: a real error
+            if not discard_if_gone(self.stream):  # some other pipe: a real error
                 raise
-            discard(self.stream)
             self.cut_off = True
 
     def status(self, code: int) -> int:
