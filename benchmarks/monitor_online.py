@@ -5,7 +5,9 @@ Specs (window T in samples, dt = 1):
   since    historically[0,T]((a > 0) since[0,T] (b > 0))
 For each T in 10, 100, 1000, 10000 (``--quick``: 10 and 1000) the table gives microseconds per sample for
 pomsrl's OnlineMonitor.update(dict), pomsrl's offline evaluate (per sample of a long
-trace), pomsrl's BatchMonitor at N = 64 (per monitor-sample), rtamt's discrete-time
+trace), pomsrl's BatchMonitor at N = 64 (per monitor-sample), the milliseconds to build an
+OnlineMonitor and drop it (what the monitor service pays for an episode its pool cannot
+serve), rtamt's discrete-time
 online monitor and reelay's discrete-timed robustness monitor. pomsrl runs past 2T
 samples first so every window is full. rtamt's timed operators rescan their window
 every sample (O(T) for once, O(T^2) for since); a cell is skipped ("-") when its cost,
@@ -53,6 +55,7 @@ OFFLINE_REPEATS = Size(full=3, quick=1)
 BATCH_STEPS = Size(full=2_000, quick=200)
 """Timed BatchMonitor steps per repeat."""
 REELAY_SAMPLES = Size(full=20_000, quick=2_000)
+START_REPEATS = Size(full=5, quick=2)
 
 
 def _signals(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -129,6 +132,18 @@ def _pomsrl_batch(spec: str, T: int, count: int) -> float:
             update(values[k % steps])
 
     return _per_sample(run, warm=2 * T + 100, count=count) / BATCH
+
+
+def _pomsrl_start_ms(spec: str, repeats: int) -> float:
+    """Best milliseconds to build an OnlineMonitor and let it go (freed at once: no reference cycle)."""
+    from pomsrl.monitor import OnlineMonitor
+
+    best = np.inf
+    for _ in range(repeats):
+        began = time.perf_counter()
+        OnlineMonitor(spec, 1.0)
+        best = min(best, time.perf_counter() - began)
+    return best * 1e3
 
 
 def _budgeted(step: Callable[[int], None], estimate_us: float, budget_s: float) -> float | None:
@@ -242,6 +257,7 @@ def main(quick: bool = False) -> None:
                     "vs_T10": online / online_us[kind, windows[0]],
                     "pomsrl_offline_us": _pomsrl_offline(spec, a, b, OFFLINE_REPEATS(quick)),
                     f"pomsrl_batch{BATCH}_us": _pomsrl_batch(spec, T, BATCH_STEPS(quick)),
+                    "pomsrl_start_ms": _pomsrl_start_ms(spec, START_REPEATS(quick)),
                     "rtamt_us": "-" if rtamt_us is None else rtamt_us,
                     "reelay_us": _reelay(kind, T, samples, REELAY_SAMPLES(quick)),
                 }
@@ -253,7 +269,7 @@ def main(quick: bool = False) -> None:
         quick=quick,
         budget_s=budget_s,
         batch=BATCH,
-        note="microseconds per sample (batch: per monitor-sample); dt = 1, T in samples",
+        note="microseconds per sample (batch: per monitor-sample), start in ms; dt = 1, T in samples",
     )
     write_report(
         "monitor_derived",

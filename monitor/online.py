@@ -42,6 +42,11 @@ def _number_problem(value: object) -> str | None:
     return None
 
 
+def _missing(signals: Sequence[str], sample: Mapping[str, object]) -> SignalError:
+    missing = [n for n in signals if n not in sample]
+    return SignalError(f"sample lacks signal(s) {', '.join(map(repr, missing))}; the spec needs {', '.join(signals)}")
+
+
 def _pointer(array: np.ndarray, kind: type) -> ctypes._Pointer:
     return array.ctypes.data_as(ctypes.POINTER(kind))
 
@@ -101,6 +106,34 @@ class _Kernel:
         )
 
 
+class _Refusal:
+    """The C kernel's error callback: raises the SignalError that explains why it refused a sample.
+
+    It holds the kernel and the signal names, not the monitor: a callback bound to the monitor
+    made each monitor a reference cycle (the monitor, its update, the monitor), which only the
+    cycle collector frees. The monitor service then ran a full collection for every episode
+    state it dropped (~10 ms here), and every other run's step waited for it.
+    """
+
+    def __init__(self, kernel: _Kernel, signals: tuple[str, ...]) -> None:
+        self.kernel, self.signals = kernel, signals
+
+    def __call__(self, sample: Mapping[str, object]) -> NoReturn:
+        if not isinstance(sample, Mapping):
+            raise SignalError(
+                f"a sample is a mapping of signal name to value (e.g. a dict), got {type(sample).__name__}: "
+                f"{sample!r:.80}"
+            )
+        inputs = self.kernel.program.inputs
+        if any(name not in sample for name in inputs):
+            raise _missing(self.signals, sample)
+        for name in inputs:
+            problem = _number_problem(sample[name])
+            if problem is not None:
+                raise SignalError(f"signal {name!r} {problem}")
+        raise self.kernel.error(np.array([self.kernel.context.count]), inputs, batched=False)
+
+
 class _MonitorBase:
     """What the single and batched monitors share: resolution, lowering, diagnostics."""
 
@@ -122,12 +155,6 @@ class _MonitorBase:
         """Measured signals every sample must provide (sorted)."""
         return self.resolved.measured
 
-    def _missing(self, sample: Mapping[str, object]) -> SignalError:
-        missing = [n for n in self.signals if n not in sample]
-        return SignalError(
-            f"sample lacks signal(s) {', '.join(map(repr, missing))}; the spec needs {', '.join(self.signals)}"
-        )
-
     def _subformula_slots(self) -> dict[str, int]:
         return {to_text(node): self.program.slots[self.resolved.nodes[node]] for node in self.formula.subformulas()}
 
@@ -148,6 +175,7 @@ class OnlineMonitor(_MonitorBase):
         super().__init__(formula, dt, derived, 1)
         self._context = self._kernel.context
         self._context.last = math.nan
+        self._refuse = _Refusal(self._kernel, self.signals)
         self._step_kernel = functools.partial(
             self._kernel.library.update, self._kernel.address, self.program.inputs, self._refuse
         )
@@ -195,21 +223,6 @@ class OnlineMonitor(_MonitorBase):
         except (KeyError, TypeError, ValueError, OverflowError):
             return self._refuse(sample)
         return self._step_kernel(values)
-
-    def _refuse(self, sample: Mapping[str, object]) -> NoReturn:
-        """Raise the SignalError that explains why the kernel refused ``sample``."""
-        if not isinstance(sample, Mapping):
-            raise SignalError(
-                f"a sample is a mapping of signal name to value (e.g. a dict), got {type(sample).__name__}: "
-                f"{sample!r:.80}"
-            )
-        if any(name not in sample for name in self.program.inputs):
-            raise self._missing(sample)
-        for name in self.program.inputs:
-            problem = _number_problem(sample[name])
-            if problem is not None:
-                raise SignalError(f"signal {name!r} {problem}")
-        raise self._kernel.error(np.array([self.step]), self.program.inputs, batched=False)
 
     def subformulas(self) -> dict[str, float]:
         """Current robustness of every subformula, keyed by its canonical text."""
@@ -267,7 +280,7 @@ class BatchMonitor(_MonitorBase):
         try:
             values: dict[str, np.ndarray | float] = {name: samples[name] for name in self.signals}
         except KeyError:
-            raise self._missing(samples) from None
+            raise _missing(self.signals, samples) from None
         for function in self._functions:
             values[function.name] = function.function(*(values[n] for n in function.inputs))
         inputs = self._kernel.inputs

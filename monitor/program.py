@@ -75,8 +75,12 @@ class _Lowering:
         self.inputs: list[str] = []
         self.memo: dict[object, int] = {}
         self.atoms: list[s.Compare] = []
-        self.dstate: list[float] = []
-        self.istate: list[int] = []
+        self.dstate: list[np.ndarray] = []
+        self.istate: list[np.ndarray] = []
+        """The initial state in chunks, one per operator (a window of 10^5 samples as one array:
+        a list of that many Python numbers cost ~7 ms to convert for every monitor built)."""
+        self.n_dstate = 0
+        self.n_istate = 0
         self.n_slots = 0
         self.span: s.Span = (0, 0)
         """Where in the text the temporal operator being lowered is (for errors)."""
@@ -95,7 +99,7 @@ class _Lowering:
 
     def reserve(self, samples: int, span: s.Span) -> None:
         """Refuse, before allocating, a state beyond :data:`MAX_STATE_SAMPLES` in all."""
-        total = len(self.dstate) + samples
+        total = self.n_dstate + samples
         if total > MAX_STATE_SAMPLES:
             raise SpecError(
                 f"at dt = {self.dt:g} s the monitor would keep {total} past samples, more than the "
@@ -105,10 +109,13 @@ class _Lowering:
                 hint="use a larger dt or shorter intervals",
             )
 
-    def state(self, floats: list[float], ints: list[int]) -> tuple[int, int]:
-        offsets = (len(self.dstate), len(self.istate))
-        self.dstate += floats
-        self.istate += ints
+    def state(self, floats: int, fill: float, ints: int) -> tuple[int, int]:
+        """Offsets of ``floats`` new float slots holding ``fill`` and ``ints`` new zeroed integer slots."""
+        offsets = (self.n_dstate, self.n_istate)
+        self.dstate.append(np.full(floats, fill, dtype=np.float64))
+        self.istate.append(np.zeros(ints, dtype=np.int64))
+        self.n_dstate += floats
+        self.n_istate += ints
         return offsets
 
     # --- expressions and atoms (the input-only phase) ---------------------------------
@@ -173,17 +180,17 @@ class _Lowering:
         if steps == 0:
             return x
         self.reserve(steps, self.span)
-        doff, ioff = self.state([fill] * steps, [0])
+        doff, ioff = self.state(steps, fill, 1)
         return self.emit(DELAY, x, p=steps, doff=doff, ioff=ioff, key=("delay", x, steps, fill))
 
     def window(self, x: int, width: int | None, maximum: bool) -> int:
         if width is None:
-            doff, ioff = self.state([-math.inf if maximum else math.inf], [])
+            doff, ioff = self.state(1, -math.inf if maximum else math.inf, 0)
             return self.emit(ONCE_U if maximum else HIST_U, x, doff=doff, ioff=ioff, key=("window", x, None, maximum))
         if width == 1:
             return x
         self.reserve(width, self.span)
-        doff, ioff = self.state([0.0] * width, [0, 0, 0] + [0] * width)
+        doff, ioff = self.state(width, 0.0, 3 + width)
         return self.emit(
             ONCE_W if maximum else HIST_W, x, p=width, doff=doff, ioff=ioff, key=("window", x, width, maximum)
         )
@@ -223,12 +230,12 @@ class _Lowering:
         low, high = self.steps(node.interval)
         phi, psi = self.formula_node(node.left), self.formula_node(node.right)
         if high is None:
-            doff, _ = self.state([-math.inf], [])
+            doff, _ = self.state(1, -math.inf, 0)
             core = self.emit(SINCE_U, phi, psi, doff=doff, key=("since", phi, psi, None))
         else:
             width = high - low + 1
             self.reserve(width, self.span)
-            doff, ioff = self.state([0.0] * width, [0, 0, 0] + [0] * width)
+            doff, ioff = self.state(width, 0.0, 3 + width)
             core = self.emit(SINCE_W, phi, psi, p=width, doff=doff, ioff=ioff, key=("since", phi, psi, width))
         if low == 0:
             return core
@@ -255,6 +262,6 @@ def lower(formula: Formula, dt: float) -> Program:
         root=root,
         slots=slots,
         atoms=tuple(lowering.atoms),
-        dstate_init=np.array(lowering.dstate or [0.0], dtype=np.float64),
-        istate_init=np.array(lowering.istate or [0], dtype=np.int64),
+        dstate_init=np.concatenate(lowering.dstate) if lowering.n_dstate else np.zeros(1),
+        istate_init=np.concatenate(lowering.istate) if lowering.n_istate else np.zeros(1, dtype=np.int64),
     )

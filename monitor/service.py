@@ -22,7 +22,6 @@ reply (a step already answered, with a wrong value) that a correct client must i
 
 from __future__ import annotations
 
-import gc
 import heapq
 import json
 import logging
@@ -321,13 +320,8 @@ class MonitorService:
                 del self._free[dt]
 
     def _discard(self, monitor: OnlineMonitor | BatchMonitor) -> None:
-        size = _state_bytes(monitor)
-        self.state_bytes -= size
-        if size > 2**20:
-            # a monitor refers to itself (its bound kernel call), so only the cycle collector
-            # frees it; without this, evicted megabytes would wait for the next collection
-            del monitor
-            gc.collect()
+        # no reference cycle holds a monitor: its memory goes with the last reference
+        self.state_bytes -= _state_bytes(monitor)
 
     def _update(
         self,

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import gc
 import math
+import weakref
 
 import numpy as np
 import pytest
@@ -135,6 +137,29 @@ def test_state_is_bounded_by_the_windows():
     assert large.program.dstate_init.size == 2 * 10_001
     assert small.program.dstate_init.size == 2 * 11
     assert large.program.istate_init.size == 2 * (3 + 10_001)
+
+
+def test_a_dropped_monitor_is_freed_without_the_cycle_collector():
+    # the monitor service drops megabytes of episode state under load: a reference cycle would
+    # keep it until a full collection, which stalls every other run's step
+    gc.disable()
+    try:
+        for build in (lambda: monitor.OnlineMonitor(SPEC, 0.1), lambda: monitor.BatchMonitor(SPEC, 0.1, 3)):
+            built = build()
+            gone, state = weakref.ref(built), weakref.ref(built._kernel)
+            del built
+            assert gone() is None and state() is None
+    finally:
+        gc.enable()
+
+
+def test_update_kept_after_its_monitor_still_refuses_clearly():
+    update = monitor.OnlineMonitor(SPEC, 0.1).update
+    assert update({"a": 1.0, "b": 1.0}) == 1.0
+    with pytest.raises(monitor.SignalError, match="'b' is NaN at step 1"):
+        update({"a": 1.0, "b": math.nan})
+    with pytest.raises(monitor.SignalError, match="lacks signal.*'b'"):
+        update({"a": 1.0})
 
 
 def test_constant_spec_and_bad_batch_size():

@@ -45,8 +45,8 @@ def test_a_flooding_run_evicts_its_own_episodes_not_another_runs():
     monitor = start_monitor("--max-state-mb", "16")
     run, flooder_run = new_run(), new_run()
     cosim = start_cosim(run, (monitor.endpoint,))
-    # each start costs the monitor ~30 ms (allocation, and the collection of an evicted state): on 2 shared
-    # cores the flood can delay a reply past 2 s; this test is about eviction, not latency
+    # a start costs the monitor ~2 ms (building a 3 MB state): the flood takes a fifth of a core, yet on 2
+    # shared cores a reply can still be late past 2 s; this test is about eviction, not latency
     env = remote_env(run, monitor, cosim, reply_timeout_s=10.0)
     stop, sent = threading.Event(), []
     errors: list[protocol.Error] = []
