@@ -66,7 +66,7 @@ bench: setup
 # The same benchmarks and code at small sizes, about a minute on 2 cores: a check that each still
 # runs, not a measurement (benchmarks/results/*-quick.json).
 bench-quick: setup
-	$(BIN)/python -m benchmarks --quick
+	$(BIN)/python -m benchmarks --quick --jobs 2
 
 clean:
 	rm -rf build runs

@@ -8,6 +8,10 @@ sessions) cannot change another's numbers, and the suite measures what a single 
 failing benchmark does not stop the others (so one run shows every failure), but makes the
 exit status 1. The last table gives each benchmark's wall time, its interpreter start and
 imports included (``results/benchmarks.json``, or ``benchmarks-quick.json``).
+
+``--jobs N`` runs N benchmarks at once, each printing its output when it ends. Their timings
+then share the cores, so this is for a check that every benchmark runs (CI's ``make
+bench-quick``, where it halves the suite's time on two cores), not for numbers to report.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ import pkgutil
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -31,28 +36,50 @@ def benchmark_names() -> list[str]:
     return sorted(m.name for m in pkgutil.iter_modules([str(FOLDER)]) if m.name not in SHARED)
 
 
+def _run(name: str, quick: bool, capture: bool) -> tuple[dict[str, Any], str]:
+    """Run one benchmark in a process of its own: its row, and its output when ``capture``."""
+    command = [sys.executable, "-m", f"benchmarks.{name}", *(["--quick"] if quick else [])]
+    started = time.perf_counter()
+    done = subprocess.run(
+        command,
+        cwd=FOLDER.parent,
+        check=False,
+        stdout=subprocess.PIPE if capture else None,
+        stderr=subprocess.STDOUT if capture else None,
+        text=True,
+    )
+    status = "ok" if done.returncode == 0 else f"FAILED (exit {done.returncode})"
+    return {"benchmark": name, "wall_s": time.perf_counter() - started, "status": status}, done.stdout or ""
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argument_parser(__doc__)
     parser.prog = "python -m benchmarks"
     parser.add_argument("names", nargs="*", metavar="NAME", help="benchmarks to run (default: all)")
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        metavar="N",
+        help="benchmarks run at once (default 1; more share the cores: a check that they run, not a measurement)",
+    )
     args = parser.parse_args(argv)
     known = benchmark_names()
     unknown = sorted(set(args.names) - set(known))
     if unknown:
         parser.error(f"no benchmark {', '.join(unknown)} (there are: {', '.join(known)})")
-    rows: list[dict[str, Any]] = []
-    failed = False
-    for name in args.names or known:
-        command = [sys.executable, "-m", f"benchmarks.{name}", *(["--quick"] if args.quick else [])]
-        started = time.perf_counter()
-        code = subprocess.run(command, cwd=FOLDER.parent, check=False).returncode
-        failed = failed or code != 0
-        status = "ok" if code == 0 else f"FAILED (exit {code})"
-        rows.append({"benchmark": name, "wall_s": time.perf_counter() - started, "status": status})
-        print(flush=True)
+    if args.jobs < 1:
+        parser.error(f"--jobs takes a count of 1 or more, got {args.jobs}")
+    names = args.names or known
+    capture = args.jobs > 1  # output of benchmarks running at once would interleave line by line
+    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        rows = []
+        for row, output in pool.map(lambda name: _run(name, args.quick, capture), names):
+            print(output, flush=True)
+            rows.append(row)
     rows.append({"benchmark": "total", "wall_s": sum(row["wall_s"] for row in rows), "status": ""})
     write_report("benchmarks", rows, quick=args.quick)
-    return 1 if failed else 0
+    return 1 if any(row["status"] not in ("ok", "") for row in rows) else 0
 
 
 if __name__ == "__main__":

@@ -28,7 +28,7 @@ from benchmarks.report import Size, argument_parser, write_report
 VARIANTS = {"ddpg": ("ddpg", "dense"), "pom-sddpg": ("pom-sddpg", "dense"), "pom-sddpg, pool": ("pom-sddpg", "pool")}
 """Each row's algorithm and ``agent.history_encoder``; a variant's "x alone" is against its
 algorithm's single run with today's dense networks."""
-PACKS = Size(full=(1, 2, 5, 10), quick=(1, 2))
+PACKS = Size(full=(1, 2, 5, 10), quick=(2,))
 FILL = Size(full=10_000, quick=400)
 """Warm-up steps per run before timing (random actions; the buffers hold this many transitions)."""
 ROUNDS = Size(full=150, quick=4)

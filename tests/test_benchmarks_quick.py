@@ -13,6 +13,7 @@ import inspect
 import json
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -91,6 +92,29 @@ def test_runner_passes_quick_runs_the_rest_after_a_failure_and_fails(monkeypatch
     ]
     assert runner.main(["b_fine"]) == 0
     assert commands[-1][1:] == ["-m", "benchmarks.b_fine"]
+
+
+def test_runner_with_jobs_runs_benchmarks_at_once_and_prints_each_output_whole(monkeypatch, tmp_path, capsys):
+    both_running = threading.Barrier(2, timeout=10)  # broken (and the test failed) unless the two overlap
+
+    def run(command: list[str], **kwargs: object) -> subprocess.CompletedProcess:
+        assert kwargs["stdout"] is subprocess.PIPE
+        both_running.wait()
+        return subprocess.CompletedProcess(command, 0, stdout=f"{command[2]} table\n{command[2]} wrote\n")
+
+    monkeypatch.setattr(report, "RESULTS_DIR", tmp_path)
+    monkeypatch.setattr(runner, "benchmark_names", lambda: ["a_first", "b_second"])
+    monkeypatch.setattr(runner.subprocess, "run", run)
+    assert runner.main(["--quick", "--jobs", "2"]) == 0
+    out = capsys.readouterr().out
+    first, second = (
+        "benchmarks.a_first table\nbenchmarks.a_first wrote\n",
+        "benchmarks.b_second table\nbenchmarks.b_second wrote\n",
+    )
+    assert first in out and second in out and out.index(first) < out.index(second)
+    with pytest.raises(SystemExit) as exit_info:
+        runner.main(["--jobs", "0"])
+    assert exit_info.value.code == 2 and "--jobs takes a count of 1 or more, got 0" in capsys.readouterr().err
 
 
 def test_runner_refuses_an_unknown_name(capsys):
