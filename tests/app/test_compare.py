@@ -16,7 +16,7 @@ from pomsrl.app.experiments.aggregate import smooth, summarise, write_report
 from pomsrl.app.experiments.compare import CompareConfig, ExperimentError, _train_command, run_comparison
 from pomsrl.folder_claim import CLAIM_NAME, FolderInUseError
 
-TINY = tiny_config(learning_starts=100, checkpoint_every=1, eval_episodes=1)
+TINY = tiny_config(learning_starts=100, checkpoint_every=300, eval_episodes=1)
 
 
 @pytest.fixture(scope="module")
