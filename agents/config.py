@@ -34,10 +34,10 @@ from pathlib import Path
 from typing import Any
 
 from pomsrl.agents.algorithms import ALGORITHMS, BASELINE
+from pomsrl.agents.choices import HISTORY_ENCODERS, INPUT_NORMS
 from pomsrl.agents.errors import AgentConfigError
 from pomsrl.agents.learners import LEARNERS
 from pomsrl.agents.losses import CRITIC_LOSSES
-from pomsrl.agents.networks import HISTORY_ENCODERS, INPUT_NORMS
 from pomsrl.agents.noise import NOISES
 from pomsrl.agents.replay import BUFFERS
 from pomsrl.agents.replay.robustness_score import SCORE_NORMS
@@ -83,7 +83,7 @@ class AgentConfig:
     history: int = 1
     """h, states stacked into one observation: 1 = plain MDP, 0 = the spec's horizon in steps + 1."""
     history_encoder: str = "dense"
-    """How actor and critics read the h states (agents.networks.HISTORY_ENCODERS): "dense" (the
+    """How actor and critics read the h states (agents.choices.HISTORY_ENCODERS): "dense" (the
     MLP's first layer over all h * d entries), "conv" (a learned temporal convolution: one linear
     map and ReLU shared by windows of 9 states every 8) or "pool" (the means of blocks of 4 older
     states); "conv" and "pool" feed the newest state in full as well. Needs h >= 2."""

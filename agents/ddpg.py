@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -32,17 +32,10 @@ from pomsrl.agents.networks import (
 )
 from pomsrl.agents.optim import Adam
 from pomsrl.agents.replay import ReplaySample
+from pomsrl.agents.update_result import UpdateResult
 
-if TYPE_CHECKING:  # agents.config imports the learners' table, which imports this module
+if TYPE_CHECKING:  # agents.config reads the learners' table, which builds this module's learner: a cycle
     from pomsrl.agents.config import AgentConfig
-
-
-class UpdateResult(NamedTuple):
-    """What one update reports (losses as 0-d tensors, so reading them is the caller's choice)."""
-
-    critic_loss: torch.Tensor
-    actor_loss: torch.Tensor | None  # None on updates without an actor step (policy_delay > 1)
-    td_errors: np.ndarray  # (B,) Q(s, a) - y of the first critic, for the buffer's priorities
 
 
 def clip_gradients(parameters: Sequence[torch.Tensor], max_norm: float) -> None:

@@ -18,15 +18,20 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol, cast
 
 import numpy as np
-import torch
 
-from pomsrl.agents.ddpg import DDPG, UpdateResult
 from pomsrl.agents.errors import AgentConfigError
-from pomsrl.agents.packed import PackedDDPG, PackedUpdateResult
 from pomsrl.agents.replay import ReplaySample
+from pomsrl.agents.update_result import UpdateResult
 
-if TYPE_CHECKING:  # agents.config imports this table for its choice of learners
+if TYPE_CHECKING:
+    # agents.config imports this table for its choice of learners, and a config must load without
+    # torch (a baseline-only `pomsrl evaluate` never needs it: ~1.8 s of imports): the built-in
+    # learner's module loads when one is built
+    import torch
+
     from pomsrl.agents.config import AgentConfig
+    from pomsrl.agents.ddpg import DDPG
+    from pomsrl.agents.packed import PackedUpdateResult
 
 __all__ = [
     "Learner",
@@ -86,7 +91,7 @@ class PackedLearner(Protocol):
 
 LearnerFactory = Callable[[int, int, "AgentConfig", int], Learner]
 """Builds a learner from (obs_dim, action_dim, the agent config, h: states per observation)."""
-PackFactory = Callable[[Sequence[Learner], Sequence[torch.Generator]], PackedLearner]
+PackFactory = Callable[[Sequence[Learner], Sequence["torch.Generator"]], PackedLearner]
 """Batches K freshly built learners (one per seed) into one, each with its noise generator."""
 
 
@@ -129,10 +134,14 @@ def pack_factory(name: str) -> PackFactory:
 
 
 def _ddpg(obs_dim: int, action_dim: int, cfg: AgentConfig, history: int) -> Learner:
+    from pomsrl.agents.ddpg import DDPG
+
     return DDPG(obs_dim, action_dim, cfg, history=history)
 
 
 def _packed_ddpg(members: Sequence[Learner], generators: Sequence[torch.Generator]) -> PackedLearner:
+    from pomsrl.agents.packed import PackedDDPG
+
     return PackedDDPG.from_members(cast("list[DDPG]", list(members)), generators)
 
 

@@ -10,12 +10,7 @@ import torch
 from torch import nn
 from torch.nn import functional
 
-HISTORY_ENCODERS = ("dense", "conv", "pool")
-"""How actor and critics read the h-history s^h = (s_{t-h+1}, ..., s_t) of d-entry states
-(``agent.history_encoder``): "dense", the MLP's first layer over all h * d entries; "conv", a
-learned strided temporal convolution (:class:`HistoryWindows`); "pool", fixed means of blocks of
-states (:class:`HistoryPooling`). Both of the latter feed the newest state to the MLP in full.
-docs/agents.md, "A cheaper history", has their costs."""
+from pomsrl.agents.choices import HISTORY_ENCODERS
 
 CONV_KERNEL, CONV_STRIDE, CONV_CHANNELS = 9, 8, 16
 """The "conv" encoder: windows of 9 states (0.8 s at dt 0.1 s) every 8 states (neighbours share
@@ -282,9 +277,6 @@ def _uniform(shape: tuple[int, ...], fan_in: int) -> nn.Parameter:
     bound = fan_in**-0.5
     return nn.Parameter(torch.empty(shape).uniform_(-bound, bound))
 
-
-INPUT_NORMS = ("none", "warmup")
-"""Where the input statistics come from: nowhere (mean 0, std 1), or the warm-up's states."""
 
 MIN_STD = 1e-3
 """Smallest input standard deviation used for standardising (observation units)."""

@@ -64,7 +64,7 @@ from pomsrl.agents.networks import HistoryPooling
 from pomsrl.agents.optim import Adam
 from pomsrl.agents.replay import ReplaySample
 
-if TYPE_CHECKING:  # agents.config imports the learners' table, which imports this module
+if TYPE_CHECKING:  # agents.config reads the learners' table, which builds this module's learner: a cycle
     from pomsrl.agents.config import AgentConfig
 
 __all__ = ["PackedDDPG", "PackedUpdateResult", "member_generator", "retain_freed_memory", "stack_samples"]

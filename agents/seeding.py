@@ -3,6 +3,8 @@
 Training episode ``i`` resets the environment with a seed derived from (run seed, i), and
 evaluation episode ``j`` with one derived from (eval seed, j) through a different spawn key, so
 the two sets never overlap and an episode is reproducible on its own, also after a resume.
+The episode seeds need no torch (an evaluation of baselines never loads it); the functions on
+torch's generator import it.
 """
 
 from __future__ import annotations
@@ -11,13 +13,14 @@ import random
 from typing import Any
 
 import numpy as np
-import torch
 
 _TRAIN, _EVAL, _COMPONENTS = 0, 1, 2
 
 
 def set_random_seed(seed: int) -> None:
     """Seed python, numpy's legacy global generator and torch (network initialisation)."""
+    import torch
+
     random.seed(seed)
     np.random.seed(seed % 2**32)
     torch.manual_seed(seed)
@@ -44,10 +47,14 @@ def component_seed(seed: int, name: str) -> int:
 
 def global_rng_states() -> dict[str, Any]:
     """States of python's, numpy's global and torch's generators (for checkpoints)."""
+    import torch
+
     return {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
 
 
 def set_global_rng_states(states: dict[str, Any]) -> None:
+    import torch
+
     random.setstate(states["python"])
     np.random.set_state(states["numpy"])
     torch.set_rng_state(states["torch"])

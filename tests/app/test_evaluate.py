@@ -53,6 +53,22 @@ def test_a_missing_run_folder_is_refused_in_one_line_before_torch_loads(tmp_path
     )
 
 
+def test_baselines_alone_are_scored_without_loading_torch(tmp_path: Path) -> None:
+    # torch's imports are most of a short evaluation's time (~1.8 s of ~4 s): a config, the
+    # environments and the controllers need none of it, only a trained policy does
+    code = (
+        "import sys\n"
+        "from pomsrl.app.cli import main\n"
+        f"status = main(['evaluate', '--baseline', 'idm', '--episodes', '1', '--out', {str(tmp_path)!r}])\n"
+        "print('torch' in sys.modules)\n"
+        "sys.exit(status)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "False"
+    assert json.loads((tmp_path / "evaluation.json").read_text())["baseline_idm"]["episodes"] == 1
+
+
 def _evaluation(tmp_path: Path, name: str, *extra: str) -> dict:
     from pomsrl.app.cli import main
 

@@ -137,19 +137,20 @@ def _evaluate(args: argparse.Namespace) -> int:
         from pomsrl.carfollowing.defaults import resolve_spec
 
         resolve_spec(args.spec)  # likewise a malformed formula (its caret message)
-    from pomsrl.agents.checkpoint import BEST_NAME
     from pomsrl.agents.config import load_config
     from pomsrl.agents.evaluation import evaluate_policy, summarise
     from pomsrl.agents.gym_setup import make_env
     from pomsrl.agents.plots import plot_trajectories
-    from pomsrl.agents.training import load_agent, load_run_config
 
-    trained = load_config(config_file("car_following")) if run_dir is None else load_run_config(run_dir)
-    cfg = _evaluated_config(trained, args)  # every refusal before an environment starts
-    if run_dir is None:
+    if run_dir is None:  # baselines alone: torch never loads
+        cfg = _evaluated_config(load_config(config_file("car_following")), args)  # refusals first
         out = args.out or Path(BASELINES_OUT)
         trainer, which = None, ""
     else:
+        from pomsrl.agents.checkpoint import BEST_NAME
+        from pomsrl.agents.training import load_agent, load_run_config
+
+        cfg = _evaluated_config(load_run_config(run_dir), args)  # every refusal before an environment starts
         out = args.out or (Path("runs") / f"evaluate-{run_dir.name}" if run_dir.parent == POLICIES_DIR else run_dir)
         which = "last" if args.last or not (run_dir / BEST_NAME).exists() else "best"
         if which == "last" and not args.last:
