@@ -34,7 +34,8 @@ from pomsrl.agents.optim import Adam
 from pomsrl.agents.replay import ReplaySample
 from pomsrl.agents.update_result import UpdateResult
 
-if TYPE_CHECKING:  # agents.config reads the learners' table, which builds this module's learner: a cycle
+if TYPE_CHECKING:  # agents.config reads the learners' table, which builds this module's learner (lazily,
+    # but tests/test_layers.py counts every import): at run time this would close a cycle
     from pomsrl.agents.config import AgentConfig
 
 

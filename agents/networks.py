@@ -140,7 +140,8 @@ HistoryEncoding = HistoryWindows | HistoryPooling
 
 
 def history_encoding(name: str, history: int, state_dim: int) -> HistoryEncoding | None:
-    """The encoder ``name`` (one of :data:`HISTORY_ENCODERS`) for h states of d entries; None for "dense"."""
+    """The encoder ``name`` (one of :data:`~pomsrl.agents.choices.HISTORY_ENCODERS`) for h states of
+    d entries; None for "dense"."""
     if name == "dense":
         return None
     if name == "conv":

@@ -64,7 +64,8 @@ from pomsrl.agents.networks import HistoryPooling
 from pomsrl.agents.optim import Adam
 from pomsrl.agents.replay import ReplaySample
 
-if TYPE_CHECKING:  # agents.config reads the learners' table, which builds this module's learner: a cycle
+if TYPE_CHECKING:  # agents.config reads the learners' table, which builds this module's learner (lazily,
+    # but tests/test_layers.py counts every import): at run time this would close a cycle
     from pomsrl.agents.config import AgentConfig
 
 __all__ = ["PackedDDPG", "PackedUpdateResult", "member_generator", "retain_freed_memory", "stack_samples"]

@@ -9,7 +9,8 @@ failing benchmark does not stop the others (so one run shows every failure), but
 exit status 1. The last table gives each benchmark's wall time, its interpreter start and
 imports included (``results/benchmarks.json``, or ``benchmarks-quick.json``).
 
-``--jobs N`` runs N benchmarks at once, each printing its output when it ends. Their timings
+``--jobs N`` runs N benchmarks at once; each one's output is printed whole, in the suite's order,
+once it has ended, and the total is the suite's elapsed time. Their timings
 then share the cores, so this is for a check that every benchmark runs (CI's ``make
 bench-quick``, where it halves the suite's time on two cores), not for numbers to report.
 """
@@ -40,14 +41,18 @@ def _run(name: str, quick: bool, capture: bool) -> tuple[dict[str, Any], str]:
     """Run one benchmark in a process of its own: its row, and its output when ``capture``."""
     command = [sys.executable, "-m", f"benchmarks.{name}", *(["--quick"] if quick else [])]
     started = time.perf_counter()
-    done = subprocess.run(
-        command,
-        cwd=FOLDER.parent,
-        check=False,
-        stdout=subprocess.PIPE if capture else None,
-        stderr=subprocess.STDOUT if capture else None,
-        text=True,
-    )
+    try:
+        done = subprocess.run(
+            command,
+            cwd=FOLDER.parent,
+            check=False,
+            stdout=subprocess.PIPE if capture else None,
+            stderr=subprocess.STDOUT if capture else None,
+            text=True,
+            errors="replace",
+        )
+    except OSError as error:  # it could not start: a failure of this benchmark, not of the suite
+        return {"benchmark": name, "wall_s": time.perf_counter() - started, "status": f"FAILED ({error})"}, ""
     status = "ok" if done.returncode == 0 else f"FAILED (exit {done.returncode})"
     return {"benchmark": name, "wall_s": time.perf_counter() - started, "status": status}, done.stdout or ""
 
@@ -72,12 +77,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--jobs takes a count of 1 or more, got {args.jobs}")
     names = args.names or known
     capture = args.jobs > 1  # output of benchmarks running at once would interleave line by line
+    started = time.perf_counter()
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
         rows = []
         for row, output in pool.map(lambda name: _run(name, args.quick, capture), names):
             print(output, flush=True)
             rows.append(row)
-    rows.append({"benchmark": "total", "wall_s": sum(row["wall_s"] for row in rows), "status": ""})
+    rows.append({"benchmark": "total", "wall_s": time.perf_counter() - started, "status": ""})
     write_report("benchmarks", rows, quick=args.quick)
     return 1 if any(row["status"] not in ("ok", "") for row in rows) else 0
 

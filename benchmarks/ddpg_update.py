@@ -26,9 +26,9 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from benchmarks.report import Size, argument_parser, write_report
+from pomsrl.agents.choices import HISTORY_ENCODERS
 from pomsrl.agents.config import AgentConfig, load_config
 from pomsrl.agents.ddpg import DDPG
-from pomsrl.agents.networks import HISTORY_ENCODERS
 from pomsrl.agents.replay import ReplaySample
 from pomsrl.carfollowing.defaults import config_file
 

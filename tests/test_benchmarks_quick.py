@@ -15,6 +15,7 @@ import subprocess
 import sys
 import threading
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -69,6 +70,12 @@ def test_size_picks_by_the_flag():
     assert (steps(False), steps(True)) == (20_000, 1_000)
 
 
+def _processes(run: object) -> SimpleNamespace:
+    """The runner's view of ``subprocess`` with ``run`` replaced (patching the module itself would
+    also hand ``run`` to every other caller, e.g. ``platform`` asking ``uname``)."""
+    return SimpleNamespace(run=run, PIPE=subprocess.PIPE, STDOUT=subprocess.STDOUT)
+
+
 def test_runner_passes_quick_runs_the_rest_after_a_failure_and_fails(monkeypatch, tmp_path):
     commands: list[list[str]] = []
 
@@ -78,7 +85,7 @@ def test_runner_passes_quick_runs_the_rest_after_a_failure_and_fails(monkeypatch
 
     monkeypatch.setattr(report, "RESULTS_DIR", tmp_path)
     monkeypatch.setattr(runner, "benchmark_names", lambda: ["a_broken", "b_fine"])
-    monkeypatch.setattr(runner.subprocess, "run", run)
+    monkeypatch.setattr(runner, "subprocess", _processes(run))
     assert runner.main(["--quick"]) == 1
     assert [command[1:] for command in commands] == [
         ["-m", "benchmarks.a_broken", "--quick"],
@@ -104,7 +111,7 @@ def test_runner_with_jobs_runs_benchmarks_at_once_and_prints_each_output_whole(m
 
     monkeypatch.setattr(report, "RESULTS_DIR", tmp_path)
     monkeypatch.setattr(runner, "benchmark_names", lambda: ["a_first", "b_second"])
-    monkeypatch.setattr(runner.subprocess, "run", run)
+    monkeypatch.setattr(runner, "subprocess", _processes(run))
     assert runner.main(["--quick", "--jobs", "2"]) == 0
     out = capsys.readouterr().out
     first, second = (

@@ -13,10 +13,11 @@ import pytest
 import torch
 from agent_helpers import tiny
 
+from pomsrl.agents.choices import HISTORY_ENCODERS
 from pomsrl.agents.config import AgentConfig, config_from_dict, config_to_dict
 from pomsrl.agents.ddpg import DDPG
 from pomsrl.agents.errors import AgentConfigError
-from pomsrl.agents.networks import HISTORY_ENCODERS, HistoryPooling, HistoryWindows
+from pomsrl.agents.networks import HistoryPooling, HistoryWindows
 from pomsrl.agents.replay import ReplaySample
 from pomsrl.agents.training import load_agent, train
 from pomsrl.carfollowing.defaults import policy_folder
