@@ -51,10 +51,10 @@ def _run(name: str, quick: bool, capture: bool) -> tuple[dict[str, Any], str]:
             text=True,
             errors="replace",
         )
+        status, output = "ok" if done.returncode == 0 else f"FAILED (exit {done.returncode})", done.stdout or ""
     except OSError as error:  # it could not start: a failure of this benchmark, not of the suite
-        return {"benchmark": name, "wall_s": time.perf_counter() - started, "status": f"FAILED ({error})"}, ""
-    status = "ok" if done.returncode == 0 else f"FAILED (exit {done.returncode})"
-    return {"benchmark": name, "wall_s": time.perf_counter() - started, "status": status}, done.stdout or ""
+        status, output = f"FAILED ({error})", ""
+    return {"benchmark": name, "wall_s": time.perf_counter() - started, "status": status}, output
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -83,9 +83,10 @@ def main(argv: list[str] | None = None) -> int:
         for row, output in pool.map(lambda name: _run(name, args.quick, capture), names):
             print(output, flush=True)
             rows.append(row)
+    failed = any(row["status"] != "ok" for row in rows)
     rows.append({"benchmark": "total", "wall_s": time.perf_counter() - started, "status": ""})
     write_report("benchmarks", rows, quick=args.quick)
-    return 1 if any(row["status"] not in ("ok", "") for row in rows) else 0
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":
